@@ -1,0 +1,202 @@
+"""Closed-form UR10 (CB3) kinematics in NumPy: FK, geometric Jacobian, all analytic IK solutions
+and the Yoshikawa manipulability index.
+
+Frames follow the standard DH convention of Universal Robots (``T_i = Rz(q_i) Tz(d_i) Tx(a_i)
+Rx(alpha_i)``); frame 0 is the robot base (the URDF's ``base_link``), frame 6 the tool flange. The
+tcp is the flange frame moved ``TCP_OFFSET`` metres along its z axis (the approach direction, midway
+between the gripper pads). The URDF in ``assets/robots/ur10_robotiq`` is generated from these same
+constants (``scripts/build_robot.py``), so this module and the simulated robot agree by construction;
+``tests/agents/test_kinematics.py`` checks it against SAPIEN.
+
+Every function takes arrays with arbitrary leading (batch) dimensions: ``q: (..., 6)``,
+``T: (..., 4, 4)``; ``ik`` takes a single pose and returns ``(n, 6)`` with ``n <= 8``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# UR10 (CB3) published DH parameters, metres / radians.
+DH_D = np.array([0.1273, 0.0, 0.0, 0.163941, 0.1157, 0.0922])
+DH_A = np.array([0.0, -0.612, -0.5723, 0.0, 0.0, 0.0])
+DH_ALPHA = np.array([np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0])
+
+TCP_OFFSET = 0.145
+"""Flange -> tcp distance along the tool z axis (m): the pad centres of the 2F-85-sized gripper."""
+
+JOINT_NAMES = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+JOINT_LOWER = np.array([-2 * np.pi, -2 * np.pi, -np.pi, -2 * np.pi, -2 * np.pi, -2 * np.pi])
+JOINT_UPPER = -JOINT_LOWER
+VELOCITY_LIMIT = np.deg2rad([120.0, 120.0, 180.0, 180.0, 180.0, 180.0])
+"""UR10 maximum joint speeds (rad/s): 120 deg/s base and shoulder, 180 deg/s elbow and wrists."""
+
+MANIPULABILITY_MAX = 0.35779
+"""Upper bound P_manip^max of the Yoshikawa index (eq. 1 of the paper).
+
+The index of a UR arm depends on q2..q5 only and equals |det J| (J is square), which does not change
+when the reference point moves along the tool, so the bound holds for any tcp offset. Found by
+maximising |det J| with Nelder-Mead from the ten best of 20 000 uniform joint samples; every start
+converges to 0.357790 (``tests/agents/test_kinematics.py`` re-derives it by sampling and local search).
+Uniform sampling alone underestimates it (about 0.356 at 20 000 samples)."""
+
+_SINGULAR_EPS = 1e-9
+
+
+def _as_joint_array(q: np.ndarray) -> np.ndarray:
+    q = np.asarray(q, dtype=np.float64)
+    if q.ndim == 0 or q.shape[-1] != 6:
+        raise ValueError(f"joint positions must have shape (..., 6), got {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise ValueError("joint positions contain NaN or inf")
+    return q
+
+
+def _as_pose_array(T: np.ndarray) -> np.ndarray:
+    T = np.asarray(T, dtype=np.float64)
+    if T.ndim < 2 or T.shape[-2:] != (4, 4):
+        raise ValueError(f"poses must have shape (..., 4, 4), got {T.shape}")
+    if not np.all(np.isfinite(T)):
+        raise ValueError("pose contains NaN or inf")
+    R = T[..., :3, :3]
+    if not np.allclose(R @ np.swapaxes(R, -1, -2), np.eye(3), atol=1e-6) or not np.allclose(
+        T[..., 3, :], [0.0, 0.0, 0.0, 1.0]
+    ):
+        raise ValueError("pose is not a rigid transform (rotation not orthonormal or bad last row)")
+    return T
+
+
+def _dh(theta: np.ndarray, d: float, a: float, alpha: float) -> np.ndarray:
+    """One DH transform per element of ``theta``: (...,) -> (..., 4, 4)."""
+    ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    T = np.zeros(theta.shape + (4, 4))
+    T[..., 0, 0], T[..., 0, 1], T[..., 0, 2], T[..., 0, 3] = ct, -st * ca, st * sa, a * ct
+    T[..., 1, 0], T[..., 1, 1], T[..., 1, 2], T[..., 1, 3] = st, ct * ca, -ct * sa, a * st
+    T[..., 2, 1], T[..., 2, 2], T[..., 2, 3] = sa, ca, d
+    T[..., 3, 3] = 1.0
+    return T
+
+
+def _tool() -> np.ndarray:
+    T = np.eye(4)
+    T[2, 3] = TCP_OFFSET
+    return T
+
+
+def joint_frames(q: np.ndarray) -> np.ndarray:
+    """Base-frame poses of DH frames 0..6 and the tcp: (..., 6) -> (..., 8, 4, 4)."""
+    q = _as_joint_array(q)
+    frames = [np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4))]
+    for i in range(6):
+        frames.append(frames[-1] @ _dh(q[..., i], DH_D[i], DH_A[i], DH_ALPHA[i]))
+    frames.append(frames[-1] @ _tool())
+    return np.stack(frames, axis=-3)
+
+
+def fk(q: np.ndarray) -> np.ndarray:
+    """Tcp pose in the robot base frame: (..., 6) -> (..., 4, 4)."""
+    return joint_frames(q)[..., -1, :, :]
+
+
+def jacobian(q: np.ndarray) -> np.ndarray:
+    """Geometric Jacobian of the tcp in the base frame, rows (v, w): (..., 6) -> (..., 6, 6)."""
+    frames = joint_frames(q)
+    z = frames[..., :6, :3, 2]  # joint i turns about z of frame i-1: (..., 6, 3)
+    p = frames[..., :6, :3, 3]
+    p_tcp = frames[..., -1:, :3, 3]
+    J = np.empty(frames.shape[:-3] + (6, 6))
+    J[..., :3, :] = np.swapaxes(np.cross(z, p_tcp - p), -1, -2)
+    J[..., 3:, :] = np.swapaxes(z, -1, -2)
+    return J
+
+
+def manipulability(q: np.ndarray) -> np.ndarray:
+    """Yoshikawa index sqrt(det(J J^T)): (..., 6) -> (...)."""
+    J = jacobian(q)
+    return np.sqrt(np.clip(np.linalg.det(J @ np.swapaxes(J, -1, -2)), 0.0, None))
+
+
+def _wrap_near(angle: float, ref: float, lower: float, upper: float) -> float | None:
+    """The 2*pi-equivalent of ``angle`` nearest to ``ref`` inside [lower, upper], or None."""
+    k = np.round((ref - angle) / (2 * np.pi))
+    for cand in sorted((angle + 2 * np.pi * (k + s) for s in (0, -1, 1)), key=lambda a: abs(a - ref)):
+        if lower - 1e-9 <= cand <= upper + 1e-9:
+            return float(np.clip(cand, lower, upper))
+    return None
+
+
+def ik(T: np.ndarray, q_seed: np.ndarray | None = None, tol: float = 1e-6) -> np.ndarray:
+    """Every analytic UR10 solution reaching tcp pose ``T`` (base frame, (4, 4)) within the joint limits.
+
+    Returns ``(n, 6)``, ``0 <= n <= 8``, sorted by distance to ``q_seed`` (default zeros); each angle
+    is the 2*pi-equivalent nearest to the seed. An unreachable pose gives ``(0, 6)``. At a wrist
+    singularity (q5 = 0) q6 is not determined and is taken from the seed.
+    """
+    T = _as_pose_array(T)
+    if T.shape != (4, 4):
+        raise ValueError(f"ik takes one pose of shape (4, 4), got {T.shape}")
+    seed = np.zeros(6) if q_seed is None else _as_joint_array(q_seed)
+    if seed.shape != (6,):
+        raise ValueError(f"q_seed must have shape (6,), got {seed.shape}")
+
+    d1, d4, d5, d6 = DH_D[0], DH_D[3], DH_D[4], DH_D[5]
+    a2, a3 = DH_A[1], DH_A[2]
+    T06 = T @ np.linalg.inv(_tool())
+    p05 = T06[:3, 3] - d6 * T06[:3, 2]
+
+    raw = []
+    r = np.hypot(p05[0], p05[1])
+    if r < abs(d4) - 1e-12:
+        return np.zeros((0, 6))
+    phi = np.arctan2(p05[1], p05[0])
+    psi = np.arccos(np.clip(d4 / r, -1.0, 1.0))
+    for q1 in (phi + psi + np.pi / 2, phi - psi + np.pi / 2):
+        s1, c1 = np.sin(q1), np.cos(q1)
+        c5 = (T06[0, 3] * s1 - T06[1, 3] * c1 - d4) / d6
+        if abs(c5) > 1.0 + 1e-9:
+            continue
+        for q5 in (np.arccos(np.clip(c5, -1, 1)), -np.arccos(np.clip(c5, -1, 1))):
+            s5 = np.sin(q5)
+            if abs(s5) < _SINGULAR_EPS:
+                q6 = seed[5]
+            else:
+                T60 = np.linalg.inv(T06)
+                x, y = T60[:3, 0], T60[:3, 1]
+                q6 = np.arctan2((-x[1] * s1 + y[1] * c1) / s5, (x[0] * s1 - y[0] * c1) / s5)
+            T01 = _dh(np.array(q1), d1, 0.0, DH_ALPHA[0])
+            T45 = _dh(np.array(q5), d5, 0.0, DH_ALPHA[4])
+            T56 = _dh(np.array(q6), d6, 0.0, DH_ALPHA[5])
+            T14 = np.linalg.inv(T01) @ T06 @ np.linalg.inv(T45 @ T56)
+            p13 = T14[:3, 3] - d4 * T14[:3, 1]
+            c3 = (p13[0] ** 2 + p13[1] ** 2 - a2**2 - a3**2) / (2 * a2 * a3)
+            if abs(c3) > 1.0 + 1e-9:
+                continue
+            for q3 in (np.arccos(np.clip(c3, -1, 1)), -np.arccos(np.clip(c3, -1, 1))):
+                q2 = np.arctan2(p13[1], p13[0]) - np.arctan2(a3 * np.sin(q3), a2 + a3 * np.cos(q3))
+                T13 = _dh(np.array(q2), 0.0, a2, 0.0) @ _dh(np.array(q3), 0.0, a3, 0.0)
+                T34 = np.linalg.inv(T13) @ T14
+                q4 = np.arctan2(T34[1, 0], T34[0, 0])
+                raw.append((q1, q2, q3, q4, q5, q6))
+
+    solutions = []
+    for sol in raw:
+        wrapped = [_wrap_near(a, s, lo, hi) for a, s, lo, hi in zip(sol, seed, JOINT_LOWER, JOINT_UPPER)]
+        if any(w is None for w in wrapped):
+            continue
+        q = np.array(wrapped)
+        if np.abs(fk(q) - T).max() > tol:
+            continue
+        if any(np.allclose(q, s, atol=1e-7) for s in solutions):
+            continue
+        solutions.append(q)
+    if not solutions:
+        return np.zeros((0, 6))
+    out = np.array(solutions)
+    return out[np.argsort(np.linalg.norm(out - seed, axis=1), kind="stable")]

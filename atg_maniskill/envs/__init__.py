@@ -1,0 +1,5 @@
+"""Table-top tasks, one file each; importing this package registers them."""
+
+from atg_maniskill.envs.table_top import EmptyTableEnv, TableTopEnv
+
+__all__ = ["EmptyTableEnv", "TableTopEnv"]
