@@ -1,0 +1,40 @@
+# atg_maniskill: every target installs what it needs first (`make install`, fast when done).
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+TASK ?= button_pressing
+
+.PHONY: install test test-slow bench assets docs generate clean
+
+install: $(STAMP)
+
+# torch==2.13.0 first: it is the CPU build on local disk; the package's torch range then needs nothing more.
+$(STAMP): pyproject.toml scripts/ensure_vulkan.sh
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e ".[dev]"
+	bash scripts/ensure_vulkan.sh $(PY)
+	@touch $(STAMP)
+
+test: install
+	$(PY) -m pytest -q
+
+test-slow: install
+	$(PY) -m pytest -q -m slow
+
+bench: install
+	$(PY) bench/run.py --out bench/results.json
+
+assets: install
+	$(PY) scripts/build_robot.py
+
+docs: install
+	$(PY) scripts/render_docs.py
+
+generate: install
+	$(VENV)/bin/atg generate $(TASK)
+
+clean:
+	rm -rf build dist *.egg-info .pytest_cache
