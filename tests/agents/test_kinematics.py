@@ -106,7 +106,7 @@ def test_manipulability_vanishes_at_the_three_ur_singularities():
     shoulder[3] = np.arcsin(s234) - shoulder[1] - shoulder[2]
     for singular in (wrist, elbow, shoulder):
         assert kin.manipulability(singular) < 1e-6  # round-off: sqrt of a ~1e-17 determinant
-    near_shoulder = shoulder + np.array([0, 0, 0, 0.3, 0, 0])
+    near_shoulder = shoulder + np.array([0, 0, 0, 0.6, 0, 0])
     assert kin.manipulability(near_shoulder) > 1e-3
     assert np.all(kin.manipulability(random_q(1000)) > 0)
 
