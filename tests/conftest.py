@@ -1,0 +1,55 @@
+"""Shared test helpers: envs on the CPU simulator and tcp motion through our analytic IK."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import atg_maniskill  # noqa: F401  (registers the agent and envs)
+from atg_maniskill.agents import kinematics as kin
+
+
+def pose_matrix(pose) -> np.ndarray:
+    """Batched ManiSkill ``Pose`` (first env) -> (4, 4) numpy."""
+    return pose.to_transformation_matrix()[0].cpu().numpy().astype(np.float64)
+
+
+def rotation_error(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    """Angle (rad) of the rotation between two rotation matrices, well-conditioned near zero."""
+    return float(Rotation.from_matrix(R_a.T @ R_b).magnitude())
+
+
+def base_T_tcp(env) -> np.ndarray:
+    """Tcp pose in the robot base frame, from the simulator."""
+    agent = env.unwrapped.agent
+    return np.linalg.inv(pose_matrix(agent.robot.pose)) @ pose_matrix(agent.tcp_pose)
+
+
+def move_tcp(env, T_base_goal: np.ndarray, steps: int, gripper: float) -> None:
+    """Drive the tcp on a straight line to ``T_base_goal`` (orientation held) with pd_joint_pos."""
+    agent = env.unwrapped.agent
+    q = agent.robot.get_qpos()[0, :6].cpu().numpy().astype(np.float64)
+    start = kin.fk(q)
+    for s in np.linspace(0.0, 1.0, steps + 1)[1:]:
+        T = T_base_goal.copy()
+        T[:3, 3] = (1 - s) * start[:3, 3] + s * T_base_goal[:3, 3]
+        sols = kin.ik(T, q_seed=q)
+        assert len(sols), f"IK failed on the test path at {T[:3, 3]}"
+        q = sols[0]
+        env.step(np.r_[q, gripper].astype(np.float32))
+
+
+@pytest.fixture
+def make_env():
+    envs = []
+
+    def make(env_id: str = "ATG-EmptyTable-v1", **kwargs):
+        env = gym.make(env_id, **kwargs)
+        envs.append(env)
+        return env
+
+    yield make
+    for env in envs:
+        env.close()
