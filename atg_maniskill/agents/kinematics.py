@@ -65,9 +65,9 @@ def _as_pose_array(T: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(T)):
         raise ValueError("pose contains NaN or inf")
     R = T[..., :3, :3]
-    if not np.allclose(R @ np.swapaxes(R, -1, -2), np.eye(3), atol=1e-6) or not np.allclose(
-        T[..., 3, :], [0.0, 0.0, 0.0, 1.0]
-    ):
+    if np.abs(R @ np.swapaxes(R, -1, -2) - np.eye(3)).max() > 1e-6 or np.abs(
+        T[..., 3, :] - [0.0, 0.0, 0.0, 1.0]
+    ).max() > 1e-9:
         raise ValueError("pose is not a rigid transform (rotation not orthonormal or bad last row)")
     return T
 
@@ -123,13 +123,26 @@ def manipulability(q: np.ndarray) -> np.ndarray:
     return np.sqrt(np.clip(np.linalg.det(J @ np.swapaxes(J, -1, -2)), 0.0, None))
 
 
-def _wrap_near(angle: float, ref: float, lower: float, upper: float) -> float | None:
-    """The 2*pi-equivalent of ``angle`` nearest to ``ref`` inside [lower, upper], or None."""
-    k = np.round((ref - angle) / (2 * np.pi))
-    for cand in sorted((angle + 2 * np.pi * (k + s) for s in (0, -1, 1)), key=lambda a: abs(a - ref)):
-        if lower - 1e-9 <= cand <= upper + 1e-9:
-            return float(np.clip(cand, lower, upper))
-    return None
+def _rigid_inverse(T: np.ndarray) -> np.ndarray:
+    """Inverse of rigid transforms (..., 4, 4)."""
+    R_t = np.swapaxes(T[..., :3, :3], -1, -2)
+    out = np.zeros_like(T)
+    out[..., :3, :3] = R_t
+    out[..., :3, 3] = -(R_t @ T[..., :3, 3:4])[..., 0]
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def _wrap_near(angles: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """The 2*pi-equivalents of ``angles`` (n, 6) nearest to ``ref`` (6,) inside the joint limits; NaN
+    where no equivalent is inside."""
+    k = np.round((ref - angles) / (2 * np.pi))
+    cands = angles[..., None] + 2 * np.pi * (k[..., None] + np.array([0.0, -1.0, 1.0]))  # (n, 6, 3)
+    inside = (cands >= JOINT_LOWER[:, None] - 1e-9) & (cands <= JOINT_UPPER[:, None] + 1e-9)
+    dist = np.where(inside, np.abs(cands - ref[:, None]), np.inf)
+    best = np.take_along_axis(cands, dist.argmin(-1)[..., None], -1)[..., 0]
+    best = np.clip(best, JOINT_LOWER, JOINT_UPPER)
+    return np.where(np.isfinite(dist.min(-1)), best, np.nan)
 
 
 def ik(T: np.ndarray, q_seed: np.ndarray | None = None, tol: float = 1e-6) -> np.ndarray:
@@ -137,7 +150,8 @@ def ik(T: np.ndarray, q_seed: np.ndarray | None = None, tol: float = 1e-6) -> np
 
     Returns ``(n, 6)``, ``0 <= n <= 8``, sorted by distance to ``q_seed`` (default zeros); each angle
     is the 2*pi-equivalent nearest to the seed. An unreachable pose gives ``(0, 6)``. At a wrist
-    singularity (q5 = 0) q6 is not determined and is taken from the seed.
+    singularity (q5 = 0) q6 is not determined and is taken from the seed. The eight branches
+    (shoulder left/right x wrist flip x elbow up/down) are solved together as arrays.
     """
     T = _as_pose_array(T)
     if T.shape != (4, 4):
@@ -148,55 +162,45 @@ def ik(T: np.ndarray, q_seed: np.ndarray | None = None, tol: float = 1e-6) -> np
 
     d1, d4, d5, d6 = DH_D[0], DH_D[3], DH_D[4], DH_D[5]
     a2, a3 = DH_A[1], DH_A[2]
-    T06 = T @ np.linalg.inv(_tool())
+    T06 = T @ _rigid_inverse(_tool())
     p05 = T06[:3, 3] - d6 * T06[:3, 2]
-
-    raw = []
     r = np.hypot(p05[0], p05[1])
-    if r < abs(d4) - 1e-12:
+    if r < abs(d4):
         return np.zeros((0, 6))
-    phi = np.arctan2(p05[1], p05[0])
-    psi = np.arccos(np.clip(d4 / r, -1.0, 1.0))
-    for q1 in (phi + psi + np.pi / 2, phi - psi + np.pi / 2):
-        s1, c1 = np.sin(q1), np.cos(q1)
-        c5 = (T06[0, 3] * s1 - T06[1, 3] * c1 - d4) / d6
-        if abs(c5) > 1.0 + 1e-9:
-            continue
-        for q5 in (np.arccos(np.clip(c5, -1, 1)), -np.arccos(np.clip(c5, -1, 1))):
-            s5 = np.sin(q5)
-            if abs(s5) < _SINGULAR_EPS:
-                q6 = seed[5]
-            else:
-                T60 = np.linalg.inv(T06)
-                x, y = T60[:3, 0], T60[:3, 1]
-                q6 = np.arctan2((-x[1] * s1 + y[1] * c1) / s5, (x[0] * s1 - y[0] * c1) / s5)
-            T01 = _dh(np.array(q1), d1, 0.0, DH_ALPHA[0])
-            T45 = _dh(np.array(q5), d5, 0.0, DH_ALPHA[4])
-            T56 = _dh(np.array(q6), d6, 0.0, DH_ALPHA[5])
-            T14 = np.linalg.inv(T01) @ T06 @ np.linalg.inv(T45 @ T56)
-            p13 = T14[:3, 3] - d4 * T14[:3, 1]
-            c3 = (p13[0] ** 2 + p13[1] ** 2 - a2**2 - a3**2) / (2 * a2 * a3)
-            if abs(c3) > 1.0 + 1e-9:
-                continue
-            for q3 in (np.arccos(np.clip(c3, -1, 1)), -np.arccos(np.clip(c3, -1, 1))):
-                q2 = np.arctan2(p13[1], p13[0]) - np.arctan2(a3 * np.sin(q3), a2 + a3 * np.cos(q3))
-                T13 = _dh(np.array(q2), 0.0, a2, 0.0) @ _dh(np.array(q3), 0.0, a3, 0.0)
-                T34 = np.linalg.inv(T13) @ T14
-                q4 = np.arctan2(T34[1, 0], T34[0, 0])
-                raw.append((q1, q2, q3, q4, q5, q6))
 
-    solutions = []
-    for sol in raw:
-        wrapped = [_wrap_near(a, s, lo, hi) for a, s, lo, hi in zip(sol, seed, JOINT_LOWER, JOINT_UPPER)]
-        if any(w is None for w in wrapped):
-            continue
-        q = np.array(wrapped)
-        if np.abs(fk(q) - T).max() > tol:
-            continue
-        if any(np.allclose(q, s, atol=1e-7) for s in solutions):
-            continue
-        solutions.append(q)
-    if not solutions:
-        return np.zeros((0, 6))
-    out = np.array(solutions)
-    return out[np.argsort(np.linalg.norm(out - seed, axis=1), kind="stable")]
+    # Shoulder (q1): two branches; wrist (q5): two per q1 -> 4; elbow (q3): two per (q1, q5) -> 8.
+    psi = np.arccos(np.clip(d4 / r, -1.0, 1.0))
+    q1 = np.arctan2(p05[1], p05[0]) + np.pi / 2 + np.array([psi, -psi])
+    s1, c1 = np.sin(q1), np.cos(q1)
+    c5 = (T06[0, 3] * s1 - T06[1, 3] * c1 - d4) / d6
+    q1 = np.repeat(q1, 2)
+    s1, c1 = np.repeat(s1, 2), np.repeat(c1, 2)
+    q5 = np.repeat(np.arccos(np.clip(c5, -1, 1)), 2) * np.tile([1.0, -1.0], 2)
+    ok5 = np.repeat(np.abs(c5) <= 1.0 + 1e-9, 2)
+    s5 = np.sin(q5)
+    T60 = _rigid_inverse(T06)
+    x, y = T60[:3, 0], T60[:3, 1]
+    singular = np.abs(s5) < _SINGULAR_EPS
+    s5_safe = np.where(singular, 1.0, s5)
+    q6 = np.where(singular, seed[5],
+                  np.arctan2((-x[1] * s1 + y[1] * c1) / s5_safe, (x[0] * s1 - y[0] * c1) / s5_safe))
+    T14 = (_rigid_inverse(_dh(q1, d1, 0.0, DH_ALPHA[0])) @ T06
+           @ _rigid_inverse(_dh(q5, d5, 0.0, DH_ALPHA[4]) @ _dh(q6, d6, 0.0, DH_ALPHA[5])))
+    p13 = T14[:, :3, 3] - d4 * T14[:, :3, 1]
+    c3 = (p13[:, 0] ** 2 + p13[:, 1] ** 2 - a2**2 - a3**2) / (2 * a2 * a3)
+    ok = np.repeat(ok5 & (np.abs(c3) <= 1.0 + 1e-9), 2)
+    q3 = np.repeat(np.arccos(np.clip(c3, -1, 1)), 2) * np.tile([1.0, -1.0], 4)
+    q1, q5, q6 = (np.repeat(v, 2) for v in (q1, q5, q6))
+    p13, T14 = np.repeat(p13, 2, axis=0), np.repeat(T14, 2, axis=0)
+    q2 = np.arctan2(p13[:, 1], p13[:, 0]) - np.arctan2(a3 * np.sin(q3), a2 + a3 * np.cos(q3))
+    T34 = _rigid_inverse(_dh(q2, 0.0, a2, 0.0) @ _dh(q3, 0.0, a3, 0.0)) @ T14
+    q4 = np.arctan2(T34[:, 1, 0], T34[:, 0, 0])
+
+    q = _wrap_near(np.stack([q1, q2, q3, q4, q5, q6], axis=1)[ok], seed)
+    q = q[~np.isnan(q).any(axis=1)]
+    if len(q):
+        q = q[np.abs(fk(q) - T).reshape(len(q), -1).max(axis=1) <= tol]
+    q = q[np.argsort(np.linalg.norm(q - seed, axis=1), kind="stable")]
+    # Branches coincide at singular poses: keep the first of each group of equal solutions.
+    same = np.abs(q[:, None, :] - q[None, :, :]).max(axis=-1) <= 1e-7
+    return q[~np.tril(same, k=-1).any(axis=1)]
