@@ -145,13 +145,25 @@ def gripper_parts() -> dict[str, list[Part]]:
     }
 
 
+def _export_visual(parts: list[Part], path: Path) -> None:
+    """One GLB per link, one PBR material per colour (SAPIEN reads materials, not vertex colours)."""
+    scene = trimesh.Scene()
+    for color in dict.fromkeys(p.color for p in parts):
+        mesh = trimesh.util.concatenate([p.mesh() for p in parts if p.color == color])
+        material = trimesh.visual.material.PBRMaterial(
+            baseColorFactor=color, metallicFactor=0.1, roughnessFactor=0.6
+        )
+        mesh.visual = trimesh.visual.TextureVisuals(material=material)
+        scene.add_geometry(mesh)
+    scene.export(path)
+
+
 def _link(robot: ET.Element, name: str, parts: list[Part]) -> None:
     link = ET.SubElement(robot, "link", name=name)
     if not parts:
         return
     mesh = trimesh.util.concatenate([p.mesh() for p in parts])
-    mesh_file = OUT / "meshes" / f"{name}.glb"
-    mesh.export(mesh_file)
+    _export_visual(parts, OUT / "meshes" / f"{name}.glb")
     inertial = ET.SubElement(link, "inertial")
     ET.SubElement(inertial, "origin", xyz=_fmt(mesh.center_mass), rpy="0 0 0")
     ET.SubElement(inertial, "mass", value=f"{MASSES[name]:.6g}")

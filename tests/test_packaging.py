@@ -1,0 +1,41 @@
+"""The wheel carries everything: installed into a fresh venv, a script elsewhere creates an env."""
+
+import subprocess
+import sys
+import sysconfig
+import textwrap
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+SCRIPT = textwrap.dedent(
+    """
+    import gymnasium as gym
+    import atg_maniskill
+    assert "{venv}" in atg_maniskill.__file__, atg_maniskill.__file__
+    env = gym.make("ATG-EmptyTable-v1", control_mode="pd_ee_pose")
+    env.reset(seed=0)
+    env.step(env.action_space.sample() * 0)
+    print("robot", env.unwrapped.agent.uid, env.unwrapped.agent.urdf_path)
+    """
+)
+
+
+def test_wheel_installs_and_creates_an_env_outside_the_repo(tmp_path):
+    subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "--no-build-isolation",
+                    "-q", "-w", str(tmp_path / "dist")], check=True, capture_output=True)
+    wheel = next((tmp_path / "dist").glob("atg_maniskill-*.whl"))
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    site = next(venv.glob("lib/python*/site-packages"))
+    # The fresh venv sees the dependencies (not our editable install: .pth files of an added
+    # directory are not processed), and gets the package itself only from the wheel.
+    (site / "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site), str(wheel)],
+                   check=True, capture_output=True)
+    workdir = tmp_path / "elsewhere"
+    workdir.mkdir()
+    (workdir / "use_env.py").write_text(SCRIPT.format(venv=venv))
+    out = subprocess.run([str(venv / "bin" / "python"), "use_env.py"], cwd=workdir, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert f"robot ur10_robotiq {venv}" in out.stdout
