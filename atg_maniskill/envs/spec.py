@@ -1,0 +1,180 @@
+"""Declarative task specs (``tasks/<task>.yaml``): objects, subtasks, randomization, expert, prompt.
+
+A new task is an env file plus a spec; everything downstream (demos, decomposition, generation)
+reads the spec, never task-specific code. Specs are validated on load: an unknown or missing key
+raises ``SpecError`` naming the file and the key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import MISSING, dataclass, field, fields
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+SPEC_DIR = Path(__file__).resolve().parents[1] / "task_specs"
+
+
+class SpecError(ValueError):
+    """A task spec is malformed."""
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """One task object and how its initial pose and dynamics are randomized."""
+
+    name: str
+    description: str
+    xy: tuple[float, float]
+    """Nominal position on the table (world frame, m)."""
+    yaw: float = 0.0
+    """Nominal yaw (deg)."""
+    xy_half_range: tuple[float, float] = (0.0, 0.0)
+    """Uniform perturbation of x and y: +-half range (m); the paper uses 20-30 cm regions."""
+    yaw_range: tuple[float, float] = (0.0, 0.0)
+    """Uniform yaw perturbation range (deg), up to +-180."""
+    footprint: float = 0.05
+    """Radius (m) of a disk that covers the object from above; used to reject overlapping layouts."""
+    friction: tuple[float, float] | None = None
+    """Static = dynamic friction range sampled per episode when dynamics randomization is on."""
+    mass_scale: tuple[float, float] | None = None
+    """Range of the factor applied to the nominal mass (and inertia) when dynamics randomization is on."""
+
+
+@dataclass(frozen=True)
+class SubtaskSpec:
+    name: str
+    object: str
+    """The reference object: the skill's poses are stored in its frame."""
+    kind: str
+    """press | grasp | place | hang | pour: tells the offline discriminator synthesis what to look for."""
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A tcp target in the reference object's frame (pose observed when the subtask starts)."""
+
+    xyz: tuple[float, float, float]
+    rpy: tuple[float, float, float]
+    """Fixed-axis x-y-z Euler angles (deg) of the tcp in the object frame."""
+    gripper: float
+    """+1 open, -1 closed, held while moving to the waypoint."""
+    hold: int = 0
+    """Control steps to stay at the waypoint once reached (e.g. while the gripper closes)."""
+    speed: float = 0.25
+    """Tcp speed limit on the way to this waypoint (m/s)."""
+
+
+@dataclass(frozen=True)
+class ExpertSegment:
+    subtask: str
+    waypoints: tuple[Waypoint, ...]
+
+
+@dataclass(frozen=True)
+class SourceDemo:
+    """One source demonstration: a fixed initial layout and the expert variant that solves it."""
+
+    variant: str
+    object_poses: dict[str, tuple[float, float, float]]
+    """Object name -> (x, y, yaw_deg); objects left out take their nominal pose."""
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    name: str
+    env_id: str
+    horizon: str
+    """short | long (Table III groups tasks by it)."""
+    goal: str
+    prompt: str
+    """The task-specific part of the decomposition prompt (paper IV-A)."""
+    objects: dict[str, ObjectSpec]
+    subtasks: tuple[SubtaskSpec, ...]
+    expert: dict[str, tuple[ExpertSegment, ...]]
+    """Variant name -> one waypoint segment per subtask, in subtask order."""
+    source_demos: tuple[SourceDemo, ...]
+    max_episode_steps: int = 300
+    path: Path = field(default=Path(), compare=False)
+
+
+def _build(cls, data: Any, where: str, **extra):
+    if not isinstance(data, dict):
+        raise SpecError(f"{where}: expected a mapping, got {type(data).__name__}")
+    names = {f.name for f in fields(cls)} - set(extra)
+    unknown = set(data) - names
+    if unknown:
+        raise SpecError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(names)}")
+    required = {f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING}
+    missing = required - set(data) - set(extra)
+    if missing:
+        raise SpecError(f"{where}: missing key(s) {sorted(missing)}")
+    values = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+    return cls(**values, **extra)
+
+
+def parse_spec(data: dict, path: Path) -> TaskSpec:
+    where = str(path)
+    if not isinstance(data, dict):
+        raise SpecError(f"{where}: top level must be a mapping")
+    data = dict(data)
+    objects = {name: _build(ObjectSpec, o, f"{where}: objects.{name}", name=name)
+               for name, o in (data.pop("objects", None) or {}).items()}
+    subtasks = tuple(_build(SubtaskSpec, s, f"{where}: subtasks[{i}]")
+                     for i, s in enumerate(data.pop("subtasks", None) or []))
+    expert = {}
+    for variant, segments in (data.pop("expert", None) or {}).items():
+        segs = []
+        for j, seg in enumerate(segments):
+            loc = f"{where}: expert.{variant}[{j}]"
+            wps = tuple(_build(Waypoint, w, f"{loc}.waypoints[{k}]") for k, w in enumerate(seg.get("waypoints", [])))
+            segs.append(_build(ExpertSegment, {**seg, "waypoints": wps}, loc))
+        expert[variant] = tuple(segs)
+    demos = []
+    for i, d in enumerate(data.pop("source_demos", None) or []):
+        d = dict(d)
+        d["object_poses"] = {k: tuple(v) for k, v in (d.get("object_poses") or {}).items()}
+        demos.append(_build(SourceDemo, d, f"{where}: source_demos[{i}]"))
+    spec = _build(TaskSpec, data, where, objects=objects, subtasks=subtasks, expert=expert,
+                  source_demos=tuple(demos), path=path)
+    _check_references(spec)
+    return spec
+
+
+def _check_references(spec: TaskSpec) -> None:
+    where = str(spec.path)
+    if not spec.subtasks:
+        raise SpecError(f"{where}: no subtasks")
+    for s in spec.subtasks:
+        if s.object not in spec.objects:
+            raise SpecError(f"{where}: subtask {s.name!r} names unknown object {s.object!r}")
+    order = [s.name for s in spec.subtasks]
+    for variant, segs in spec.expert.items():
+        if [seg.subtask for seg in segs] != order:
+            raise SpecError(f"{where}: expert variant {variant!r} must have one segment per subtask in order {order}")
+    for i, d in enumerate(spec.source_demos):
+        if d.variant not in spec.expert:
+            raise SpecError(f"{where}: source_demos[{i}] uses unknown expert variant {d.variant!r}")
+        for name, pose in d.object_poses.items():
+            if name not in spec.objects or len(pose) != 3:
+                raise SpecError(f"{where}: source_demos[{i}]: bad object pose {name}: {pose}")
+
+
+def task_names() -> list[str]:
+    return sorted(p.stem for p in SPEC_DIR.glob("*.yaml"))
+
+
+@lru_cache(maxsize=None)
+def load_spec(task: str) -> TaskSpec:
+    """The spec of ``task`` (a file stem in ``tasks/``); unknown names list the known ones."""
+    path = SPEC_DIR / f"{task}.yaml"
+    if not path.is_file():
+        raise SpecError(f"unknown task {task!r}; known tasks: {', '.join(task_names())}")
+    with open(path) as f:
+        try:
+            data = yaml.safe_load(f)
+        except yaml.YAMLError as e:
+            raise SpecError(f"{path}: not valid YAML ({e})") from None
+    return parse_spec(data, path)
