@@ -13,13 +13,13 @@ Run: ``python scripts/build_robot.py`` (``make assets`` does it).
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
 from atg_maniskill.agents import kinematics as kin
+from geometry import BLACK, BLUE, Shape, box, cyl, export_visual, mass_properties
 
 OUT = Path(__file__).resolve().parents[1] / "assets" / "robots" / "ur10_robotiq"
 
@@ -31,71 +31,28 @@ MASSES = {
 }
 EFFORT = [330.0, 330.0, 150.0, 54.0, 54.0, 54.0]  # UR10 rated joint torques (N m)
 FINGER_STROKE = 0.0425  # per finger: 85 mm between the pads when open
-GREY, BLUE, BLACK, PAD = (170, 175, 180, 255), (60, 110, 160, 255), (40, 40, 45, 255), (25, 25, 25, 255)
-
-
-@dataclass
-class Part:
-    """One convex body: a cylinder between two points or an axis-aligned box, in some frame."""
-
-    kind: str  # "cylinder" | "box"
-    a: np.ndarray  # cylinder: end point; box: min corner
-    b: np.ndarray  # cylinder: end point; box: max corner
-    radius: float = 0.0
-    color: tuple = GREY
-
-    def transformed(self, T: np.ndarray) -> "Part":
-        if self.kind == "box":
-            raise ValueError("boxes are axis-aligned in their own link frame and cannot be moved")
-        f = lambda p: (T @ np.r_[p, 1.0])[:3]
-        return Part(self.kind, f(self.a), f(self.b), self.radius, self.color)
-
-    def mesh(self) -> trimesh.Trimesh:
-        if self.kind == "cylinder":
-            m = trimesh.creation.cylinder(radius=self.radius, segment=np.stack([self.a, self.b]), sections=32)
-        else:
-            m = trimesh.creation.box(extents=self.b - self.a)
-            m.apply_translation((self.a + self.b) / 2)
-        m.visual.face_colors = self.color
-        return m
-
-    def origin_and_geometry(self) -> tuple[np.ndarray, ET.Element]:
-        """URDF <origin> pose (4x4) and <geometry> for this part (URDF cylinders run along z)."""
-        T = np.eye(4)
-        T[:3, 3] = (self.a + self.b) / 2
-        geom = ET.Element("geometry")
-        if self.kind == "box":
-            ET.SubElement(geom, "box", size=_fmt(self.b - self.a))
-            return T, geom
-        axis = self.b - self.a
-        length = float(np.linalg.norm(axis))
-        T[:3, :3] = trimesh.geometry.align_vectors([0, 0, 1], axis / length)[:3, :3]
-        ET.SubElement(geom, "cylinder", radius=f"{self.radius:.6g}", length=f"{length:.6g}")
-        return T, geom
+PAD = (25, 25, 25, 255)
 
 
 def _fmt(v) -> str:
     return " ".join(f"{x:.9g}" for x in np.asarray(v, dtype=float).ravel())
 
 
-def _rpy(R: np.ndarray) -> np.ndarray:
-    """URDF fixed-axis roll-pitch-yaw of a rotation matrix."""
-    return np.array(trimesh.transformations.euler_from_matrix(R, axes="sxyz"))
-
-
 def _origin(parent: ET.Element, T: np.ndarray) -> None:
-    ET.SubElement(parent, "origin", xyz=_fmt(T[:3, 3]), rpy=_fmt(_rpy(T[:3, :3])))
+    rpy = trimesh.transformations.euler_from_matrix(T[:3, :3], axes="sxyz")  # URDF fixed-axis rpy
+    ET.SubElement(parent, "origin", xyz=_fmt(T[:3, 3]), rpy=_fmt(rpy))
 
 
-def cyl(a, b, r, color=GREY) -> Part:
-    return Part("cylinder", np.asarray(a, float), np.asarray(b, float), r, color)
+def _geometry(shape: Shape) -> ET.Element:
+    geom = ET.Element("geometry")
+    if shape.kind == "box":
+        ET.SubElement(geom, "box", size=_fmt(2 * np.asarray(shape.size)))
+    else:  # URDF cylinders run along z, as ours do
+        ET.SubElement(geom, "cylinder", radius=f"{shape.size[0]:.6g}", length=f"{2 * shape.size[1]:.6g}")
+    return geom
 
 
-def box(lo, hi, color=GREY) -> Part:
-    return Part("box", np.asarray(lo, float), np.asarray(hi, float), color=color)
-
-
-def arm_parts_world() -> dict[str, list[Part]]:
+def arm_parts_world() -> dict[str, list[Shape]]:
     """Arm bodies in world coordinates at q = 0 (UR10 shoulder/elbow/wrist offsets along -y)."""
     z2 = kin.DH_D[0]  # height of the shoulder-lift, elbow and wrist-1 axes
     x3, x4 = kin.DH_A[1], kin.DH_A[1] + kin.DH_A[2]  # x of the elbow and wrist-1 axes
@@ -125,11 +82,11 @@ def arm_parts_world() -> dict[str, list[Part]]:
     }
 
 
-def gripper_parts() -> dict[str, list[Part]]:
+def gripper_parts() -> dict[str, list[Shape]]:
     """Gripper bodies in the flange frame (z: approach, y: opening direction), fingers at q = 0."""
     pad_lo, pad_hi = kin.TCP_OFFSET - 0.015, kin.TCP_OFFSET + 0.015
 
-    def finger(side: float) -> list[Part]:
+    def finger(side: float) -> list[Shape]:
         span = lambda a, b: (min(side * a, side * b), max(side * a, side * b))
         (b0, b1), (p0, p1) = span(0.008, 0.02), span(0.0, 0.008)
         return [box([-0.011, b0, 0.095], [0.011, b1, pad_hi + 0.002], BLACK),
@@ -145,40 +102,24 @@ def gripper_parts() -> dict[str, list[Part]]:
     }
 
 
-def _export_visual(parts: list[Part], path: Path) -> None:
-    """One GLB per link, one PBR material per colour (SAPIEN reads materials, not vertex colours)."""
-    scene = trimesh.Scene()
-    for color in dict.fromkeys(p.color for p in parts):
-        mesh = trimesh.util.concatenate([p.mesh() for p in parts if p.color == color])
-        material = trimesh.visual.material.PBRMaterial(
-            baseColorFactor=color, metallicFactor=0.1, roughnessFactor=0.6
-        )
-        mesh.visual = trimesh.visual.TextureVisuals(material=material)
-        scene.add_geometry(mesh)
-    scene.export(path)
-
-
-def _link(robot: ET.Element, name: str, parts: list[Part]) -> None:
+def _link(robot: ET.Element, name: str, shapes: list[Shape]) -> None:
     link = ET.SubElement(robot, "link", name=name)
-    if not parts:
+    if not shapes:
         return
-    mesh = trimesh.util.concatenate([p.mesh() for p in parts])
-    _export_visual(parts, OUT / "meshes" / f"{name}.glb")
+    export_visual(shapes, OUT / "meshes" / f"{name}.glb")
+    com, I = mass_properties(shapes, MASSES[name])
     inertial = ET.SubElement(link, "inertial")
-    ET.SubElement(inertial, "origin", xyz=_fmt(mesh.center_mass), rpy="0 0 0")
+    ET.SubElement(inertial, "origin", xyz=_fmt(com), rpy="0 0 0")
     ET.SubElement(inertial, "mass", value=f"{MASSES[name]:.6g}")
-    scale = MASSES[name] / mesh.mass  # trimesh uses density 1: scale its tensor to the real mass
-    I = mesh.moment_inertia * scale
     ET.SubElement(inertial, "inertia", ixx=f"{I[0,0]:.6g}", ixy=f"{I[0,1]:.6g}", ixz=f"{I[0,2]:.6g}",
                   iyy=f"{I[1,1]:.6g}", iyz=f"{I[1,2]:.6g}", izz=f"{I[2,2]:.6g}")
     visual = ET.SubElement(link, "visual")
     ET.SubElement(visual, "origin", xyz="0 0 0", rpy="0 0 0")
     ET.SubElement(ET.SubElement(visual, "geometry"), "mesh", filename=f"meshes/{name}.glb")
-    for part in parts:
+    for shape in shapes:
         collision = ET.SubElement(link, "collision")
-        T, geom = part.origin_and_geometry()
-        _origin(collision, T)
-        collision.append(geom)
+        _origin(collision, shape.T)
+        collision.append(_geometry(shape))
 
 
 def _joint(robot, name, kind, parent, child, T, axis=(0, 0, 1), lower=None, upper=None, effort=None, velocity=None):
@@ -194,7 +135,6 @@ def _joint(robot, name, kind, parent, child, T, axis=(0, 0, 1), lower=None, uppe
 
 
 def build() -> Path:
-    (OUT / "meshes").mkdir(parents=True, exist_ok=True)
     robot = ET.Element("robot", name="ur10_robotiq")
     frames0 = kin.joint_frames(np.zeros(6))  # world poses of DH frames 0..6 and the tcp at q = 0
     world_parts = arm_parts_world()

@@ -55,9 +55,9 @@
   </joint>
   <link name="upper_arm_link">
     <inertial>
-      <origin xyz="-0.27849978 -4.33680869e-18 0.221011503" rpy="0 0 0" />
+      <origin xyz="-0.27849978 1.73472348e-18 0.221011503" rpy="0 0 0" />
       <mass value="12.93" />
-      <inertia ixx="0.0256278" ixy="-9.05798e-18" ixz="-0.00851561" iyy="0.705348" iyz="-2.05863e-20" izz="0.704002" />
+      <inertia ixx="0.0256278" ixy="5.59948e-18" ixz="-0.00851561" iyy="0.705348" iyz="3.9114e-19" izz="0.704002" />
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0" />
@@ -66,19 +66,19 @@
       </geometry>
     </visual>
     <collision>
-      <origin xyz="0 -1.38777878e-17 0.225" rpy="2.13504428e-16 -0 -2.13504428e-16" />
+      <origin xyz="0 0 0.225" rpy="0 6.123234e-17 -1.57079633" />
       <geometry>
         <cylinder radius="0.075" length="0.13" />
       </geometry>
     </collision>
     <collision>
-      <origin xyz="-0.311 0 0.220941" rpy="-0 -1.57079633 0" />
+      <origin xyz="-0.311 0 0.220941" rpy="-1.57079633 -6.123234e-17 1.57079633" />
       <geometry>
         <cylinder radius="0.054" length="0.502" />
       </geometry>
     </collision>
     <collision>
-      <origin xyz="-0.612 -1.38777878e-17 0.215" rpy="3.14159265 -0 -3.14159265" />
+      <origin xyz="-0.612 0 0.215" rpy="3.14159265 6.123234e-17 -1.57079633" />
       <geometry>
         <cylinder radius="0.06" length="0.13" />
       </geometry>
@@ -94,9 +94,9 @@
   </joint>
   <link name="forearm_link">
     <inertial>
-      <origin xyz="-0.235050913 0 0.0579147539" rpy="0 0 0" />
+      <origin xyz="-0.235050913 8.67361738e-19 0.0579147539" rpy="0 0 0" />
       <mass value="3.87" />
-      <inertia ixx="0.00680332" ixy="-0" ixz="-0.00637194" iyy="0.176458" iyz="2.2773e-19" izz="0.174494" />
+      <inertia ixx="0.00680332" ixy="1.97366e-18" ixz="-0.00637194" iyy="0.176458" iyz="1.89775e-19" izz="0.174494" />
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0" />
@@ -105,19 +105,19 @@
       </geometry>
     </visual>
     <collision>
-      <origin xyz="0 0 0.075" rpy="3.14159265 -0 3.14159265" />
+      <origin xyz="0 0 0.075" rpy="3.14159265 6.123234e-17 -1.57079633" />
       <geometry>
         <cylinder radius="0.06" length="0.15" />
       </geometry>
     </collision>
     <collision>
-      <origin xyz="-0.28865 0 0.049041" rpy="-0 -1.57079633 0" />
+      <origin xyz="-0.28865 0 0.049041" rpy="-1.57079633 -6.123234e-17 1.57079633" />
       <geometry>
         <cylinder radius="0.045" length="0.4773" />
       </geometry>
     </collision>
     <collision>
-      <origin xyz="-0.5723 0 0.055" rpy="0 -0 0" />
+      <origin xyz="-0.5723 0 0.055" rpy="0 6.123234e-17 -1.57079633" />
       <geometry>
         <cylinder radius="0.045" length="0.11" />
       </geometry>
@@ -133,9 +133,9 @@
   </joint>
   <link name="wrist_1_link">
     <inertial>
-      <origin xyz="-9.8553166e-19 -0.01285 0.163941" rpy="0 0 0" />
+      <origin xyz="1.9303451e-19 -0.01285 0.163941" rpy="0 0 0" />
       <mass value="1.96" />
-      <inertia ixx="0.00317235" ixy="-7.6898e-21" ixz="-9.51781e-20" iyy="0.00197179" iyz="-3.31054e-20" izz="0.00317235" />
+      <inertia ixx="0.00317235" ixy="-1.4188e-20" ixz="-4.37464e-20" iyy="0.00197179" iyz="-1.01547e-19" izz="0.00317235" />
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0" />
@@ -144,7 +144,7 @@
       </geometry>
     </visual>
     <collision>
-      <origin xyz="0 -0.01285 0.163941" rpy="1.57079633 1.57079633 0" />
+      <origin xyz="0 -0.01285 0.163941" rpy="-1.57079633 -0 3.14159265" />
       <geometry>
         <cylinder radius="0.045" length="0.1157" />
       </geometry>
@@ -160,9 +160,9 @@
   </joint>
   <link name="wrist_2_link">
     <inertial>
-      <origin xyz="-2.25923895e-18 0.00982688039 0.109457707" rpy="0 0 0" />
+      <origin xyz="-1.2458419e-18 0.00982688039 0.109457707" rpy="0 0 0" />
       <mass value="1.96" />
-      <inertia ixx="0.00297033" ixy="2.47854e-20" ixz="8.53581e-20" iyy="0.00198894" iyz="-0.000120231" izz="0.00295318" />
+      <inertia ixx="0.00297033" ixy="1.21092e-20" ixz="4.63116e-20" iyy="0.00198894" iyz="-0.000120231" izz="0.00295318" />
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0" />
@@ -171,13 +171,13 @@
       </geometry>
     </visual>
     <collision>
-      <origin xyz="0 -2.357953e-17 0.0932" rpy="1.2246468e-16 -0 -1.2246468e-16" />
+      <origin xyz="0 -2.77555756e-17 0.0932" rpy="-1.2246468e-16 -0 3.14159265" />
       <geometry>
         <cylinder radius="0.045" length="0.045" />
       </geometry>
     </collision>
     <collision>
-      <origin xyz="0 0.0136 0.1157" rpy="-1.57079633 1.57079633 0" />
+      <origin xyz="0 0.0136 0.1157" rpy="-1.57079633 -1.57079633 0" />
       <geometry>
         <cylinder radius="0.045" length="0.1172" />
       </geometry>
@@ -193,9 +193,9 @@
   </joint>
   <link name="wrist_3_link">
     <inertial>
-      <origin xyz="2.79176161e-19 -5.91883765e-18 0.0822" rpy="0 0 0" />
+      <origin xyz="-3.75483757e-19 -6.72951178e-18 0.0822" rpy="0 0 0" />
       <mass value="0.202" />
-      <inertia ixx="0.000108341" ixy="-9.69265e-22" ixz="-4.41815e-22" iyy="0.000108341" iyz="-1.20556e-22" izz="0.000203215" />
+      <inertia ixx="0.000108341" ixy="3.08402e-21" ixz="1.09388e-22" iyy="0.000108341" iyz="6.16805e-22" izz="0.000203215" />
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0" />
@@ -204,7 +204,7 @@
       </geometry>
     </visual>
     <collision>
-      <origin xyz="0 -4.33680869e-18 0.0822" rpy="8.67361738e-17 -0 -8.67361738e-17" />
+      <origin xyz="0 -5.20417043e-18 0.0822" rpy="0 6.123234e-17 -1.57079633" />
       <geometry>
         <cylinder radius="0.045" length="0.02" />
       </geometry>
