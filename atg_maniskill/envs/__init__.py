@@ -1,5 +1,6 @@
 """Table-top tasks, one file each; importing this package registers them."""
 
+from atg_maniskill.envs.button_pressing import ButtonPressingEnv
 from atg_maniskill.envs.table_top import EmptyTableEnv, TableTopEnv
 
-__all__ = ["EmptyTableEnv", "TableTopEnv"]
+__all__ = ["ButtonPressingEnv", "EmptyTableEnv", "TableTopEnv"]

@@ -1,8 +1,9 @@
-"""The shared table-top scene: a bench table with the UR10 bolted to its back edge."""
+"""The shared table-top scene: a bench table with the UR10 bolted to its back edge, a global camera,
+and spec-driven object layout and dynamics randomization."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import sapien
@@ -11,36 +12,56 @@ from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
 from mani_skill.utils.registration import register_env
+from mani_skill.utils.structs.articulation import Articulation
 from mani_skill.utils.structs.pose import Pose
 from mani_skill.utils.structs.types import SimConfig
 
 from atg_maniskill.agents import UR10Robotiq
+from atg_maniskill.envs.spec import ObjectSpec, TaskSpec, load_spec
 
 TABLE_SIZE = (1.8, 1.2, 0.05)  # x, y, thickness (m); the top is the plane z = 0
 TABLE_HEIGHT = 0.75
 ROBOT_MOUNT = sapien.Pose(p=[-0.75, 0.0, 0.0])
 """Robot base on the table top, 15 cm from its back edge, facing +x. Task objects sit around the world
-origin (x in [-0.3, 0.15]), i.e. 0.45-0.9 m in front of the base: inside the UR10's 1.3 m reach, in
+origin (x in [-0.35, 0.15]), i.e. 0.4-0.9 m in front of the base: inside the UR10's 1.3 m reach, in
 the part of the workspace where the tool can point down without nearing the elbow or wrist
-singularities (checked by the reachability tests)."""
+singularities (the re-targeted expert tests exercise the whole randomization range)."""
 
 D435I_FOVY = 2 * np.arctan(np.tan(np.deg2rad(69.0) / 2) * 480 / 640)
 """Vertical field of view giving a RealSense D435i's ~69 deg horizontal view at 640x480."""
 
+MAX_LAYOUT_TRIES = 100
+
+
+def yaw_quat(yaw_rad: torch.Tensor) -> torch.Tensor:
+    """wxyz quaternions of rotations about z: (B,) -> (B, 4)."""
+    half = yaw_rad / 2
+    zeros = torch.zeros_like(half)
+    return torch.stack([torch.cos(half), zeros, zeros, torch.sin(half)], dim=-1)
+
 
 class TableTopEnv(BaseEnv):
-    """Base of every task: the table, the mounted ``ur10_robotiq`` and the cameras.
+    """Base of every task: the table, the mounted ``ur10_robotiq``, the cameras, and the objects of
+    ``tasks/<TASK>.yaml`` placed and (optionally) given random dynamics at every reset.
 
-    Subclasses build their objects in ``_load_objects``, place them in ``_initialize_objects`` and
-    name them in ``task_objects`` so that observations carry their poses.
+    Subclasses set ``TASK``, build ``self.objects`` (spec object name -> actor or articulation) in
+    ``_load_objects`` and implement ``evaluate``. Reset options: ``object_poses`` maps object names
+    to ``[x, y, yaw_deg]`` (overrides sampling); ``dynamics`` maps object names to
+    ``{"friction": f, "mass_scale": s}`` (overrides sampling).
     """
 
     SUPPORTED_ROBOTS = ["ur10_robotiq"]
     SUPPORTED_REWARD_MODES = ["normalized_dense", "dense", "sparse", "none"]
+    TASK: ClassVar[str | None] = None
     agent: UR10Robotiq
 
-    def __init__(self, *args, robot_uids: str = "ur10_robotiq", robot_init_qpos_noise: float = 0.0, **kwargs):
+    def __init__(self, *args, robot_uids: str = "ur10_robotiq", robot_init_qpos_noise: float = 0.0,
+                 randomize_dynamics: bool = False, **kwargs):
         self.robot_init_qpos_noise = robot_init_qpos_noise
+        self.randomize_dynamics = randomize_dynamics
+        self.task_spec: TaskSpec | None = load_spec(self.TASK) if self.TASK else None
+        self.objects: dict[str, Any] = {}
+        self.dynamics: dict[str, dict[str, float]] = {}
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
 
     @property
@@ -49,12 +70,12 @@ class TableTopEnv(BaseEnv):
 
     @property
     def _default_sensor_configs(self) -> list[CameraConfig]:
-        pose = sapien_utils.look_at(eye=[0.55, 0.0, 0.75], target=[-0.1, 0.0, 0.0])
+        pose = sapien_utils.look_at(eye=[0.45, 0.0, 0.85], target=[-0.15, 0.0, 0.0])
         return [CameraConfig("global_camera", pose, width=640, height=480, fov=D435I_FOVY, near=0.05, far=5.0)]
 
     @property
     def _default_human_render_camera_configs(self) -> CameraConfig:
-        pose = sapien_utils.look_at(eye=[0.9, -1.1, 0.9], target=[-0.3, 0.0, 0.1])
+        pose = sapien_utils.look_at(eye=[0.6, -0.9, 0.8], target=[-0.3, 0.0, 0.1])
         return CameraConfig("render_camera", pose, width=640, height=480, fov=1.0, near=0.05, far=10.0)
 
     def _load_agent(self, options: dict):
@@ -73,36 +94,117 @@ class TableTopEnv(BaseEnv):
         builder.initial_pose = sapien.Pose()
         self.table = builder.build_kinematic(name="table")
         ground = self.scene.create_actor_builder()
-        ground.add_plane_collision(sapien.Pose(p=[0, 0, -TABLE_HEIGHT], q=[0.7071068, 0, -0.7071068, 0]))
-        ground.add_plane_visual(
-            sapien.Pose(p=[0, 0, -TABLE_HEIGHT], q=[0.7071068, 0, -0.7071068, 0]), [10, 10, 10],
-            material=sapien.render.RenderMaterial(base_color=[0.35, 0.35, 0.38, 1]),
-        )
+        plane = sapien.Pose(p=[0, 0, -TABLE_HEIGHT], q=[0.7071068, 0, -0.7071068, 0])
+        ground.add_plane_collision(plane)
+        ground.add_plane_visual(plane, [10, 10, 10], material=sapien.render.RenderMaterial(base_color=[0.35, 0.35, 0.38, 1]))
         ground.initial_pose = sapien.Pose()
         self.ground = ground.build_static(name="ground")
         self._load_objects(options)
+        if self.task_spec is not None and set(self.objects) != set(self.task_spec.objects):
+            raise RuntimeError(f"{type(self).__name__} built {sorted(self.objects)}, spec has {sorted(self.task_spec.objects)}")
 
     def _load_objects(self, options: dict) -> None:
-        """Build the task's actors and articulations (none on the empty table)."""
+        """Build the task's actors and articulations into ``self.objects`` (none on the empty table)."""
+
+    def nominal_pose(self, name: str) -> sapien.Pose:
+        """The spec's nominal pose of object ``name`` (used as the build-time pose)."""
+        o = self.task_spec.objects[name]
+        half = np.deg2rad(o.yaw) / 2
+        return sapien.Pose(p=[o.xy[0], o.xy[1], 0.0], q=[np.cos(half), 0, 0, np.sin(half)])
 
     @property
     def task_objects(self) -> dict[str, Any]:
         """Name -> actor or articulation whose pose is part of the observation."""
-        return {}
+        return self.objects
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         with torch.device(self.device):
             b = len(env_idx)
             qpos = torch.tensor(self.agent.keyframes["rest"].qpos, dtype=torch.float32).repeat(b, 1)
             if self.robot_init_qpos_noise > 0:
-                noise = torch.randn((b, 6)) * self.robot_init_qpos_noise
-                qpos[:, :6] += noise
+                qpos[:, :6] += torch.randn((b, 6)) * self.robot_init_qpos_noise
             self.agent.reset(qpos)
             self.agent.robot.set_pose(Pose.create_from_pq(p=ROBOT_MOUNT.p, q=ROBOT_MOUNT.q))
-            self._initialize_objects(env_idx, options)
+            if self.task_spec is not None:
+                self._place_objects(env_idx, options.get("object_poses") or {})
+                self._set_dynamics(env_idx, options.get("dynamics"))
 
-    def _initialize_objects(self, env_idx: torch.Tensor, options: dict) -> None:
-        """Place the task's objects for the envs in ``env_idx``."""
+    def _sample_layout(self, b: int, fixed: dict[str, list[float]]) -> dict[str, torch.Tensor]:
+        """(x, y, yaw_rad) per object, (b, 3) each, uniform in the spec's ranges, resampled until no
+        two footprints overlap."""
+        specs = self.task_spec.objects
+        for name in fixed:
+            if name not in specs:
+                raise ValueError(f"object_poses names unknown object {name!r}; objects: {sorted(specs)}")
+
+        def draw(o: ObjectSpec, n: int) -> torch.Tensor:
+            if o.name in fixed:
+                x, y, yaw = fixed[o.name]
+                return torch.tensor([[x, y, np.deg2rad(yaw)]], dtype=torch.float32).repeat(n, 1)
+            lo = torch.tensor([o.xy[0] - o.xy_half_range[0], o.xy[1] - o.xy_half_range[1], np.deg2rad(o.yaw + o.yaw_range[0])])
+            hi = torch.tensor([o.xy[0] + o.xy_half_range[0], o.xy[1] + o.xy_half_range[1], np.deg2rad(o.yaw + o.yaw_range[1])])
+            return lo + (hi - lo) * torch.rand((n, 3))
+
+        layout = {name: draw(o, b) for name, o in specs.items()}
+        names = list(specs)
+        for _ in range(MAX_LAYOUT_TRIES):
+            clash = torch.zeros(b, dtype=torch.bool)
+            for i, a in enumerate(names):
+                for c in names[i + 1:]:
+                    gap = torch.linalg.norm(layout[a][:, :2] - layout[c][:, :2], dim=1)
+                    clash |= gap < specs[a].footprint + specs[c].footprint
+            if not clash.any():
+                return layout
+            for name in names:
+                layout[name][clash] = draw(specs[name], int(clash.sum()))
+        raise RuntimeError(f"{self.task_spec.name}: no overlap-free layout in {MAX_LAYOUT_TRIES} tries; "
+                           "widen the randomization ranges or shrink footprints")
+
+    def _place_objects(self, env_idx: torch.Tensor, fixed: dict[str, list[float]]) -> None:
+        layout = self._sample_layout(len(env_idx), fixed)
+        for name, xyyaw in layout.items():
+            p = torch.cat([xyyaw[:, :2], torch.zeros((len(env_idx), 1))], dim=1)
+            pose = Pose.create_from_pq(p=p, q=yaw_quat(xyyaw[:, 2]))
+            obj = self.objects[name]
+            if isinstance(obj, Articulation):
+                obj.set_root_pose(pose)
+                obj.set_qpos(torch.zeros((len(env_idx), obj.max_dof)))
+                obj.set_qvel(torch.zeros((len(env_idx), obj.max_dof)))
+            else:
+                obj.set_pose(pose)
+                if obj.px_body_type == "dynamic":
+                    obj.set_linear_velocity(torch.zeros((len(env_idx), 3)))
+                    obj.set_angular_velocity(torch.zeros((len(env_idx), 3)))
+
+    def _set_dynamics(self, env_idx: torch.Tensor, given: dict | None) -> None:
+        """Per-episode friction and mass of the objects whose spec gives ranges (CPU simulation)."""
+        if not self.randomize_dynamics and not given:
+            return
+        if self.gpu_sim_enabled:
+            raise NotImplementedError("per-episode dynamics randomization needs the CPU simulator (physx_cpu)")
+        given = given or {}
+        self.dynamics = {}
+        for name, o in self.task_spec.objects.items():
+            obj = self.objects[name]
+            if isinstance(obj, Articulation) or obj.px_body_type != "dynamic":
+                continue
+            values = dict(given.get(name, {}))
+            if self.randomize_dynamics:
+                if o.friction and "friction" not in values:
+                    values["friction"] = float(np.random.uniform(*o.friction))
+                if o.mass_scale and "mass_scale" not in values:
+                    values["mass_scale"] = float(np.random.uniform(*o.mass_scale))
+            body = obj._bodies[0]
+            if not hasattr(body, "_atg_nominal"):
+                body._atg_nominal = (body.mass, np.array(body.inertia))
+            mass, inertia = body._atg_nominal
+            scale = values.get("mass_scale", 1.0)
+            body.mass, body.inertia = mass * scale, inertia * scale
+            if "friction" in values:
+                f = values["friction"]
+                for shape in body.get_collision_shapes():
+                    shape.set_physical_material(sapien.physx.PhysxMaterial(f, f, 0.0))
+            self.dynamics[name] = values
 
     def _get_obs_extra(self, info: dict):
         obs = dict(
@@ -117,10 +219,17 @@ class TableTopEnv(BaseEnv):
         return dict(success=torch.zeros(self.num_envs, dtype=torch.bool, device=self.device))
 
     def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict) -> torch.Tensor:
-        return info["success"].float()
+        """Stage reward: the number of completed subtasks in order, plus 1 on success."""
+        done = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+        reward = torch.zeros(self.num_envs, device=self.device)
+        for key in sorted(k for k in info if k.startswith("subtask_")):
+            done = done & info[key]
+            reward += done.float()
+        return reward + info["success"].float()
 
     def compute_normalized_dense_reward(self, obs: Any, action: torch.Tensor, info: dict) -> torch.Tensor:
-        return self.compute_dense_reward(obs, action, info)
+        stages = len(self.task_spec.subtasks) + 1 if self.task_spec else 1
+        return self.compute_dense_reward(obs, action, info) / stages
 
 
 @register_env("ATG-EmptyTable-v1", max_episode_steps=200)

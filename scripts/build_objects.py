@@ -1,0 +1,128 @@
+"""Build the task objects into assets/objects/<object>/: one GLB visual per body and ``object.json``
+with each body's collision shapes (boxes and cylinders: compound, convex, cheap for PhysX), its mass,
+and the dimensions the env and its success checks use (``meta``).
+
+Frames: every body's origin is at the centre of its bottom face, z up, resting on the table at z = 0.
+Run: ``python scripts/build_objects.py`` (``make assets`` does it).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from geometry import BLACK, Shape, box, box_at, cyl, export_visual, rot_z
+
+OUT = Path(__file__).resolve().parents[1] / "assets" / "objects"
+
+RED, WHITE, NAVY, CREAM, STEEL, GREEN, WOOD = (
+    (200, 40, 40, 255), (235, 235, 230, 255), (30, 40, 80, 255), (240, 230, 210, 255),
+    (150, 155, 165, 255), (40, 150, 70, 255), (150, 110, 70, 255),
+)
+
+
+def button() -> dict:
+    """Push button: a fixed housing and a cap on a sprung prismatic joint (12 mm travel)."""
+    housing = [box([-0.04, -0.04, 0.0], [0.04, 0.04, 0.03], (60, 60, 65, 255))]
+    cap = [cyl([0, 0, 0], [0, 0, 0.02], 0.02, RED)]
+    meta = dict(cap_rest_z=0.025, cap_height=0.02, travel=0.012, pressed_depth=0.006,
+                spring_stiffness=400.0, spring_damping=8.0)
+    return dict(bodies=dict(housing=dict(shapes=housing, mass=0.5), cap=dict(shapes=cap, mass=0.02)), meta=meta)
+
+
+def mouse() -> dict:
+    """Computer mouse, 110 x 62 x 34 mm; 62 mm across fits the 85 mm gripper stroke."""
+    shapes = [box([-0.055, -0.031, 0.0], [0.055, 0.031, 0.022], WHITE),
+              box([-0.042, -0.025, 0.022], [0.038, 0.025, 0.034], WHITE)]
+    return dict(bodies=dict(mouse=dict(shapes=shapes, mass=0.1)), meta=dict(height=0.034))
+
+
+def mousepad() -> dict:
+    half = (0.12, 0.10)
+    shapes = [box([-half[0], -half[1], 0.0], [half[0], half[1], 0.004], NAVY)]
+    return dict(bodies=dict(mousepad=dict(shapes=shapes, mass=0.2)), meta=dict(half_size=half, thickness=0.004))
+
+
+def cup() -> dict:
+    """Mug: 16-box wall ring on a disk, and a C-shaped handle on +x whose hole (22 x 42 mm) faces y."""
+    r_out, wall, height, floor = 0.035, 0.005, 0.09, 0.006
+    r_mid = r_out - wall / 2
+    n = 16
+    seg_half_width = np.pi * r_out / n + 0.001
+    shapes: list[Shape] = [cyl([0, 0, 0], [0, 0, floor], r_out, CREAM)]
+    for k in range(n):
+        a = 360.0 * k / n
+        R = rot_z(a)
+        shapes.append(box_at(R @ [r_mid, 0, height / 2], [wall / 2, seg_half_width, height / 2], R, CREAM))
+    hw = 0.006  # handle half width along y
+    x0, x1, t = r_out - 0.002, 0.065, 0.008  # handle from the wall out to x1, bar thickness t
+    z0, z1 = 0.020, 0.078
+    shapes += [box([x0, -hw, z1 - t], [x1, hw, z1], CREAM),      # top bar
+               box([x1 - t, -hw, z0], [x1, hw, z1], CREAM),      # outer bar
+               box([x0, -hw, z0], [x1, hw, z0 + t], CREAM)]      # bottom bar
+    meta = dict(radius=r_out, wall=wall, height=height,
+                handle_hole=dict(x=[r_out, x1 - t], z=[z0 + t, z1 - t]))
+    return dict(bodies=dict(cup=dict(shapes=shapes, mass=0.2)), meta=meta)
+
+
+HOOK_YAWS = (130.0, 180.0, 230.0)  # deg in the holder frame; the robot sits towards yaw 180
+HOOK_HEIGHTS = (0.16, 0.21, 0.26)
+
+
+def holder() -> dict:
+    """Mug holder: a weighted plate, a post and three horizontal hooks with upturned tips."""
+    post_r, peg_r, peg_len, tip = 0.012, 0.005, 0.09, 0.015
+    shapes = [box([-0.07, -0.07, 0.0], [0.07, 0.07, 0.012], WOOD), cyl([0, 0, 0.012], [0, 0, 0.32], post_r, WOOD)]
+    hooks = []
+    for yaw, h in zip(HOOK_YAWS, HOOK_HEIGHTS):
+        d = rot_z(yaw) @ [1.0, 0, 0]
+        start, end = np.array([0, 0, h]) + post_r * 0.5 * d, np.array([0, 0, h]) + (post_r + peg_len) * d
+        shapes += [cyl(start, end, peg_r, STEEL), cyl(end - [0, 0, peg_r], end + [0, 0, tip], peg_r, STEEL)]
+        hooks.append(dict(yaw=yaw, height=h, root=(post_r * d + [0, 0, h]).tolist(), length=peg_len))
+    meta = dict(post_radius=post_r, peg_radius=peg_r, tip_height=tip, hooks=hooks)
+    return dict(bodies=dict(holder=dict(shapes=shapes, mass=3.0)), meta=meta)
+
+
+def can() -> dict:
+    r, h = 0.033, 0.12
+    return dict(bodies=dict(can=dict(shapes=[cyl([0, 0, 0], [0, 0, h], r, GREEN)], mass=0.15)),
+                meta=dict(radius=r, height=h))
+
+
+def rack() -> dict:
+    """Carrying rack: a base plate and walls forming 2 x 3 square slots, 3 mm clearance around a can."""
+    inner, wall, base, wall_h, cols, rows = 2 * 0.033 + 0.006, 0.006, 0.01, 0.06, 3, 2
+    pitch = inner + wall
+    sx, sy = cols * pitch + wall, rows * pitch + wall
+    shapes = [box([-sx / 2, -sy / 2, 0.0], [sx / 2, sy / 2, base], WOOD)]
+    for i in range(cols + 1):
+        x = -sx / 2 + i * pitch
+        shapes.append(box([x, -sy / 2, base], [x + wall, sy / 2, base + wall_h], WOOD))
+    for j in range(rows + 1):
+        y = -sy / 2 + j * pitch
+        shapes.append(box([-sx / 2, y, base], [sx / 2, y + wall, base + wall_h], WOOD))
+    slots = [[-sx / 2 + wall + inner / 2 + i * pitch, -sy / 2 + wall + inner / 2 + j * pitch]
+             for j in range(rows) for i in range(cols)]
+    meta = dict(slot_inner=inner, base_height=base, wall_height=wall_h, slots=slots, size=[sx, sy])
+    return dict(bodies=dict(rack=dict(shapes=shapes, mass=1.5)), meta=meta)
+
+
+OBJECTS = dict(button=button, mouse=mouse, mousepad=mousepad, cup=cup, holder=holder, can=can, rack=rack)
+
+
+def write(name: str, obj: dict) -> Path:
+    folder = OUT / name
+    bodies = {}
+    for body, spec in obj["bodies"].items():
+        export_visual(spec["shapes"], folder / f"{body}.glb")
+        bodies[body] = dict(visual=f"{body}.glb", mass=spec["mass"], shapes=[s.as_dict() for s in spec["shapes"]])
+    path = folder / "object.json"
+    path.write_text(json.dumps(dict(name=name, bodies=bodies, meta=obj["meta"]), indent=1) + "\n")
+    return path
+
+
+if __name__ == "__main__":
+    for name, build in OBJECTS.items():
+        print(f"wrote {write(name, build())}")
