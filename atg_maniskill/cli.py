@@ -38,6 +38,34 @@ def _check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _demos(args: argparse.Namespace) -> int:
+    """Record expert demonstrations: the task's source demos, or --num re-targeted ones."""
+    from pathlib import Path
+
+    from atg_maniskill.demos.collect import collect_retargeted, collect_source
+
+    if args.num is None:
+        out = Path(args.out or f"runs/{args.task}/source")
+        episodes = collect_source(args.task, out)
+        print(f"wrote {len(episodes)} source demos to {out}")
+        return 0
+    out = Path(args.out or f"runs/{args.task}/expert-n{args.num}-s{args.seed}")
+    episodes, failures = collect_retargeted(args.task, args.num, args.seed, out, randomize_dynamics=args.dynamics)
+    attempts = len(episodes) + sum(failures.values())
+    print(f"wrote {len(episodes)} expert demos to {out} ({attempts} attempts; failures: {failures or 'none'})")
+    return 0 if len(episodes) == args.num else 1
+
+
+def _replay(argv: list[str]) -> int:
+    """ManiSkill's replay tool with our envs registered; every flag is passed through."""
+    from mani_skill.trajectory import replay_trajectory
+
+    import atg_maniskill  # noqa: F401
+
+    replay_trajectory.main(replay_trajectory.parse_args(argv))
+    return 0
+
+
 def _not_built(step: str, issue: int):
     def run(args: argparse.Namespace) -> int:
         print(f"error: `atg {step}` is not built yet (tracked in issue #{issue})", file=sys.stderr)
@@ -51,6 +79,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sub.add_parser("envs", help=_envs.__doc__).set_defaults(func=_envs)
     sub.add_parser("check", help=_check.__doc__).set_defaults(func=_check)
+    demos = sub.add_parser("demos", help=_demos.__doc__)
+    demos.add_argument("task", help="task name (a file stem in tasks/)")
+    demos.add_argument("--out", help="output folder (default runs/<task>/source, or runs/<task>/expert-n<N>-s<S>)")
+    demos.add_argument("--num", type=int, help="re-target the expert to N random layouts instead")
+    demos.add_argument("--seed", type=int, default=0, help="first seed of the random layouts")
+    demos.add_argument("--dynamics", action="store_true", help="randomize friction and mass per episode")
+    demos.set_defaults(func=_demos)
+    sub.add_parser("replay", help=_replay.__doc__ + " (see `atg replay --help`)", add_help=False)
     gen = sub.add_parser("generate", help="generate demonstrations by trial and error (not built yet)")
     gen.add_argument("task")
     gen.set_defaults(func=_not_built("generate", 6))
@@ -58,8 +94,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from atg_maniskill.demos.collect import DemoError
+    from atg_maniskill.envs.spec import SpecError
+
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["replay"]:  # ManiSkill's own parser takes every flag after it
+        return _replay(argv[1:])
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except (SpecError, DemoError, ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

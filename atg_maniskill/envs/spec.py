@@ -71,6 +71,9 @@ class Waypoint:
 class ExpertSegment:
     subtask: str
     waypoints: tuple[Waypoint, ...]
+    carry: str | None = None
+    """Object held in the gripper: the waypoints then give its pose (not the tcp's) in the
+    reference frame, and the tcp follows through the grasp measured when the segment starts."""
 
 
 @dataclass(frozen=True)

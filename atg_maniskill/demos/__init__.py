@@ -1,0 +1,1 @@
+"""Source demonstrations: scripted experts (stand-ins for teleoperation) and their datasets."""

@@ -1,0 +1,95 @@
+"""Collecting expert demonstrations: the spec's source demos, or N re-targeted ones from random seeds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from PIL import Image
+from tqdm import tqdm
+
+import atg_maniskill  # noqa: F401  (registers the envs)
+from atg_maniskill.demos.dataset import Episode, write_dataset
+from atg_maniskill.demos.expert import ExecutionFailure, run_expert
+from atg_maniskill.envs.spec import TaskSpec, load_spec
+
+RETARGET_SEED_OFFSET = 1_000_000
+"""Re-targeted expert demos use seeds from here on, so they never share a layout with generation
+(seeds S + attempt) or policy evaluation."""
+
+
+class DemoError(RuntimeError):
+    """A source demonstration failed: the task, its spec or its expert is broken."""
+
+
+def demo_env_kwargs(randomize_dynamics: bool = False) -> dict:
+    return dict(control_mode="pd_joint_pos", obs_mode="state", randomize_dynamics=randomize_dynamics)
+
+
+def attempt(env, spec: TaskSpec, variant: str, seed: int, options: dict) -> Episode:
+    """Reset with ``seed``/``options`` and run the expert; raises ``ExecutionFailure``."""
+    env.reset(seed=seed, options=options)
+    dynamics = {k: dict(v) for k, v in env.unwrapped.dynamics.items()}
+    return Episode(seed, options, variant, run_expert(env, spec, variant), dynamics)
+
+
+def save_scene_image(env, path: Path) -> None:
+    """The global camera's RGB view of the current scene (the image the decomposition prompt sends)."""
+    unwrapped = env.unwrapped
+    unwrapped.scene.update_render()
+    camera = unwrapped.scene.sensors["global_camera"]
+    camera.capture()
+    rgb = camera.get_obs(rgb=True, depth=False, position=False, segmentation=False)["rgb"]
+    Image.fromarray(rgb[0].cpu().numpy().astype(np.uint8)).save(path)
+
+
+def collect_source(task: str, out: Path) -> list[Episode]:
+    """The spec's source demonstrations (fixed layouts); every one must succeed."""
+    spec = load_spec(task)
+    kwargs = demo_env_kwargs()
+    env = gym.make(spec.env_id, **kwargs)
+    episodes = []
+    for i, demo in enumerate(tqdm(spec.source_demos, desc=f"{task} source demos", unit="demo")):
+        options = {"object_poses": {n: list(p) for n, p in demo.object_poses.items()}}
+        try:
+            episodes.append(attempt(env, spec, demo.variant, seed=i, options=options))
+        except ExecutionFailure as e:
+            raise DemoError(f"{task}: source demo {i} ({demo.variant}) failed: {e}") from None
+        if i == 0:
+            out.mkdir(parents=True, exist_ok=True)
+            env.reset(seed=i, options=options)
+            save_scene_image(env, out / "scene.png")
+    write_dataset(out, spec.env_id, kwargs, spec.max_episode_steps, episodes, [s.name for s in spec.subtasks])
+    env.close()
+    return episodes
+
+
+def collect_retargeted(task: str, num: int, seed: int, out: Path | None = None,
+                       max_attempts: int | None = None, randomize_dynamics: bool = False,
+                       progress: bool = True) -> tuple[list[Episode], dict[str, int]]:
+    """``num`` successful expert demos on random layouts (seeds ``RETARGET_SEED_OFFSET + seed + j``),
+    the expert variants taken in turn. Returns the episodes and failure counts by reason."""
+    if num < 1:
+        raise ValueError(f"--num must be at least 1, got {num}")
+    spec = load_spec(task)
+    kwargs = demo_env_kwargs(randomize_dynamics)
+    env = gym.make(spec.env_id, **kwargs)
+    variants = sorted(spec.expert)
+    max_attempts = max_attempts or 3 * num + 10
+    episodes, failures = [], {}
+    bar = tqdm(total=num, desc=f"{task} expert demos", unit="demo", disable=not progress)
+    for j in range(max_attempts):
+        if len(episodes) == num:
+            break
+        try:
+            episodes.append(attempt(env, spec, variants[j % len(variants)], RETARGET_SEED_OFFSET + seed + j, {}))
+            bar.update()
+        except ExecutionFailure as e:
+            failures[e.reason] = failures.get(e.reason, 0) + 1
+        bar.set_postfix(attempts=j + 1)
+    bar.close()
+    env.close()
+    if out is not None:
+        write_dataset(out, spec.env_id, kwargs, spec.max_episode_steps, episodes, [s.name for s in spec.subtasks])
+    return episodes, failures

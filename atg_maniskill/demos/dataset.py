@@ -1,0 +1,102 @@
+"""Demonstration datasets in ManiSkill's trajectory format, with our per-step extras.
+
+``trajectory.h5``: groups ``traj_<i>`` with ManiSkill's ``actions`` (pd_joint_pos targets + gripper),
+``terminated``, ``truncated``, ``success`` and ``env_states`` (so ManiSkill's replay tool, through
+``atg replay``, replays them), plus ``atg/``: ``tcp_pose`` (T+1, 7) and ``tcp_cmd`` (T, 7) world-frame
+p + wxyz (the commanded absolute tcp pose is the paper's action, A1), ``gripper_cmd`` (T,),
+``qpos`` (T+1, 8), ``object_poses/<name>`` (T+1, 7), ``subtask_flags`` (T, K).
+``trajectory.json``: ManiSkill's ``env_info`` and ``episodes`` (with ``reset_kwargs``), each episode
+also carrying ``variant``, ``subtask_ends`` (ground truth, for tests only) and ``dynamics``.
+Both files are written to temporary names and renamed, so a crash never leaves a half dataset.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from atg_maniskill.demos.expert import Recording, subtask_ends
+
+
+@dataclass
+class Episode:
+    seed: int
+    reset_options: dict[str, Any]
+    variant: str
+    recording: Recording
+    dynamics: dict[str, dict[str, float]]
+
+    @property
+    def subtask_ends(self) -> list[int]:
+        return subtask_ends(np.array(self.recording.flags))
+
+
+def _stack_states(states: list[dict]) -> dict[str, dict[str, np.ndarray]]:
+    return {kind: {name: np.stack([s[kind][name] for s in states]) for name in states[0][kind]}
+            for kind in states[0]}
+
+
+def write_dataset(out_dir: Path, env_id: str, env_kwargs: dict, max_episode_steps: int,
+                  episodes: list[Episode], subtask_names: list[str]) -> Path:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    h5_path, json_path = out_dir / "trajectory.h5", out_dir / "trajectory.json"
+    h5_tmp, json_tmp = h5_path.with_suffix(".h5.tmp"), json_path.with_suffix(".json.tmp")
+    meta = []
+    with h5py.File(h5_tmp, "w") as f:
+        for i, ep in enumerate(episodes):
+            rec = ep.recording
+            g = f.create_group(f"traj_{i}")
+            g["actions"] = np.array(rec.actions, dtype=np.float32)
+            success = np.array(rec.success, dtype=bool)
+            g["success"] = success
+            g["terminated"] = success
+            g["truncated"] = np.zeros_like(success)
+            states = g.create_group("env_states")
+            for kind, per_name in _stack_states(rec.states).items():
+                sub = states.create_group(kind)
+                for name, arr in per_name.items():
+                    sub[name] = arr.astype(np.float32)
+            extra = g.create_group("atg")
+            extra["tcp_pose"] = np.array(rec.tcp_pose, dtype=np.float32)
+            extra["tcp_cmd"] = np.array(rec.tcp_cmd, dtype=np.float32)
+            extra["gripper_cmd"] = np.array(rec.gripper_cmd, dtype=np.float32)
+            extra["qpos"] = np.array(rec.qpos, dtype=np.float32)
+            extra["subtask_flags"] = np.array(rec.flags, dtype=bool)
+            poses = extra.create_group("object_poses")
+            for name, arr in rec.object_poses.items():
+                poses[name] = np.array(arr, dtype=np.float32)
+            meta.append(dict(
+                episode_id=i, episode_seed=ep.seed, control_mode="pd_joint_pos",
+                elapsed_steps=len(rec.actions), success=bool(success.any()),
+                reset_kwargs=dict(seed=ep.seed, options=ep.reset_options),
+                variant=ep.variant, subtask_ends=ep.subtask_ends, dynamics=ep.dynamics,
+            ))
+    info = dict(env_info=dict(env_id=env_id, env_kwargs=env_kwargs, max_episode_steps=max_episode_steps),
+                subtasks=subtask_names, episodes=meta)
+    json_tmp.write_text(json.dumps(info, indent=1) + "\n")
+    os.replace(h5_tmp, h5_path)
+    os.replace(json_tmp, json_path)
+    return h5_path
+
+
+def read_dataset(folder: Path) -> tuple[dict, list[dict[str, Any]]]:
+    """The json metadata and, per episode, its arrays (``actions`` and the ``atg/`` extras)."""
+    h5_path, json_path = Path(folder) / "trajectory.h5", Path(folder) / "trajectory.json"
+    if not h5_path.is_file() or not json_path.is_file():
+        raise FileNotFoundError(f"no dataset in {folder} (expected trajectory.h5 and trajectory.json)")
+    info = json.loads(json_path.read_text())
+    episodes = []
+    with h5py.File(h5_path, "r") as f:
+        for ep in info["episodes"]:
+            g = f[f"traj_{ep['episode_id']}"]
+            arrays = {"actions": g["actions"][()], "success": g["success"][()]}
+            for key, item in g["atg"].items():
+                arrays[key] = {n: d[()] for n, d in item.items()} if isinstance(item, h5py.Group) else item[()]
+            episodes.append(arrays)
+    return info, episodes

@@ -1,0 +1,178 @@
+"""Scripted experts: the stand-ins for the paper's teleoperated source demonstrations.
+
+An expert variant (``tasks/<task>.yaml: expert.<variant>``) is one list of waypoints per subtask,
+each a tcp pose in the subtask's reference object frame, observed when the subtask starts (the
+paper's assumption A3). A segment with ``carry`` gives the carried object's pose instead, and the
+tcp target follows from the grasp measured at the segment's start. ``TcpDriver`` executes the
+waypoints: straight tcp lines with slerped orientation, minimum-jerk timing, and our analytic IK to
+``pd_joint_pos`` targets (ManiSkill's ``pd_ee_pose`` holds its last target silently when its IK fails).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from scipy.spatial.transform import Rotation, Slerp
+
+from atg_maniskill.agents import kinematics as kin
+from atg_maniskill.envs.spec import TaskSpec, Waypoint
+
+MAX_JOINT_STEP = 0.3
+"""Largest joint change (rad) allowed in one 50 ms control step; more means an IK branch flip."""
+ROT_SPEED = np.deg2rad(90.0)
+"""Tcp rotation speed limit of the expert (rad/s)."""
+
+
+class ExecutionFailure(RuntimeError):
+    """An attempt failed; ``reason`` is one of ik, subtask:<name>, timeout."""
+
+    def __init__(self, reason: str, detail: str = ""):
+        super().__init__(f"{reason}: {detail}" if detail else reason)
+        self.reason = reason
+
+
+def pose_to_matrix(raw: torch.Tensor | np.ndarray) -> np.ndarray:
+    """(7,) p + wxyz -> (4, 4)."""
+    raw = np.asarray(raw, dtype=np.float64)
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat(raw[3:7], scalar_first=True).as_matrix()
+    T[:3, 3] = raw[:3]
+    return T
+
+
+def matrix_to_pose(T: np.ndarray) -> np.ndarray:
+    """(4, 4) -> (7,) p + wxyz."""
+    return np.r_[T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat(scalar_first=True)]
+
+
+def waypoint_matrix(wp: Waypoint) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", wp.rpy, degrees=True).as_matrix()
+    T[:3, 3] = wp.xyz
+    return T
+
+
+def min_jerk(s: np.ndarray) -> np.ndarray:
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
+@dataclass
+class Recording:
+    """Per-step data of one episode, kept alongside ManiSkill's own trajectory fields."""
+
+    actions: list[np.ndarray] = field(default_factory=list)
+    tcp_cmd: list[np.ndarray] = field(default_factory=list)
+    gripper_cmd: list[float] = field(default_factory=list)
+    states: list[dict] = field(default_factory=list)
+    tcp_pose: list[np.ndarray] = field(default_factory=list)
+    qpos: list[np.ndarray] = field(default_factory=list)
+    object_poses: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    flags: list[np.ndarray] = field(default_factory=list)
+    success: list[bool] = field(default_factory=list)
+
+
+class TcpDriver:
+    """Drives an env's tcp through our IK and records every step."""
+
+    def __init__(self, env, flag_keys: list[str]):
+        self.env = env
+        self.unwrapped = env.unwrapped
+        self.flag_keys = flag_keys
+        self.T_base_world = np.linalg.inv(pose_to_matrix(self.unwrapped.agent.robot.pose.raw_pose[0]))
+        self.q = self.unwrapped.agent.robot.get_qpos()[0, :6].cpu().numpy().astype(np.float64)
+        self.T_cmd = self.tcp_world()
+        self.rec = Recording()
+        self.done = False
+        self._snapshot()
+
+    def tcp_world(self) -> np.ndarray:
+        return pose_to_matrix(self.unwrapped.agent.tcp_pose.raw_pose[0])
+
+    def object_world(self, name: str) -> np.ndarray:
+        return pose_to_matrix(self.unwrapped.objects[name].pose.raw_pose[0])
+
+    def _snapshot(self) -> None:
+        u = self.unwrapped
+        self.rec.states.append({k: {n: t[0].cpu().numpy() for n, t in v.items()} for k, v in u.get_state_dict().items()})
+        self.rec.tcp_pose.append(u.agent.tcp_pose.raw_pose[0].cpu().numpy())
+        self.rec.qpos.append(u.agent.robot.get_qpos()[0].cpu().numpy())
+        for name, obj in u.objects.items():
+            self.rec.object_poses.setdefault(name, []).append(obj.pose.raw_pose[0].cpu().numpy())
+
+    def step(self, T_world_cmd: np.ndarray, gripper: float) -> None:
+        """One control step towards the commanded tcp pose."""
+        sols = kin.ik(self.T_base_world @ T_world_cmd, q_seed=self.q)
+        if len(sols) == 0:
+            raise ExecutionFailure("ik", f"no IK solution for tcp at {np.round(T_world_cmd[:3, 3], 3)}")
+        if np.abs(sols[0] - self.q).max() > MAX_JOINT_STEP:
+            raise ExecutionFailure("ik", "joint jump (IK branch change) on the path")
+        self.q, self.T_cmd = sols[0], T_world_cmd
+        action = np.r_[self.q, gripper].astype(np.float32)
+        _, _, terminated, truncated, info = self.env.step(action)
+        self.rec.actions.append(action)
+        self.rec.tcp_cmd.append(matrix_to_pose(T_world_cmd))
+        self.rec.gripper_cmd.append(float(gripper))
+        self.rec.flags.append(np.array([bool(info[k][0]) for k in self.flag_keys]))
+        self.rec.success.append(bool(info["success"][0]))
+        self._snapshot()
+        self.done = bool(info["success"][0])
+        if bool(truncated[0]) and not self.done:
+            raise ExecutionFailure("timeout", "episode step limit reached")
+
+    def move(self, T_world_goal: np.ndarray, gripper: float, speed: float, hold: int = 0) -> None:
+        """Straight line + slerp to the goal, minimum-jerk timed under the speed limits, then hold."""
+        start = self.T_cmd
+        dist = np.linalg.norm(T_world_goal[:3, 3] - start[:3, 3])
+        rots = Rotation.from_matrix(np.stack([start[:3, :3], T_world_goal[:3, :3]]))
+        angle = (rots[0].inv() * rots[1]).magnitude()
+        dt = 1.0 / self.unwrapped.control_freq
+        # Minimum-jerk peak speed is 1.875x the mean: size the duration so the peak obeys the limit.
+        steps = max(2, int(np.ceil(1.875 * max(dist / speed, angle / ROT_SPEED) / dt)))
+        slerp = Slerp([0.0, 1.0], rots)
+        for s in min_jerk(np.arange(1, steps + 1) / steps):
+            T = np.eye(4)
+            T[:3, :3] = slerp(s).as_matrix()
+            T[:3, 3] = (1 - s) * start[:3, 3] + s * T_world_goal[:3, 3]
+            self.step(T, gripper)
+            if self.done:
+                return
+        for _ in range(hold):
+            self.step(T_world_goal, gripper)
+            if self.done:
+                return
+
+
+def run_expert(env, spec: TaskSpec, variant: str) -> Recording:
+    """Execute one expert variant from the env's current state; returns the recording of a success
+    or raises ``ExecutionFailure``."""
+    flag_keys = [f"subtask_{k}_{s.name}" for k, s in enumerate(spec.subtasks)]
+    driver = TcpDriver(env, flag_keys)
+    for k, (subtask, segment) in enumerate(zip(spec.subtasks, spec.expert[variant])):
+        T_world_ref = driver.object_world(subtask.object)  # observed before the skill starts (A3)
+        T_carried_tcp = np.eye(4)
+        if segment.carry:
+            T_carried_tcp = np.linalg.inv(driver.object_world(segment.carry)) @ driver.tcp_world()
+        for wp in segment.waypoints:
+            driver.move(T_world_ref @ waypoint_matrix(wp) @ T_carried_tcp, wp.gripper, wp.speed, wp.hold)
+            if driver.done:
+                return driver.rec
+        if not driver.rec.flags or not driver.rec.flags[-1][k]:
+            raise ExecutionFailure(f"subtask:{subtask.name}", f"not achieved after the expert's waypoints")
+    raise ExecutionFailure("timeout", "all waypoints done without task success")
+
+
+def subtask_ends(flags: np.ndarray) -> list[int]:
+    """Ground-truth boundaries: for each subtask in order, the first step (action index) after the
+    previous boundary at which its flag is true; -1 if it never is. flags: (T, K) bool."""
+    ends, start = [], 0
+    for k in range(flags.shape[1]):
+        hits = np.flatnonzero(flags[start:, k])
+        if len(hits) == 0:
+            ends.append(-1)
+            start = len(flags)
+        else:
+            ends.append(int(start + hits[0]))
+            start = ends[-1]
+    return ends
