@@ -1,6 +1,7 @@
 """Table-top tasks, one file each; importing this package registers them."""
 
 from atg_maniskill.envs.button_pressing import ButtonPressingEnv
+from atg_maniskill.envs.mouse_placement import MousePlacementEnv
 from atg_maniskill.envs.table_top import EmptyTableEnv, TableTopEnv
 
-__all__ = ["ButtonPressingEnv", "EmptyTableEnv", "TableTopEnv"]
+__all__ = ["ButtonPressingEnv", "MousePlacementEnv", "EmptyTableEnv", "TableTopEnv"]

@@ -40,6 +40,21 @@ def yaw_quat(yaw_rad: torch.Tensor) -> torch.Tensor:
     return torch.stack([torch.cos(half), zeros, zeros, torch.sin(half)], dim=-1)
 
 
+def upright(actor, max_tilt_deg: float) -> torch.Tensor:
+    """The actor's z axis is within ``max_tilt_deg`` of the world's: (B,) bool."""
+    z_axis = actor.pose.to_transformation_matrix()[:, :3, 2]
+    return z_axis[:, 2] >= np.cos(np.deg2rad(max_tilt_deg))
+
+
+def released(env: "TableTopEnv", actor, max_force: float = 1e-3) -> torch.Tensor:
+    """Neither finger touches the actor: (B,) bool."""
+    agent = env.agent
+    touch = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+    for finger in (agent.finger1_link, agent.finger2_link):
+        touch |= torch.linalg.norm(env.scene.get_pairwise_contact_forces(finger, actor), dim=1) > max_force
+    return ~touch
+
+
 class TableTopEnv(BaseEnv):
     """Base of every task: the table, the mounted ``ur10_robotiq``, the cameras, and the objects of
     ``tasks/<TASK>.yaml`` placed and (optionally) given random dynamics at every reset.

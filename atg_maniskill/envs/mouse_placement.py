@@ -1,0 +1,41 @@
+"""Mouse placement (paper V-A): grasp a computer mouse and place it on a mousepad."""
+
+from __future__ import annotations
+
+import torch
+from mani_skill.utils.registration import register_env
+
+from atg_maniskill.envs.objects import build_actor, meta
+from atg_maniskill.envs.table_top import TableTopEnv, released, upright
+
+
+@register_env("ATG-MousePlacement-v1", max_episode_steps=300)
+class MousePlacementEnv(TableTopEnv):
+    """**Task Description:** pick up the mouse and put it down on the mousepad.
+
+    **Randomizations:** the mouse within a 20 x 20 cm region with yaw over +-180 deg; the mousepad
+    within 10 x 8 cm with yaw +-20 deg (``tasks/mouse_placement.yaml``); friction and mass of the
+    mouse when ``randomize_dynamics=True``.
+
+    **Success Conditions:** the mouse's centre is over the pad, it rests on the pad's top (within
+    1 cm), upright within 15 deg, still (< 2 cm/s), and neither finger touches it.
+    """
+
+    TASK = "mouse_placement"
+
+    def _load_objects(self, options: dict):
+        self.mouse = build_actor(self.scene, "mouse", "mouse", self.nominal_pose("mouse"))
+        self.mousepad = build_actor(self.scene, "mousepad", "mousepad", self.nominal_pose("mousepad"), kind="kinematic")
+        self.objects = {"mouse": self.mouse, "mousepad": self.mousepad}
+
+    def evaluate(self) -> dict[str, torch.Tensor]:
+        pad = meta("mousepad")
+        grasped = self.agent.is_grasping(self.mouse)
+        lifted = self.mouse.pose.p[:, 2] > 0.01
+        local = (self.mousepad.pose.inv() * self.mouse.pose).p
+        over_pad = (local[:, 0].abs() <= pad["half_size"][0]) & (local[:, 1].abs() <= pad["half_size"][1])
+        on_pad = over_pad & ((local[:, 2] - pad["thickness"]).abs() <= 0.01) & upright(self.mouse, 15.0)
+        still = torch.linalg.norm(self.mouse.linear_velocity, dim=1) < 0.02
+        placed = on_pad & still & released(self, self.mouse)
+        return dict(success=placed, subtask_0_grasp=grasped & lifted, subtask_1_place=placed,
+                    mouse_over_pad=over_pad)
