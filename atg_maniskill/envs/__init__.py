@@ -1,7 +1,8 @@
 """Table-top tasks, one file each; importing this package registers them."""
 
+from atg_maniskill.envs.beverage_placement import BeveragePlacementEnv
 from atg_maniskill.envs.button_pressing import ButtonPressingEnv
 from atg_maniskill.envs.mouse_placement import MousePlacementEnv
 from atg_maniskill.envs.table_top import EmptyTableEnv, TableTopEnv
 
-__all__ = ["ButtonPressingEnv", "MousePlacementEnv", "EmptyTableEnv", "TableTopEnv"]
+__all__ = ["BeveragePlacementEnv", "ButtonPressingEnv", "MousePlacementEnv", "EmptyTableEnv", "TableTopEnv"]

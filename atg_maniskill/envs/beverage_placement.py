@@ -1,0 +1,45 @@
+"""Beverage placement (paper V-A): put a can upright into one slot of a carrying rack."""
+
+from __future__ import annotations
+
+import torch
+from mani_skill.utils.registration import register_env
+
+from atg_maniskill.envs.objects import build_actor, meta
+from atg_maniskill.envs.table_top import TableTopEnv, released, upright
+
+
+@register_env("ATG-BeveragePlacement-v1", max_episode_steps=300)
+class BeveragePlacementEnv(TableTopEnv):
+    """**Task Description:** pick up the beverage can and stand it in any slot of the carrying rack;
+    the slots leave 3 mm of clearance around the can.
+
+    **Randomizations:** the can within a 20 x 20 cm region (yaw +-180 deg); the rack within
+    10 x 8 cm with yaw +-20 deg (``tasks/beverage_placement.yaml``); friction and mass of the can
+    when ``randomize_dynamics=True``.
+
+    **Success Conditions:** the can stands inside a slot (its axis within the slot's free play), on
+    the rack's floor (within 1 cm), upright within 10 deg, still, and neither finger touches it.
+    """
+
+    TASK = "beverage_placement"
+
+    def _load_objects(self, options: dict):
+        self.can = build_actor(self.scene, "can", "can", self.nominal_pose("can"))
+        self.rack = build_actor(self.scene, "rack", "rack", self.nominal_pose("rack"))
+        self.objects = {"can": self.can, "rack": self.rack}
+        rack = meta("rack")
+        self._slots = torch.tensor(rack["slots"], dtype=torch.float32, device=self.device)
+
+    def evaluate(self) -> dict[str, torch.Tensor]:
+        rack, can = meta("rack"), meta("can")
+        grasped = self.agent.is_grasping(self.can)
+        lifted = self.can.pose.p[:, 2] > 0.01
+        local = (self.rack.pose.inv() * self.can.pose).p  # (B, 3) can origin in the rack frame
+        play = rack["slot_inner"] / 2 - can["radius"] + 0.002
+        offset = (local[:, None, :2] - self._slots[None]).abs()  # (B, slots, 2)
+        in_slot = (offset <= play).all(dim=2).any(dim=1)
+        on_floor = (local[:, 2] - rack["base_height"]).abs() <= 0.01
+        still = torch.linalg.norm(self.can.linear_velocity, dim=1) < 0.02
+        placed = in_slot & on_floor & upright(self.can, 10.0) & still & released(self, self.can)
+        return dict(success=placed, subtask_0_grasp=grasped & lifted, subtask_1_place=placed, can_in_slot=in_slot)
