@@ -155,7 +155,12 @@ def run_expert(env, spec: TaskSpec, variant: str) -> Recording:
         if segment.carry:
             T_carried_tcp = np.linalg.inv(driver.object_world(segment.carry)) @ driver.tcp_world()
         for wp in segment.waypoints:
-            driver.move(T_world_ref @ waypoint_matrix(wp) @ T_carried_tcp, wp.gripper, wp.speed, wp.hold)
+            if wp.relative:
+                goal = driver.T_cmd.copy()
+                goal[:3, 3] += wp.xyz
+            else:
+                goal = T_world_ref @ waypoint_matrix(wp) @ T_carried_tcp
+            driver.move(goal, wp.gripper, wp.speed, wp.hold)
             if driver.done:
                 return driver.rec
         if not driver.rec.flags or not driver.rec.flags[-1][k]:

@@ -65,6 +65,9 @@ class Waypoint:
     """Control steps to stay at the waypoint once reached (e.g. while the gripper closes)."""
     speed: float = 0.25
     """Tcp speed limit on the way to this waypoint (m/s)."""
+    relative: bool = False
+    """``xyz`` is a world-frame displacement of the tcp from where it is (``rpy`` must be zeros),
+    e.g. backing off after letting go."""
 
 
 @dataclass(frozen=True)

@@ -90,7 +90,7 @@ class TableTopEnv(BaseEnv):
 
     @property
     def _default_human_render_camera_configs(self) -> CameraConfig:
-        pose = sapien_utils.look_at(eye=[0.6, -0.9, 0.8], target=[-0.3, 0.0, 0.1])
+        pose = sapien_utils.look_at(eye=[0.3, -0.7, 0.6], target=[-0.15, 0.0, 0.1])
         return CameraConfig("render_camera", pose, width=640, height=480, fov=1.0, near=0.05, far=10.0)
 
     def _load_agent(self, options: dict):
