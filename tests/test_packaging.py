@@ -1,4 +1,4 @@
-"""The wheel carries everything: installed into a fresh venv, a script elsewhere creates an env."""
+"""The wheel carries everything: installed into a fresh venv, a script elsewhere creates the envs."""
 
 import subprocess
 import sys
@@ -13,9 +13,11 @@ SCRIPT = textwrap.dedent(
     import gymnasium as gym
     import atg_maniskill
     assert "{venv}" in atg_maniskill.__file__, atg_maniskill.__file__
-    env = gym.make("ATG-EmptyTable-v1", control_mode="pd_ee_pose")
-    env.reset(seed=0)
-    env.step(env.action_space.sample() * 0)
+    for obs_mode in ("state", "state_dict", "rgbd", "pointcloud"):
+        env = gym.make("ATG-CupHanging-v1", obs_mode=obs_mode)
+        env.reset(seed=0)
+        env.step(env.action_space.sample())
+        env.close()
     print("robot", env.unwrapped.agent.uid, env.unwrapped.agent.urdf_path)
     """
 )

@@ -77,6 +77,7 @@ class TableTopEnv(BaseEnv):
         self.task_spec: TaskSpec | None = load_spec(self.TASK) if self.TASK else None
         self.objects: dict[str, Any] = {}
         self.dynamics: dict[str, dict[str, float]] = {}
+        self._nominal_mass: dict[str, tuple[float, np.ndarray]] = {}
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
 
     @property
@@ -204,15 +205,14 @@ class TableTopEnv(BaseEnv):
             if isinstance(obj, Articulation) or obj.px_body_type != "dynamic":
                 continue
             values = dict(given.get(name, {}))
-            if self.randomize_dynamics:
-                if o.friction and "friction" not in values:
-                    values["friction"] = float(np.random.uniform(*o.friction))
-                if o.mass_scale and "mass_scale" not in values:
-                    values["mass_scale"] = float(np.random.uniform(*o.mass_scale))
-            body = obj._bodies[0]
-            if not hasattr(body, "_atg_nominal"):
-                body._atg_nominal = (body.mass, np.array(body.inertia))
-            mass, inertia = body._atg_nominal
+            if self.randomize_dynamics:  # torch's generator: reset(seed) makes it reproducible
+                for key, bounds in (("friction", o.friction), ("mass_scale", o.mass_scale)):
+                    if bounds and key not in values:
+                        values[key] = float(bounds[0] + (bounds[1] - bounds[0]) * torch.rand(()))
+            body = obj._bodies[0]  # CPU simulation: one sub-scene
+            if name not in self._nominal_mass:
+                self._nominal_mass[name] = (body.mass, np.array(body.inertia))
+            mass, inertia = self._nominal_mass[name]
             scale = values.get("mass_scale", 1.0)
             body.mass, body.inertia = mass * scale, inertia * scale
             if "friction" in values:

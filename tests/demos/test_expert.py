@@ -1,0 +1,108 @@
+"""The scripted experts: source demos succeed, re-target to random layouts, fail honestly when
+sabotaged, and their datasets replay through ManiSkill's own tool."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from atg_maniskill.demos.collect import collect_retargeted, collect_source, demo_env_kwargs
+from atg_maniskill.demos.dataset import read_dataset
+from atg_maniskill.demos.expert import ExecutionFailure, run_expert
+from atg_maniskill.envs.spec import load_spec, task_names
+
+TASKS = task_names()
+
+
+@pytest.fixture(scope="module")
+def source(tmp_path_factory):
+    """Source datasets of every task, recorded once for this module."""
+    out = {}
+    for task in TASKS:
+        folder = tmp_path_factory.mktemp(task)
+        collect_source(task, folder)
+        out[task] = folder
+    return out
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_source_demos_succeed_with_subtasks_in_order(source, task):
+    spec = load_spec(task)
+    info, episodes = read_dataset(source[task])
+    assert len(episodes) == len(spec.source_demos) == len(info["episodes"])
+    assert (source[task] / "scene.png").stat().st_size > 10_000
+    assert info["env_info"]["env_id"] == spec.env_id
+    for meta, ep in zip(info["episodes"], episodes):
+        assert meta["success"] and ep["success"][-1]
+        T = len(ep["actions"])
+        assert ep["tcp_pose"].shape == (T + 1, 7) and ep["tcp_cmd"].shape == (T, 7)
+        assert ep["qpos"].shape == (T + 1, 8) and ep["gripper_cmd"].shape == (T,)
+        assert set(ep["object_poses"]) == set(spec.objects)
+        flags = ep["subtask_flags"]
+        assert flags.shape == (T, len(spec.subtasks))
+        ends = meta["subtask_ends"]
+        assert all(e >= 0 for e in ends) and ends == sorted(ends) and ends[-1] == T - 1
+        for k in range(len(spec.subtasks)):
+            assert flags[ends[k], k]
+            if k > 0:  # a subtask never fires before the one before it is done
+                assert not flags[: ends[k - 1], k].any()
+        # The commanded tcp pose is what the tcp actually followed (A1 actions are meaningful).
+        assert np.abs(ep["tcp_pose"][1:, :3] - ep["tcp_cmd"][:, :3]).max() < 0.02
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_expert_retargets_to_random_layouts(task):
+    episodes, failures = collect_retargeted(task, num=20, seed=0, max_attempts=20, progress=False)
+    rate = len(episodes) / 20
+    print(f"{task}: re-targeted expert success {len(episodes)}/20 = {rate:.0%}, failures {failures}")
+    assert rate >= 0.85
+
+
+def _sabotaged(spec, lift: float):
+    """The expert with every waypoint raised by ``lift`` metres: it reaches for nothing."""
+    expert = {
+        v: tuple(dataclasses.replace(seg, carry=None, waypoints=tuple(
+            dataclasses.replace(w, xyz=(w.xyz[0], w.xyz[1], w.xyz[2] + lift)) for w in seg.waypoints))
+            for seg in segs)
+        for v, segs in spec.expert.items()
+    }
+    return dataclasses.replace(spec, expert=expert)
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_subtask_flags_stay_false_in_a_failed_demo(task):
+    spec = load_spec(task)
+    env = gym.make(spec.env_id, **demo_env_kwargs())
+    demo = spec.source_demos[0]
+    env.reset(seed=0, options={"object_poses": {n: list(p) for n, p in demo.object_poses.items()}})
+    with pytest.raises(ExecutionFailure) as failure:
+        run_expert(env, _sabotaged(spec, 0.06), demo.variant)
+    assert failure.value.reason == f"subtask:{spec.subtasks[0].name}"
+    *_, info = env.step(np.r_[env.unwrapped.agent.robot.get_qpos()[0, :6].numpy(), 1.0].astype(np.float32))
+    assert not any(bool(info[f"subtask_{k}_{s.name}"][0]) for k, s in enumerate(spec.subtasks))
+    env.close()
+
+
+@pytest.mark.parametrize("task", ["button_pressing", "mouse_placement"])
+def test_source_demos_replay_with_maniskills_tool(source, task, tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "atg_maniskill.cli", "replay", "--traj-path", str(source[task] / "trajectory.h5"),
+         "--use-first-env-state", "-c", "pd_ee_pose", "--save-traj"],
+        capture_output=True, text=True, cwd=tmp_path,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    converted = json.loads(next(source[task].glob("trajectory.state.pd_ee_pose.*.json")).read_text())
+    assert len(converted["episodes"]) == len(load_spec(task).source_demos)
+    assert all(ep["success"] for ep in converted["episodes"])
+
+
+def test_unknown_task_is_one_clear_error():
+    out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "demos", "no_such_task"],
+                         capture_output=True, text=True)
+    assert out.returncode == 1
+    lines = out.stderr.strip().splitlines()
+    assert lines[-1].startswith("error: unknown task 'no_such_task'; known tasks:") and "Traceback" not in out.stderr

@@ -1,0 +1,115 @@
+"""Every registered task env: observation modes, seeding, random actions, physics-based evaluate()."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from atg_maniskill.envs.spec import load_spec, task_names
+
+TASKS = task_names()
+
+
+def test_every_spec_names_a_registered_env():
+    from mani_skill.utils.registration import REGISTERED_ENVS
+
+    assert len(TASKS) >= 4
+    for task in TASKS:
+        assert load_spec(task).env_id in REGISTERED_ENVS
+
+
+@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("obs_mode", ["state", "state_dict", "rgbd", "pointcloud"])
+def test_obs_modes(make_env, task, obs_mode):
+    env = make_env(load_spec(task).env_id, obs_mode=obs_mode)
+    obs, info = env.reset(seed=0)
+    obs, *_ = env.step(env.action_space.sample())
+    if obs_mode == "state":
+        assert obs.shape[0] == 1 and obs.ndim == 2
+    elif obs_mode == "state_dict":
+        extra = obs["extra"]
+        assert extra["tcp_pose"].shape == (1, 7) and extra["gripper_opening"].shape == (1, 1)
+        for name in load_spec(task).objects:
+            assert extra[f"{name}_pose"].shape == (1, 7)
+    elif obs_mode == "rgbd":
+        cam = obs["sensor_data"]["global_camera"]
+        assert cam["rgb"].shape == (1, 480, 640, 3) and cam["depth"].shape == (1, 480, 640, 1)
+        assert cam["rgb"].float().std() > 5  # a real picture, not a blank frame
+    else:
+        assert obs["pointcloud"]["xyzw"].shape[-1] == 4
+
+
+def _object_poses(env):
+    return {n: o.pose.raw_pose.numpy().copy() for n, o in env.unwrapped.objects.items()}
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_same_seed_gives_same_initial_poses(make_env, task):
+    env = make_env(load_spec(task).env_id)
+    env.reset(seed=5)
+    first = _object_poses(env)
+    env.reset(seed=6)
+    other = _object_poses(env)
+    env.reset(seed=5)
+    again = _object_poses(env)
+    for name in first:
+        np.testing.assert_array_equal(first[name], again[name])
+    assert any(not np.allclose(first[n], other[n]) for n in first)
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_layouts_stay_inside_the_spec_ranges_without_overlap(make_env, task):
+    spec = load_spec(task)
+    env = make_env(spec.env_id)
+    for seed in range(10):
+        env.reset(seed=seed)
+        poses = _object_poses(env)
+        for name, o in spec.objects.items():
+            x, y = poses[name][0, :2]
+            assert abs(x - o.xy[0]) <= o.xy_half_range[0] + 1e-6 and abs(y - o.xy[1]) <= o.xy_half_range[1] + 1e-6
+        names = list(spec.objects)
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                gap = np.linalg.norm(poses[a][0, :2] - poses[b][0, :2])
+                assert gap >= spec.objects[a].footprint + spec.objects[b].footprint - 1e-6
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_random_actions_never_succeed(make_env, task):
+    env = make_env(load_spec(task).env_id, control_mode="pd_joint_delta_pos")
+    env.action_space.seed(0)
+    for episode in range(5):
+        env.reset(seed=episode)
+        for _ in range(40):
+            *_, info = env.step(env.action_space.sample())
+            assert not bool(info["success"][0])
+            assert all(not bool(info[k][0]) for k in info if k.startswith("subtask_") and k.endswith(("press", "place", "hang")))
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_evaluate_reports_success_and_each_subtask_in_order(make_env, task):
+    spec = load_spec(task)
+    env = make_env(spec.env_id)
+    env.reset(seed=0)
+    info = env.unwrapped.evaluate()
+    keys = [k for k in info if k.startswith("subtask_")]
+    assert keys == [f"subtask_{k}_{s.name}" for k, s in enumerate(spec.subtasks)]
+    assert info["success"].dtype.is_floating_point is False
+
+
+@pytest.mark.parametrize("task", [t for t in TASKS if any(o.friction for o in load_spec(t).objects.values())])
+def test_dynamics_randomization_changes_friction_and_mass(make_env, task):
+    spec = load_spec(task)
+    env = make_env(spec.env_id, randomize_dynamics=True)
+    name = next(n for n, o in spec.objects.items() if o.friction)
+    body = env.unwrapped.objects[name]._bodies[0]
+    env.reset(seed=0)
+    first = (body.mass, body.get_collision_shapes()[0].physical_material.static_friction)
+    env.reset(seed=1)
+    second = (body.mass, body.get_collision_shapes()[0].physical_material.static_friction)
+    assert first != second
+    lo, hi = spec.objects[name].friction
+    assert lo <= second[1] <= hi
+    env.reset(seed=0)
+    assert (body.mass, body.get_collision_shapes()[0].physical_material.static_friction) == pytest.approx(first)
+    env.reset(seed=2, options={"dynamics": {name: {"friction": 0.123, "mass_scale": 1.0}}})
+    assert env.unwrapped.dynamics[name]["friction"] == 0.123
