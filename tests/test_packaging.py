@@ -17,8 +17,9 @@ SCRIPT = textwrap.dedent(
         env = gym.make("ATG-CupHanging-v1", obs_mode=obs_mode)
         env.reset(seed=0)
         env.step(env.action_space.sample())
+        robot = (env.unwrapped.agent.uid, env.unwrapped.agent.urdf_path)
         env.close()
-    print("robot", env.unwrapped.agent.uid, env.unwrapped.agent.urdf_path)
+    print("robot", *robot)
     """
 )
 
