@@ -6,6 +6,7 @@ STAMP := $(VENV)/.installed
 TASK ?= button_pressing
 
 .PHONY: install test test-slow bench assets docs generate clean
+.SECONDARY:
 
 install: $(STAMP)
 
@@ -29,11 +30,16 @@ bench: install
 
 assets: install
 	$(PY) scripts/build_robot.py
+	$(PY) scripts/build_objects.py
 
 docs: install
 	$(PY) scripts/render_docs.py
 
-generate: install
+# demos -> (decompose ->) generate, each only when its output is missing or older than its inputs.
+runs/%/source/trajectory.h5: tasks/%.yaml $(STAMP)
+	$(VENV)/bin/atg demos $* --out runs/$*/source
+
+generate: install runs/$(TASK)/source/trajectory.h5
 	$(VENV)/bin/atg generate $(TASK)
 
 clean:

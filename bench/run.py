@@ -18,6 +18,7 @@ import numpy as np
 import atg_maniskill  # noqa: F401
 from atg_maniskill.agents import kinematics as kin
 from atg_maniskill.agents.ur10_robotiq import REST_QPOS
+from atg_maniskill.envs.spec import load_spec, task_names
 
 
 def control_steps_per_s(env_id: str, control_mode: str, steps: int = 300) -> float:
@@ -37,6 +38,21 @@ def control_steps_per_s(env_id: str, control_mode: str, steps: int = 300) -> flo
     for _ in range(steps):
         env.step(action)
     rate = steps / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def expert_steps_per_s(task: str) -> float:
+    """Control steps/s while the scripted expert runs a source demo (physics + IK + recording)."""
+    from atg_maniskill.demos.collect import attempt, demo_env_kwargs
+
+    spec = load_spec(task)
+    env = gym.make(spec.env_id, **demo_env_kwargs())
+    demo = spec.source_demos[0]
+    options = {"object_poses": {n: list(p) for n, p in demo.object_poses.items()}}
+    start = time.perf_counter()
+    episode = attempt(env, spec, demo.variant, seed=0, options=options)
+    rate = len(episode.recording.actions) / (time.perf_counter() - start)
     env.close()
     return rate
 
@@ -74,6 +90,11 @@ def main() -> None:
             f"ATG-EmptyTable-v1/{mode}": control_steps_per_s("ATG-EmptyTable-v1", mode)
             for mode in ("pd_joint_pos", "pd_ee_pose")
         },
+        "task_control_steps_per_s": {
+            f"{spec.env_id}/pd_joint_pos": control_steps_per_s(spec.env_id, "pd_joint_pos")
+            for spec in map(load_spec, task_names())
+        },
+        "expert_steps_per_s": {task: expert_steps_per_s(task) for task in task_names()},
         "kinematics": kinematics_timings(),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,5 @@
-"""Render the pictures the README shows (docs/*.png) from the simulated scenes."""
+"""Render the pictures the README shows: docs/robot.png and docs/tasks/<task>.png (the initial
+scene of each task's first source demo, seen by the human render camera)."""
 
 from __future__ import annotations
 
@@ -9,15 +10,15 @@ import numpy as np
 from PIL import Image
 
 import atg_maniskill  # noqa: F401
+from atg_maniskill.envs.spec import load_spec, task_names
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
-def render(env_id: str, out: Path, **kwargs) -> None:
-    env = gym.make(env_id, render_mode="rgb_array", **kwargs)
-    env.reset(seed=0)
-    frame = env.render()
-    image = np.asarray(frame[0].cpu().numpy() if hasattr(frame, "cpu") else frame, dtype=np.uint8)
+def render(env_id: str, out: Path, options: dict | None = None) -> None:
+    env = gym.make(env_id, render_mode="rgb_array")
+    env.reset(seed=0, options=options or {})
+    image = np.asarray(env.render()[0].cpu().numpy(), dtype=np.uint8)
     out.parent.mkdir(parents=True, exist_ok=True)
     Image.fromarray(image).save(out)
     env.close()
@@ -26,3 +27,8 @@ def render(env_id: str, out: Path, **kwargs) -> None:
 
 if __name__ == "__main__":
     render("ATG-EmptyTable-v1", DOCS / "robot.png")
+    for task in task_names():
+        spec = load_spec(task)
+        demo = spec.source_demos[0]
+        render(spec.env_id, DOCS / "tasks" / f"{task}.png",
+               {"object_poses": {n: list(p) for n, p in demo.object_poses.items()}})
