@@ -109,7 +109,53 @@ def rack() -> dict:
     return dict(bodies=dict(rack=dict(shapes=shapes, mass=1.5)), meta=meta)
 
 
-OBJECTS = dict(button=button, mouse=mouse, mousepad=mousepad, cup=cup, holder=holder, can=can, rack=rack)
+HOUSEHOLD = {
+    # name: (shape, size, mass kg, colour); boxes: (length x, width y, height) m; cylinders: (radius, height)
+    "soap": ("box", (0.09, 0.055, 0.03), 0.12, (230, 200, 220, 255)),
+    "tea_box": ("box", (0.10, 0.06, 0.05), 0.09, (200, 60, 40, 255)),
+    "jar": ("cylinder", (0.03, 0.08), 0.18, (200, 170, 60, 255)),
+    "spice": ("cylinder", (0.022, 0.10), 0.08, (120, 70, 40, 255)),
+    "sponge": ("box", (0.08, 0.06, 0.04), 0.03, (240, 220, 60, 255)),
+    "toothpaste": ("box", (0.12, 0.04, 0.04), 0.1, (60, 120, 200, 255)),
+    "tin": ("cylinder", (0.028, 0.07), 0.15, (160, 160, 170, 255)),
+    "eraser": ("box", (0.11, 0.035, 0.03), 0.06, (90, 160, 90, 255)),
+    "block": ("box", (0.05, 0.05, 0.05), 0.08, (180, 120, 200, 255)),
+    "roll": ("cylinder", (0.032, 0.06), 0.05, (250, 250, 250, 255)),
+}
+
+
+def household(name: str) -> dict:
+    """One of the storage-box objects: a box or an upright cylinder, origin at its bottom centre."""
+    kind, size, mass, color = HOUSEHOLD[name]
+    if kind == "box":
+        lx, wy, h = size
+        shapes = [box([-lx / 2, -wy / 2, 0.0], [lx / 2, wy / 2, h], color)]
+        width, length, footprint = wy, lx, float(np.hypot(lx, wy) / 2)
+    else:
+        r, h = size
+        shapes = [cyl([0, 0, 0], [0, 0, h], r, color)]
+        width, length, footprint = 2 * r, 2 * r, r
+    meta = dict(height=h, width=width, length=length, footprint=round(footprint + 0.005, 4))
+    return dict(bodies={name: dict(shapes=shapes, mass=mass)}, meta=meta)
+
+
+def storage_box() -> dict:
+    """Open storage box, 50 x 30 cm inside, 8 cm walls: 5 x 2 cells of 10 x 15 cm for the objects."""
+    ix, iy, wall, floor, h = 0.50, 0.30, 0.008, 0.008, 0.08
+    ox, oy = ix / 2 + wall, iy / 2 + wall
+    shapes = [box([-ox, -oy, 0.0], [ox, oy, floor], BLUE_BOX),
+              box([-ox, -oy, 0.0], [-ix / 2, oy, h], BLUE_BOX), box([ix / 2, -oy, 0.0], [ox, oy, h], BLUE_BOX),
+              box([-ix / 2, -oy, 0.0], [ix / 2, -iy / 2, h], BLUE_BOX), box([-ix / 2, iy / 2, 0.0], [ix / 2, oy, h], BLUE_BOX)]
+    cells = [[round(-ix / 2 + (i + 0.5) * ix / 5, 4), round(-iy / 2 + (j + 0.5) * iy / 2, 4)]
+             for j in range(2) for i in range(5)]
+    meta = dict(inner=[ix, iy], floor=floor, wall_height=h, cells=cells)
+    return dict(bodies=dict(storage_box=dict(shapes=shapes, mass=1.2)), meta=meta)
+
+
+BLUE_BOX = (70, 120, 180, 255)
+
+OBJECTS = dict(button=button, mouse=mouse, mousepad=mousepad, cup=cup, holder=holder, can=can, rack=rack,
+               storage_box=storage_box, **{name: (lambda n=name: household(n)) for name in HOUSEHOLD})
 
 
 def write(name: str, obj: dict) -> Path:

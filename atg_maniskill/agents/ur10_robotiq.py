@@ -109,17 +109,19 @@ class UR10Robotiq(BaseAgent):
         """Distance between the pads (m): (num_envs,)."""
         return self.robot.get_qpos()[:, -2:].sum(dim=1)
 
-    def is_grasping(self, object: Actor, min_force: float = 0.5, max_angle: float = 85.0):
+    def is_grasping(self, object: Actor, min_force: float = 0.5, max_angle: float = 85.0, contact_force=None):
         """Both pads push on ``object`` with at least ``min_force`` N, within ``max_angle`` degrees of
-        the closing direction: (num_envs,) bool."""
+        the closing direction: (num_envs,) bool. ``contact_force(a, b) -> (num_envs, 3)`` defaults to
+        the scene's pairwise query (envs pass their per-step contact cache)."""
+        contact_force = contact_force or self.scene.get_pairwise_contact_forces
+        forces = [contact_force(link, object) for link in (self.finger1_link, self.finger2_link)]
+        pushing = [torch.linalg.norm(f, axis=1) >= min_force for f in forces]
+        if not (pushing[0] & pushing[1]).any():  # the common case: skip the pose maths
+            return pushing[0] & pushing[1]
         flags = []
-        for link, sign in ((self.finger1_link, 1.0), (self.finger2_link, -1.0)):
-            forces = self.scene.get_pairwise_contact_forces(link, object)
+        for link, sign, f, push in zip((self.finger1_link, self.finger2_link), (1.0, -1.0), forces, pushing):
             opening = sign * link.pose.to_transformation_matrix()[..., :3, 1]
-            angle = common.compute_angle_between(opening, forces)
-            flags.append(
-                (torch.linalg.norm(forces, axis=1) >= min_force) & (torch.rad2deg(angle) <= max_angle)
-            )
+            flags.append(push & (torch.rad2deg(common.compute_angle_between(opening, f)) <= max_angle))
         return flags[0] & flags[1]
 
     def is_static(self, threshold: float = 0.2):

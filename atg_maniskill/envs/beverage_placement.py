@@ -6,10 +6,11 @@ import torch
 from mani_skill.utils.registration import register_env
 
 from atg_maniskill.envs.objects import build_actor, meta
-from atg_maniskill.envs.table_top import TableTopEnv, released, upright
+from atg_maniskill.envs.spec import load_spec
+from atg_maniskill.envs.table_top import TableTopEnv, grasped, released, upright
 
 
-@register_env("ATG-BeveragePlacement-v1", max_episode_steps=300)
+@register_env("ATG-BeveragePlacement-v1", max_episode_steps=load_spec("beverage_placement").max_episode_steps)
 class BeveragePlacementEnv(TableTopEnv):
     """**Task Description:** pick up the beverage can and stand it in any slot of the carrying rack;
     the slots leave 3 mm of clearance around the can.
@@ -31,9 +32,9 @@ class BeveragePlacementEnv(TableTopEnv):
         rack = meta("rack")
         self._slots = torch.tensor(rack["slots"], dtype=torch.float32, device=self.device)
 
-    def evaluate(self) -> dict[str, torch.Tensor]:
+    def _evaluate(self) -> dict[str, torch.Tensor]:
         rack, can = meta("rack"), meta("can")
-        grasped = self.agent.is_grasping(self.can)
+        holding = grasped(self, self.can)
         lifted = self.can.pose.p[:, 2] > 0.01
         local = (self.rack.pose.inv() * self.can.pose).p  # (B, 3) can origin in the rack frame
         play = rack["slot_inner"] / 2 - can["radius"] + 0.002
@@ -42,4 +43,4 @@ class BeveragePlacementEnv(TableTopEnv):
         on_floor = (local[:, 2] - rack["base_height"]).abs() <= 0.01
         still = torch.linalg.norm(self.can.linear_velocity, dim=1) < 0.02
         placed = in_slot & on_floor & upright(self.can, 10.0) & still & released(self, self.can)
-        return dict(success=placed, subtask_0_grasp=grasped & lifted, subtask_1_place=placed, can_in_slot=in_slot)
+        return dict(success=placed, subtask_0_grasp=holding & lifted, subtask_1_place=placed, can_in_slot=in_slot)

@@ -7,12 +7,13 @@ import torch
 from mani_skill.utils.registration import register_env
 
 from atg_maniskill.envs.objects import add_body, meta
+from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.envs.table_top import TableTopEnv
 
 _X_TO_Z = sapien.Pose(q=[0.7071068, 0.0, -0.7071068, 0.0])  # SAPIEN prismatic joints slide along x
 
 
-@register_env("ATG-ButtonPressing-v1", max_episode_steps=200)
+@register_env("ATG-ButtonPressing-v1", max_episode_steps=load_spec("button_pressing").max_episode_steps)
 class ButtonPressingEnv(TableTopEnv):
     """**Task Description:** press the push button on the table with the closed gripper until its
     cap goes down past the switching point (6 mm of its 12 mm travel).
@@ -46,7 +47,7 @@ class ButtonPressingEnv(TableTopEnv):
         self.button.joints_map["cap_joint"].set_drive_target(0.0)
         self.objects = {"button": self.button}
 
-    def evaluate(self) -> dict[str, torch.Tensor]:
+    def _evaluate(self) -> dict[str, torch.Tensor]:
         depression = -self.button.qpos[:, 0]
         pressed = depression >= meta("button")["pressed_depth"]
         return dict(success=pressed, subtask_0_press=pressed, cap_depression=depression)

@@ -6,10 +6,11 @@ import torch
 from mani_skill.utils.registration import register_env
 
 from atg_maniskill.envs.objects import build_actor
-from atg_maniskill.envs.table_top import TableTopEnv, released
+from atg_maniskill.envs.spec import load_spec
+from atg_maniskill.envs.table_top import TableTopEnv, grasped, released
 
 
-@register_env("ATG-CupHanging-v1", max_episode_steps=400)
+@register_env("ATG-CupHanging-v1", max_episode_steps=load_spec("cup_hanging").max_episode_steps)
 class CupHangingEnv(TableTopEnv):
     """**Task Description:** pick up the mug by its rim and hang it by the handle on any of the
     holder's three hooks (pegs 10 mm thick; the handle's hole is 22 x 42 mm).
@@ -29,15 +30,15 @@ class CupHangingEnv(TableTopEnv):
         self.holder = build_actor(self.scene, "holder", "holder", self.nominal_pose("holder"))
         self.objects = {"cup": self.cup, "holder": self.holder}
 
-    def evaluate(self) -> dict[str, torch.Tensor]:
-        grasped = self.agent.is_grasping(self.cup)
+    def _evaluate(self) -> dict[str, torch.Tensor]:
+        holding = grasped(self, self.cup)
         height = self.cup.pose.p[:, 2]
-        force = lambda other: torch.linalg.norm(self.scene.get_pairwise_contact_forces(self.cup, other), dim=1)
+        force = lambda other: torch.linalg.norm(self.contact_force(self.cup, other), dim=1)
         on_holder = force(self.holder) > 1e-3
         off_table = force(self.table) <= 1e-3
         still = (torch.linalg.norm(self.cup.linear_velocity, dim=1) < 0.03) & (
             torch.linalg.norm(self.cup.angular_velocity, dim=1) < 0.3
         )
         hanging = on_holder & off_table & (height > 0.05) & released(self, self.cup) & still
-        return dict(success=hanging, subtask_0_grasp=grasped & (height > 0.01), subtask_1_hang=hanging,
+        return dict(success=hanging, subtask_0_grasp=holding & (height > 0.01), subtask_1_hang=hanging,
                     cup_on_holder=on_holder)

@@ -6,10 +6,11 @@ import torch
 from mani_skill.utils.registration import register_env
 
 from atg_maniskill.envs.objects import build_actor, meta
-from atg_maniskill.envs.table_top import TableTopEnv, released, upright
+from atg_maniskill.envs.spec import load_spec
+from atg_maniskill.envs.table_top import TableTopEnv, grasped, released, upright
 
 
-@register_env("ATG-MousePlacement-v1", max_episode_steps=300)
+@register_env("ATG-MousePlacement-v1", max_episode_steps=load_spec("mouse_placement").max_episode_steps)
 class MousePlacementEnv(TableTopEnv):
     """**Task Description:** pick up the mouse and put it down on the mousepad.
 
@@ -28,14 +29,14 @@ class MousePlacementEnv(TableTopEnv):
         self.mousepad = build_actor(self.scene, "mousepad", "mousepad", self.nominal_pose("mousepad"), kind="kinematic")
         self.objects = {"mouse": self.mouse, "mousepad": self.mousepad}
 
-    def evaluate(self) -> dict[str, torch.Tensor]:
+    def _evaluate(self) -> dict[str, torch.Tensor]:
         pad = meta("mousepad")
-        grasped = self.agent.is_grasping(self.mouse)
+        holding = grasped(self, self.mouse)
         lifted = self.mouse.pose.p[:, 2] > 0.01
         local = (self.mousepad.pose.inv() * self.mouse.pose).p
         over_pad = (local[:, 0].abs() <= pad["half_size"][0]) & (local[:, 1].abs() <= pad["half_size"][1])
         on_pad = over_pad & ((local[:, 2] - pad["thickness"]).abs() <= 0.01) & upright(self.mouse, 15.0)
         still = torch.linalg.norm(self.mouse.linear_velocity, dim=1) < 0.02
         placed = on_pad & still & released(self, self.mouse)
-        return dict(success=placed, subtask_0_grasp=grasped & lifted, subtask_1_place=placed,
+        return dict(success=placed, subtask_0_grasp=holding & lifted, subtask_1_place=placed,
                     mouse_over_pad=over_pad)

@@ -84,8 +84,8 @@ class SourceDemo:
     """One source demonstration: a fixed initial layout and the expert variant that solves it."""
 
     variant: str
-    object_poses: dict[str, tuple[float, float, float]]
-    """Object name -> (x, y, yaw_deg); objects left out take their nominal pose."""
+    object_poses: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    """Object name -> (x, y, yaw_deg); objects left out are sampled from the demo's seed (its index)."""
 
 
 @dataclass(frozen=True)

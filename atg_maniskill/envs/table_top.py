@@ -30,7 +30,7 @@ singularities (the re-targeted expert tests exercise the whole randomization ran
 D435I_FOVY = 2 * np.arctan(np.tan(np.deg2rad(69.0) / 2) * 480 / 640)
 """Vertical field of view giving a RealSense D435i's ~69 deg horizontal view at 640x480."""
 
-MAX_LAYOUT_TRIES = 100
+MAX_LAYOUT_TRIES = 200
 
 
 def yaw_quat(yaw_rad: torch.Tensor) -> torch.Tensor:
@@ -51,8 +51,13 @@ def released(env: "TableTopEnv", actor, max_force: float = 1e-3) -> torch.Tensor
     agent = env.agent
     touch = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
     for finger in (agent.finger1_link, agent.finger2_link):
-        touch |= torch.linalg.norm(env.scene.get_pairwise_contact_forces(finger, actor), dim=1) > max_force
+        touch |= torch.linalg.norm(env.contact_force(finger, actor), dim=1) > max_force
     return ~touch
+
+
+def grasped(env: "TableTopEnv", actor) -> torch.Tensor:
+    """The gripper holds the actor between both pads: (B,) bool."""
+    return env.agent.is_grasping(actor, contact_force=env.contact_force)
 
 
 class TableTopEnv(BaseEnv):
@@ -78,6 +83,7 @@ class TableTopEnv(BaseEnv):
         self.objects: dict[str, Any] = {}
         self.dynamics: dict[str, dict[str, float]] = {}
         self._nominal_mass: dict[str, tuple[float, np.ndarray]] = {}
+        self._contact_table: dict | None = None
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
 
     @property
@@ -146,8 +152,8 @@ class TableTopEnv(BaseEnv):
                 self._set_dynamics(env_idx, options.get("dynamics"))
 
     def _sample_layout(self, b: int, fixed: dict[str, list[float]]) -> dict[str, torch.Tensor]:
-        """(x, y, yaw_rad) per object, (b, 3) each, uniform in the spec's ranges, resampled until no
-        two footprints overlap."""
+        """(x, y, yaw_rad) per object, (b, 3) each, uniform in the spec's ranges, no two footprints
+        overlapping."""
         specs = self.task_spec.objects
         for name in fixed:
             if name not in specs:
@@ -161,20 +167,26 @@ class TableTopEnv(BaseEnv):
             hi = torch.tensor([o.xy[0] + o.xy_half_range[0], o.xy[1] + o.xy_half_range[1], np.deg2rad(o.yaw + o.yaw_range[1])])
             return lo + (hi - lo) * torch.rand((n, 3))
 
-        layout = {name: draw(o, b) for name, o in specs.items()}
-        names = list(specs)
-        for _ in range(MAX_LAYOUT_TRIES):
-            clash = torch.zeros(b, dtype=torch.bool)
-            for i, a in enumerate(names):
-                for c in names[i + 1:]:
-                    gap = torch.linalg.norm(layout[a][:, :2] - layout[c][:, :2], dim=1)
-                    clash |= gap < specs[a].footprint + specs[c].footprint
-            if not clash.any():
-                return layout
-            for name in names:
-                layout[name][clash] = draw(specs[name], int(clash.sum()))
-        raise RuntimeError(f"{self.task_spec.name}: no overlap-free layout in {MAX_LAYOUT_TRIES} tries; "
-                           "widen the randomization ranges or shrink footprints")
+        # Objects are placed one after another; each is redrawn (in the envs where it clashes with
+        # an object already placed) until it fits, so dense clutter stays cheap to sample.
+        layout: dict[str, torch.Tensor] = {}
+        for name, o in specs.items():
+            xyyaw = draw(o, b)
+            for _ in range(MAX_LAYOUT_TRIES):
+                clash = torch.zeros(b, dtype=torch.bool)
+                for other, placed in layout.items():
+                    gap = torch.linalg.norm(xyyaw[:, :2] - placed[:, :2], dim=1)
+                    clash |= gap < o.footprint + specs[other].footprint
+                if not clash.any():
+                    break
+                if name in fixed:
+                    raise ValueError(f"object_poses puts {name!r} on top of another object")
+                xyyaw[clash] = draw(o, int(clash.sum()))
+            else:
+                raise RuntimeError(f"{self.task_spec.name}: no room for {name!r} after {MAX_LAYOUT_TRIES} "
+                                   "tries; widen its randomization range or shrink footprints")
+            layout[name] = xyyaw
+        return layout
 
     def _place_objects(self, env_idx: torch.Tensor, fixed: dict[str, list[float]]) -> None:
         layout = self._sample_layout(len(env_idx), fixed)
@@ -230,7 +242,28 @@ class TableTopEnv(BaseEnv):
             obs[f"{name}_pose"] = obj.pose.raw_pose
         return obs
 
+    def contact_force(self, a, b) -> torch.Tensor:
+        """Net contact force on ``a`` from ``b`` (N): (B, 3). On the CPU all of a step's contacts are
+        read once into a table, so the many pair checks of ``evaluate`` cost one pass."""
+        if self.gpu_sim_enabled:
+            return self.scene.get_pairwise_contact_forces(a, b)
+        if self._contact_table is None:
+            table: dict[tuple, np.ndarray] = {}
+            for contact in self.scene.px.get_contacts():
+                e0, e1 = contact.bodies[0].entity, contact.bodies[1].entity
+                impulse = np.sum([p.impulse for p in contact.points], axis=0) if contact.points else np.zeros(3)
+                table[(e0, e1)] = table.get((e0, e1), 0.0) + impulse
+                table[(e1, e0)] = table.get((e1, e0), 0.0) - impulse
+            self._contact_table = table
+        impulse = self._contact_table.get((a._bodies[0].entity, b._bodies[0].entity), np.zeros(3))
+        return torch.as_tensor(impulse / self.scene.px.timestep, dtype=torch.float32, device=self.device)[None]
+
     def evaluate(self) -> dict[str, torch.Tensor]:
+        self._contact_table = None  # contacts changed since the last evaluation
+        return self._evaluate()
+
+    def _evaluate(self) -> dict[str, torch.Tensor]:
+        """``success`` and one ``subtask_<k>_<name>`` flag per subtask, from physics state only."""
         return dict(success=torch.zeros(self.num_envs, dtype=torch.bool, device=self.device))
 
     def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict) -> torch.Tensor:
