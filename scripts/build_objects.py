@@ -109,6 +109,63 @@ def rack() -> dict:
     return dict(bodies=dict(rack=dict(shapes=shapes, mass=1.5)), meta=meta)
 
 
+def _ring(radius: float, wall: float, z0: float, z1: float, n: int, color, skip=()) -> list[Shape]:
+    """A cylindrical wall of ``n`` boxes (the ones listed in ``skip`` left out)."""
+    half_width = np.pi * radius / n + 0.001
+    out = []
+    for k in range(n):
+        if k in skip:
+            continue
+        R = rot_z(360.0 * k / n)
+        out.append(box_at(R @ [radius - wall / 2, 0, (z0 + z1) / 2], [wall / 2, half_width, (z1 - z0) / 2], R, color))
+    return out
+
+
+def teapot() -> dict:
+    """Teapot: closed body (lid on), a square spout on +y rising at 30 deg from a hole in the wall,
+    and a top bar handle along y to grasp from above. Spout tip: ``meta['spout_tip']``."""
+    r, wall, h, n = 0.055, 0.005, 0.09, 12
+    # wall segment 3 faces +y (90 deg): it is cut open where the spout joins, up to the spout's roof
+    shapes = [cyl([0, 0, 0], [0, 0, 0.006], r, BLACK_TEA), cyl([0, 0, h], [0, 0, h + 0.006], r, BLACK_TEA)]
+    shapes += _ring(r, wall, 0.0, h, n, BLACK_TEA, skip=(3,))
+    R3 = rot_z(90.0)
+    seg_half = np.pi * r / n + 0.001
+    shapes += [box_at(R3 @ [r - wall / 2, 0, 0.062], [wall / 2, seg_half, 0.028], R3, BLACK_TEA)]
+    # Spout: a square channel (inner 24 mm) from the hole at the floor (z 0.006..0.034) outwards along
+    # +y, rising 30 deg: upright, the tea rolls back into the pot; tilted well past that, it runs out.
+    inner, t, length, pitch = 0.024, 0.004, 0.085, np.deg2rad(30.0)
+    d = np.array([0.0, np.cos(pitch), np.sin(pitch)])  # along the spout
+    up = np.array([0.0, -np.sin(pitch), np.cos(pitch)])  # across it, in the y-z plane
+    R = np.stack([[1.0, 0, 0], d, up], axis=1)  # local x: sideways, y: along, z: across
+    base = np.array([0.0, r - 0.004, 0.006 + inner / 2])
+    mid = base + d * length / 2
+    shapes += [box_at(mid - up * (inner / 2 + t / 2), [inner / 2 + t, length / 2, t / 2], R, BLACK_TEA),
+               box_at(mid + up * (inner / 2 + t / 2), [inner / 2 + t, length / 2, t / 2], R, BLACK_TEA),
+               box_at(mid + R @ [inner / 2 + t / 2, 0, 0], [t / 2, length / 2, inner / 2], R, BLACK_TEA),
+               box_at(mid - R @ [inner / 2 + t / 2, 0, 0], [t / 2, length / 2, inner / 2], R, BLACK_TEA)]
+    tip = base + d * length
+    # Top handle: two posts and a 12 mm bar along y, 4 cm above the lid.
+    shapes += [box([-0.006, -0.045, h + 0.006], [0.006, -0.035, h + 0.047], WOOD),
+               box([-0.006, 0.035, h + 0.006], [0.006, 0.045, h + 0.047], WOOD),
+               box([-0.006, -0.045, h + 0.035], [0.006, 0.045, h + 0.047], WOOD)]
+    meta = dict(radius=r, wall=wall, height=h, handle_z=h + 0.041, spout_tip=tip.round(4).tolist(),
+                inside=dict(radius=r - wall, z=[0.006, h]))
+    return dict(bodies=dict(teapot=dict(shapes=shapes, mass=0.35)), meta=meta)
+
+
+def tea_cup() -> dict:
+    r, wall, h = 0.045, 0.004, 0.07
+    shapes = [cyl([0, 0, 0], [0, 0, 0.005], r, WHITE)] + _ring(r, wall, 0.0, h, 20, WHITE)
+    return dict(bodies=dict(tea_cup=dict(shapes=shapes, mass=0.25)), meta=dict(radius=r, wall=wall, height=h))
+
+
+def coaster() -> dict:
+    return dict(bodies=dict(coaster=dict(shapes=[cyl([0, 0, 0], [0, 0, 0.005], 0.075, WOOD)], mass=0.1)),
+                meta=dict(radius=0.075, height=0.005))
+
+
+BLACK_TEA = (90, 60, 50, 255)
+
 HOUSEHOLD = {
     # name: (shape, size, mass kg, colour); boxes: (length x, width y, height) m; cylinders: (radius, height)
     "soap": ("box", (0.09, 0.055, 0.03), 0.12, (230, 200, 220, 255)),
@@ -155,7 +212,7 @@ def storage_box() -> dict:
 BLUE_BOX = (70, 120, 180, 255)
 
 OBJECTS = dict(button=button, mouse=mouse, mousepad=mousepad, cup=cup, holder=holder, can=can, rack=rack,
-               storage_box=storage_box, **{name: (lambda n=name: household(n)) for name in HOUSEHOLD})
+               storage_box=storage_box, teapot=teapot, tea_cup=tea_cup, coaster=coaster, **{name: (lambda n=name: household(n)) for name in HOUSEHOLD})
 
 
 def write(name: str, obj: dict) -> Path:

@@ -21,8 +21,6 @@ from atg_maniskill.envs.spec import TaskSpec, Waypoint
 
 MAX_JOINT_STEP = 0.3
 """Largest joint change (rad) allowed in one 50 ms control step; more means an IK branch flip."""
-ROT_SPEED = np.deg2rad(90.0)
-"""Tcp rotation speed limit of the expert (rad/s)."""
 
 
 class ExecutionFailure(RuntimeError):
@@ -121,15 +119,16 @@ class TcpDriver:
         if bool(truncated[0]) and not self.done:
             raise ExecutionFailure("timeout", "episode step limit reached")
 
-    def move(self, T_world_goal: np.ndarray, gripper: float, speed: float, hold: int = 0) -> None:
-        """Straight line + slerp to the goal, minimum-jerk timed under the speed limits, then hold."""
+    def move(self, T_world_goal: np.ndarray, gripper: float, speed: float, rot_speed: float, hold: int = 0) -> None:
+        """Straight line + slerp to the goal, minimum-jerk timed under the speed limits (m/s, rad/s),
+        then hold."""
         start = self.T_cmd
         dist = np.linalg.norm(T_world_goal[:3, 3] - start[:3, 3])
         rots = Rotation.from_matrix(np.stack([start[:3, :3], T_world_goal[:3, :3]]))
         angle = (rots[0].inv() * rots[1]).magnitude()
         dt = 1.0 / self.unwrapped.control_freq
         # Minimum-jerk peak speed is 1.875x the mean: size the duration so the peak obeys the limit.
-        steps = max(2, int(np.ceil(1.875 * max(dist / speed, angle / ROT_SPEED) / dt)))
+        steps = max(2, int(np.ceil(1.875 * max(dist / speed, angle / rot_speed) / dt)))
         slerp = Slerp([0.0, 1.0], rots)
         for s in min_jerk(np.arange(1, steps + 1) / steps):
             T = np.eye(4)
@@ -160,7 +159,7 @@ def run_expert(env, spec: TaskSpec, variant: str) -> Recording:
                 goal[:3, 3] += wp.xyz
             else:
                 goal = T_world_ref @ waypoint_matrix(wp) @ T_carried_tcp
-            driver.move(goal, wp.gripper, wp.speed, wp.hold)
+            driver.move(goal, wp.gripper, wp.speed, np.deg2rad(wp.rot_speed), wp.hold)
             if driver.done:
                 return driver.rec
         if not driver.rec.flags or not driver.rec.flags[-1][k]:

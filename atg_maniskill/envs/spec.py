@@ -65,6 +65,8 @@ class Waypoint:
     """Control steps to stay at the waypoint once reached (e.g. while the gripper closes)."""
     speed: float = 0.25
     """Tcp speed limit on the way to this waypoint (m/s)."""
+    rot_speed: float = 90.0
+    """Tcp rotation speed limit on the way to this waypoint (deg/s)."""
     relative: bool = False
     """``xyz`` is a world-frame displacement of the tcp from where it is (``rpy`` must be zeros),
     e.g. backing off after letting go."""
