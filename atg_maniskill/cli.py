@@ -56,6 +56,21 @@ def _demos(args: argparse.Namespace) -> int:
     return 0 if len(episodes) == args.num else 1
 
 
+def _import_demos(args: argparse.Namespace) -> int:
+    """Import real-robot teleoperation logs (NPZ/CSV) by replaying them in the twin."""
+    from pathlib import Path
+
+    from atg_maniskill.demos.teleop_log import import_logs
+    from atg_maniskill.envs.spec import load_spec
+
+    out = Path(args.out or f"runs/{args.task}/imported")
+    for report in import_logs([Path(f) for f in args.files], load_spec(args.task), out):
+        print(f"{report['file']}: {report['steps']} steps, success={report['success']}, drift from the log "
+              f"max {report['max_mm']:.1f} mm / {report['max_deg']:.1f} deg, mean {report['mean_mm']:.1f} mm")
+    print(f"wrote {len(args.files)} imported demos to {out}")
+    return 0
+
+
 def _replay(argv: list[str]) -> int:
     """ManiSkill's replay tool with our envs registered; every flag is passed through."""
     from mani_skill.trajectory import replay_trajectory
@@ -86,6 +101,11 @@ def build_parser() -> argparse.ArgumentParser:
     demos.add_argument("--seed", type=int, default=0, help="first seed of the random layouts")
     demos.add_argument("--dynamics", action="store_true", help="randomize friction and mass per episode")
     demos.set_defaults(func=_demos)
+    imp = sub.add_parser("import-demos", help=_import_demos.__doc__)
+    imp.add_argument("files", nargs="+", help="teleoperation logs (.npz or .csv; format in docs/teleop_logs.md)")
+    imp.add_argument("--task", required=True, help="task name (a file stem in tasks/)")
+    imp.add_argument("--out", help="output folder (default runs/<task>/imported)")
+    imp.set_defaults(func=_import_demos)
     sub.add_parser("replay", help=_replay.__doc__ + " (see `atg replay --help`)", add_help=False)
     gen = sub.add_parser("generate", help="generate demonstrations by trial and error (not built yet)")
     gen.add_argument("task")
@@ -95,6 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from atg_maniskill.demos.collect import DemoError
+    from atg_maniskill.demos.teleop_log import LogError
     from atg_maniskill.envs.spec import SpecError
 
     argv = sys.argv[1:] if argv is None else argv
@@ -103,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (SpecError, DemoError, ValueError, FileNotFoundError) as e:
+    except (SpecError, DemoError, LogError, ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
 
