@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from mani_skill.utils.registration import register_env
 
-from atg_maniskill.envs.objects import build_actor, meta
+from atg_maniskill.envs.objects import meta
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.envs.table_top import TableTopEnv, grasped, released, upright
 
@@ -26,8 +26,8 @@ class BeveragePlacementEnv(TableTopEnv):
     TASK = "beverage_placement"
 
     def _load_objects(self, options: dict):
-        self.can = build_actor(self.scene, "can", "can", self.nominal_pose("can"))
-        self.rack = build_actor(self.scene, "rack", "rack", self.nominal_pose("rack"))
+        self.can = self.build_object("can", "can")
+        self.rack = self.build_object("rack", "rack")
         self.objects = {"can": self.can, "rack": self.rack}
         rack = meta("rack")
         self._slots = torch.tensor(rack["slots"], dtype=torch.float32, device=self.device)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import torch
 from mani_skill.utils.registration import register_env
 
-from atg_maniskill.envs.objects import build_actor
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.envs.table_top import TableTopEnv, grasped, released
 
@@ -26,8 +25,8 @@ class CupHangingEnv(TableTopEnv):
     TASK = "cup_hanging"
 
     def _load_objects(self, options: dict):
-        self.cup = build_actor(self.scene, "cup", "cup", self.nominal_pose("cup"))
-        self.holder = build_actor(self.scene, "holder", "holder", self.nominal_pose("holder"))
+        self.cup = self.build_object("cup", "cup")
+        self.holder = self.build_object("holder", "holder")
         self.objects = {"cup": self.cup, "holder": self.holder}
 
     def _evaluate(self) -> dict[str, torch.Tensor]:

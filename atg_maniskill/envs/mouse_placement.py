@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from mani_skill.utils.registration import register_env
 
-from atg_maniskill.envs.objects import build_actor, meta
+from atg_maniskill.envs.objects import meta
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.envs.table_top import TableTopEnv, grasped, released, upright
 
@@ -25,8 +25,8 @@ class MousePlacementEnv(TableTopEnv):
     TASK = "mouse_placement"
 
     def _load_objects(self, options: dict):
-        self.mouse = build_actor(self.scene, "mouse", "mouse", self.nominal_pose("mouse"))
-        self.mousepad = build_actor(self.scene, "mousepad", "mousepad", self.nominal_pose("mousepad"), kind="kinematic")
+        self.mouse = self.build_object("mouse", "mouse")
+        self.mousepad = self.build_object("mousepad", "mousepad", kind="kinematic")
         self.objects = {"mouse": self.mouse, "mousepad": self.mousepad}
 
     def _evaluate(self) -> dict[str, torch.Tensor]:

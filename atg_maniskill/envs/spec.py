@@ -41,6 +41,9 @@ class ObjectSpec:
     """Static = dynamic friction range sampled per episode when dynamics randomization is on."""
     mass_scale: tuple[float, float] | None = None
     """Range of the factor applied to the nominal mass (and inertia) when dynamics randomization is on."""
+    mesh: dict | None = None
+    """Real-to-sim: ``{file, scale, origin, mass | density}`` to use a mesh file (e.g. a scan; path
+    relative to the spec's folder) instead of the built-in asset (``envs/mesh_assets.py``)."""
 
 
 @dataclass(frozen=True)
@@ -174,15 +177,23 @@ def task_names() -> list[str]:
     return sorted(p.stem for p in SPEC_DIR.glob("*.yaml"))
 
 
-@lru_cache(maxsize=None)
-def load_spec(task: str) -> TaskSpec:
-    """The spec of ``task`` (a file stem in ``tasks/``); unknown names list the known ones."""
-    path = SPEC_DIR / f"{task}.yaml"
+def load_spec_file(path: Path) -> TaskSpec:
+    """A spec from any YAML file (e.g. a copy of a task's spec with a scanned mesh swapped in)."""
+    path = Path(path)
     if not path.is_file():
-        raise SpecError(f"unknown task {task!r}; known tasks: {', '.join(task_names())}")
+        raise SpecError(f"no spec file {path}")
     with open(path) as f:
         try:
             data = yaml.safe_load(f)
         except yaml.YAMLError as e:
             raise SpecError(f"{path}: not valid YAML ({e})") from None
     return parse_spec(data, path)
+
+
+@lru_cache(maxsize=None)
+def load_spec(task: str) -> TaskSpec:
+    """The spec of ``task`` (a file stem in ``tasks/``); unknown names list the known ones."""
+    path = SPEC_DIR / f"{task}.yaml"
+    if not path.is_file():
+        raise SpecError(f"unknown task {task!r}; known tasks: {', '.join(task_names())}")
+    return load_spec_file(path)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from mani_skill.utils.registration import register_env
 
-from atg_maniskill.envs.objects import build_actor, meta
+from atg_maniskill.envs.objects import meta
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.envs.table_top import TableTopEnv, grasped, released
 
@@ -27,7 +27,7 @@ class StorageBoxEnv(TableTopEnv):
 
     def _load_objects(self, options: dict):
         self.objects = {
-            name: build_actor(self.scene, name, name, self.nominal_pose(name)) for name in self.task_spec.objects
+            name: self.build_object(name, name) for name in self.task_spec.objects
         }
         self.items = [name for name in self.task_spec.objects if name != BOX]
 

@@ -3,6 +3,7 @@ and spec-driven object layout and dynamics randomization."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -17,7 +18,9 @@ from mani_skill.utils.structs.pose import Pose
 from mani_skill.utils.structs.types import SimConfig
 
 from atg_maniskill.agents import UR10Robotiq
-from atg_maniskill.envs.spec import ObjectSpec, TaskSpec, load_spec
+from atg_maniskill.envs.mesh_assets import add_mesh_body, load_mesh_asset
+from atg_maniskill.envs.objects import build_actor
+from atg_maniskill.envs.spec import ObjectSpec, TaskSpec, load_spec, load_spec_file
 
 TABLE_SIZE = (1.8, 1.2, 0.05)  # x, y, thickness (m); the top is the plane z = 0
 TABLE_HEIGHT = 0.75
@@ -76,10 +79,14 @@ class TableTopEnv(BaseEnv):
     agent: UR10Robotiq
 
     def __init__(self, *args, robot_uids: str = "ur10_robotiq", robot_init_qpos_noise: float = 0.0,
-                 randomize_dynamics: bool = False, **kwargs):
+                 randomize_dynamics: bool = False, task_spec: str | None = None, **kwargs):
+        """``task_spec``: path of a spec file to use instead of ``tasks/<TASK>.yaml`` (same objects,
+        e.g. with a scanned mesh swapped in)."""
         self.robot_init_qpos_noise = robot_init_qpos_noise
         self.randomize_dynamics = randomize_dynamics
-        self.task_spec: TaskSpec | None = load_spec(self.TASK) if self.TASK else None
+        self.task_spec: TaskSpec | None = (
+            load_spec_file(Path(task_spec)) if task_spec else load_spec(self.TASK) if self.TASK else None
+        )
         self.objects: dict[str, Any] = {}
         self.dynamics: dict[str, dict[str, float]] = {}
         self._nominal_mass: dict[str, tuple[float, np.ndarray]] = {}
@@ -127,6 +134,17 @@ class TableTopEnv(BaseEnv):
 
     def _load_objects(self, options: dict) -> None:
         """Build the task's actors and articulations into ``self.objects`` (none on the empty table)."""
+
+    def build_object(self, name: str, asset: str, kind: str = "dynamic"):
+        """The actor for spec object ``name``: the built-in ``asset``, or the spec's mesh file."""
+        o = self.task_spec.objects[name]
+        if o.mesh is None:
+            return build_actor(self.scene, asset, name, self.nominal_pose(name), kind)
+        mesh = load_mesh_asset(o.mesh, self.task_spec.path.parent, f"{self.task_spec.path}: objects.{name}")
+        builder = self.scene.create_actor_builder()
+        add_mesh_body(builder, mesh)
+        builder.initial_pose = self.nominal_pose(name)
+        return getattr(builder, {"dynamic": "build", "kinematic": "build_kinematic"}[kind])(name=name)
 
     def nominal_pose(self, name: str) -> sapien.Pose:
         """The spec's nominal pose of object ``name`` (used as the build-time pose)."""

@@ -8,7 +8,7 @@ import torch
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs.pose import Pose
 
-from atg_maniskill.envs.objects import build_actor, meta
+from atg_maniskill.envs.objects import meta
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.envs.table_top import TableTopEnv, grasped, released, upright
 
@@ -34,9 +34,9 @@ class TeaPouringEnv(TableTopEnv):
     TASK = "tea_pouring"
 
     def _load_objects(self, options: dict):
-        self.teapot = build_actor(self.scene, "teapot", "teapot", self.nominal_pose("teapot"))
-        self.tea_cup = build_actor(self.scene, "tea_cup", "tea_cup", self.nominal_pose("tea_cup"))
-        self.coaster = build_actor(self.scene, "coaster", "coaster", self.nominal_pose("coaster"), kind="kinematic")
+        self.teapot = self.build_object("teapot", "teapot")
+        self.tea_cup = self.build_object("tea_cup", "tea_cup")
+        self.coaster = self.build_object("coaster", "coaster", kind="kinematic")
         self.objects = {"teapot": self.teapot, "tea_cup": self.tea_cup, "coaster": self.coaster}
         material = sapien.physx.PhysxMaterial(0.3, 0.3, 0.0)
         render = sapien.render.RenderMaterial(base_color=[0.6, 0.35, 0.1, 1])

@@ -1,0 +1,109 @@
+"""Real-to-sim assets (paper IV-B): task objects from mesh files, e.g. multi-view scans.
+
+A spec object may name ``mesh: {file, scale, origin, mass | density}``; the file (OBJ, GLB or PLY,
+relative to the spec's folder) is loaded with trimesh, scaled, shifted by ``origin`` (m, after
+scaling, so that the object's frame sits at its bottom centre) and checked. Collisions are convex
+parts: CoACD's decomposition when the ``coacd`` package is installed, else the convex hull (with a
+warning: concave scans then collide as their hull). Parts are cached next to the mesh, keyed by the
+mesh's content and the settings, so every command reuses them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import sapien
+import trimesh
+
+log = logging.getLogger(__name__)
+
+MIN_SIZE, MAX_SIZE = 0.005, 1.0
+"""Plausible object extents (m) for a table-top task; outside them the units are probably wrong."""
+
+
+class MeshAssetError(ValueError):
+    """A mesh file cannot be used as a task object."""
+
+
+@dataclass(frozen=True)
+class MeshAsset:
+    visual: Path
+    scale: tuple[float, float, float]
+    offset: tuple[float, float, float]  # applied after scaling
+    parts: tuple[Path, ...]  # convex collision parts, already scaled and offset
+    density: float
+
+
+def _settings(entry: dict, where: str) -> tuple[np.ndarray, np.ndarray, float | None, float | None]:
+    unknown = set(entry) - {"file", "scale", "origin", "mass", "density"}
+    if unknown or "file" not in entry:
+        raise MeshAssetError(f"{where}: mesh needs 'file' and takes scale, origin, mass or density; got {sorted(entry)}")
+    scale = np.broadcast_to(np.asarray(entry.get("scale", 1.0), dtype=float), (3,)).copy()
+    origin = np.asarray(entry.get("origin", (0.0, 0.0, 0.0)), dtype=float)
+    mass, density = entry.get("mass"), entry.get("density")
+    if (mass is None) == (density is None):
+        raise MeshAssetError(f"{where}: give exactly one of mass (kg) or density (kg/m^3)")
+    if origin.shape != (3,) or np.any(scale <= 0):
+        raise MeshAssetError(f"{where}: scale must be positive and origin three numbers")
+    return scale, origin, mass, density
+
+
+def load_mesh_asset(entry: dict, spec_dir: Path, where: str) -> MeshAsset:
+    scale, origin, mass, density = _settings(entry, where)
+    path = (spec_dir / entry["file"]).resolve()
+    if not path.is_file():
+        raise MeshAssetError(f"{where}: mesh file {path} not found")
+    if path.suffix.lower() not in (".obj", ".glb", ".gltf", ".ply", ".stl"):
+        raise MeshAssetError(f"{where}: unsupported mesh type {path.suffix}; use OBJ, GLB or PLY")
+    try:
+        mesh = trimesh.load(path, force="mesh")
+    except Exception as e:  # trimesh raises many types for broken files
+        raise MeshAssetError(f"{where}: cannot read {path.name} ({e})") from None
+    if mesh.is_empty or len(mesh.faces) == 0:
+        raise MeshAssetError(f"{where}: {path.name} has no triangles")
+    mesh.apply_scale(scale)
+    mesh.apply_translation(origin)
+    extents = mesh.extents
+    if extents.max() > MAX_SIZE or extents.min() < MIN_SIZE:
+        raise MeshAssetError(f"{where}: {path.name} is {np.round(extents, 4).tolist()} m after scaling; "
+                             f"expected {MIN_SIZE}-{MAX_SIZE} m (wrong units? set scale, e.g. 0.001 for mm)")
+    if not mesh.is_watertight:
+        log.warning("%s: %s is not watertight (holes in the scan); its collision parts close them", where, path.name)
+    key = hashlib.sha1(path.read_bytes() + json.dumps([scale.tolist(), origin.tolist()]).encode()).hexdigest()[:12]
+    cache = path.parent / f".{path.stem}.collision-{key}"
+    parts = sorted(cache.glob("part_*.ply")) if cache.is_dir() else []
+    if not parts:
+        parts = _decompose(mesh, cache, where, path.name)
+    if density is None:  # the collision parts are what PhysX weighs
+        density = float(mass) / sum(trimesh.load(p).volume for p in parts)
+    return MeshAsset(path, tuple(scale), tuple(origin), tuple(parts), density)
+
+
+def _decompose(mesh: trimesh.Trimesh, cache: Path, where: str, name: str) -> list[Path]:
+    try:
+        import coacd
+    except ModuleNotFoundError:
+        log.warning("%s: coacd is not installed; %s collides as its convex hull (pip install coacd for a "
+                    "convex decomposition)", where, name)
+        hulls = [mesh.convex_hull]
+    else:
+        pieces = coacd.run_coacd(coacd.Mesh(mesh.vertices, mesh.faces), threshold=0.05)
+        hulls = [trimesh.Trimesh(v, f).convex_hull for v, f in pieces]
+    tmp = cache.with_name(cache.name + ".tmp")
+    tmp.mkdir(parents=True, exist_ok=True)
+    for i, hull in enumerate(hulls):
+        hull.export(tmp / f"part_{i:03d}.ply")
+    tmp.rename(cache)
+    return sorted(cache.glob("part_*.ply"))
+
+
+def add_mesh_body(builder, asset: MeshAsset) -> None:
+    """Collision parts and the visual of a mesh asset on an actor builder."""
+    for part in asset.parts:
+        builder.add_convex_collision_from_file(str(part), density=asset.density)
+    builder.add_visual_from_file(str(asset.visual), pose=sapien.Pose(p=asset.offset), scale=asset.scale)
