@@ -75,14 +75,16 @@ def test_layouts_stay_inside_the_spec_ranges_without_overlap(make_env, task):
 
 @pytest.mark.parametrize("task", TASKS)
 def test_random_actions_never_succeed(make_env, task):
-    env = make_env(load_spec(task).env_id, control_mode="pd_joint_delta_pos")
+    spec = load_spec(task)
+    env = make_env(spec.env_id, control_mode="pd_joint_delta_pos")
     env.action_space.seed(0)
+    goal_flags = [f"subtask_{k}_{s.name}" for k, s in enumerate(spec.subtasks) if s.kind != "grasp"]
     for episode in range(5):
         env.reset(seed=episode)
         for _ in range(40):
             *_, info = env.step(env.action_space.sample())
             assert not bool(info["success"][0])
-            assert all(not bool(info[k][0]) for k in info if k.startswith("subtask_") and k.endswith(("press", "place", "hang")))
+            assert not any(bool(info[k][0]) for k in goal_flags)
 
 
 @pytest.mark.parametrize("task", TASKS)
