@@ -109,14 +109,14 @@ def rack() -> dict:
     return dict(bodies=dict(rack=dict(shapes=shapes, mass=1.5)), meta=meta)
 
 
-def _ring(radius: float, wall: float, z0: float, z1: float, n: int, color, skip=()) -> list[Shape]:
-    """A cylindrical wall of ``n`` boxes (the ones listed in ``skip`` left out)."""
+def _ring(radius: float, wall: float, z0: float, z1: float, n: int, color, skip=(), start_deg: float = 0.0) -> list[Shape]:
+    """A cylindrical wall of ``n`` boxes, the first centred at ``start_deg`` (those in ``skip`` left out)."""
     half_width = np.pi * radius / n + 0.001
     out = []
     for k in range(n):
         if k in skip:
             continue
-        R = rot_z(360.0 * k / n)
+        R = rot_z(start_deg + 360.0 * k / n)
         out.append(box_at(R @ [radius - wall / 2, 0, (z0 + z1) / 2], [wall / 2, half_width, (z1 - z0) / 2], R, color))
     return out
 
@@ -124,16 +124,16 @@ def _ring(radius: float, wall: float, z0: float, z1: float, n: int, color, skip=
 def teapot() -> dict:
     """Teapot: closed body (lid on), a square spout on +y rising at 30 deg from a hole in the wall,
     and a top bar handle along y to grasp from above. Spout tip: ``meta['spout_tip']``."""
-    r, wall, h, n = 0.055, 0.005, 0.09, 12
-    # wall segment 3 faces +y (90 deg): it is cut open where the spout joins, up to the spout's roof
+    r, wall, h, n = 0.055, 0.005, 0.09, 10
+    # wall segment 0 faces +y (90 deg): it is cut open where the spout joins, up to the spout's roof
     shapes = [cyl([0, 0, 0], [0, 0, 0.006], r, BLACK_TEA), cyl([0, 0, h], [0, 0, h + 0.006], r, BLACK_TEA)]
-    shapes += _ring(r, wall, 0.0, h, n, BLACK_TEA, skip=(3,))
-    R3 = rot_z(90.0)
+    shapes += _ring(r, wall, 0.0, h, n, BLACK_TEA, skip=(0,), start_deg=90.0)
+    R0 = rot_z(90.0)
     seg_half = np.pi * r / n + 0.001
-    shapes += [box_at(R3 @ [r - wall / 2, 0, 0.062], [wall / 2, seg_half, 0.028], R3, BLACK_TEA)]
-    # Spout: a square channel (inner 24 mm) from the hole at the floor (z 0.006..0.034) outwards along
+    shapes += [box_at(R0 @ [r - wall / 2, 0, 0.063], [wall / 2, seg_half, 0.027], R0, BLACK_TEA)]
+    # Spout: a square channel (inner 26 mm) from the hole at the floor (z 0.006..0.036) outwards along
     # +y, rising 30 deg: upright, the tea rolls back into the pot; tilted well past that, it runs out.
-    inner, t, length, pitch = 0.024, 0.004, 0.085, np.deg2rad(30.0)
+    inner, t, length, pitch = 0.026, 0.004, 0.085, np.deg2rad(30.0)
     d = np.array([0.0, np.cos(pitch), np.sin(pitch)])  # along the spout
     up = np.array([0.0, -np.sin(pitch), np.cos(pitch)])  # across it, in the y-z plane
     R = np.stack([[1.0, 0, 0], d, up], axis=1)  # local x: sideways, y: along, z: across
@@ -154,7 +154,7 @@ def teapot() -> dict:
 
 
 def tea_cup() -> dict:
-    r, wall, h = 0.045, 0.004, 0.07
+    r, wall, h = 0.05, 0.004, 0.07
     shapes = [cyl([0, 0, 0], [0, 0, 0.005], r, WHITE)] + _ring(r, wall, 0.0, h, 20, WHITE)
     return dict(bodies=dict(tea_cup=dict(shapes=shapes, mass=0.25)), meta=dict(radius=r, wall=wall, height=h))
 

@@ -21,7 +21,7 @@ objects:
     friction: [0.5, 1.0]
     mass_scale: [0.8, 1.3]
   tea_cup:
-    description: white cup, 9 cm diameter, 7 cm tall
+    description: white cup, 10 cm diameter, 7 cm tall
     xy: [-0.05, 0.0]
     xy_half_range: [0.05, 0.05]
     footprint: 0.06
@@ -48,9 +48,9 @@ expert:
     - subtask: pour
       carry: teapot
       waypoints:
-        - {xyz: [-0.0907, 0, 0.2047], rpy: [0, 0, -90], gripper: -1, speed: 0.15}
-        - {xyz: [-0.0907, 0, 0.2047], rpy: [-75, 0, -90], gripper: -1, rot_speed: 60, hold: 40}
-        - {xyz: [-0.0907, 0, 0.2047], rpy: [0, 0, -90], gripper: -1, rot_speed: 60}
+        - {xyz: [-0.0797, 0, 0.1994], rpy: [0, 0, -90], gripper: -1, speed: 0.15}
+        - {xyz: [-0.0797, 0, 0.1994], rpy: [-75, 0, -90], gripper: -1, rot_speed: 60, hold: 40}
+        - {xyz: [-0.0797, 0, 0.1994], rpy: [0, 0, -90], gripper: -1, rot_speed: 60}
     - subtask: place
       carry: teapot
       waypoints: &place
@@ -63,18 +63,18 @@ expert:
     - subtask: pour
       carry: teapot
       waypoints:
-        - {xyz: [0, 0.0851, 0.2043], rpy: [0, 0, 180], gripper: -1, speed: 0.15}
-        - {xyz: [0, 0.0851, 0.2043], rpy: [-78, 0, 180], gripper: -1, rot_speed: 45, hold: 40}
-        - {xyz: [0, 0.0851, 0.2043], rpy: [0, 0, 180], gripper: -1, rot_speed: 45}
+        - {xyz: [0, 0.0861, 0.1991], rpy: [0, 0, 180], gripper: -1, speed: 0.15}
+        - {xyz: [0, 0.0861, 0.1991], rpy: [-78, 0, 180], gripper: -1, rot_speed: 45, hold: 40}
+        - {xyz: [0, 0.0861, 0.1991], rpy: [0, 0, 180], gripper: -1, rot_speed: 45}
     - {subtask: place, carry: teapot, waypoints: *place}
   pour_quick:
     - {subtask: grasp, waypoints: *grasp}
     - subtask: pour
       carry: teapot
       waypoints:
-        - {xyz: [-0.0711, 0, 0.2089], rpy: [0, 0, -90], gripper: -1, speed: 0.2}
-        - {xyz: [-0.0711, 0, 0.2089], rpy: [-85, 0, -90], gripper: -1, rot_speed: 90, hold: 30}
-        - {xyz: [-0.0711, 0, 0.2089], rpy: [0, 0, -90], gripper: -1, rot_speed: 90}
+        - {xyz: [-0.0601, 0, 0.2088], rpy: [0, 0, -90], gripper: -1, speed: 0.2}
+        - {xyz: [-0.0601, 0, 0.2088], rpy: [-85, 0, -90], gripper: -1, rot_speed: 90, hold: 30}
+        - {xyz: [-0.0601, 0, 0.2088], rpy: [0, 0, -90], gripper: -1, rot_speed: 90}
     - {subtask: place, carry: teapot, waypoints: *place}
 source_demos:
   - {variant: pour_front, object_poses: {teapot: [-0.28, -0.2, 0], tea_cup: [-0.05, 0.0, 0], coaster: [-0.3, 0.22, 0]}}

@@ -38,7 +38,7 @@ class TeaPouringEnv(TableTopEnv):
         self.tea_cup = self.build_object("tea_cup", "tea_cup")
         self.coaster = self.build_object("coaster", "coaster", kind="kinematic")
         self.objects = {"teapot": self.teapot, "tea_cup": self.tea_cup, "coaster": self.coaster}
-        material = sapien.physx.PhysxMaterial(0.3, 0.3, 0.0)
+        material = sapien.physx.PhysxMaterial(0.1, 0.1, 0.0)  # tea flows: low friction
         render = sapien.render.RenderMaterial(base_color=[0.6, 0.35, 0.1, 1])
         self.particles = []
         for i in range(NUM_PARTICLES):
