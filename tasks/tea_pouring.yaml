@@ -32,12 +32,13 @@ objects:
     footprint: 0.09
 subtasks:
   - {name: grasp, object: teapot, kind: grasp}
-  - {name: pour, object: tea_cup, kind: pour}
+  - {name: pour, object: tea_cup, kind: pour, threshold: 0.6}  # fraction of the tea in the cup
   - {name: place, object: coaster, kind: place}
 expert:
   # Grasp the 12 mm handle bar from above, fingers across it: tilting then turns the pot about the
-  # fingers' closing axis, which the pads' torsional friction holds. Pours differ in the side the
-  # spout comes from, the tilt, the height over the rim and the turning speed.
+  # fingers' closing axis, which the pads' torsional friction holds. The spout's tip ends 5 mm
+  # below the cup's rim, over its centre; pours differ in the side the spout comes from (so the tilt
+  # axis), the tilt (75/78/85 deg) and the turning speed (60/45/90 deg/s).
   pour_front:
     - subtask: grasp
       waypoints: &grasp
@@ -48,9 +49,9 @@ expert:
     - subtask: pour
       carry: teapot
       waypoints:
-        - {xyz: [-0.0797, 0, 0.1994], rpy: [0, 0, -90], gripper: -1, speed: 0.15}
-        - {xyz: [-0.0797, 0, 0.1994], rpy: [-75, 0, -90], gripper: -1, rot_speed: 60, hold: 40}
-        - {xyz: [-0.0797, 0, 0.1994], rpy: [0, 0, -90], gripper: -1, rot_speed: 60}
+        - {xyz: [-0.0917, 0, 0.1694], rpy: [0, 0, -90], gripper: -1, speed: 0.15}
+        - {xyz: [-0.0917, 0, 0.1694], rpy: [-75, 0, -90], gripper: -1, rot_speed: 60, hold: 40}
+        - {xyz: [-0.0917, 0, 0.1694], rpy: [0, 0, -90], gripper: -1, rot_speed: 60}
     - subtask: place
       carry: teapot
       waypoints: &place
@@ -63,18 +64,18 @@ expert:
     - subtask: pour
       carry: teapot
       waypoints:
-        - {xyz: [0, 0.0861, 0.1991], rpy: [0, 0, 180], gripper: -1, speed: 0.15}
-        - {xyz: [0, 0.0861, 0.1991], rpy: [-78, 0, 180], gripper: -1, rot_speed: 45, hold: 40}
-        - {xyz: [0, 0.0861, 0.1991], rpy: [0, 0, 180], gripper: -1, rot_speed: 45}
+        - {xyz: [0, 0.0861, 0.1741], rpy: [0, 0, 180], gripper: -1, speed: 0.15}
+        - {xyz: [0, 0.0861, 0.1741], rpy: [-78, 0, 180], gripper: -1, rot_speed: 45, hold: 40}
+        - {xyz: [0, 0.0861, 0.1741], rpy: [0, 0, 180], gripper: -1, rot_speed: 45}
     - {subtask: place, carry: teapot, waypoints: *place}
   pour_quick:
     - {subtask: grasp, waypoints: *grasp}
     - subtask: pour
       carry: teapot
       waypoints:
-        - {xyz: [-0.0601, 0, 0.2088], rpy: [0, 0, -90], gripper: -1, speed: 0.2}
-        - {xyz: [-0.0601, 0, 0.2088], rpy: [-85, 0, -90], gripper: -1, rot_speed: 90, hold: 30}
-        - {xyz: [-0.0601, 0, 0.2088], rpy: [0, 0, -90], gripper: -1, rot_speed: 90}
+        - {xyz: [-0.0721, 0, 0.1838], rpy: [0, 0, -90], gripper: -1, speed: 0.2}
+        - {xyz: [-0.0721, 0, 0.1838], rpy: [-85, 0, -90], gripper: -1, rot_speed: 90, hold: 30}
+        - {xyz: [-0.0721, 0, 0.1838], rpy: [0, 0, -90], gripper: -1, rot_speed: 90}
     - {subtask: place, carry: teapot, waypoints: *place}
 source_demos:
   - {variant: pour_front, object_poses: {teapot: [-0.28, -0.2, 0], tea_cup: [-0.05, 0.0, 0], coaster: [-0.3, 0.22, 0]}}

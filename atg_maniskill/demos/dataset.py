@@ -85,8 +85,9 @@ def write_dataset(out_dir: Path, env_id: str, env_kwargs: dict, max_episode_step
     return h5_path
 
 
-def read_dataset(folder: Path) -> tuple[dict, list[dict[str, Any]]]:
-    """The json metadata and, per episode, its arrays (``actions`` and the ``atg/`` extras)."""
+def read_dataset(folder: Path, actor_states: bool = False) -> tuple[dict, list[dict[str, Any]]]:
+    """The json metadata and, per episode, its arrays (``actions`` and the ``atg/`` extras; with
+    ``actor_states``, also ``actor_states``: actor name -> (T+1, 13) simulator states)."""
     h5_path, json_path = Path(folder) / "trajectory.h5", Path(folder) / "trajectory.json"
     if not h5_path.is_file() or not json_path.is_file():
         raise FileNotFoundError(f"no dataset in {folder} (expected trajectory.h5 and trajectory.json)")
@@ -98,5 +99,7 @@ def read_dataset(folder: Path) -> tuple[dict, list[dict[str, Any]]]:
             arrays = {"actions": g["actions"][()], "success": g["success"][()]}
             for key, item in g["atg"].items():
                 arrays[key] = {n: d[()] for n, d in item.items()} if isinstance(item, h5py.Group) else item[()]
+            if actor_states:
+                arrays["actor_states"] = {n: d[()] for n, d in g["env_states"]["actors"].items()}
             episodes.append(arrays)
     return info, episodes

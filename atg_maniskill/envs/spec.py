@@ -53,6 +53,9 @@ class SubtaskSpec:
     """The reference object: the skill's poses are stored in its frame."""
     kind: str
     """press | grasp | place | hang | pour: tells the offline discriminator synthesis what to look for."""
+    threshold: float | None = None
+    """A criterion the task itself states, e.g. for pour the fraction of the contents that must
+    end in the target; the env's success check and the discriminator synthesis both use it."""
 
 
 @dataclass(frozen=True)

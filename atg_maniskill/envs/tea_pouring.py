@@ -15,7 +15,6 @@ from atg_maniskill.envs.table_top import TableTopEnv, grasped, released, upright
 NUM_PARTICLES = 25
 """Rigid spheres standing in for tea; kept low for the CPU simulator (see `make bench`)."""
 PARTICLE_RADIUS = 0.005
-POURED_FRACTION = 0.6
 
 
 @register_env("ATG-TeaPouring-v1", max_episode_steps=load_spec("tea_pouring").max_episode_steps)
@@ -83,7 +82,7 @@ class TeaPouringEnv(TableTopEnv):
             (local[:, 2] - coaster["height"]).abs() <= 0.01)
         still = torch.linalg.norm(self.teapot.linear_velocity, dim=1) < 0.03
         placed = on_coaster & upright(self.teapot, 10.0) & still & released(self, self.teapot)
-        enough = poured >= POURED_FRACTION
+        enough = poured >= self.task_spec.subtasks[1].threshold
         return dict(success=enough & placed,
                     subtask_0_grasp=grasped(self, self.teapot) & (self.teapot.pose.p[:, 2] > 0.01),
                     subtask_1_pour=enough, subtask_2_place=enough & placed, poured_fraction=poured)
