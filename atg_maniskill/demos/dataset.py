@@ -85,9 +85,10 @@ def write_dataset(out_dir: Path, env_id: str, env_kwargs: dict, max_episode_step
     return h5_path
 
 
-def read_dataset(folder: Path, actor_states: bool = False) -> tuple[dict, list[dict[str, Any]]]:
+def read_dataset(folder: Path, body_states: bool = False) -> tuple[dict, list[dict[str, Any]]]:
     """The json metadata and, per episode, its arrays (``actions`` and the ``atg/`` extras; with
-    ``actor_states``, also ``actor_states``: actor name -> (T+1, 13) simulator states)."""
+    ``body_states``, also ``body_states``: actor or articulation name -> (T+1, 13) simulator
+    states of the body (of the root link): p, wxyz, linear and angular velocity)."""
     h5_path, json_path = Path(folder) / "trajectory.h5", Path(folder) / "trajectory.json"
     if not h5_path.is_file() or not json_path.is_file():
         raise FileNotFoundError(f"no dataset in {folder} (expected trajectory.h5 and trajectory.json)")
@@ -99,7 +100,9 @@ def read_dataset(folder: Path, actor_states: bool = False) -> tuple[dict, list[d
             arrays = {"actions": g["actions"][()], "success": g["success"][()]}
             for key, item in g["atg"].items():
                 arrays[key] = {n: d[()] for n, d in item.items()} if isinstance(item, h5py.Group) else item[()]
-            if actor_states:
-                arrays["actor_states"] = {n: d[()] for n, d in g["env_states"]["actors"].items()}
+            if body_states:
+                states = g["env_states"]
+                arrays["body_states"] = {n: d[()] for n, d in states["actors"].items()}
+                arrays["body_states"].update({n: d[:, :13] for n, d in states["articulations"].items()})
             episodes.append(arrays)
     return info, episodes

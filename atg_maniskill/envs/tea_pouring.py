@@ -46,7 +46,7 @@ class TeaPouringEnv(TableTopEnv):
                                          density=0.002 / (4 / 3 * np.pi * PARTICLE_RADIUS**3))
             builder.add_sphere_visual(radius=PARTICLE_RADIUS, material=render)
             builder.initial_pose = sapien.Pose(p=[0.0, 0.0, 0.5 + 0.02 * i])
-            self.particles.append(builder.build(name=f"tea_{i}"))
+            self.particles.append(builder.build(name=f"particle_{i}"))
         # Particle slots inside the teapot, in its frame: a 5 x 5 grid, 12 mm apart, on the floor.
         g = (np.arange(5) - 2) * 0.012
         grid = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)[:NUM_PARTICLES]
