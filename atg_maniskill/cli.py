@@ -71,6 +71,30 @@ def _import_demos(args: argparse.Namespace) -> int:
     return 0
 
 
+def _decompose(args: argparse.Namespace) -> int:
+    """Decompose the source demos into subtask discriminators and an object-centric skill library."""
+    from pathlib import Path
+
+    from atg_maniskill.decompose.pipeline import VLMConfig, decompose
+    from atg_maniskill.envs.spec import load_spec
+
+    spec = load_spec(args.task)
+    source = Path(args.source or f"runs/{args.task}/source")
+    out = Path(args.out or f"runs/{args.task}/skills")
+    vlm = None
+    if args.backend == "vlm":
+        if not (args.vlm_url and args.vlm_model):
+            raise ValueError("--backend vlm needs --vlm-url and --vlm-model")
+        vlm = VLMConfig(args.vlm_url, args.vlm_model, args.vlm_timeout, fallback=not args.no_fallback)
+    result = decompose(spec, source, out, args.backend, vlm)
+    if result["note"]:
+        print(f"note: {result['note']}", file=sys.stderr)
+    ends = "; ".join(str(s["subtask_ends"]) for s in result["segmentation"])
+    print(f"{args.task}: {result['backend']} discriminators segment {result['demos']} demos (ends {ends}); "
+          f"{result['skills']} skills written to {out}")
+    return 0
+
+
 def _replay(argv: list[str]) -> int:
     """ManiSkill's replay tool with our envs registered; every flag is passed through."""
     from mani_skill.trajectory import replay_trajectory
@@ -106,6 +130,17 @@ def build_parser() -> argparse.ArgumentParser:
     imp.add_argument("--task", required=True, help="task name (a file stem in tasks/)")
     imp.add_argument("--out", help="output folder (default runs/<task>/imported)")
     imp.set_defaults(func=_import_demos)
+    dec = sub.add_parser("decompose", help=_decompose.__doc__)
+    dec.add_argument("task", help="task name (a file stem in tasks/)")
+    dec.add_argument("--backend", choices=["synth", "vlm"], default="synth",
+                     help="synth: write discriminators from the demos offline; vlm: ask a VLM endpoint")
+    dec.add_argument("--source", help="source demos folder (default runs/<task>/source)")
+    dec.add_argument("--out", help="output folder (default runs/<task>/skills)")
+    dec.add_argument("--vlm-url", help="OpenAI-compatible base URL (…/v1); the key is read from ATG_VLM_API_KEY")
+    dec.add_argument("--vlm-model", help="model name sent to the endpoint")
+    dec.add_argument("--vlm-timeout", type=float, default=120.0, help="seconds to wait for the reply")
+    dec.add_argument("--no-fallback", action="store_true", help="fail instead of falling back to synth")
+    dec.set_defaults(func=_decompose)
     sub.add_parser("replay", help=_replay.__doc__ + " (see `atg replay --help`)", add_help=False)
     gen = sub.add_parser("generate", help="generate demonstrations by trial and error (not built yet)")
     gen.add_argument("task")
@@ -114,6 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from atg_maniskill.decompose.pipeline import DecompositionError
     from atg_maniskill.demos.collect import DemoError
     from atg_maniskill.demos.teleop_log import LogError
     from atg_maniskill.envs.spec import SpecError
@@ -124,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (SpecError, DemoError, LogError, ValueError, FileNotFoundError) as e:
+    except (SpecError, DemoError, LogError, DecompositionError, ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
 

@@ -111,7 +111,7 @@ def synthesize(spec: TaskSpec, demos: list[list[dict]]) -> str:
             lo = np.min(locals_, axis=0) - [0.02, 0.02, 0.015]
             hi = np.max(locals_, axis=0) + [0.02, 0.02, 0.015]
             opening = max(grips) + 0.003
-            vmax = float(np.clip(2 * max(speeds) + 0.01, 0.015, 0.05))
+            vmax = float(np.clip(2 * max(speeds) + 0.01, 0.03, 0.05))  # settled, not frozen: contact jitter
             still = f'np.linalg.norm(state["{carried}_vel"]) < {_fmt(vmax)}'
             if sub.kind == "hang":  # a hanging object may swing: its spin must settle too
                 still += f' and state["{carried}_angvel"] < {_fmt(np.clip(2 * max(spins) + 0.05, 0.1, 0.3))}'
