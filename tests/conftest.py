@@ -53,3 +53,19 @@ def make_env():
     yield make
     for env in envs:
         env.close()
+
+
+@pytest.fixture(scope="session")
+def source(tmp_path_factory):
+    """Source datasets of every task, recorded once per test session: task -> folder."""
+    from atg_maniskill.demos.collect import collect_source
+    from atg_maniskill.envs.spec import task_names
+
+    class Lazy(dict):
+        def __missing__(self, task):
+            folder = tmp_path_factory.mktemp(task)
+            collect_source(task, folder)
+            self[task] = folder
+            return folder
+
+    return Lazy()

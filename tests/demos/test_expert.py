@@ -10,23 +10,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from atg_maniskill.demos.collect import collect_retargeted, collect_source, demo_env_kwargs
+from atg_maniskill.demos.collect import collect_retargeted, demo_env_kwargs
 from atg_maniskill.demos.dataset import read_dataset
 from atg_maniskill.demos.expert import ExecutionFailure, run_expert
 from atg_maniskill.envs.spec import load_spec, task_names
 
 TASKS = task_names()
-
-
-@pytest.fixture(scope="module")
-def source(tmp_path_factory):
-    """Source datasets of every task, recorded once for this module."""
-    out = {}
-    for task in TASKS:
-        folder = tmp_path_factory.mktemp(task)
-        collect_source(task, folder)
-        out[task] = folder
-    return out
 
 
 @pytest.mark.parametrize("task", TASKS)
