@@ -39,7 +39,10 @@ docs: install
 runs/%/source/trajectory.h5: tasks/%.yaml $(STAMP)
 	$(VENV)/bin/atg demos $* --out runs/$*/source
 
-generate: install runs/$(TASK)/source/trajectory.h5
+runs/%/skills/library.json: runs/%/source/trajectory.h5
+	$(VENV)/bin/atg decompose $* --source runs/$*/source --out runs/$*/skills
+
+generate: install runs/$(TASK)/skills/library.json
 	$(VENV)/bin/atg generate $(TASK)
 
 clean:
