@@ -15,7 +15,7 @@ def _envs(args: argparse.Namespace) -> int:
     for env_id, spec in sorted(REGISTERED_ENVS.items()):
         if env_id.startswith("ATG-"):
             doc = (spec.cls.__doc__ or "").strip().splitlines()
-            print(f"{env_id:32s} {doc[0] if doc else ''}")
+            print(f"{env_id:32s} {doc[0].replace('**Task Description:**', '').strip() if doc else ''}")
     return 0
 
 

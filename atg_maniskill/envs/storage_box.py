@@ -13,7 +13,7 @@ BOX = "storage_box"
 
 
 class StorageBoxEnv(TableTopEnv):
-    """**Task Description:** put every household object on the table into the open storage box
+    """**Task Description:** put the 4, 7 or 10 household objects on the table into the open storage box
     (50 x 30 cm inside, 8 cm walls), one grasp-place pair per object in the spec's order.
 
     **Randomizations:** the objects over a 42 x 34 cm cluttered region with yaw +-90 deg, placed one
