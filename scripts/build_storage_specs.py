@@ -1,8 +1,9 @@
 """Write tasks/storage_box_t0|t1|t2.yaml: the same objects and expert, with 4, 7 or 10 objects.
 
 Each object gets a grasp-place subtask pair; the expert's waypoints follow from the object's size
-(``assets/objects/<object>/object.json``): grasp across its narrow side, 12 mm below its top (at
-least 24 mm above the table), fingers opened 3 cm wider than the object; place it in one of the box's
+(``assets/objects/<object>/object.json``): grasp across its narrow side as low as the gripper's
+body allows (its underside 5 mm over the object's top; lower grasps swing less), at least 24 mm above
+the table, fingers opened 3 cm wider than the object; place it in one of the box's
 5 x 2 cells, long side along the box's y axis, 1 cm above the floor. Variant ``forward`` fills the
 cells in order, ``reverse`` from the other end with the grasp turned 180 deg.
 Run: ``python scripts/build_storage_specs.py`` (``make assets`` does it).
@@ -33,7 +34,7 @@ def gripper_for_opening(width: float) -> float:
 
 def segments(name: str, cell: list[float], yaw: float) -> list[dict]:
     m = meta(name)
-    z = round(max(0.024, m["height"] - 0.012), 4)
+    z = round(max(0.024, m["height"] - 0.045), 4)  # as low as the gripper's body allows: less swing
     g_open = gripper_for_opening(m["width"] + 0.03)
     rpy = [180, 0, yaw]
     grasp = {"subtask": f"grasp_{name}", "waypoints": [

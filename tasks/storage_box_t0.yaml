@@ -99,15 +99,15 @@ expert:
     - xyz: [0, 0, 0.15]
       rpy: &id002 [180, 0, 0]
       gripper: 1.0
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id002
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id002
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.188]
+    - xyz: [0, 0, 0.174]
       rpy: *id002
       gripper: -1
       speed: 0.15
@@ -135,15 +135,15 @@ expert:
     - xyz: [0, 0, 0.18]
       rpy: &id003 [180, 0, 0]
       gripper: 1.0
-    - xyz: [0, 0, 0.068]
+    - xyz: [0, 0, 0.035]
       rpy: *id003
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.068]
+    - xyz: [0, 0, 0.035]
       rpy: *id003
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.218]
+    - xyz: [0, 0, 0.185]
       rpy: *id003
       gripper: -1
       speed: 0.15
@@ -171,15 +171,15 @@ expert:
     - xyz: [0, 0, 0.2]
       rpy: &id004 [180, 0, 0]
       gripper: 0.768
-    - xyz: [0, 0, 0.088]
+    - xyz: [0, 0, 0.055]
       rpy: *id004
       gripper: 0.768
       speed: 0.12
-    - xyz: [0, 0, 0.088]
+    - xyz: [0, 0, 0.055]
       rpy: *id004
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.238]
+    - xyz: [0, 0, 0.205]
       rpy: *id004
       gripper: -1
       speed: 0.15
@@ -244,15 +244,15 @@ expert:
     - xyz: [0, 0, 0.15]
       rpy: &id006 [180, 0, 180]
       gripper: 1.0
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id006
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id006
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.188]
+    - xyz: [0, 0, 0.174]
       rpy: *id006
       gripper: -1
       speed: 0.15
@@ -280,15 +280,15 @@ expert:
     - xyz: [0, 0, 0.18]
       rpy: &id007 [180, 0, 180]
       gripper: 1.0
-    - xyz: [0, 0, 0.068]
+    - xyz: [0, 0, 0.035]
       rpy: *id007
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.068]
+    - xyz: [0, 0, 0.035]
       rpy: *id007
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.218]
+    - xyz: [0, 0, 0.185]
       rpy: *id007
       gripper: -1
       speed: 0.15
@@ -316,15 +316,15 @@ expert:
     - xyz: [0, 0, 0.2]
       rpy: &id008 [180, 0, 180]
       gripper: 0.768
-    - xyz: [0, 0, 0.088]
+    - xyz: [0, 0, 0.055]
       rpy: *id008
       gripper: 0.768
       speed: 0.12
-    - xyz: [0, 0, 0.088]
+    - xyz: [0, 0, 0.055]
       rpy: *id008
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.238]
+    - xyz: [0, 0, 0.205]
       rpy: *id008
       gripper: -1
       speed: 0.15

@@ -129,15 +129,15 @@ expert:
     - xyz: [0, 0, 0.15]
       rpy: &id002 [180, 0, 0]
       gripper: 1.0
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id002
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id002
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.188]
+    - xyz: [0, 0, 0.174]
       rpy: *id002
       gripper: -1
       speed: 0.15
@@ -165,15 +165,15 @@ expert:
     - xyz: [0, 0, 0.18]
       rpy: &id003 [180, 0, 0]
       gripper: 1.0
-    - xyz: [0, 0, 0.068]
+    - xyz: [0, 0, 0.035]
       rpy: *id003
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.068]
+    - xyz: [0, 0, 0.035]
       rpy: *id003
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.218]
+    - xyz: [0, 0, 0.185]
       rpy: *id003
       gripper: -1
       speed: 0.15
@@ -201,15 +201,15 @@ expert:
     - xyz: [0, 0, 0.2]
       rpy: &id004 [180, 0, 0]
       gripper: 0.768
-    - xyz: [0, 0, 0.088]
+    - xyz: [0, 0, 0.055]
       rpy: *id004
       gripper: 0.768
       speed: 0.12
-    - xyz: [0, 0, 0.088]
+    - xyz: [0, 0, 0.055]
       rpy: *id004
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.238]
+    - xyz: [0, 0, 0.205]
       rpy: *id004
       gripper: -1
       speed: 0.15
@@ -237,15 +237,15 @@ expert:
     - xyz: [0, 0, 0.14]
       rpy: &id005 [180, 0, 0]
       gripper: 1.0
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id005
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id005
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.178]
+    - xyz: [0, 0, 0.174]
       rpy: *id005
       gripper: -1
       speed: 0.15
@@ -273,15 +273,15 @@ expert:
     - xyz: [0, 0, 0.14]
       rpy: &id006 [180, 0, 0]
       gripper: 0.684
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id006
       gripper: 0.684
       speed: 0.12
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id006
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.178]
+    - xyz: [0, 0, 0.174]
       rpy: *id006
       gripper: -1
       speed: 0.15
@@ -309,15 +309,15 @@ expert:
     - xyz: [0, 0, 0.17]
       rpy: &id007 [180, 0, 0]
       gripper: 1.0
-    - xyz: [0, 0, 0.058]
+    - xyz: [0, 0, 0.025]
       rpy: *id007
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.058]
+    - xyz: [0, 0, 0.025]
       rpy: *id007
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.208]
+    - xyz: [0, 0, 0.175]
       rpy: *id007
       gripper: -1
       speed: 0.15
@@ -382,15 +382,15 @@ expert:
     - xyz: [0, 0, 0.15]
       rpy: &id009 [180, 0, 180]
       gripper: 1.0
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id009
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id009
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.188]
+    - xyz: [0, 0, 0.174]
       rpy: *id009
       gripper: -1
       speed: 0.15
@@ -418,15 +418,15 @@ expert:
     - xyz: [0, 0, 0.18]
       rpy: &id010 [180, 0, 180]
       gripper: 1.0
-    - xyz: [0, 0, 0.068]
+    - xyz: [0, 0, 0.035]
       rpy: *id010
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.068]
+    - xyz: [0, 0, 0.035]
       rpy: *id010
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.218]
+    - xyz: [0, 0, 0.185]
       rpy: *id010
       gripper: -1
       speed: 0.15
@@ -454,15 +454,15 @@ expert:
     - xyz: [0, 0, 0.2]
       rpy: &id011 [180, 0, 180]
       gripper: 0.768
-    - xyz: [0, 0, 0.088]
+    - xyz: [0, 0, 0.055]
       rpy: *id011
       gripper: 0.768
       speed: 0.12
-    - xyz: [0, 0, 0.088]
+    - xyz: [0, 0, 0.055]
       rpy: *id011
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.238]
+    - xyz: [0, 0, 0.205]
       rpy: *id011
       gripper: -1
       speed: 0.15
@@ -490,15 +490,15 @@ expert:
     - xyz: [0, 0, 0.14]
       rpy: &id012 [180, 0, 180]
       gripper: 1.0
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id012
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id012
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.178]
+    - xyz: [0, 0, 0.174]
       rpy: *id012
       gripper: -1
       speed: 0.15
@@ -526,15 +526,15 @@ expert:
     - xyz: [0, 0, 0.14]
       rpy: &id013 [180, 0, 180]
       gripper: 0.684
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id013
       gripper: 0.684
       speed: 0.12
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id013
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.178]
+    - xyz: [0, 0, 0.174]
       rpy: *id013
       gripper: -1
       speed: 0.15
@@ -562,15 +562,15 @@ expert:
     - xyz: [0, 0, 0.17]
       rpy: &id014 [180, 0, 180]
       gripper: 1.0
-    - xyz: [0, 0, 0.058]
+    - xyz: [0, 0, 0.025]
       rpy: *id014
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.058]
+    - xyz: [0, 0, 0.025]
       rpy: *id014
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.208]
+    - xyz: [0, 0, 0.175]
       rpy: *id014
       gripper: -1
       speed: 0.15

@@ -159,15 +159,15 @@ expert:
     - xyz: [0, 0, 0.15]
       rpy: &id002 [180, 0, 0]
       gripper: 1.0
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id002
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id002
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.188]
+    - xyz: [0, 0, 0.174]
       rpy: *id002
       gripper: -1
       speed: 0.15
@@ -195,15 +195,15 @@ expert:
     - xyz: [0, 0, 0.18]
       rpy: &id003 [180, 0, 0]
       gripper: 1.0
-    - xyz: [0, 0, 0.068]
+    - xyz: [0, 0, 0.035]
       rpy: *id003
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.068]
+    - xyz: [0, 0, 0.035]
       rpy: *id003
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.218]
+    - xyz: [0, 0, 0.185]
       rpy: *id003
       gripper: -1
       speed: 0.15
@@ -231,15 +231,15 @@ expert:
     - xyz: [0, 0, 0.2]
       rpy: &id004 [180, 0, 0]
       gripper: 0.768
-    - xyz: [0, 0, 0.088]
+    - xyz: [0, 0, 0.055]
       rpy: *id004
       gripper: 0.768
       speed: 0.12
-    - xyz: [0, 0, 0.088]
+    - xyz: [0, 0, 0.055]
       rpy: *id004
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.238]
+    - xyz: [0, 0, 0.205]
       rpy: *id004
       gripper: -1
       speed: 0.15
@@ -267,15 +267,15 @@ expert:
     - xyz: [0, 0, 0.14]
       rpy: &id005 [180, 0, 0]
       gripper: 1.0
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id005
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id005
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.178]
+    - xyz: [0, 0, 0.174]
       rpy: *id005
       gripper: -1
       speed: 0.15
@@ -303,15 +303,15 @@ expert:
     - xyz: [0, 0, 0.14]
       rpy: &id006 [180, 0, 0]
       gripper: 0.684
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id006
       gripper: 0.684
       speed: 0.12
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id006
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.178]
+    - xyz: [0, 0, 0.174]
       rpy: *id006
       gripper: -1
       speed: 0.15
@@ -339,15 +339,15 @@ expert:
     - xyz: [0, 0, 0.17]
       rpy: &id007 [180, 0, 0]
       gripper: 1.0
-    - xyz: [0, 0, 0.058]
+    - xyz: [0, 0, 0.025]
       rpy: *id007
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.058]
+    - xyz: [0, 0, 0.025]
       rpy: *id007
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.208]
+    - xyz: [0, 0, 0.175]
       rpy: *id007
       gripper: -1
       speed: 0.15
@@ -411,15 +411,15 @@ expert:
     - xyz: [0, 0, 0.15]
       rpy: &id009 [180, 0, 0]
       gripper: 0.895
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id009
       gripper: 0.895
       speed: 0.12
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id009
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.188]
+    - xyz: [0, 0, 0.174]
       rpy: *id009
       gripper: -1
       speed: 0.15
@@ -447,15 +447,15 @@ expert:
     - xyz: [0, 0, 0.16]
       rpy: &id010 [180, 0, 0]
       gripper: 1.0
-    - xyz: [0, 0, 0.048]
+    - xyz: [0, 0, 0.024]
       rpy: *id010
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.048]
+    - xyz: [0, 0, 0.024]
       rpy: *id010
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.198]
+    - xyz: [0, 0, 0.174]
       rpy: *id010
       gripper: -1
       speed: 0.15
@@ -520,15 +520,15 @@ expert:
     - xyz: [0, 0, 0.15]
       rpy: &id012 [180, 0, 180]
       gripper: 1.0
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id012
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id012
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.188]
+    - xyz: [0, 0, 0.174]
       rpy: *id012
       gripper: -1
       speed: 0.15
@@ -556,15 +556,15 @@ expert:
     - xyz: [0, 0, 0.18]
       rpy: &id013 [180, 0, 180]
       gripper: 1.0
-    - xyz: [0, 0, 0.068]
+    - xyz: [0, 0, 0.035]
       rpy: *id013
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.068]
+    - xyz: [0, 0, 0.035]
       rpy: *id013
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.218]
+    - xyz: [0, 0, 0.185]
       rpy: *id013
       gripper: -1
       speed: 0.15
@@ -592,15 +592,15 @@ expert:
     - xyz: [0, 0, 0.2]
       rpy: &id014 [180, 0, 180]
       gripper: 0.768
-    - xyz: [0, 0, 0.088]
+    - xyz: [0, 0, 0.055]
       rpy: *id014
       gripper: 0.768
       speed: 0.12
-    - xyz: [0, 0, 0.088]
+    - xyz: [0, 0, 0.055]
       rpy: *id014
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.238]
+    - xyz: [0, 0, 0.205]
       rpy: *id014
       gripper: -1
       speed: 0.15
@@ -628,15 +628,15 @@ expert:
     - xyz: [0, 0, 0.14]
       rpy: &id015 [180, 0, 180]
       gripper: 1.0
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id015
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id015
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.178]
+    - xyz: [0, 0, 0.174]
       rpy: *id015
       gripper: -1
       speed: 0.15
@@ -664,15 +664,15 @@ expert:
     - xyz: [0, 0, 0.14]
       rpy: &id016 [180, 0, 180]
       gripper: 0.684
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id016
       gripper: 0.684
       speed: 0.12
-    - xyz: [0, 0, 0.028]
+    - xyz: [0, 0, 0.024]
       rpy: *id016
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.178]
+    - xyz: [0, 0, 0.174]
       rpy: *id016
       gripper: -1
       speed: 0.15
@@ -700,15 +700,15 @@ expert:
     - xyz: [0, 0, 0.17]
       rpy: &id017 [180, 0, 180]
       gripper: 1.0
-    - xyz: [0, 0, 0.058]
+    - xyz: [0, 0, 0.025]
       rpy: *id017
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.058]
+    - xyz: [0, 0, 0.025]
       rpy: *id017
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.208]
+    - xyz: [0, 0, 0.175]
       rpy: *id017
       gripper: -1
       speed: 0.15
@@ -772,15 +772,15 @@ expert:
     - xyz: [0, 0, 0.15]
       rpy: &id019 [180, 0, 180]
       gripper: 0.895
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id019
       gripper: 0.895
       speed: 0.12
-    - xyz: [0, 0, 0.038]
+    - xyz: [0, 0, 0.024]
       rpy: *id019
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.188]
+    - xyz: [0, 0, 0.174]
       rpy: *id019
       gripper: -1
       speed: 0.15
@@ -808,15 +808,15 @@ expert:
     - xyz: [0, 0, 0.16]
       rpy: &id020 [180, 0, 180]
       gripper: 1.0
-    - xyz: [0, 0, 0.048]
+    - xyz: [0, 0, 0.024]
       rpy: *id020
       gripper: 1.0
       speed: 0.12
-    - xyz: [0, 0, 0.048]
+    - xyz: [0, 0, 0.024]
       rpy: *id020
       gripper: -1
       hold: 8
-    - xyz: [0, 0, 0.198]
+    - xyz: [0, 0, 0.174]
       rpy: *id020
       gripper: -1
       speed: 0.15

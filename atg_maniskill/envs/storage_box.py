@@ -7,7 +7,7 @@ from mani_skill.utils.registration import register_env
 
 from atg_maniskill.envs.objects import meta
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.envs.table_top import TableTopEnv, grasped, released
+from atg_maniskill.envs.table_top import TableTopEnv, grasped
 
 BOX = "storage_box"
 
@@ -21,8 +21,8 @@ class StorageBoxEnv(TableTopEnv):
     with yaw +-5 deg (``tasks/storage_box_t*.yaml``); friction and mass of every object when
     ``randomize_dynamics=True``.
 
-    **Success Conditions:** every object lies inside the box's walls, below their top, released by
-    the fingers and still (< 5 cm/s).
+    **Success Conditions:** every object lies inside the box's walls, below their top, is no longer
+    held between the pads, and is still (< 5 cm/s).
     """
 
     def _load_objects(self, options: dict):
@@ -40,8 +40,10 @@ class StorageBoxEnv(TableTopEnv):
             local = (box.pose.inv() * item.pose).p
             inside = ((local[:, 0].abs() <= m["inner"][0] / 2) & (local[:, 1].abs() <= m["inner"][1] / 2)
                       & (local[:, 2] <= m["wall_height"]) & (local[:, 2] >= m["floor"] - 0.01))
-            placed = inside & released(self, item) & (torch.linalg.norm(item.linear_velocity, dim=1) < 0.05)
-            info[f"subtask_{k}_grasp_{name}"] = grasped(self, item) & (item.pose.p[:, 2] > 0.01)
+            held = grasped(self, item)
+            # let go = no longer held between the pads (a finger may still graze it among its neighbours)
+            placed = inside & ~held & (torch.linalg.norm(item.linear_velocity, dim=1) < 0.05)
+            info[f"subtask_{k}_grasp_{name}"] = held & (item.pose.p[:, 2] > 0.01)
             info[f"subtask_{k + 1}_place_{name}"] = placed
             all_placed &= placed
             k += 2
