@@ -96,7 +96,7 @@ def synthesize(spec: TaskSpec, demos: list[list[dict]]) -> str:
         elif sub.kind in ("place", "hang"):
             if carried is None:
                 raise ValueError(f"{spec.name}: {sub.kind} subtask {sub.name!r} has no grasp before it")
-            locals_, grips, speeds, spins = [], [], [], []
+            locals_, grips, spins = [], [], []
             for i, d in enumerate(demos):
                 release = _release_steps(d, cursor[i])
                 if release is None:
@@ -105,13 +105,12 @@ def synthesize(spec: TaskSpec, demos: list[list[dict]]) -> str:
                 stop = min(_close_step(d, release) or len(d), release + 40, len(d))
                 locals_ += [_local(s[f"{ref}_pose"], s[f"{carried}_pose"][:3]) for s in d[release:stop]]
                 grips.append(float(np.median([s["gripper_opening"] for s in d[max(cursor[i], release - 10):release]])))
-                speeds.append(float(np.linalg.norm(d[-1][f"{carried}_vel"])))
                 spins.append(float(d[-1][f"{carried}_angvel"]))
                 cursor[i] = release
             lo = np.min(locals_, axis=0) - [0.02, 0.02, 0.015]
             hi = np.max(locals_, axis=0) + [0.02, 0.02, 0.015]
             opening = max(grips) + 0.003
-            vmax = float(np.clip(2 * max(speeds) + 0.01, 0.03, 0.05))  # settled, not frozen: contact jitter
+            vmax = 0.05  # settled, not frozen (contact jitter and small bounces stay under it)
             still = f'np.linalg.norm(state["{carried}_vel"]) < {_fmt(vmax)}'
             if sub.kind == "hang":  # a hanging object may swing: its spin must settle too
                 still += f' and state["{carried}_angvel"] < {_fmt(np.clip(2 * max(spins) + 0.05, 0.1, 0.3))}'
