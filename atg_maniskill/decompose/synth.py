@@ -112,8 +112,9 @@ def synthesize(spec: TaskSpec, demos: list[list[dict]]) -> str:
             opening = max(grips) + 0.003
             vmax = 0.05  # settled, not frozen (contact jitter and small bounces stay under it)
             still = f'np.linalg.norm(state["{carried}_vel"]) < {_fmt(vmax)}'
-            if sub.kind == "hang":  # a hanging object may swing: its spin must settle too
-                still += f' and state["{carried}_angvel"] < {_fmt(np.clip(2 * max(spins) + 0.05, 0.1, 0.3))}'
+            # a dropped object bounces and a hanging one swings: its spin must settle too
+            spin = np.clip(2 * max(spins) + 0.05, 0.1, 0.3) if sub.kind == "hang" else 0.5
+            still += f' and state["{carried}_angvel"] < {_fmt(spin)}'
             body = (f'    """{sub.kind}({ref}): the {carried} is where the demos let go of it in the {ref}\'s frame,\n'
                     f'    the fingers have opened past their grip on it ({max(grips) * 1000:.0f} mm) and it is still."""\n'
                     f'    local = in_frame(state["{ref}_pose"], state["{carried}_pose"][:3])\n'

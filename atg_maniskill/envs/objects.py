@@ -34,7 +34,7 @@ def _volume(shape: dict) -> float:
     return 8 * s[0] * s[1] * s[2] if shape["kind"] == "box" else np.pi * s[0] ** 2 * 2 * s[1]
 
 
-def add_body(builder, asset: str, body: str, material: sapien.physx.PhysxMaterial | None = None) -> None:
+def add_body(builder, asset: str, body: str) -> None:
     """Add a body's collision shapes (at the density giving its nominal mass) and visual to an
     actor or link builder."""
     spec = load_asset(asset)["bodies"][body]
@@ -42,10 +42,9 @@ def add_body(builder, asset: str, body: str, material: sapien.physx.PhysxMateria
     for s in spec["shapes"]:
         pose = sapien.Pose(p=s["p"], q=s["q"])
         if s["kind"] == "box":
-            builder.add_box_collision(pose, s["size"], material=material, density=density)
+            builder.add_box_collision(pose, s["size"], density=density)
         else:
-            builder.add_cylinder_collision(pose * _Z_TO_X, s["size"][0], s["size"][1], material=material,
-                                           density=density)
+            builder.add_cylinder_collision(pose * _Z_TO_X, s["size"][0], s["size"][1], density=density)
     builder.add_visual_from_file(str(ASSET_DIR / "objects" / asset / spec["visual"]))
 
 

@@ -22,7 +22,7 @@ class StorageBoxEnv(TableTopEnv):
     ``randomize_dynamics=True``.
 
     **Success Conditions:** every object lies inside the box's walls, below their top, is no longer
-    held between the pads, and is still (< 5 cm/s).
+    held between the pads, and has settled (< 5 cm/s, < 0.5 rad/s).
     """
 
     def _load_objects(self, options: dict):
@@ -42,7 +42,9 @@ class StorageBoxEnv(TableTopEnv):
                       & (local[:, 2] <= m["wall_height"]) & (local[:, 2] >= m["floor"] - 0.01))
             held = grasped(self, item)
             # let go = no longer held between the pads (a finger may still graze it among its neighbours)
-            placed = inside & ~held & (torch.linalg.norm(item.linear_velocity, dim=1) < 0.05)
+            settled = (torch.linalg.norm(item.linear_velocity, dim=1) < 0.05) & (
+                torch.linalg.norm(item.angular_velocity, dim=1) < 0.5)
+            placed = inside & ~held & settled
             info[f"subtask_{k}_grasp_{name}"] = held & (item.pose.p[:, 2] > 0.01)
             info[f"subtask_{k + 1}_place_{name}"] = placed
             all_placed &= placed
