@@ -56,7 +56,7 @@ class UR10Robotiq(BaseAgent):
     arm_force_limit = [330.0, 330.0, 150.0, 54.0, 54.0, 54.0]
     gripper_stiffness = 1e4
     gripper_damping = 1e2
-    gripper_force_limit = 140.0  # Robotiq 2F-85: 20-235 N grip force
+    gripper_force_limit = 70.0  # N per finger; the Robotiq 2F-85 grips with 20-235 N
 
     @property
     def _controller_configs(self):

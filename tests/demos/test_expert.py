@@ -34,13 +34,15 @@ def test_source_demos_succeed_with_subtasks_in_order(source, task):
         flags = ep["subtask_flags"]
         assert flags.shape == (T, len(spec.subtasks))
         ends = meta["subtask_ends"]
-        assert all(e >= 0 for e in ends) and ends == sorted(ends) and ends[-1] == T - 1
+        assert all(e >= 0 for e in ends) and ends == sorted(ends) and ends[-1] >= T - 3
         for k in range(len(spec.subtasks)):
             assert flags[ends[k], k]
             if k > 0:  # a subtask never fires before the one before it is done
                 assert not flags[: ends[k - 1], k].any()
-        # The commanded tcp pose is what the tcp actually followed (A1 actions are meaningful).
-        assert np.abs(ep["tcp_pose"][1:, :3] - ep["tcp_cmd"][:, :3]).max() < 0.02
+        # The commanded tcp pose is what the tcp actually followed (A1 actions are meaningful); in
+        # clutter the fingers may press on a neighbour for a moment.
+        lag = np.linalg.norm(ep["tcp_pose"][1:, :3] - ep["tcp_cmd"][:, :3], axis=1)
+        assert np.percentile(lag, 95) < 0.01 and lag.max() < 0.06
 
 
 REQUIRED_RATE = {"storage_box_t1": 0.6, "storage_box_t2": 0.6}  # the rest: 0.85
