@@ -54,9 +54,9 @@ class UR10Robotiq(BaseAgent):
     arm_stiffness = 2e4
     arm_damping = 2e3
     arm_force_limit = [330.0, 330.0, 150.0, 54.0, 54.0, 54.0]
-    gripper_stiffness = 1e4
+    gripper_stiffness = 2e3
     gripper_damping = 1e2
-    gripper_force_limit = 70.0  # N per finger; the Robotiq 2F-85 grips with 20-235 N
+    gripper_force_limit = 140.0  # N per finger; the Robotiq 2F-85 grips with 20-235 N
 
     @property
     def _controller_configs(self):

@@ -31,6 +31,14 @@ class TeaPouringEnv(TableTopEnv):
     """
 
     TASK = "tea_pouring"
+    GRIP_STIFFNESS = 1e4
+    """The pour's tilting torque needs a 5x firmer grip than the default (a higher 2F-85 force setting)."""
+
+    def _load_agent(self, options: dict):
+        super()._load_agent(options)
+        for name in self.agent.gripper_joint_names:
+            joint = self.agent.robot.joints_map[name]
+            joint.set_drive_properties(self.GRIP_STIFFNESS, self.agent.gripper_damping, self.agent.gripper_force_limit)
 
     def _load_objects(self, options: dict):
         self.teapot = self.build_object("teapot", "teapot")
