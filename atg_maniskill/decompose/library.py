@@ -20,6 +20,8 @@ import numpy as np
 from atg_maniskill.demos.expert import pose_to_matrix, subtask_ends
 from atg_maniskill.envs.spec import TaskSpec
 
+MAX_FLICKER = 2
+"""Steps a fired discriminator may drop out for (contact jitter) before validation calls it a lapse."""
 APPROACH_MARGIN = 0.08
 """The object-centric part starts within (tcp distance at the segment's end + this) of the object (m)."""
 
@@ -52,10 +54,12 @@ def segment(flags: np.ndarray, states: list[dict], spec: TaskSpec, demo: int) ->
         starts.append(prev + (int(outside[-1]) + 1 if len(outside) else 0))
         prev = ends[k] + 1
     for k in range(len(ends) - 1):
-        lapse = np.flatnonzero(~flags[ends[k]:starts[k + 1], k])
-        if len(lapse):
+        held = flags[ends[k]:starts[k + 1], k]
+        # a flicker of a step or two (contact jitter as an object settles) is not a lapse
+        lapses = [i for i in range(len(held) - MAX_FLICKER) if not held[i:i + MAX_FLICKER + 1].any()]
+        if lapses:
             raise ValidationError(f"demo {demo}: subtask {k} ({spec.subtasks[k].name}) fires at step {ends[k]} but "
-                                  f"is false again at step {ends[k] + lapse[0]}, before subtask {k + 1} starts "
+                                  f"is false again from step {ends[k] + lapses[0]}, before subtask {k + 1} starts "
                                   f"(step {starts[k + 1]})")
     return Segmentation(ends, starts)
 
