@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ast
 import json
+import selectors
 import subprocess
 import sys
 from pathlib import Path
@@ -30,7 +31,7 @@ MEMORY_LIMIT_BYTES = 1 << 30
 BANNED_NAMES = {
     "open", "exec", "eval", "compile", "getattr", "setattr", "delattr", "globals", "locals", "vars",
     "input", "breakpoint", "help", "memoryview", "type", "object", "super", "dir", "id", "classmethod",
-    "staticmethod", "property", "exit", "quit", "print", "__import__", "__builtins__", "np_load",
+    "staticmethod", "property", "exit", "quit", "print", "__import__", "__builtins__",
 }
 BANNED_ATTRIBUTES = {
     "load", "save", "savez", "savez_compressed", "savetxt", "loadtxt", "genfromtxt", "fromfile", "tofile",
@@ -155,7 +156,6 @@ class Sandbox:
 
 def _readline(proc: subprocess.Popen, timeout_s: float) -> str | None:
     """One line from the worker, or None if it takes longer than ``timeout_s`` or dies."""
-    import selectors
 
     sel = selectors.DefaultSelector()
     sel.register(proc.stdout, selectors.EVENT_READ)
