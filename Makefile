@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml scripts/ensure_vulkan.sh
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e ".[dev]"
+	$(PY) -m pip install -q -e ".[dev,cluster]"
 	bash scripts/ensure_vulkan.sh $(PY)
 	@touch $(STAMP)
 
@@ -42,8 +42,14 @@ runs/%/source/trajectory.h5: tasks/%.yaml $(STAMP)
 runs/%/skills/library.json: runs/%/source/trajectory.h5
 	$(VENV)/bin/atg decompose $* --source runs/$*/source --out runs/$*/skills
 
+NUM ?= 500
+STRATEGY ?= weighted
+SEED ?= 0
+WORKERS ?= 2
+
+# generation resumes by itself (and does nothing when the run is complete), so it always runs.
 generate: install runs/$(TASK)/skills/library.json
-	$(VENV)/bin/atg generate $(TASK)
+	$(VENV)/bin/atg generate $(TASK) --num $(NUM) --strategy $(STRATEGY) --seed $(SEED) --workers $(WORKERS)
 
 clean:
 	rm -rf build dist *.egg-info .pytest_cache

@@ -105,12 +105,20 @@ def _replay(argv: list[str]) -> int:
     return 0
 
 
-def _not_built(step: str, issue: int):
-    def run(args: argparse.Namespace) -> int:
-        print(f"error: `atg {step}` is not built yet (tracked in issue #{issue})", file=sys.stderr)
-        return 2
+def _generate(argv: list[str]) -> int:
+    """Generate demonstrations by trial and error from the skill library (see `atg generate --help`)."""
+    import tyro
 
-    return run
+    from atg_maniskill.generate.runner import GenerateConfig, generate
+
+    cfg = tyro.cli(GenerateConfig, args=argv, prog="atg generate")
+    stats = generate(cfg)
+    failures = ", ".join(f"{k} {v}" for k, v in stats["failures"].items()) or "none"
+    smooth = "n/a" if stats["smoothness_deg_s"] is None else f"{stats['smoothness_deg_s']:.1f} deg/s"
+    print(f"{cfg.task} {cfg.strategy}: {stats['successes']}/{stats['attempts']} attempts succeeded "
+          f"({stats['success_rate']:.0%}); failures: {failures}; smoothness {smooth}; "
+          f"written to {cfg.out or f'runs/{cfg.task}/{cfg.strategy}'}")
+    return 0 if stats["successes"] >= cfg.num else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -142,9 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
     dec.add_argument("--no-fallback", action="store_true", help="fail instead of falling back to synth")
     dec.set_defaults(func=_decompose)
     sub.add_parser("replay", help=_replay.__doc__ + " (see `atg replay --help`)", add_help=False)
-    gen = sub.add_parser("generate", help="generate demonstrations by trial and error (not built yet)")
-    gen.add_argument("task")
-    gen.set_defaults(func=_not_built("generate", 6))
+    sub.add_parser("generate", help=_generate.__doc__, add_help=False)
     return parser
 
 
@@ -153,14 +159,20 @@ def main(argv: list[str] | None = None) -> int:
     from atg_maniskill.demos.collect import DemoError
     from atg_maniskill.demos.teleop_log import LogError
     from atg_maniskill.envs.spec import SpecError
+    from atg_maniskill.generate.skills import LibraryError
+    from atg_maniskill.generate.store import RunConfigError
+    from atg_maniskill.generate.workers import WorkerStartError
 
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["replay"]:  # ManiSkill's own parser takes every flag after it
         return _replay(argv[1:])
-    args = build_parser().parse_args(argv)
     try:
+        if argv[:1] == ["generate"]:  # a typed config: tyro parses it
+            return _generate(argv[1:])
+        args = build_parser().parse_args(argv)
         return args.func(args)
-    except (SpecError, DemoError, LogError, DecompositionError, ValueError, FileNotFoundError) as e:
+    except (SpecError, DemoError, LogError, DecompositionError, LibraryError, RunConfigError, WorkerStartError,
+            ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
 

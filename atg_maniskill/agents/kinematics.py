@@ -36,6 +36,16 @@ JOINT_LOWER = np.array([-2 * np.pi, -2 * np.pi, -np.pi, -2 * np.pi, -2 * np.pi, 
 JOINT_UPPER = -JOINT_LOWER
 VELOCITY_LIMIT = np.deg2rad([120.0, 120.0, 180.0, 180.0, 180.0, 180.0])
 """UR10 maximum joint speeds (rad/s): 120 deg/s base and shoulder, 180 deg/s elbow and wrists."""
+ACCELERATION_LIMIT = np.full(6, 4.0)
+"""Joint accelerations (rad/s^2) our trajectories keep to. UR publishes no per-joint bound (its
+controller accepts up to 40 rad/s^2); 4 rad/s^2 keeps a held object from slipping in the pads."""
+JERK_LIMIT = np.full(6, 40.0)
+"""Joint jerk (rad/s^3) our trajectories keep to; UR publishes none. Ten times the acceleration
+bound: full acceleration is reached in 0.1 s (two control steps)."""
+REACH = 1.4595
+"""Largest distance (m) of the tcp from the shoulder point (0, 0, d1): the radius of the workspace
+sphere. Found like MANIPULABILITY_MAX (Nelder-Mead from the best of 20 000 samples, which reach
+1.4586); ``tests/agents/test_kinematics.py`` re-checks it."""
 
 MANIPULABILITY_MAX = 0.35779
 """Upper bound P_manip^max of the Yoshikawa index (eq. 1 of the paper).

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +31,8 @@ class Episode:
     variant: str
     recording: Recording
     dynamics: dict[str, dict[str, float]]
+    extra: dict[str, Any] = field(default_factory=dict)
+    """More json metadata for the episode (generation: attempt index, skills used, strategy)."""
 
     @property
     def subtask_ends(self) -> list[int]:
@@ -75,7 +77,7 @@ def write_dataset(out_dir: Path, env_id: str, env_kwargs: dict, max_episode_step
                 episode_id=i, episode_seed=ep.seed, control_mode="pd_joint_pos",
                 elapsed_steps=len(rec.actions), success=bool(success.any()),
                 reset_kwargs=dict(seed=ep.seed, options=ep.reset_options),
-                variant=ep.variant, subtask_ends=ep.subtask_ends, dynamics=ep.dynamics,
+                variant=ep.variant, subtask_ends=ep.subtask_ends, dynamics=ep.dynamics, **ep.extra,
             ))
     info = dict(env_info=dict(env_id=env_id, env_kwargs=env_kwargs, max_episode_steps=max_episode_steps),
                 subtasks=subtask_names, episodes=meta)

@@ -127,3 +127,13 @@ def test_manipulability_max_bounds_the_index_and_is_attained():
     res = minimize(lambda x: -kin.manipulability(np.r_[0.0, x, 0.0]), start, method="Nelder-Mead",
                    options=dict(xatol=1e-10, fatol=1e-12, maxiter=4000))
     assert -res.fun == pytest.approx(kin.MANIPULABILITY_MAX, abs=2e-5)
+
+
+def test_reach_bounds_the_tcp_distance_from_the_shoulder_and_is_attained():
+    shoulder = np.array([0.0, 0.0, kin.DH_D[0]])
+    q = random_q(20000)
+    dist = np.linalg.norm(kin.fk(q)[:, :3, 3] - shoulder, axis=1)
+    assert dist.max() <= kin.REACH
+    res = minimize(lambda x: -np.linalg.norm(kin.fk(x)[:3, 3] - shoulder), q[np.argmax(dist)], method="Nelder-Mead",
+                   options=dict(xatol=1e-10, fatol=1e-12, maxiter=4000))
+    assert -res.fun == pytest.approx(kin.REACH, abs=2e-4)

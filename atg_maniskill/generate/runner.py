@@ -1,0 +1,142 @@
+"""`atg generate`: run attempts until ``num`` successes, resumably, on local workers or Ray."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Annotated, Literal
+
+import tyro
+from tqdm import tqdm
+
+from atg_maniskill.envs.spec import load_spec
+from atg_maniskill.generate.attempt import AttemptOptions
+from atg_maniskill.generate.selection import Weights
+from atg_maniskill.generate.skills import load_library
+from atg_maniskill.generate.store import RunStore, run_stats, settle
+from atg_maniskill.generate.workers import Backend, LocalPool, RayPool
+
+
+@dataclass
+class GenerateConfig:
+    """Generate demonstrations by trial and error from a task's skill library (paper IV-C)."""
+
+    task: Annotated[str, tyro.conf.Positional, tyro.conf.arg(metavar="TASK")]
+    """Task name (a file stem in tasks/)."""
+    num: int = 500
+    """Successful demonstrations to keep."""
+    strategy: Literal["weighted", "random", "nearest_object", "nearest_robot"] = "weighted"
+    """Skill selection: weighted manipulability (eq. 1-5), or MimicGen's random / nearest-neighbour."""
+    seed: int = 0
+    """Attempt i resets the scene with seed SEED + i."""
+    workers: int = 1
+    """Parallel workers (processes, or Ray tasks in flight)."""
+    lambda_manip: float = 1.0
+    """lambda_1 of eq. 4 (manipulability penalty)."""
+    lambda_prox: float = 1.0
+    """lambda_2 of eq. 4 (pose-proximity penalty)."""
+    alpha: float = 1.0
+    """Weight of the translation distance in the proximity penalty."""
+    beta: float = 1.0
+    """Weight of the rotation distance in the proximity penalty."""
+    max_attempts: int | None = None
+    """Stop after this many attempts even if short of NUM (default: 10 x NUM + 20)."""
+    action_noise: float = 0.0
+    """Std (m) of Gaussian noise added to every commanded tcp position (MimicGen uses noise too)."""
+    speed_scale: float = 0.5
+    """Fraction of the UR10's joint speed (and its square/cube of acceleration/jerk) transitions use."""
+    dynamics: bool = True
+    """Randomize object friction and mass per attempt within the spec's ranges."""
+    videos: int = 0
+    """Render the first K successes to MP4 (videos/ in the output folder)."""
+    ray_address: str | None = None
+    """Send the attempts to the Ray cluster at this address instead of local processes."""
+    skills: Path | None = None
+    """Skill library folder (default runs/<task>/skills)."""
+    out: Path | None = None
+    """Output folder (default runs/<task>/<strategy>)."""
+    progress: bool = True
+    """Show a progress bar."""
+
+
+def _backend(cfg: GenerateConfig, library, options: AttemptOptions) -> Backend:
+    if cfg.ray_address:
+        return RayPool(cfg.ray_address, cfg.workers, cfg.task, library, options)
+    return LocalPool(cfg.workers, cfg.task, library, options)
+
+
+def generate(cfg: GenerateConfig) -> dict:
+    """Run (or resume, or extend) a generation run; returns its stats (also in ``stats.json``)."""
+    spec = load_spec(cfg.task)
+    if cfg.num < 1:
+        raise ValueError(f"--num must be at least 1, got {cfg.num}")
+    if cfg.workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {cfg.workers}")
+    if min(cfg.lambda_manip, cfg.lambda_prox, cfg.alpha, cfg.beta) < 0:
+        raise ValueError("--lambda-manip, --lambda-prox, --alpha and --beta must not be negative")
+    library = load_library(cfg.skills or Path(f"runs/{cfg.task}/skills"), spec)
+    options = AttemptOptions(cfg.strategy, Weights(cfg.lambda_manip, cfg.lambda_prox, cfg.alpha, cfg.beta),
+                             cfg.action_noise, cfg.speed_scale, cfg.dynamics)
+    out = cfg.out or Path(f"runs/{cfg.task}/{cfg.strategy}")
+    max_attempts = cfg.max_attempts or 10 * cfg.num + 20
+    store = RunStore(out, dict(task=cfg.task, env_id=spec.env_id, seed=cfg.seed, library=library.digest,
+                               **asdict(options)))
+    env_kwargs = dict(control_mode="pd_joint_pos", obs_mode="state", randomize_dynamics=cfg.dynamics)
+    subtasks = [s.name for s in spec.subtasks]
+    outcomes = store.done()
+    if settle(outcomes, cfg.num, max_attempts) is not None and (previous := store.stats()) \
+            and previous["num"] == cfg.num and (out / "trajectory.h5").is_file():
+        return previous  # a finished run is not redone
+    started = time.perf_counter()
+    if settle(outcomes, cfg.num, max_attempts) is None:
+        try:
+            _run_attempts(cfg, store, outcomes, max_attempts, _backend(cfg, library, options),
+                          (spec.env_id, env_kwargs, spec.max_episode_steps, subtasks))
+        finally:
+            store.add_wall_time(time.perf_counter() - started)
+    chosen, counted = settle(outcomes, cfg.num, max_attempts)
+    store.assemble(chosen, spec.env_id, env_kwargs, spec.max_episode_steps, subtasks)
+    used: dict[str, int] = {}
+    for i in chosen:
+        for key in outcomes[i]["skills"]:
+            used[key] = used.get(key, 0) + 1
+    stats = dict(task=cfg.task, strategy=cfg.strategy, seed=cfg.seed, num=cfg.num,
+                 **run_stats([outcomes[i] for i in range(counted)]),
+                 wall_s=round(store.wall_time(), 2), workers=cfg.workers,
+                 backend="ray" if cfg.ray_address else "local", skills_used=dict(sorted(used.items())),
+                 options=asdict(options))
+    store.write_stats(stats)
+    if cfg.videos:
+        from atg_maniskill.generate.video import render_videos
+
+        render_videos(out, min(cfg.videos, len(chosen)))
+    return stats
+
+
+def _run_attempts(cfg: GenerateConfig, store: RunStore, outcomes: dict[int, dict], max_attempts: int,
+                  backend: Backend, dataset_info: tuple) -> None:
+    """Keep the backend busy with the lowest attempts not yet committed until the run is decided."""
+    in_flight: set[int] = set()
+    successes = sum(o["success"] for o in outcomes.values())
+    bar = tqdm(total=cfg.num, initial=min(successes, cfg.num), desc=f"{cfg.task} {cfg.strategy}", unit="demo",
+               disable=not cfg.progress)
+    try:
+        while settle(outcomes, cfg.num, max_attempts) is None:
+            for i in range(max_attempts):
+                if len(in_flight) >= backend.capacity:
+                    break
+                if i not in outcomes and i not in in_flight:
+                    backend.submit(i, cfg.seed + i)
+                    in_flight.add(i)
+            outcome, episode = backend.next_result()
+            store.commit(outcome, episode, *dataset_info)
+            outcomes[outcome.index] = asdict(outcome)
+            in_flight.discard(outcome.index)
+            successes += outcome.success
+            bar.n = min(successes, cfg.num)
+            bar.set_postfix(attempts=len(outcomes), rate=f"{successes / len(outcomes):.0%}")
+            bar.refresh()
+    finally:
+        bar.close()
+        backend.close()

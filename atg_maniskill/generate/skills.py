@@ -1,0 +1,69 @@
+"""The skill library as generation reads it (written by `atg decompose`, see decompose/library.py)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from atg_maniskill.envs.spec import TaskSpec
+
+
+class LibraryError(ValueError):
+    """The skill library is missing or does not belong to the task."""
+
+
+@dataclass(frozen=True)
+class Skill:
+    """One object-centric segment of one source demo."""
+
+    key: str  # e.g. "demo1_sub0"
+    demo: int
+    subtask: int
+    object: str
+    T_O_E: np.ndarray  # (K, 4, 4) tcp poses in the reference object's frame
+    gripper: np.ndarray  # (K,) gripper commands
+    T_W_O: np.ndarray  # (4, 4) the object's world pose when the source segment started
+
+    @property
+    def initiation(self) -> np.ndarray:
+        return self.T_O_E[0]
+
+
+@dataclass(frozen=True)
+class SkillLibrary:
+    folder: Path
+    skills: tuple[Skill, ...]
+    discriminators: str  # the discriminator source code
+    digest: str  # content hash of library.json, library.npz and discriminators.py
+
+    def candidates(self, subtask: int) -> list[Skill]:
+        return [s for s in self.skills if s.subtask == subtask]
+
+
+def load_library(folder: Path, spec: TaskSpec) -> SkillLibrary:
+    """Read ``library.json`` + ``library.npz`` + ``discriminators.py``; raises ``LibraryError``."""
+    folder = Path(folder)
+    files = [folder / "library.json", folder / "library.npz", folder / "discriminators.py"]
+    missing = [f.name for f in files if not f.is_file()]
+    if missing:
+        raise LibraryError(f"no skill library in {folder} (missing {', '.join(missing)}); "
+                           f"run `atg decompose {spec.name}` first")
+    digest = hashlib.sha256(b"".join(f.read_bytes() for f in files)).hexdigest()[:16]
+    entries = json.loads(files[0].read_text())["skills"]
+    skills = []
+    with np.load(files[1]) as arrays:
+        for e in entries:
+            if e["subtask"] >= len(spec.subtasks) or spec.subtasks[e["subtask"]].name != e["name"]:
+                raise LibraryError(f"{folder}: skill {e['arrays']} ({e['name']}) does not match the subtasks of "
+                                   f"{spec.name} ({', '.join(s.name for s in spec.subtasks)})")
+            key = e["arrays"]
+            skills.append(Skill(key, e["demo"], e["subtask"], e["object"], arrays[f"{key}_T_O_E"],
+                                arrays[f"{key}_gripper"], arrays[f"{key}_T_W_O"]))
+    for k, sub in enumerate(spec.subtasks):
+        if not any(s.subtask == k for s in skills):
+            raise LibraryError(f"{folder}: no skill for subtask {k} ({sub.name})")
+    return SkillLibrary(folder, tuple(skills), files[2].read_text(), digest)

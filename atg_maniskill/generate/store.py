@@ -1,0 +1,139 @@
+"""The files of a generation run, committed one attempt at a time so that a killed run resumes.
+
+``<out>/run.json``: what the run's attempts depend on (task, strategy, seed, options, library
+digest); a later command with other settings into the same folder is refused.
+``<out>/attempts/<i>.json``: attempt i's ``Outcome`` -- the commit marker, written last and atomically;
+for a success, ``<out>/attempts/<i>/trajectory.{h5,json}`` (one-episode dataset) is written before it.
+An attempt without its json is not done and is redone. When the run is complete, the dataset of the
+first ``num`` successes in attempt order, ``trajectory.h5`` + ``trajectory.json``, and ``stats.json``
+are assembled from them (atomically). Because only attempt order counts, the dataset is the same for
+any number or kind of workers.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from atg_maniskill.demos.dataset import Episode, write_dataset
+from atg_maniskill.generate.attempt import Outcome
+
+SMOOTHNESS_TOP_FRACTION = 0.05
+
+
+class RunConfigError(ValueError):
+    """The output folder holds a run made with other settings."""
+
+
+def _write_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    os.replace(tmp, path)
+
+
+class RunStore:
+    def __init__(self, out: Path, config: dict[str, Any]):
+        self.out = Path(out)
+        self.attempts = self.out / "attempts"
+        self.config = config
+        existing = self.out / "run.json"
+        if existing.is_file():
+            old = json.loads(existing.read_text())
+            changed = sorted(k for k in set(old) | set(config) if old.get(k) != config.get(k))
+            if changed:
+                raise RunConfigError(f"{self.out} holds a run with other settings ({', '.join(changed)} differ); "
+                                     "use another --out or delete the folder")
+        self.attempts.mkdir(parents=True, exist_ok=True)
+        _write_json(existing, config)
+
+    def done(self) -> dict[int, dict]:
+        """Committed outcomes by attempt index."""
+        out = {}
+        for f in self.attempts.glob("*.json"):
+            if f.stem.isdigit():
+                out[int(f.stem)] = json.loads(f.read_text())
+        return out
+
+    def commit(self, outcome: Outcome, episode: Episode | None, env_id: str, env_kwargs: dict,
+               max_episode_steps: int, subtasks: list[str]) -> None:
+        name = f"{outcome.index:06d}"
+        if episode is not None:
+            folder = self.attempts / name
+            if folder.exists():  # left by a run killed before its marker: not committed
+                shutil.rmtree(folder)
+            write_dataset(folder, env_id, env_kwargs, max_episode_steps, [episode], subtasks)
+        _write_json(self.attempts / f"{name}.json", asdict(outcome))
+
+    def assemble(self, chosen: list[int], env_id: str, env_kwargs: dict, max_episode_steps: int,
+                 subtasks: list[str]) -> Path:
+        """Merge the chosen successes (attempt indices, in order) into ``trajectory.h5`` / ``.json``."""
+        h5_path, json_path = self.out / "trajectory.h5", self.out / "trajectory.json"
+        h5_tmp, json_tmp = self.out / ".trajectory.h5.tmp", self.out / ".trajectory.json.tmp"
+        episodes = []
+        with h5py.File(h5_tmp, "w") as dst:
+            for i, index in enumerate(chosen):
+                folder = self.attempts / f"{index:06d}"
+                with h5py.File(folder / "trajectory.h5", "r") as src:
+                    src.copy(src["traj_0"], dst, name=f"traj_{i}")
+                meta = json.loads((folder / "trajectory.json").read_text())["episodes"][0]
+                episodes.append(dict(meta, episode_id=i))
+        info = dict(env_info=dict(env_id=env_id, env_kwargs=env_kwargs, max_episode_steps=max_episode_steps),
+                    subtasks=subtasks, episodes=episodes)
+        json_tmp.write_text(json.dumps(info, indent=1) + "\n")
+        os.replace(h5_tmp, h5_path)
+        os.replace(json_tmp, json_path)
+        return h5_path
+
+    def write_stats(self, stats: dict[str, Any]) -> None:
+        _write_json(self.out / "stats.json", stats)
+
+    def stats(self) -> dict[str, Any] | None:
+        path = self.out / "stats.json"
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    def add_wall_time(self, seconds: float) -> None:
+        """Wall time spent attempting, summed over the commands that worked on this run."""
+        _write_json(self.out / "wall_time.json", dict(wall_s=self.wall_time() + seconds))
+
+    def wall_time(self) -> float:
+        path = self.out / "wall_time.json"
+        return json.loads(path.read_text())["wall_s"] if path.is_file() else 0.0
+
+
+def settle(outcomes: dict[int, dict], num: int, max_attempts: int) -> tuple[list[int], int] | None:
+    """If the committed outcomes decide the run: (the first ``num`` successes' indices, attempts
+    counted); the run is decided once attempts 0..m are all committed and hold ``num`` successes,
+    or m reaches ``max_attempts``. None while undecided."""
+    chosen = []
+    for i in range(max_attempts):
+        if i not in outcomes:
+            return None
+        if outcomes[i]["success"]:
+            chosen.append(i)
+            if len(chosen) == num:
+                return chosen, i + 1
+    return chosen, max_attempts
+
+
+def run_stats(outcomes: list[dict]) -> dict[str, Any]:
+    """attempts, successes, success_rate, failures by reason, smoothness_deg_s, sim_steps."""
+    failures: dict[str, int] = {}
+    for o in outcomes:
+        if not o["success"]:
+            failures[o["reason"]] = failures.get(o["reason"], 0) + 1
+    changes = np.concatenate([np.asarray(o["vel_change_deg_s"], dtype=float) for o in outcomes if o["success"]]
+                             or [np.zeros(0)])
+    top = np.sort(changes)[::-1][:max(1, int(np.ceil(SMOOTHNESS_TOP_FRACTION * len(changes))))]
+    successes = sum(o["success"] for o in outcomes)
+    return dict(attempts=len(outcomes), successes=successes,
+                success_rate=successes / len(outcomes) if outcomes else 0.0,
+                failures=dict(sorted(failures.items())),
+                smoothness_deg_s=float(top.mean()) if len(changes) else None,
+                sim_steps=int(sum(o["steps"] for o in outcomes)))
