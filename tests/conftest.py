@@ -69,3 +69,19 @@ def source(tmp_path_factory):
             return folder
 
     return Lazy()
+
+
+@pytest.fixture(scope="session")
+def skills(source, tmp_path_factory):
+    """Skill libraries decomposed (synth backend) from the session's source demos: task -> folder."""
+    from atg_maniskill.decompose.pipeline import decompose
+    from atg_maniskill.envs.spec import load_spec
+
+    class Lazy(dict):
+        def __missing__(self, task):
+            out = tmp_path_factory.mktemp(f"skills_{task}")
+            decompose(load_spec(task), source[task], out)
+            self[task] = out
+            return out
+
+    return Lazy()

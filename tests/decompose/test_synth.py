@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from atg_maniskill.decompose.pipeline import decompose, segment_demos
+from atg_maniskill.decompose.pipeline import segment_demos
 from atg_maniskill.decompose.synth import load_demo_states
 from atg_maniskill.demos.collect import collect_retargeted
 from atg_maniskill.demos.dataset import read_dataset
@@ -14,18 +14,6 @@ from atg_maniskill.envs.spec import load_spec, task_names
 
 TASKS = task_names()
 TOLERANCE = 3  # control steps
-
-
-@pytest.fixture(scope="module")
-def skills(source, tmp_path_factory):
-    class Lazy(dict):
-        def __missing__(self, task):
-            out = tmp_path_factory.mktemp(f"skills_{task}")
-            decompose(load_spec(task), source[task], out)
-            self[task] = out
-            return out
-
-    return Lazy()
 
 
 def _assert_close(found: list[list[int]], truth: list[list[int]], what: str):

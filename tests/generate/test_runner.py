@@ -1,0 +1,162 @@
+"""Generation runs end to end: determinism across workers and Ray, resume after kill -9, worker
+crashes, replay with ManiSkill's tool, and clear errors."""
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from atg_maniskill.generate.runner import GenerateConfig, generate
+
+TASK = "button_pressing"
+NUM = 4
+
+
+def atg(*args, env=None, cwd=None):
+    return subprocess.run([sys.executable, "-m", "atg_maniskill.cli", *map(str, args)], capture_output=True,
+                          text=True, env=env, cwd=cwd)
+
+
+def episodes(folder):
+    """(attempt indices, actions per episode) of a run's dataset."""
+    meta = json.loads((folder / "trajectory.json").read_text())["episodes"]
+    with h5py.File(folder / "trajectory.h5", "r") as f:
+        actions = [f[f"traj_{e['episode_id']}"]["actions"][()] for e in meta]
+    return [e["attempt"] for e in meta], actions
+
+
+def assert_same_run(a, b):
+    (ia, xa), (ib, xb) = episodes(a), episodes(b)
+    assert ia == ib
+    for u, v in zip(xa, xb):
+        np.testing.assert_array_equal(u, v)
+    sa, sb = (json.loads((f / "stats.json").read_text()) for f in (a, b))
+    for key in ("attempts", "successes", "failures", "smoothness_deg_s", "sim_steps", "skills_used"):
+        assert sa[key] == sb[key], key
+
+
+@pytest.fixture(scope="module")
+def reference(skills, tmp_path_factory):
+    """One uninterrupted single-worker run: the ground truth the other runs must equal."""
+    out = tmp_path_factory.mktemp("reference")
+    stats = generate(GenerateConfig(TASK, num=NUM, seed=3, skills=skills[TASK], out=out, progress=False))
+    return out, stats
+
+
+def test_a_run_keeps_num_successes_with_stats(reference):
+    out, stats = reference
+    assert stats["successes"] == NUM and stats["attempts"] >= NUM
+    assert stats["success_rate"] == pytest.approx(NUM / stats["attempts"])
+    assert sum(stats["failures"].values()) == stats["attempts"] - NUM
+    assert stats["smoothness_deg_s"] > 0 and stats["sim_steps"] > 0 and stats["wall_s"] > 0
+    attempts, actions = episodes(out)
+    assert attempts == sorted(attempts) and len(set(attempts)) == NUM
+    meta = json.loads((out / "trajectory.json").read_text())["episodes"]
+    assert all(e["episode_seed"] == 3 + e["attempt"] and e["success"] for e in meta)
+    assert all(len(e["skills"]) == 1 and e["skills"][0].endswith("_sub0") for e in meta)
+    with h5py.File(out / "trajectory.h5", "r") as f:
+        g = f["traj_0"]
+        T = len(g["actions"])
+        assert g["atg/tcp_cmd"].shape == (T, 7) and g["atg/qpos"].shape == (T + 1, 8)
+        assert g["atg/object_poses/button"].shape == (T + 1, 7) and g["success"][-1]
+
+
+def test_two_workers_give_the_same_episodes(reference, skills, tmp_path):
+    generate(GenerateConfig(TASK, num=NUM, seed=3, workers=2, skills=skills[TASK], out=tmp_path, progress=False))
+    assert_same_run(reference[0], tmp_path)
+
+
+def test_a_finished_run_is_not_redone_and_a_larger_one_extends_it(reference, skills, tmp_path):
+    shutil.copytree(reference[0], tmp_path, dirs_exist_ok=True)
+    before = {f.name: f.stat().st_mtime_ns for f in (tmp_path / "attempts").iterdir()}
+    stats = generate(GenerateConfig(TASK, num=NUM, seed=3, skills=skills[TASK], out=tmp_path, progress=False))
+    assert stats == reference[1]
+    assert {f.name: f.stat().st_mtime_ns for f in (tmp_path / "attempts").iterdir()} == before
+    bigger = generate(GenerateConfig(TASK, num=NUM + 1, seed=3, skills=skills[TASK], out=tmp_path, progress=False))
+    attempts, _ = episodes(tmp_path)
+    assert bigger["successes"] == NUM + 1 and attempts[:NUM] == episodes(reference[0])[0]
+
+
+def test_kill_9_mid_run_then_the_same_command_resumes_without_loss_or_duplicates(reference, skills, tmp_path):
+    cmd = [sys.executable, "-m", "atg_maniskill.cli", "generate", TASK, "--num", NUM, "--seed", 3,
+           "--skills", skills[TASK], "--out", tmp_path, "--no-progress"]
+    proc = subprocess.Popen(list(map(str, cmd)), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = time.time() + 120
+    while len(list((tmp_path / "attempts").glob("*.json"))) < 2 and time.time() < deadline:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    committed = len(list((tmp_path / "attempts").glob("*.json")))
+    assert 2 <= committed and not (tmp_path / "stats.json").exists()
+    out = subprocess.run(list(map(str, cmd)), capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert_same_run(reference[0], tmp_path)
+
+
+def test_a_crashing_worker_costs_one_attempt_and_is_replaced(skills, tmp_path):
+    env = dict(os.environ, ATG_CRASH_ATTEMPTS="1")
+    out = atg("generate", TASK, "--num", 3, "--seed", 3, "--workers", 2, "--skills", skills[TASK], "--out", tmp_path,
+              "--no-progress", env=env)
+    assert out.returncode == 0, out.stderr[-2000:]
+    stats = json.loads((tmp_path / "stats.json").read_text())
+    assert stats["successes"] == 3 and stats["failures"].get("crash") == 1
+    outcome = json.loads((tmp_path / "attempts" / "000001.json").read_text())
+    assert outcome["reason"] == "crash" and "-11" in outcome["detail"]  # SIGSEGV
+    assert 1 not in episodes(tmp_path)[0]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_ray_backend_gives_the_same_episodes(reference, skills, tmp_path):
+    ray = shutil.which("ray", path=os.path.dirname(sys.executable))
+    port = _free_port()
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
+    started = subprocess.run([ray, "start", "--head", "--port", str(port), "--num-cpus", "2", "--include-dashboard",
+                              "false", "--disable-usage-stats"], capture_output=True, text=True, env=env)
+    assert started.returncode == 0, started.stderr[-2000:]
+    try:
+        out = atg("generate", TASK, "--num", NUM, "--seed", 3, "--workers", 2, "--skills", skills[TASK], "--out",
+                  tmp_path, "--no-progress", "--ray-address", f"127.0.0.1:{port}", env=env)
+        assert out.returncode == 0, out.stderr[-2000:]
+    finally:
+        subprocess.run([ray, "stop", "--force"], capture_output=True, env=env)
+    assert_same_run(reference[0], tmp_path)
+    assert json.loads((tmp_path / "stats.json").read_text())["backend"] == "ray"
+
+
+def test_generated_episodes_replay_with_maniskills_tool_and_succeed(reference, tmp_path):
+    shutil.copy(reference[0] / "trajectory.h5", tmp_path)
+    shutil.copy(reference[0] / "trajectory.json", tmp_path)
+    out = atg("replay", "--traj-path", tmp_path / "trajectory.h5", "--use-first-env-state", "--save-traj", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-2000:]
+    replayed = json.loads(next(tmp_path.glob("trajectory.state.pd_joint_pos.*.json")).read_text())["episodes"]
+    assert len(replayed) == NUM and all(e["success"] for e in replayed)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--num", "0"], "error: --num must be at least 1, got 0"),
+    (["--skills", "/nonexistent"], "error: no skill library in /nonexistent"),
+])
+def test_bad_input_is_one_clear_error(args, message, tmp_path):
+    out = atg("generate", TASK, "--out", tmp_path, *args)
+    assert out.returncode == 1 and out.stderr.strip().splitlines()[-1].startswith(message)
+    assert "Traceback" not in out.stderr
+
+
+def test_an_output_folder_of_another_run_is_refused(reference, skills, tmp_path):
+    shutil.copytree(reference[0], tmp_path, dirs_exist_ok=True)
+    out = atg("generate", TASK, "--num", NUM, "--seed", 4, "--skills", skills[TASK], "--out", tmp_path)
+    assert out.returncode == 1 and "holds a run with other settings (seed differ)" in out.stderr
