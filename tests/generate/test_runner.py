@@ -160,3 +160,17 @@ def test_an_output_folder_of_another_run_is_refused(reference, skills, tmp_path)
     shutil.copytree(reference[0], tmp_path, dirs_exist_ok=True)
     out = atg("generate", TASK, "--num", NUM, "--seed", 4, "--skills", skills[TASK], "--out", tmp_path)
     assert out.returncode == 1 and "holds a run with other settings (seed differ)" in out.stderr
+
+
+def test_videos_show_every_recorded_state(reference, tmp_path):
+    import imageio.v3 as iio
+
+    from atg_maniskill.generate.video import render_videos
+
+    for name in ("trajectory.h5", "trajectory.json"):
+        shutil.copy(reference[0] / name, tmp_path)
+    [video] = render_videos(tmp_path, 1)
+    frames = np.stack(list(iio.imiter(video)))
+    with h5py.File(tmp_path / "trajectory.h5", "r") as f:
+        assert len(frames) == len(f["traj_0"]["actions"]) + 1
+    assert frames.std() > 10  # a rendered scene, not a blank image
