@@ -1,4 +1,4 @@
-"""Benchmarks written to a JSON file (``make bench``): simulation and kinematics throughput.
+"""Benchmarks written to a JSON file (``make bench``): simulation, kinematics and generation throughput.
 
 Numbers depend on the machine; the file records which one (CPU count, platform) beside them.
 """
@@ -80,12 +80,85 @@ def kinematics_timings() -> dict[str, float]:
     }
 
 
+def skill_library(task: str, folder: Path) -> Path:
+    """Source demos and their synth decomposition, built afresh under ``folder``."""
+    from atg_maniskill.decompose.pipeline import decompose
+    from atg_maniskill.demos.collect import collect_source
+
+    collect_source(task, folder / "source")
+    decompose(load_spec(task), folder / "source", folder / "skills")
+    return folder / "skills"
+
+
+def generation_throughput(task: str, skills: Path, attempts: int, workers: int, folder: Path) -> dict[str, float]:
+    """Demos/min and attempts/min of ``atg generate`` over a fixed number of attempts, worker start included."""
+    from atg_maniskill.generate.runner import GenerateConfig, generate
+
+    stats = generate(GenerateConfig(task, num=10**6, max_attempts=attempts, workers=workers, skills=skills,
+                                    out=folder / f"{task}-w{workers}", progress=False))
+    minutes = stats["wall_s"] / 60
+    return {"attempts": stats["attempts"], "successes": stats["successes"], "wall_s": stats["wall_s"],
+            "attempts_per_min": stats["attempts"] / minutes, "demos_per_min": stats["successes"] / minutes}
+
+
+def generator_vs_ceiling(task: str, skills: Path, attempts: int) -> dict[str, float]:
+    """Control steps/s of the generator's execution (selection, transitions, IK, discriminators, recording)
+    beside a bare ``env.step`` loop replaying the same joint targets in the same scenes (resets excluded)."""
+    from atg_maniskill.generate.attempt import Attempter, AttemptOptions
+    from atg_maniskill.generate.skills import load_library
+
+    spec = load_spec(task)
+    attempter = Attempter(spec, load_library(skills, spec), AttemptOptions())
+    env, replays, gen_steps, gen_s = attempter.env, [], 0, 0.0
+    for i in range(attempts):
+        start = time.perf_counter()
+        env.reset(seed=i, options=dict(reconfigure=True))
+        reset_s = time.perf_counter() - start
+        start = time.perf_counter()
+        outcome, episode = attempter.run(i, i)  # resets again inside: that reset's time is taken off
+        gen_s += time.perf_counter() - start - reset_s
+        gen_steps += outcome.steps
+        if episode is not None:
+            replays.append(episode)
+    bare_steps, bare_s = 0, 0.0
+    for episode in replays:
+        env.reset(seed=episode.seed, options=dict(reconfigure=True))
+        start = time.perf_counter()
+        for action in episode.recording.actions:
+            env.step(action)
+        bare_s += time.perf_counter() - start
+        bare_steps += len(episode.recording.actions)
+    attempter.close()
+    generator, ceiling = gen_steps / gen_s, bare_steps / bare_s
+    return {"generator_steps_per_s": generator, "bare_env_step_per_s": ceiling, "ratio": generator / ceiling}
+
+
+def generation_benchmarks() -> dict[str, dict]:
+    import tempfile
+
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for task, attempts in (("button_pressing", 40), ("storage_box_t0", 6)):
+            skills = skill_library(task, Path(tmp) / task)
+            runs = {f"workers_{w}": generation_throughput(task, skills, attempts, w, Path(tmp)) for w in (1, 2)}
+            runs["speedup_2_vs_1"] = runs["workers_2"]["attempts_per_min"] / runs["workers_1"]["attempts_per_min"]
+            runs["execution"] = generator_vs_ceiling(task, skills, max(4, attempts // 4))
+            results[task] = runs
+    return results
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, default=Path("bench/results.json"))
+    parser.add_argument("--only", choices=["simulation", "generation"], help="run one group of benchmarks")
     args = parser.parse_args()
-    results = {
-        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
+    results = json.loads(args.out.read_text()) if args.only and args.out.is_file() else {}
+    results["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()}
+    if args.only in (None, "generation"):
+        results["generation"] = generation_benchmarks()
+    if args.only == "generation":
+        return _write(args.out, results)
+    results |= {
         "control_steps_per_s": {
             f"ATG-EmptyTable-v1/{mode}": control_steps_per_s("ATG-EmptyTable-v1", mode)
             for mode in ("pd_joint_pos", "pd_ee_pose")
@@ -97,10 +170,14 @@ def main() -> None:
         "expert_steps_per_s": {task: expert_steps_per_s(task) for task in task_names()},
         "kinematics": kinematics_timings(),
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_suffix(".tmp")
+    _write(args.out, results)
+
+
+def _write(out: Path, results: dict) -> None:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".tmp")
     tmp.write_text(json.dumps(results, indent=2) + "\n")
-    tmp.replace(args.out)
+    tmp.replace(out)
     print(json.dumps(results, indent=2))
 
 
