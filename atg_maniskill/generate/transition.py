@@ -7,6 +7,11 @@ the path: with q(s) from IK along the line, the joint speeds are dq/ds * ds/dt, 
 s' <= min_j v_j / max|dq_j/ds|, and likewise for acceleration and jerk (first order: it neglects
 the path's curvature in joint space, small for these short lines). A tcp speed cap keeps the line
 itself gentle. The step count follows from the limits, never from a fixed number of steps.
+
+One addition to the paper's single line: a transition that starts lower than ``CLEARANCE_Z`` first
+retreats straight up to it. Decomposed segments end where their discriminator fires -- for a place,
+with the gripper just opened inside the container -- and a single line from there to the next
+object would drag the fingers through the container's wall and the clutter beside it.
 """
 
 from __future__ import annotations
@@ -24,6 +29,9 @@ TCP_SPEED_MAX = 0.5
 """m/s along the line."""
 TCP_ROT_SPEED_MAX = np.deg2rad(90.0)
 """rad/s about the slerp axis."""
+CLEARANCE_Z = 0.15
+"""Height (m above the table) a low transition start first retreats to: above the storage box's
+8 cm walls and the tallest clutter with the fingers' 5 cm below the tcp."""
 
 
 def cartesian_path(T_from: np.ndarray, T_to: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -38,13 +46,28 @@ def cartesian_path(T_from: np.ndarray, T_to: np.ndarray, s: np.ndarray) -> np.nd
 def plan_transition(T_from: np.ndarray, T_to: np.ndarray, q_from: np.ndarray, T_base_world: np.ndarray,
                     dt: float, speed_scale: float = 1.0) -> np.ndarray:
     """World tcp poses, one per control step of ``dt`` s, from ``T_from`` (excluded) to ``T_to``
-    (included): (N, 4, 4), N = 0 when already there. Raises ``ExecutionFailure('ik')`` when the line
-    leaves the workspace or needs an IK branch change. ``speed_scale`` scales every limit's speed."""
+    (included): (N, 4, 4), N = 0 when already there; with a retreat to ``CLEARANCE_Z`` first when
+    ``T_from`` is lower. Raises ``ExecutionFailure('ik')`` when the path leaves the workspace or needs
+    an IK branch change. ``speed_scale`` scales every limit's speed."""
+    legs = []
+    if T_from[2, 3] < CLEARANCE_Z and np.linalg.norm(T_to[:2, 3] - T_from[:2, 3]) > PATH_RESOLUTION_M:
+        T_up = T_from.copy()
+        T_up[2, 3] = CLEARANCE_Z
+        poses, q_from = _line(T_from, T_up, q_from, T_base_world, dt, speed_scale)
+        legs.append(poses)
+        T_from = T_up
+    legs.append(_line(T_from, T_to, q_from, T_base_world, dt, speed_scale)[0])
+    return np.concatenate(legs)
+
+
+def _line(T_from: np.ndarray, T_to: np.ndarray, q_from: np.ndarray, T_base_world: np.ndarray,
+          dt: float, speed_scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """One straight leg, at rest at both ends: (poses (N, 4, 4), joints at its end (6,))."""
     dist = float(np.linalg.norm(T_to[:3, 3] - T_from[:3, 3]))
     angle = float((Rotation.from_matrix(T_from[:3, :3]).inv() * Rotation.from_matrix(T_to[:3, :3])).magnitude())
     n = int(np.ceil(max(dist / PATH_RESOLUTION_M, angle / PATH_RESOLUTION_RAD)))
     if n == 0:
-        return np.zeros((0, 4, 4))
+        return np.zeros((0, 4, 4)), q_from
     s_grid = np.linspace(0.0, 1.0, n + 1)
     q, seed = [], q_from
     for T in cartesian_path(T_from, T_to, s_grid):
@@ -64,7 +87,7 @@ def plan_transition(T_from: np.ndarray, T_to: np.ndarray, q_from: np.ndarray, T_
     steps = max(1, int(np.ceil(s_of_t.duration / dt)))
     s = np.array([s_of_t.at_time(min(k * dt, s_of_t.duration))[0][0] for k in range(1, steps + 1)])
     s[-1] = 1.0
-    return cartesian_path(T_from, T_to, s)
+    return cartesian_path(T_from, T_to, s), q[-1]
 
 
 def _time_profile(v_max: float, a_max: float, j_max: float) -> Trajectory:
