@@ -55,9 +55,10 @@ def test_a_line_out_of_reach_fails_as_ik():
 def test_a_low_start_retreats_straight_up_before_its_line():
     low = pose([-0.25, 0.1, 0.04])
     q_low = kin.ik(T_BASE_WORLD @ low, q_seed=Q_NOW)[0]
-    poses = plan_transition(low, GOAL, q_low, T_BASE_WORLD, DT)
+    goal = pose([-0.1, 0.25, 0.12])
+    poses = plan_transition(low, goal, q_low, T_BASE_WORLD, DT)
     z = poses[:, 2, 3]
     rising = poses[: int(np.argmax(z >= CLEARANCE_Z - 1e-9)) + 1]
     np.testing.assert_allclose(rising[:, :2, 3], np.tile(low[:2, 3], (len(rising), 1)), atol=1e-12)
     np.testing.assert_allclose(rising[:, :3, :3], np.tile(low[:3, :3], (len(rising), 1, 1)), atol=1e-9)
-    assert z.max() == pytest.approx(CLEARANCE_Z) and np.allclose(poses[-1], GOAL)
+    assert z.max() == pytest.approx(CLEARANCE_Z) and np.allclose(poses[-1], goal)
