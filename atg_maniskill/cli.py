@@ -121,6 +121,34 @@ def _generate(argv: list[str]) -> int:
     return 0 if stats["successes"] >= cfg.num else 1
 
 
+def _train(argv: list[str]) -> int:
+    """Train a Diffusion Policy on a dataset (see `atg train --help`)."""
+    import tyro
+
+    from atg_maniskill.policy.train import TrainConfig, train
+
+    summary = train(tyro.cli(TrainConfig, args=argv, prog="atg train"))
+    print(f"trained on {summary['episodes']} demos ({summary['samples']} windows) in {summary['train_s']:.0f} s; "
+          f"loss {summary['loss_first']:.3f} -> {summary['loss_last']:.4f}")
+    return 0
+
+
+def _evaluate(argv: list[str]) -> int:
+    """Roll a trained policy out in its task (see `atg evaluate --help`)."""
+    import tyro
+
+    from atg_maniskill.policy.rollout import EvaluateConfig, evaluate
+
+    report = evaluate(tyro.cli(EvaluateConfig, args=argv, prog="atg evaluate"))
+    print(f"{report['task']}: success_once {report['success_once']:.0%}, success_at_end "
+          f"{report['success_at_end']:.0%} over {report['episodes']} episodes")
+    return 0
+
+
+TYPED_COMMANDS = {"generate": _generate, "train": _train, "evaluate": _evaluate}
+"""Subcommands with typed dataclass configs: tyro parses their flags."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="atg", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -150,7 +178,8 @@ def build_parser() -> argparse.ArgumentParser:
     dec.add_argument("--no-fallback", action="store_true", help="fail instead of falling back to synth")
     dec.set_defaults(func=_decompose)
     sub.add_parser("replay", help=_replay.__doc__ + " (see `atg replay --help`)", add_help=False)
-    sub.add_parser("generate", help=_generate.__doc__, add_help=False)
+    for name, run in TYPED_COMMANDS.items():
+        sub.add_parser(name, help=run.__doc__, add_help=False)
     return parser
 
 
@@ -162,16 +191,18 @@ def main(argv: list[str] | None = None) -> int:
     from atg_maniskill.generate.skills import LibraryError
     from atg_maniskill.generate.store import RunConfigError
     from atg_maniskill.generate.workers import WorkerStartError
+    from atg_maniskill.policy.data import PolicyDataError
 
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["replay"]:  # ManiSkill's own parser takes every flag after it
         return _replay(argv[1:])
     try:
-        if argv[:1] == ["generate"]:  # a typed config: tyro parses it
-            return _generate(argv[1:])
+        if argv[:1] and argv[0] in TYPED_COMMANDS:
+            return TYPED_COMMANDS[argv[0]](argv[1:])
         args = build_parser().parse_args(argv)
         return args.func(args)
     except (SpecError, DemoError, LogError, DecompositionError, LibraryError, RunConfigError, WorkerStartError,
+            PolicyDataError,
             ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -1,0 +1,126 @@
+"""Policy inputs and outputs from a dataset (ours: source, expert or generated demos), the min-max
+normalizer, and the training windows.
+
+Observation per step (O = 8 + 9 + 1 + 9 * objects): joint positions (8: arm + fingers), tcp pose
+(position + 6-D rotation), gripper opening, and per task object (spec order) its pose (position +
+6-D rotation). Action per step (A = 10): the commanded absolute tcp pose (position + 6-D rotation)
+and the gripper command. The 6-D rotation is the matrix's first two columns (Zhou et al.): continuous,
+unlike quaternions or Euler angles.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy.spatial.transform import Rotation
+
+from atg_maniskill.demos.dataset import read_dataset
+
+ACTION_DIM = 10
+
+
+class PolicyDataError(ValueError):
+    """A dataset or checkpoint the policy cannot use."""
+
+
+def pose_features(pose: np.ndarray) -> np.ndarray:
+    """(..., 7) p + wxyz -> (..., 9) p + the rotation matrix's first two columns."""
+    pose = np.asarray(pose, dtype=np.float64)
+    R = Rotation.from_quat(pose.reshape(-1, 7)[:, 3:], scalar_first=True).as_matrix()
+    six = np.concatenate([R[:, :, 0], R[:, :, 1]], axis=-1).reshape(*pose.shape[:-1], 6)
+    return np.concatenate([pose[..., :3], six], axis=-1)
+
+
+def features_to_matrix(f: np.ndarray) -> np.ndarray:
+    """(9,) position + 6-D rotation -> (4, 4), Gram-Schmidt on the two columns."""
+    a, b = f[3:6], f[6:9]
+    x = a / np.linalg.norm(a)
+    y = b - x * np.dot(x, b)
+    y /= np.linalg.norm(y)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([x, y, np.cross(x, y)], axis=1)
+    T[:3, 3] = f[:3]
+    return T
+
+
+def observation(qpos: np.ndarray, tcp_pose: np.ndarray, objects: list[np.ndarray]) -> np.ndarray:
+    """One step's observation vector (O,) from raw state: qpos (8,), tcp pose (7,), object poses (7,) each."""
+    qpos = np.asarray(qpos, dtype=np.float64)
+    return np.concatenate([qpos, pose_features(tcp_pose), [qpos[-2:].sum()], *[pose_features(p) for p in objects]])
+
+
+@dataclass
+class Demos:
+    """Per episode: obs (T, O) -- the state before each action -- and actions (T, A)."""
+
+    obs: list[np.ndarray]
+    actions: list[np.ndarray]
+    objects: list[str]
+    env_id: str
+    digest: str
+
+    @property
+    def mean_length(self) -> float:
+        return float(np.mean([len(a) for a in self.actions]))
+
+
+def load_demos(folder: Path, objects: list[str], limit: int | None = None) -> Demos:
+    """The first ``limit`` episodes of ``folder``'s dataset as policy arrays; raises ``PolicyDataError``."""
+    try:
+        info, episodes = read_dataset(Path(folder))
+    except FileNotFoundError as e:
+        raise PolicyDataError(str(e)) from None
+    episodes = episodes[:limit] if limit else episodes
+    if not episodes:
+        raise PolicyDataError(f"{folder}: the dataset holds no episodes")
+    obs, actions = [], []
+    for ep in episodes:
+        missing = [n for n in objects if n not in ep["object_poses"]]
+        if missing:
+            raise PolicyDataError(f"{folder}: episodes lack the poses of {', '.join(missing)}")
+        T = len(ep["tcp_cmd"])
+        obs.append(np.stack([observation(ep["qpos"][t], ep["tcp_pose"][t], [ep["object_poses"][n][t] for n in objects])
+                             for t in range(T)]).astype(np.float32))
+        actions.append(np.concatenate([pose_features(ep["tcp_cmd"]), ep["gripper_cmd"][:, None]], axis=1).astype(np.float32))
+    digest = hashlib.sha256((Path(folder) / "trajectory.h5").read_bytes()).hexdigest()[:16]
+    return Demos(obs, actions, objects, info["env_info"]["env_id"], digest)
+
+
+class Normalizer(torch.nn.Module):
+    """Min-max to [-1, 1] per dimension, fitted on the data; constant dimensions map to 0."""
+
+    def __init__(self, dim: int):
+        super().__init__()
+        self.register_buffer("low", torch.zeros(dim))
+        self.register_buffer("high", torch.ones(dim))
+
+    def fit(self, data: np.ndarray) -> "Normalizer":
+        low, high = data.min(axis=0), data.max(axis=0)
+        flat = high - low < 1e-6
+        low, high = np.where(flat, low - 1, low), np.where(flat, low + 1, high)
+        self.low.copy_(torch.as_tensor(low)), self.high.copy_(torch.as_tensor(high))
+        return self
+
+    def normalize(self, x: torch.Tensor) -> torch.Tensor:
+        return 2 * (x - self.low) / (self.high - self.low) - 1
+
+    def unnormalize(self, x: torch.Tensor) -> torch.Tensor:
+        return (x + 1) / 2 * (self.high - self.low) + self.low
+
+
+def windows(demos: Demos, obs_horizon: int, pred_horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every training sample: obs windows (N, T_obs, O) ending at step t and action windows
+    (N, T_pred, A) starting at t - T_obs + 1, padded by repeating the first/last step."""
+    obs_w, act_w = [], []
+    for obs, act in zip(demos.obs, demos.actions):
+        T = len(act)
+        for t in range(T):
+            oi = np.clip(np.arange(t - obs_horizon + 1, t + 1), 0, T - 1)
+            ai = np.clip(np.arange(t - obs_horizon + 1, t - obs_horizon + 1 + pred_horizon), 0, T - 1)
+            obs_w.append(obs[oi])
+            act_w.append(act[ai])
+    return np.stack(obs_w), np.stack(act_w)

@@ -1,0 +1,194 @@
+"""`atg train`: DDPM training of the Diffusion Policy on a dataset; the checkpoint holds everything
+inference needs (config, normalizers, EMA weights, task, dataset hash)."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+import torch
+import tyro
+from diffusers import DDIMScheduler, DDPMScheduler
+from diffusers.optimization import get_cosine_schedule_with_warmup
+from diffusers.training_utils import EMAModel
+from tqdm import tqdm
+
+from atg_maniskill.envs.spec import load_spec
+from atg_maniskill.policy.data import ACTION_DIM, Demos, Normalizer, PolicyDataError, load_demos, windows
+from atg_maniskill.policy.network import NETWORK_PRESETS, ConditionalUnet1D
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """Horizons, network and optimisation of one preset (Chi et al.'s settings unless noted)."""
+
+    network: str = "cpu"
+    obs_horizon: int = 2
+    action_horizon: int = 8
+    pred_horizon: int = 16
+    train_timesteps: int = 100
+    inference_steps: int = 10
+    """DDIM steps at inference."""
+    iters: int = 3000
+    batch_size: int = 256
+    lr: float = 1e-4
+    weight_decay: float = 1e-6
+    warmup_steps: int = 500
+    ema_power: float = 0.75
+
+
+PRESETS = {
+    "smoke": PolicyConfig(network="smoke", iters=300, batch_size=64, lr=3e-4, warmup_steps=20),
+    "cpu": PolicyConfig(network="cpu", iters=3000, batch_size=256, warmup_steps=200),
+    "paper": PolicyConfig(network="paper", iters=100_000, batch_size=256, warmup_steps=500),
+}
+
+
+def ddpm(cfg: PolicyConfig) -> DDPMScheduler:
+    return DDPMScheduler(num_train_timesteps=cfg.train_timesteps, beta_schedule="squaredcos_cap_v2",
+                         clip_sample=True, prediction_type="epsilon")
+
+
+def ddim(cfg: PolicyConfig) -> DDIMScheduler:
+    return DDIMScheduler(num_train_timesteps=cfg.train_timesteps, beta_schedule="squaredcos_cap_v2",
+                         clip_sample=True, prediction_type="epsilon", set_alpha_to_one=True, steps_offset=0)
+
+
+class DiffusionPolicy(torch.nn.Module):
+    """Normalizers + noise network; ``act`` turns an observation window into an action sequence."""
+
+    def __init__(self, cfg: PolicyConfig, obs_dim: int):
+        super().__init__()
+        self.cfg, self.obs_dim = cfg, obs_dim
+        self.obs_norm, self.action_norm = Normalizer(obs_dim), Normalizer(ACTION_DIM)
+        self.net = ConditionalUnet1D(ACTION_DIM, cfg.obs_horizon * obs_dim, NETWORK_PRESETS[cfg.network])
+        self.sampler = ddim(cfg)
+
+    def loss(self, obs: torch.Tensor, actions: torch.Tensor, scheduler: DDPMScheduler) -> torch.Tensor:
+        """obs: (B, T_obs, O), actions: (B, T_pred, A), both raw -> the epsilon-prediction MSE."""
+        cond = self.obs_norm.normalize(obs).flatten(1)
+        x0 = self.action_norm.normalize(actions)
+        noise = torch.randn_like(x0)
+        k = torch.randint(0, self.cfg.train_timesteps, (len(x0),), device=x0.device)
+        return torch.nn.functional.mse_loss(self.net(scheduler.add_noise(x0, noise, k), k, cond), noise)
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+        """obs: (B, T_obs, O) raw -> actions (B, T_action, A) raw: the executed part of the prediction."""
+        if obs.shape[1:] != (self.cfg.obs_horizon, self.obs_dim):
+            raise PolicyDataError(f"observation window of shape {tuple(obs.shape[1:])}; this policy takes "
+                                  f"({self.cfg.obs_horizon}, {self.obs_dim}) (a checkpoint from another task?)")
+        cond = self.obs_norm.normalize(obs).flatten(1)
+        x = torch.randn((len(obs), self.cfg.pred_horizon, ACTION_DIM), generator=generator, device=obs.device)
+        self.sampler.set_timesteps(self.cfg.inference_steps)
+        for k in self.sampler.timesteps:
+            eps = self.net(x, k.expand(len(x)).to(obs.device), cond)
+            x = self.sampler.step(eps, k, x).prev_sample
+        start = self.cfg.obs_horizon - 1
+        return self.action_norm.unnormalize(x[:, start:start + self.cfg.action_horizon])
+
+
+@dataclass
+class TrainConfig:
+    """Train a Diffusion Policy (DDPM, conditional 1-D U-Net) on a dataset folder."""
+
+    dataset: Annotated[Path, tyro.conf.Positional, tyro.conf.arg(metavar="DATASET_DIR")]
+    """Folder with trajectory.h5 + trajectory.json (source, expert or generated demos)."""
+    out: Path
+    """Checkpoint folder (policy.pt + config.json)."""
+    preset: Literal["smoke", "cpu", "paper"] = "cpu"
+    """Network size and schedule: smoke (seconds), cpu (minutes on 2 cores), paper (GPU)."""
+    demos: int | None = None
+    """Use only the first N episodes."""
+    seed: int = 0
+    iters: int | None = None
+    """Override the preset's iteration count."""
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    progress: bool = True
+
+
+def _device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda: no CUDA device is available")
+    return torch.device(name)
+
+
+def train(cfg: TrainConfig) -> dict:
+    """Train and write ``cfg.out``/policy.pt; returns the training summary (also in config.json)."""
+    info_path = Path(cfg.dataset) / "trajectory.json"
+    if not info_path.is_file():
+        raise PolicyDataError(f"no dataset in {cfg.dataset} (expected trajectory.h5 and trajectory.json)")
+    env_id = json.loads(info_path.read_text())["env_info"]["env_id"]
+    task = _task_of(env_id)
+    spec = load_spec(task)
+    demos = load_demos(cfg.dataset, list(spec.objects), cfg.demos)
+    pcfg = PRESETS[cfg.preset] if cfg.iters is None else replace(PRESETS[cfg.preset], iters=cfg.iters)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    device = _device(cfg.device)
+    obs_w, act_w = windows(demos, pcfg.obs_horizon, pcfg.pred_horizon)
+    policy = DiffusionPolicy(pcfg, obs_w.shape[-1])
+    policy.obs_norm.fit(obs_w.reshape(-1, obs_w.shape[-1]))
+    policy.action_norm.fit(act_w.reshape(-1, ACTION_DIM))
+    policy.to(device)
+    obs_t, act_t = torch.as_tensor(obs_w, device=device), torch.as_tensor(act_w, device=device)
+    optimizer = torch.optim.AdamW(policy.net.parameters(), lr=pcfg.lr, betas=(0.95, 0.999), weight_decay=pcfg.weight_decay)
+    schedule = get_cosine_schedule_with_warmup(optimizer, pcfg.warmup_steps, pcfg.iters)
+    ema = EMAModel(policy.net.parameters(), decay=0.9999, use_ema_warmup=True, power=pcfg.ema_power)
+    scheduler = ddpm(pcfg)
+    losses, started = [], time.perf_counter()
+    for _ in tqdm(range(pcfg.iters), desc="train", unit="it", disable=not cfg.progress):
+        idx = torch.as_tensor(rng.integers(0, len(obs_t), pcfg.batch_size), device=device)
+        loss = policy.loss(obs_t[idx], act_t[idx], scheduler)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        schedule.step()
+        ema.step(policy.net.parameters())
+        losses.append(loss.item())
+    wall = time.perf_counter() - started
+    ema.copy_to(policy.net.parameters())
+    summary = dict(task=task, env_id=env_id, dataset=str(cfg.dataset), dataset_hash=demos.digest,
+                   episodes=len(demos.obs), samples=len(obs_w), mean_episode_length=demos.mean_length,
+                   objects=demos.objects, obs_dim=int(obs_w.shape[-1]), policy=asdict(pcfg), seed=cfg.seed,
+                   device=str(device), train_s=round(wall, 2), samples_per_s=pcfg.iters * pcfg.batch_size / wall,
+                   loss_first=float(np.mean(losses[:10])), loss_last=float(np.mean(losses[-10:])))
+    save_checkpoint(cfg.out, policy.cpu(), summary)
+    return summary
+
+
+def _task_of(env_id: str) -> str:
+    from atg_maniskill.envs.spec import task_names
+
+    for task in task_names():
+        if load_spec(task).env_id == env_id:
+            return task
+    raise PolicyDataError(f"the dataset's env {env_id} is not one of our tasks")
+
+
+def save_checkpoint(out: Path, policy: DiffusionPolicy, summary: dict) -> None:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / ".policy.pt.tmp"
+    torch.save(dict(summary=summary, state=policy.state_dict()), tmp)
+    os.replace(tmp, out / "policy.pt")
+    (out / ".config.json.tmp").write_text(json.dumps(summary, indent=1) + "\n")
+    os.replace(out / ".config.json.tmp", out / "config.json")
+
+
+def load_checkpoint(folder: Path) -> tuple[DiffusionPolicy, dict]:
+    path = Path(folder) / "policy.pt"
+    if not path.is_file():
+        raise PolicyDataError(f"no checkpoint in {folder} (expected policy.pt; run `atg train` first)")
+    blob = torch.load(path, map_location="cpu", weights_only=False)
+    summary = blob["summary"]
+    policy = DiffusionPolicy(PolicyConfig(**summary["policy"]), summary["obs_dim"])
+    policy.load_state_dict(blob["state"])
+    return policy.eval(), summary

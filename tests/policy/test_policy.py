@@ -1,0 +1,79 @@
+"""Diffusion Policy: network shapes per preset, features, checkpoint round trip, clear errors."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from atg_maniskill.policy.data import ACTION_DIM, PolicyDataError, features_to_matrix, pose_features
+from atg_maniskill.policy.network import NETWORK_PRESETS, ConditionalUnet1D
+from atg_maniskill.policy.train import PRESETS, DiffusionPolicy, TrainConfig, load_checkpoint, train
+
+
+@pytest.mark.parametrize("preset", sorted(NETWORK_PRESETS))
+def test_network_output_matches_the_action_sequence_shape(preset):
+    cfg = PRESETS[preset]
+    obs_dim = 35
+    net = ConditionalUnet1D(ACTION_DIM, cfg.obs_horizon * obs_dim, NETWORK_PRESETS[preset])
+    x = torch.randn(3, cfg.pred_horizon, ACTION_DIM)
+    out = net(x, torch.randint(0, cfg.train_timesteps, (3,)), torch.randn(3, cfg.obs_horizon * obs_dim))
+    assert out.shape == (3, cfg.pred_horizon, ACTION_DIM)
+    policy = DiffusionPolicy(cfg, obs_dim)
+    assert policy.act(torch.randn(2, cfg.obs_horizon, obs_dim)).shape == (2, cfg.action_horizon, ACTION_DIM)
+
+
+def test_network_sizes_grow_from_smoke_to_paper():
+    count = {p: sum(t.numel() for t in ConditionalUnet1D(10, 70, s).parameters()) for p, s in NETWORK_PRESETS.items()}
+    assert count["smoke"] < count["cpu"] < count["paper"]
+    assert 3e6 < count["cpu"] < 6e6 and count["paper"] > 50e6
+
+
+def test_pose_features_round_trip_through_the_6d_rotation():
+    rng = np.random.default_rng(0)
+    q = Rotation.random(20, random_state=1).as_quat(scalar_first=True)
+    poses = np.concatenate([rng.normal(size=(20, 3)), q], axis=1)
+    feats = pose_features(poses)
+    assert feats.shape == (20, 9)
+    for p, f in zip(poses, feats):
+        T = features_to_matrix(f)
+        np.testing.assert_allclose(T[:3, :3], Rotation.from_quat(p[3:], scalar_first=True).as_matrix(), atol=1e-9)
+        np.testing.assert_allclose(T[:3, 3], p[:3])
+
+
+@pytest.fixture(scope="module")
+def smoke_checkpoint(source, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ckpt")
+    summary = train(TrainConfig(source["button_pressing"], out, preset="smoke", iters=20, progress=False))
+    return out, summary
+
+
+def test_a_checkpoint_round_trip_gives_identical_actions(smoke_checkpoint):
+    out, summary = smoke_checkpoint
+    assert summary["obs_dim"] == 8 + 9 + 1 + 9 and summary["episodes"] == 4
+    a, _ = load_checkpoint(out)
+    b, stored = load_checkpoint(out)
+    assert stored == json.loads((out / "config.json").read_text())
+    obs = torch.randn(2, a.cfg.obs_horizon, a.obs_dim)
+    actions = [p.act(obs, torch.Generator().manual_seed(5)) for p in (a, b)]
+    torch.testing.assert_close(actions[0], actions[1], rtol=0, atol=0)
+    assert torch.all(a.action_norm.high > a.action_norm.low)  # the normalizer travels in the checkpoint
+
+
+def test_bad_inputs_are_clear_errors(source, smoke_checkpoint, tmp_path):
+    with pytest.raises(PolicyDataError, match="no dataset in"):
+        train(TrainConfig(tmp_path / "nothing", tmp_path / "out", preset="smoke", iters=1, progress=False))
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    shutil.copy(source["button_pressing"] / "trajectory.h5", empty)
+    info = json.loads((source["button_pressing"] / "trajectory.json").read_text())
+    (empty / "trajectory.json").write_text(json.dumps(dict(info, episodes=[])))
+    with pytest.raises(PolicyDataError, match="holds no episodes"):
+        train(TrainConfig(empty, tmp_path / "out", preset="smoke", iters=1, progress=False))
+    with pytest.raises(PolicyDataError, match="no checkpoint in"):
+        load_checkpoint(tmp_path)
+    policy, _ = load_checkpoint(smoke_checkpoint[0])
+    with pytest.raises(PolicyDataError, match=r"this policy takes \(2, 27\)"):
+        policy.act(torch.randn(1, policy.cfg.obs_horizon, policy.obs_dim + 9))  # another task's obs size
