@@ -77,3 +77,24 @@ def test_bad_inputs_are_clear_errors(source, smoke_checkpoint, tmp_path):
     policy, _ = load_checkpoint(smoke_checkpoint[0])
     with pytest.raises(PolicyDataError, match=r"this policy takes \(2, 27\)"):
         policy.act(torch.randn(1, policy.cfg.obs_horizon, policy.obs_dim + 9))  # another task's obs size
+
+
+def test_evaluate_rolls_the_policy_out_on_unseen_seeds_and_writes_json(smoke_checkpoint, tmp_path):
+    from atg_maniskill.policy.rollout import EVAL_SEED_OFFSET, EvaluateConfig, evaluate
+
+    out, summary = smoke_checkpoint
+    report = evaluate(EvaluateConfig(out, episodes=1, seed=2, out=tmp_path / "eval.json", progress=False))
+    assert report == json.loads((tmp_path / "eval.json").read_text())
+    [episode] = report["per_episode"]
+    assert episode["seed"] == EVAL_SEED_OFFSET + 20_000 and episode["seed"] >= 2_000_000
+    assert episode["steps"] == report["max_steps"] == int(2 * summary["mean_episode_length"])
+    assert isinstance(episode["success_once"], bool) and report["success_once"] in (0.0, 1.0)
+
+
+def test_evaluating_a_missing_checkpoint_is_one_clear_error(tmp_path):
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "evaluate", str(tmp_path)], capture_output=True,
+                         text=True)
+    assert out.returncode == 1 and out.stderr.strip().splitlines()[-1].startswith("error: no checkpoint in")
