@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import sapien
 import torch
 from scipy.spatial.transform import Rotation, Slerp
 
@@ -41,8 +42,9 @@ def pose_to_matrix(raw: torch.Tensor | np.ndarray) -> np.ndarray:
 
 
 def matrix_to_pose(T: np.ndarray) -> np.ndarray:
-    """(4, 4) -> (7,) p + wxyz."""
-    return np.r_[T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat(scalar_first=True)]
+    """(4, 4) -> (7,) p + wxyz (SAPIEN's conversion, float32 precision: it runs every control step)."""
+    pose = sapien.Pose(np.asarray(T, dtype=np.float32))
+    return np.r_[pose.p, pose.q].astype(np.float64)
 
 
 def waypoint_matrix(wp: Waypoint) -> np.ndarray:
