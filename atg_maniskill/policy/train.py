@@ -130,10 +130,25 @@ def train(cfg: TrainConfig) -> dict:
     spec = load_spec(task)
     demos = load_demos(cfg.dataset, list(spec.objects), cfg.demos)
     pcfg = PRESETS[cfg.preset] if cfg.iters is None else replace(PRESETS[cfg.preset], iters=cfg.iters)
-    torch.manual_seed(cfg.seed)
-    rng = np.random.default_rng(cfg.seed)
-    device = _device(cfg.device)
-    obs_w, act_w = windows(demos, pcfg.obs_horizon, pcfg.pred_horizon)
+    started = time.perf_counter()
+    policy, losses, samples = fit(demos, pcfg, cfg.seed, _device(cfg.device), cfg.progress)
+    wall = time.perf_counter() - started
+    device = next(policy.parameters()).device
+    summary = dict(task=task, env_id=env_id, dataset=str(cfg.dataset), dataset_hash=demos.digest,
+                   episodes=len(demos.obs), samples=samples, mean_episode_length=demos.mean_length,
+                   objects=demos.objects, obs_dim=policy.obs_dim, policy=asdict(pcfg), seed=cfg.seed,
+                   device=str(device), train_s=round(wall, 2), samples_per_s=pcfg.iters * pcfg.batch_size / wall,
+                   loss_first=float(np.mean(losses[:10])), loss_last=float(np.mean(losses[-10:])))
+    save_checkpoint(cfg.out, policy.cpu(), summary)
+    return summary
+
+
+def fit(demos: Demos, pcfg: PolicyConfig, seed: int = 0, device: torch.device = torch.device("cpu"),
+        progress: bool = False) -> tuple[DiffusionPolicy, list[float], int]:
+    """Train from scratch: (the policy with its EMA weights, the loss per iteration, the window count)."""
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    obs_w, act_w = windows(demos, pcfg.obs_horizon, pcfg.pred_horizon)  # (N, T_obs, O), (N, T_pred, A)
     policy = DiffusionPolicy(pcfg, obs_w.shape[-1])
     policy.obs_norm.fit(obs_w.reshape(-1, obs_w.shape[-1]))
     policy.action_norm.fit(act_w.reshape(-1, ACTION_DIM))
@@ -143,8 +158,8 @@ def train(cfg: TrainConfig) -> dict:
     schedule = get_cosine_schedule_with_warmup(optimizer, pcfg.warmup_steps, pcfg.iters)
     ema = EMAModel(policy.net.parameters(), decay=0.9999, use_ema_warmup=True, power=pcfg.ema_power)
     scheduler = ddpm(pcfg)
-    losses, started = [], time.perf_counter()
-    for _ in tqdm(range(pcfg.iters), desc="train", unit="it", disable=not cfg.progress):
+    losses = []
+    for _ in tqdm(range(pcfg.iters), desc="train", unit="it", disable=not progress):
         idx = torch.as_tensor(rng.integers(0, len(obs_t), pcfg.batch_size), device=device)
         loss = policy.loss(obs_t[idx], act_t[idx], scheduler)
         optimizer.zero_grad()
@@ -153,15 +168,8 @@ def train(cfg: TrainConfig) -> dict:
         schedule.step()
         ema.step(policy.net.parameters())
         losses.append(loss.item())
-    wall = time.perf_counter() - started
     ema.copy_to(policy.net.parameters())
-    summary = dict(task=task, env_id=env_id, dataset=str(cfg.dataset), dataset_hash=demos.digest,
-                   episodes=len(demos.obs), samples=len(obs_w), mean_episode_length=demos.mean_length,
-                   objects=demos.objects, obs_dim=int(obs_w.shape[-1]), policy=asdict(pcfg), seed=cfg.seed,
-                   device=str(device), train_s=round(wall, 2), samples_per_s=pcfg.iters * pcfg.batch_size / wall,
-                   loss_first=float(np.mean(losses[:10])), loss_last=float(np.mean(losses[-10:])))
-    save_checkpoint(cfg.out, policy.cpu(), summary)
-    return summary
+    return policy, losses, len(obs_w)
 
 
 def _task_of(env_id: str) -> str:

@@ -98,3 +98,14 @@ def test_evaluating_a_missing_checkpoint_is_one_clear_error(tmp_path):
     out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "evaluate", str(tmp_path)], capture_output=True,
                          text=True)
     assert out.returncode == 1 and out.stderr.strip().splitlines()[-1].startswith("error: no checkpoint in")
+
+
+@pytest.mark.slow
+def test_on_one_demo_the_loss_falls_tenfold_in_a_few_hundred_iterations(source):
+    from atg_maniskill.policy.data import load_demos
+    from atg_maniskill.policy.train import PolicyConfig, fit
+
+    demos = load_demos(source["button_pressing"], ["button"], limit=1)
+    cfg = PolicyConfig(network="cpu", iters=400, batch_size=64, lr=1e-3, warmup_steps=20)
+    _, losses, _ = fit(demos, cfg, seed=0)
+    assert np.mean(losses[:10]) > 10 * np.mean(losses[-20:])
