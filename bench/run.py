@@ -10,6 +10,7 @@ import json
 import os
 import platform
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -147,16 +148,44 @@ def generation_benchmarks() -> dict[str, dict]:
     return results
 
 
+def policy_benchmarks() -> dict[str, dict[str, float]]:
+    """Per preset: inference latency of one action chunk (DDIM, the preset's steps) and training samples/s,
+    on the CPU with button pressing's observation size (27)."""
+    import torch
+
+    from atg_maniskill.policy.data import ACTION_DIM, Demos
+    from atg_maniskill.policy.train import PRESETS, DiffusionPolicy, fit
+
+    rng = np.random.default_rng(0)
+    demos = Demos([rng.normal(size=(100, 27)).astype(np.float32)], [rng.normal(size=(100, ACTION_DIM)).astype(np.float32)],
+                  ["button"], "ATG-ButtonPressing-v1", "synthetic")
+    results = {}
+    for name in ("smoke", "cpu"):
+        cfg = PRESETS[name]
+        policy = DiffusionPolicy(cfg, 27).eval()
+        obs = torch.randn(1, cfg.obs_horizon, 27)
+        ms = _us_per_call(lambda: policy.act(obs), 20) / 1000
+        iters = 20
+        start = time.perf_counter()
+        fit(demos, replace(cfg, iters=iters, warmup_steps=1))
+        samples_per_s = iters * cfg.batch_size / (time.perf_counter() - start)
+        results[name] = {"inference_ms_per_chunk": ms, "ddim_steps": cfg.inference_steps,
+                         "train_samples_per_s": samples_per_s, "batch_size": cfg.batch_size}
+    return results
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, default=Path("bench/results.json"))
-    parser.add_argument("--only", choices=["simulation", "generation"], help="run one group of benchmarks")
+    parser.add_argument("--only", choices=["simulation", "generation", "policy"], help="run one group of benchmarks")
     args = parser.parse_args()
     results = json.loads(args.out.read_text()) if args.only and args.out.is_file() else {}
     results["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()}
+    if args.only in (None, "policy"):
+        results["policy"] = policy_benchmarks()
     if args.only in (None, "generation"):
         results["generation"] = generation_benchmarks()
-    if args.only == "generation":
+    if args.only in ("generation", "policy"):
         return _write(args.out, results)
     results |= {
         "control_steps_per_s": {

@@ -3,6 +3,7 @@ crashes, replay with ManiSkill's tool, and clear errors."""
 
 import json
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -123,7 +124,8 @@ def _free_port() -> int:
 def test_ray_backend_gives_the_same_episodes(reference, skills, tmp_path):
     ray = shutil.which("ray", path=os.path.dirname(sys.executable))
     port = _free_port()
-    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
+    # Ray >= 2.61 requires a token on every cluster (older versions ignore these variables).
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=secrets.token_hex(16))
     started = subprocess.run([ray, "start", "--head", "--port", str(port), "--num-cpus", "2", "--include-dashboard",
                               "false", "--disable-usage-stats"], capture_output=True, text=True, env=env)
     assert started.returncode == 0, started.stderr[-2000:]
