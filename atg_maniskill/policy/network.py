@@ -25,7 +25,7 @@ class NetworkSize:
 
 NETWORK_PRESETS = {
     "smoke": NetworkSize((32, 64), 32),
-    "cpu": NetworkSize((64, 128, 256), 64),  # ManiSkill's baseline size: ~1/16 of the paper's parameters
+    "cpu": NetworkSize((64, 128, 256), 64),  # ManiSkill's baseline size: 1/4 of the widths, ~1/15 of the parameters
     "paper": NetworkSize((256, 512, 1024), 256),  # Chi et al.'s published low-dim sizes
 }
 
