@@ -145,7 +145,20 @@ def _evaluate(argv: list[str]) -> int:
     return 0
 
 
-TYPED_COMMANDS = {"generate": _generate, "train": _train, "evaluate": _evaluate}
+def _table1(argv: list[str]) -> int:
+    """Reproduce Table I: policy, generation and smoothness for random vs weighted selection."""
+    import tyro
+
+    from atg_maniskill.harness.table1 import Table1Config, run_table1
+
+    cfg = tyro.cli(Table1Config, args=argv, prog="atg table1")
+    table = run_table1(cfg)
+    print(table.round(1).to_markdown(index=False))
+    print(f"written to {cfg.out / 'table1.csv'} and {cfg.out / 'table1.md'}")
+    return 0
+
+
+TYPED_COMMANDS = {"generate": _generate, "train": _train, "evaluate": _evaluate, "table1": _table1}
 """Subcommands with typed dataclass configs: tyro parses their flags."""
 
 

@@ -1,0 +1,49 @@
+"""The harness: content-hashed jobs, and Table I end to end at the smoke preset."""
+
+import subprocess
+import sys
+
+import pandas as pd
+
+from atg_maniskill.harness.jobs import Job
+from atg_maniskill.harness.table1 import Table1Config, table1_jobs
+
+
+def test_job_keys_follow_their_inputs_and_everything_upstream():
+    a = table1_jobs(Table1Config(tasks=["button_pressing"]))
+    b = table1_jobs(Table1Config(tasks=["button_pressing"]))
+    c = table1_jobs(Table1Config(tasks=["button_pressing"], seeds=[1]))
+    gen, evals = a[("button_pressing", "weighted")]
+    assert gen.key == b[("button_pressing", "weighted")][0].key
+    assert gen.key != a[("button_pressing", "random")][0].key
+    assert gen.key == c[("button_pressing", "weighted")][0].key  # policy seeds do not touch generation
+    assert evals[0].key != c[("button_pressing", "weighted")][1][0].key
+    changed = Job("generate", dict(gen.params, num=11), gen.needs)
+    assert Job("train", evals[0].needs[0].params, (changed,)).key != evals[0].needs[0].key
+
+
+def test_smoke_table1_runs_end_to_end_with_real_numbers_and_a_rerun_computes_nothing(tmp_path):
+    cmd = [sys.executable, "-m", "atg_maniskill.cli", "table1", "--preset", "smoke", "--tasks", "button_pressing",
+           "--episodes", "2", "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "results")]
+    first = subprocess.run(cmd, capture_output=True, text=True)
+    assert first.returncode == 0, first.stderr[-3000:]
+    table = pd.read_csv(tmp_path / "results" / "table1.csv")
+    assert list(table.task) == ["button_pressing", "button_pressing", "averaged", "averaged"]
+    rows = table[table.task == "button_pressing"].set_index("method")
+    assert set(rows.index) == {"MimicGen", "AutoTrialGen"}
+    assert rows.generation_success.between(1, 100).all() and (rows.smoothness_deg_s > 0).all()
+    assert rows.policy_success.isin([0.0, 50.0, 100.0]).all()  # 2 episodes, one seed
+    assert rows.loc["AutoTrialGen", "paper_policy_success"] == 86.0
+    assert "| task" in (tmp_path / "results" / "table1.md").read_text()
+    stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "cache").rglob("job.json")}
+    assert len(stamps) == 1 + 2 * 3  # skills, and per method: generate, train, evaluate
+    second = subprocess.run(cmd, capture_output=True, text=True)
+    assert second.returncode == 0, second.stderr[-3000:]
+    assert {p: p.stat().st_mtime_ns for p in (tmp_path / "cache").rglob("job.json")} == stamps
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "results" / "table1.csv"), table)
+
+
+def test_an_unknown_task_is_one_clear_error(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "table1", "--tasks", "no_such_task", "--cache",
+                          str(tmp_path)], capture_output=True, text=True)
+    assert out.returncode == 1 and out.stderr.strip().splitlines()[-1].startswith("error: unknown task(s) no_such_task")
