@@ -8,8 +8,8 @@ from atg_maniskill.policy.train import TrainConfig, train
 
 DEMOS = 50
 EPISODES = 20
-MIN_SUCCESS = 0.7
-"""Measured: see docs/policy.md (the cpu preset on 50 expert demos)."""
+MIN_SUCCESS = 0.8
+"""Measured 0.95 (19/20, success_once) with these settings; 1500 iterations gave 0.40 (docs/policy.md)."""
 
 
 @pytest.mark.slow
