@@ -45,7 +45,7 @@ class PolicyConfig:
 PRESETS = {
     "smoke": PolicyConfig(network="smoke", iters=300, batch_size=64, lr=1e-3, warmup_steps=20),
     # batch 64 and lr 1e-3: a CPU affords ~1/100 of the paper's sample budget (see docs/policy.md)
-    "cpu": PolicyConfig(network="cpu", iters=4000, batch_size=64, lr=1e-3, warmup_steps=100),
+    "cpu": PolicyConfig(network="cpu", iters=4000, batch_size=64, lr=1e-3, warmup_steps=50),
     "paper": PolicyConfig(network="paper", iters=100_000, batch_size=256, warmup_steps=500),
 }
 
