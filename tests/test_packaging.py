@@ -20,6 +20,8 @@ SCRIPT = textwrap.dedent(
         robot = (env.unwrapped.agent.uid, env.unwrapped.agent.urdf_path)
         env.close()
     print("robot", *robot)
+    from atg_maniskill.harness.table1 import REFERENCE
+    assert "{venv}" in str(REFERENCE) and REFERENCE.is_file(), REFERENCE
     """
 )
 

@@ -21,7 +21,8 @@ from atg_maniskill.envs.spec import task_names
 from atg_maniskill.harness.jobs import Job, cached_result, run_job
 
 METHODS = {"random": "MimicGen", "weighted": "AutoTrialGen"}
-REFERENCE = Path(__file__).resolve().parents[2] / "eval" / "paper_reference.csv"
+REFERENCE = Path(__file__).resolve().parents[1] / "eval_specs" / "paper_reference.csv"
+"""The paper's numbers (``eval/`` in the repository, shipped as ``atg_maniskill/eval_specs``)."""
 
 
 @dataclass(frozen=True)
