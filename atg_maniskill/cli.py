@@ -158,7 +158,20 @@ def _table1(argv: list[str]) -> int:
     return 0
 
 
-TYPED_COMMANDS = {"generate": _generate, "train": _train, "evaluate": _evaluate, "table1": _table1}
+def _table3(argv: list[str]) -> int:
+    """Reproduce Table III: the lambda_1 : lambda_2 ablation of weighted selection."""
+    import tyro
+
+    from atg_maniskill.harness.table3 import Table3Config, run_table3
+
+    cfg = tyro.cli(Table3Config, args=argv, prog="atg table3")
+    print(run_table3(cfg).round(1).to_markdown(index=False))
+    print(f"written to {cfg.out / 'table3.csv'}, {cfg.out / 'table3.md'} and {cfg.out / 'table3.png'}")
+    return 0
+
+
+TYPED_COMMANDS = {"generate": _generate, "train": _train, "evaluate": _evaluate, "table1": _table1,
+                  "table3": _table3}
 """Subcommands with typed dataclass configs: tyro parses their flags."""
 
 

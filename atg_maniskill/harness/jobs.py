@@ -15,6 +15,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
+from tqdm import tqdm
+
+from atg_maniskill.envs.spec import task_names
+
 
 @dataclass(frozen=True)
 class Job:
@@ -75,3 +80,71 @@ def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
     tmp.write_text(json.dumps(dict(kind=job.kind, params=p, result=result), indent=1) + "\n")
     os.replace(tmp, out / "job.json")
     return result
+
+
+@dataclass(frozen=True)
+class HarnessPreset:
+    demos: int
+    """Generated demos per task and method."""
+    policy: str
+    """Policy preset (see docs/policy.md)."""
+    seeds: tuple[int, ...]
+    episodes: int
+
+
+PRESETS = {
+    "smoke": HarnessPreset(demos=10, policy="smoke", seeds=(0,), episodes=4),
+    "cpu": HarnessPreset(demos=100, policy="cpu", seeds=(0, 1, 2), episodes=20),
+    "paper": HarnessPreset(demos=500, policy="paper", seeds=(0, 1, 2), episodes=50),
+}
+
+
+def check_tasks(tasks: list[str]) -> None:
+    unknown = sorted(set(tasks) - set(task_names()))
+    if unknown:
+        raise ValueError(f"unknown task(s) {', '.join(unknown)}; known tasks: {', '.join(task_names())}")
+
+
+def generation_job(task: str, strategy: str, num: int, lambda_manip: float = 1.0, lambda_prox: float = 1.0) -> Job:
+    """``num`` generated successes (seed 0) from the task's source demos and synth decomposition."""
+    return Job("generate", dict(task=task, strategy=strategy, num=num, seed=0, lambda_manip=lambda_manip,
+                                lambda_prox=lambda_prox), (Job("skills", dict(task=task)),))
+
+
+def policy_jobs(dataset: Job, preset: HarnessPreset, seeds: list[int], episodes: int) -> list[Job]:
+    """One evaluation (after its training) per policy seed."""
+    evals = []
+    for seed in seeds:
+        train = Job("train", dict(preset=preset.policy, demos=preset.demos, seed=seed), (dataset,))
+        evals.append(Job("evaluate", dict(episodes=episodes, seed=seed), (train,)))
+    return evals
+
+
+def run_jobs(jobs: list[Job], cache: Path, workers: int, desc: str) -> None:
+    """Run every job not cached yet, each after the jobs it needs, with a jobs-done bar."""
+    order, seen = [], set()
+
+    def visit(job: Job) -> None:
+        for need in job.needs:
+            visit(need)
+        if job.key not in seen:
+            seen.add(job.key)
+            order.append(job)
+
+    for job in jobs:
+        visit(job)
+    todo = [j for j in order if cached_result(j, cache) is None]
+    with tqdm(total=len(order), initial=len(order) - len(todo), desc=desc, unit="job") as bar:
+        for job in todo:
+            bar.set_postfix_str(f"{job.kind} {job.params.get('task', '')}".strip())
+            run_job(job, cache, workers)
+            bar.update()
+
+
+def write_tables(table: pd.DataFrame, out: Path, name: str) -> None:
+    """``name``.csv and ``name``.md (ours beside the paper's), each written atomically."""
+    out.mkdir(parents=True, exist_ok=True)
+    for suffix, text in ((".csv", table.to_csv(index=False)), (".md", table.round(1).to_markdown(index=False) + "\n")):
+        tmp = out / f".{name}{suffix}.tmp"
+        tmp.write_text(text)
+        os.replace(tmp, out / f"{name}{suffix}")
