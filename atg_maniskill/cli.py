@@ -170,8 +170,21 @@ def _table3(argv: list[str]) -> int:
     return 0
 
 
+def _table2(argv: list[str]) -> int:
+    """Table II as a simulation proxy: Table I's policies in a held-out twin (dynamics, pose noise)."""
+    import tyro
+
+    from atg_maniskill.harness.table2 import Table2Config, run_table2
+
+    cfg = tyro.cli(Table2Config, args=argv, prog="atg table2")
+    print("Table II -- SIMULATION PROXY (held-out dynamics + pose noise), not a real robot:")
+    print(run_table2(cfg).round(1).to_markdown(index=False))
+    print(f"written to {cfg.out / 'table2.csv'} and {cfg.out / 'table2.md'}")
+    return 0
+
+
 TYPED_COMMANDS = {"generate": _generate, "train": _train, "evaluate": _evaluate, "table1": _table1,
-                  "table3": _table3}
+                  "table2": _table2, "table3": _table3}
 """Subcommands with typed dataclass configs: tyro parses their flags."""
 
 

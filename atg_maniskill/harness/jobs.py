@@ -72,7 +72,8 @@ def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
         from atg_maniskill.policy.rollout import EvaluateConfig, evaluate
 
         report = evaluate(EvaluateConfig(job.needs[0].folder(cache), episodes=p["episodes"], seed=p["seed"],
-                                         out=out / "eval.json", progress=False))
+                                         obs_noise_m=p.get("obs_noise_m", 0.0), obs_noise_deg=p.get("obs_noise_deg", 0.0),
+                                         dynamics=p.get("dynamics", "nominal"), out=out / "eval.json", progress=False))
         result = {k: report[k] for k in ("success_once", "success_at_end", "episodes")}
     else:
         raise ValueError(f"unknown job kind {job.kind!r}")
@@ -111,12 +112,14 @@ def generation_job(task: str, strategy: str, num: int, lambda_manip: float = 1.0
                                 lambda_prox=lambda_prox), (Job("skills", dict(task=task)),))
 
 
-def policy_jobs(dataset: Job, preset: HarnessPreset, seeds: list[int], episodes: int) -> list[Job]:
-    """One evaluation (after its training) per policy seed."""
+def policy_jobs(dataset: Job, preset: HarnessPreset, seeds: list[int], episodes: int,
+                **conditions: Any) -> list[Job]:
+    """One evaluation (after its training) per policy seed; ``conditions`` (obs_noise_m, obs_noise_deg,
+    dynamics) evaluate the same trained policies in another twin."""
     evals = []
     for seed in seeds:
         train = Job("train", dict(preset=preset.policy, demos=preset.demos, seed=seed), (dataset,))
-        evals.append(Job("evaluate", dict(episodes=episodes, seed=seed), (train,)))
+        evals.append(Job("evaluate", dict(episodes=episodes, seed=seed, **conditions), (train,)))
     return evals
 
 
@@ -141,10 +144,11 @@ def run_jobs(jobs: list[Job], cache: Path, workers: int, desc: str) -> None:
             bar.update()
 
 
-def write_tables(table: pd.DataFrame, out: Path, name: str) -> None:
-    """``name``.csv and ``name``.md (ours beside the paper's), each written atomically."""
+def write_tables(table: pd.DataFrame, out: Path, name: str, title: str = "") -> None:
+    """``name``.csv and ``name``.md (ours beside the paper's; ``title`` heads the markdown), atomically."""
     out.mkdir(parents=True, exist_ok=True)
-    for suffix, text in ((".csv", table.to_csv(index=False)), (".md", table.round(1).to_markdown(index=False) + "\n")):
+    markdown = (f"{title}\n\n" if title else "") + table.round(1).to_markdown(index=False) + "\n"
+    for suffix, text in ((".csv", table.to_csv(index=False)), (".md", markdown)):
         tmp = out / f".{name}{suffix}.tmp"
         tmp.write_text(text)
         os.replace(tmp, out / f"{name}{suffix}")

@@ -12,7 +12,7 @@ import os
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -27,6 +27,8 @@ from atg_maniskill.policy.data import features_to_matrix, observation
 from atg_maniskill.policy.train import load_checkpoint
 
 EVAL_SEED_OFFSET = 2_000_000
+HELD_OUT_MARGIN = 0.3
+"""Held-out dynamics lie up to this fraction of a range's end beyond it (below the min or above the max)."""
 
 
 @dataclass
@@ -42,8 +44,10 @@ class EvaluateConfig:
     """Std (m) of Gaussian noise on the observed object positions (a pose estimator's error)."""
     obs_noise_deg: float = 0.0
     """Std (deg) of the random rotation applied to the observed object orientations."""
-    dynamics: bool = False
-    """Randomize object friction and mass within the spec's ranges."""
+    dynamics: Literal["nominal", "training", "held_out"] = "nominal"
+    """Object friction and mass: nominal, drawn from the spec's (training) ranges, or held out --
+    drawn from just outside them (up to HELD_OUT_MARGIN beyond either end), the simulation proxy
+    for a real robot's unknown dynamics."""
     out: Path | None = None
     """Result JSON path (default CKPT_DIR/eval-s<SEED>.json)."""
     progress: bool = True
@@ -58,11 +62,31 @@ def _noisy(pose: np.ndarray, rng: np.random.Generator, pos_m: float, rot_deg: fl
     return np.r_[T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat(scalar_first=True)]
 
 
+def held_out_dynamics(spec, rng: np.random.Generator) -> dict[str, dict[str, float]]:
+    """Per randomized object, friction and mass scale from outside the spec's ranges."""
+    out = {}
+    for name, o in spec.objects.items():
+        values = {}
+        for key, bounds in (("friction", o.friction), ("mass_scale", o.mass_scale)):
+            if bounds:
+                lo, hi = bounds
+                below = lo * (1 - HELD_OUT_MARGIN * rng.uniform())
+                above = hi * (1 + HELD_OUT_MARGIN * rng.uniform())
+                values[key] = float(below if rng.uniform() < 0.5 else above)
+        if values:
+            out[name] = values
+    return out
+
+
 def evaluate(cfg: EvaluateConfig) -> dict:
     policy, summary = load_checkpoint(cfg.checkpoint)
     if cfg.episodes < 1:
         raise ValueError(f"--episodes must be at least 1, got {cfg.episodes}")
-    env = gym.make(summary["env_id"], control_mode="pd_ee_pose", obs_mode="state", randomize_dynamics=cfg.dynamics)
+    from atg_maniskill.envs.spec import load_spec
+
+    spec = load_spec(summary["task"])
+    env = gym.make(summary["env_id"], control_mode="pd_ee_pose", obs_mode="state",
+                   randomize_dynamics=cfg.dynamics == "training")
     u = env.unwrapped
     T_base_world = np.linalg.inv(pose_to_matrix(u.agent.robot.pose.raw_pose[0]))
     max_steps = int(2 * summary["mean_episode_length"])
@@ -71,7 +95,11 @@ def evaluate(cfg: EvaluateConfig) -> dict:
     results = []
     for i in tqdm(range(cfg.episodes), desc="evaluate", unit="episode", disable=not cfg.progress):
         seed = EVAL_SEED_OFFSET + 10_000 * cfg.seed + i
-        env.reset(seed=seed, options=dict(reconfigure=True))
+        options = dict(reconfigure=True)
+        if cfg.dynamics == "held_out":
+            options["dynamics"] = held_out_dynamics(spec, rng)
+        env.reset(seed=seed, options=options)
+        dynamics = {k: dict(v) for k, v in u.dynamics.items()}
 
         def observe() -> np.ndarray:
             objects = [_noisy(u.objects[n].pose.raw_pose[0].numpy(), rng, cfg.obs_noise_m, cfg.obs_noise_deg)
@@ -92,7 +120,8 @@ def evaluate(cfg: EvaluateConfig) -> dict:
                 history.append(observe())
                 if steps >= max_steps:
                     break
-        results.append(dict(episode=i, seed=seed, success_once=success_once, success_at_end=success, steps=steps))
+        results.append(dict(episode=i, seed=seed, success_once=success_once, success_at_end=success, steps=steps,
+                            dynamics=dynamics))
     env.close()
     report = dict(checkpoint=str(cfg.checkpoint), task=summary["task"], dataset_hash=summary["dataset_hash"],
                   seed=cfg.seed, episodes=cfg.episodes, max_steps=max_steps, obs_noise_m=cfg.obs_noise_m,

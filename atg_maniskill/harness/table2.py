@@ -1,0 +1,68 @@
+"""`atg table2`: Table II's *simulation proxy*. We have no real robot, so the same policies as
+Table I are evaluated in a held-out twin: object dynamics drawn from outside the training ranges
+and object-pose observations perturbed like a pose estimator's (default 5 mm / 2 deg). Its numbers
+stand beside the paper's real-robot ones and are labelled as a proxy wherever they appear."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+
+from atg_maniskill.harness.jobs import (PRESETS, cached_result, check_tasks, generation_job, policy_jobs, run_jobs,
+                                        write_tables)
+from atg_maniskill.harness.table1 import METHODS, REFERENCE
+
+TABLE2_TASKS = ["button_pressing", "mouse_placement", "cup_hanging", "beverage_placement", "storage_box_t0", "tea_pouring"]
+
+
+@dataclass
+class Table2Config:
+    """Table II, simulation proxy: Table I's policies in a held-out twin (dynamics, pose noise)."""
+
+    preset: Literal["smoke", "cpu", "paper"] = "smoke"
+    """smoke / cpu / paper, as for table1 (the trained policies are shared with it)."""
+    tasks: list[str] = field(default_factory=lambda: list(TABLE2_TASKS))
+    """Task variants (default: the paper's six real-robot tasks)."""
+    seeds: list[int] | None = None
+    """Policy seeds (default: the preset's)."""
+    episodes: int | None = None
+    """Evaluation episodes per seed (default: the preset's)."""
+    obs_noise_m: float = 0.005
+    """Std of the observed object positions' noise (m)."""
+    obs_noise_deg: float = 2.0
+    """Std of the observed object orientations' noise (deg)."""
+    workers: int = 2
+    cache: Path = Path("results/cache")
+    out: Path = Path("results")
+
+
+def table2_jobs(cfg: Table2Config) -> dict:
+    check_tasks(cfg.tasks)
+    preset = PRESETS[cfg.preset]
+    seeds, episodes = cfg.seeds or list(preset.seeds), cfg.episodes or preset.episodes
+    return {(task, method): policy_jobs(generation_job(task, method, preset.demos), preset, seeds, episodes,
+                                        obs_noise_m=cfg.obs_noise_m, obs_noise_deg=cfg.obs_noise_deg,
+                                        dynamics="held_out")
+            for task in cfg.tasks for method in METHODS}
+
+
+def run_table2(cfg: Table2Config) -> pd.DataFrame:
+    plan = table2_jobs(cfg)
+    run_jobs([e for evals in plan.values() for e in evals], cfg.cache, cfg.workers, "table2 jobs")
+    ref = pd.read_csv(REFERENCE, comment="#")
+    ref = ref[ref.table == "II"].set_index(["task", "method"])["value"]
+    rows = []
+    for (task, method), evals in plan.items():
+        success = [100 * cached_result(e, cfg.cache)["success_once"] for e in evals]
+        rows.append(dict(task=task, method=METHODS[method], sim_proxy_success=np.mean(success),
+                         sim_proxy_success_std=np.std(success), paper_real_success=ref.get((task, method), np.nan)))
+    table = pd.DataFrame(rows)
+    averaged = table.groupby("method", sort=False).mean(numeric_only=True).reset_index().assign(task="averaged")
+    table = pd.concat([table, averaged[table.columns]], ignore_index=True)
+    write_tables(table, Path(cfg.out), "table2", f"Table II, SIMULATION PROXY (no real robot): held-out dynamics and "
+                 f"pose noise {cfg.obs_noise_m * 1000:g} mm / {cfg.obs_noise_deg:g} deg; the paper's column is its real UR10.")
+    return table
