@@ -183,8 +183,20 @@ def _table2(argv: list[str]) -> int:
     return 0
 
 
+def _fig5(argv: list[str]) -> int:
+    """Fig. 5: policy success against data scale, generated vs expert demos."""
+    import tyro
+
+    from atg_maniskill.harness.fig5 import Fig5Config, run_fig5
+
+    cfg = tyro.cli(Fig5Config, args=argv, prog="atg fig5")
+    print(run_fig5(cfg).round(1).to_markdown(index=False))
+    print(f"written to {cfg.out / 'fig5.csv'}, {cfg.out / 'fig5.md'} and {cfg.out / 'fig5.png'}")
+    return 0
+
+
 TYPED_COMMANDS = {"generate": _generate, "train": _train, "evaluate": _evaluate, "table1": _table1,
-                  "table2": _table2, "table3": _table3}
+                  "table2": _table2, "table3": _table3, "fig5": _fig5}
 """Subcommands with typed dataclass configs: tyro parses their flags."""
 
 

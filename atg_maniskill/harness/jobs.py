@@ -1,4 +1,5 @@
-"""Harness jobs -- skills (source demos + decomposition), generate, train, evaluate -- each cached under a content hash of its inputs.
+"""Harness jobs -- skills (source demos + decomposition), expert (re-targeted expert demos), generate,
+train, evaluate -- each cached under a content hash of its inputs.
 
 A job's folder is ``<cache>/<kind>/<key>/``; ``job.json`` (its inputs and result) is written last,
 atomically, so an interrupted harness run recomputes only the jobs without one. The key hashes the
@@ -23,7 +24,7 @@ from atg_maniskill.envs.spec import task_names
 
 @dataclass(frozen=True)
 class Job:
-    kind: str  # skills | generate | train | evaluate
+    kind: str  # skills | expert | generate | train | evaluate
     params: dict[str, Any]
     needs: tuple["Job", ...] = field(default=())
 
@@ -54,6 +55,11 @@ def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
         collect_source(p["task"], out / "source")
         result = {k: v for k, v in decompose(load_spec(p["task"]), out / "source", out / "skills").items()
                   if k in ("backend", "demos", "skills")}
+    elif job.kind == "expert":
+        from atg_maniskill.demos.collect import collect_retargeted
+
+        episodes, failures = collect_retargeted(p["task"], p["num"], p["seed"], out, progress=False)
+        result = dict(successes=len(episodes), failures=failures)
     elif job.kind == "generate":
         from atg_maniskill.generate.runner import GenerateConfig, generate
 
@@ -112,13 +118,13 @@ def generation_job(task: str, strategy: str, num: int, lambda_manip: float = 1.0
                                 lambda_prox=lambda_prox), (Job("skills", dict(task=task)),))
 
 
-def policy_jobs(dataset: Job, preset: HarnessPreset, seeds: list[int], episodes: int,
+def policy_jobs(dataset: Job, preset: HarnessPreset, seeds: list[int], episodes: int, demos: int | None = None,
                 **conditions: Any) -> list[Job]:
-    """One evaluation (after its training) per policy seed; ``conditions`` (obs_noise_m, obs_noise_deg,
-    dynamics) evaluate the same trained policies in another twin."""
+    """One evaluation (after its training on the first ``demos`` episodes, default the preset's) per
+    policy seed; ``conditions`` (obs_noise_m, obs_noise_deg, dynamics) evaluate in another twin."""
     evals = []
     for seed in seeds:
-        train = Job("train", dict(preset=preset.policy, demos=preset.demos, seed=seed), (dataset,))
+        train = Job("train", dict(preset=preset.policy, demos=demos or preset.demos, seed=seed), (dataset,))
         evals.append(Job("evaluate", dict(episodes=episodes, seed=seed, **conditions), (train,)))
     return evals
 

@@ -1,0 +1,95 @@
+"""`atg fig5`: Fig. 5 -- policy success against dataset size (generated demos), and generated vs
+expert ("human-collected") datasets of equal size, on button pressing, cup hanging and tea pouring.
+
+A run's first N successes do not depend on how many it was asked for (generation is
+deterministic in attempt order), so one generation job of the largest size per task serves every
+size: each policy trains on its first N episodes. The expert side does the same with re-targeted
+expert demos (our stand-in for teleoperation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+
+from atg_maniskill.harness.jobs import (PRESETS, Job, cached_result, check_tasks, generation_job, policy_jobs,
+                                        run_jobs, write_tables)
+
+FIG5_TASKS = ["button_pressing", "cup_hanging", "tea_pouring"]
+SIZES = {"smoke": [5, 10], "cpu": [50, 100], "paper": [50, 100, 500, 1000]}
+
+
+@dataclass
+class Fig5Config:
+    """Fig. 5: success vs data scale, and generated vs expert data of equal size."""
+
+    preset: Literal["smoke", "cpu", "paper"] = "smoke"
+    """Sizes per preset: smoke 5, 10; cpu 50, 100; paper 50, 100, 500, 1000."""
+    tasks: list[str] = field(default_factory=lambda: list(FIG5_TASKS))
+    sizes: list[int] | None = None
+    """Dataset sizes (default: the preset's)."""
+    seeds: list[int] | None = None
+    episodes: int | None = None
+    workers: int = 2
+    cache: Path = Path("results/cache")
+    out: Path = Path("results")
+
+
+def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:
+    """(task, source, size) -> evaluation jobs; source is generated (weighted) or expert."""
+    check_tasks(cfg.tasks)
+    preset = PRESETS[cfg.preset]
+    sizes = sorted(cfg.sizes or SIZES[cfg.preset])
+    seeds, episodes = cfg.seeds or list(preset.seeds), cfg.episodes or preset.episodes
+    plan = {}
+    for task in cfg.tasks:
+        sources = {"generated": generation_job(task, "weighted", sizes[-1]),
+                   "expert": Job("expert", dict(task=task, num=sizes[-1], seed=0))}
+        for source, dataset in sources.items():
+            for n in sizes:
+                plan[(task, source, n)] = policy_jobs(dataset, preset, seeds, episodes, demos=n)
+    return plan
+
+
+def run_fig5(cfg: Fig5Config) -> pd.DataFrame:
+    plan = fig5_jobs(cfg)
+    run_jobs([e for evals in plan.values() for e in evals], cfg.cache, cfg.workers, "fig5 jobs")
+    rows = []
+    for (task, source, n), evals in plan.items():
+        success = [100 * cached_result(e, cfg.cache)["success_once"] for e in evals]
+        rows.append(dict(task=task, source=source, demos=n, success=np.mean(success), success_std=np.std(success)))
+    table = pd.DataFrame(rows)
+    write_tables(table, Path(cfg.out), "fig5")
+    plot_fig5(table, Path(cfg.out) / "fig5.png")
+    return table
+
+
+def plot_fig5(table: pd.DataFrame, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = list(dict.fromkeys(table.task))
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.5), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        for source, style in (("generated", "o-"), ("expert", "s--")):
+            rows = table[(table.task == task) & (table.source == source)].sort_values("demos")
+            ax.errorbar(rows.demos, rows.success, yerr=rows.success_std, fmt=style, capsize=3,
+                        label="AutoTrialGen (generated)" if source == "generated" else "expert demos")
+        ax.set_xscale("log")
+        ax.set_title(task.replace("_", " "))
+        ax.set_xlabel("demonstrations")
+        ax.set_ylim(0, 100)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("policy success (%)")
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=120)
+    plt.close(fig)
+    tmp.replace(path)
