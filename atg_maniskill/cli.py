@@ -242,6 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     from atg_maniskill.generate.skills import LibraryError
     from atg_maniskill.generate.store import RunConfigError
     from atg_maniskill.generate.workers import WorkerStartError
+    from atg_maniskill.harness.jobs import JobError
     from atg_maniskill.policy.data import PolicyDataError
 
     argv = sys.argv[1:] if argv is None else argv
@@ -253,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         return args.func(args)
     except (SpecError, DemoError, LogError, DecompositionError, LibraryError, RunConfigError, WorkerStartError,
-            PolicyDataError,
+            PolicyDataError, JobError,
             ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -35,6 +35,9 @@ class Fig5Config:
     seeds: list[int] | None = None
     episodes: int | None = None
     workers: int = 2
+    """Generation workers."""
+    parallel: int = 1
+    """Jobs run at once, each in its own process."""
     cache: Path = Path("results/cache")
     out: Path = Path("results")
 
@@ -57,7 +60,7 @@ def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:
 
 def run_fig5(cfg: Fig5Config) -> pd.DataFrame:
     plan = fig5_jobs(cfg)
-    run_jobs([e for evals in plan.values() for e in evals], cfg.cache, cfg.workers, "fig5 jobs")
+    run_jobs([e for evals in plan.values() for e in evals], cfg.cache, cfg.workers, "fig5 jobs", cfg.parallel)
     rows = []
     for (task, source, n), evals in plan.items():
         success = [100 * cached_result(e, cfg.cache)["success_once"] for e in evals]

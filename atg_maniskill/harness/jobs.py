@@ -12,6 +12,9 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import subprocess
+import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,6 +38,17 @@ class Job:
 
     def folder(self, cache: Path) -> Path:
         return Path(cache) / self.kind / self.key
+
+    def to_dict(self) -> dict:
+        return dict(kind=self.kind, params=self.params, needs=[j.to_dict() for j in self.needs])
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Job":
+        return cls(d["kind"], d["params"], tuple(cls.from_dict(n) for n in d["needs"]))
+
+
+class JobError(RuntimeError):
+    """A harness job failed; the message names it and ends with its last error line."""
 
 
 def cached_result(job: Job, cache: Path) -> dict | None:
@@ -129,8 +143,9 @@ def policy_jobs(dataset: Job, preset: HarnessPreset, seeds: list[int], episodes:
     return evals
 
 
-def run_jobs(jobs: list[Job], cache: Path, workers: int, desc: str) -> None:
-    """Run every job not cached yet, each after the jobs it needs, with a jobs-done bar."""
+def run_jobs(jobs: list[Job], cache: Path, workers: int, desc: str, parallel: int = 1) -> None:
+    """Run every job not cached yet, each after the jobs it needs, ``parallel`` at a time (each in
+    its own process when more than one), with a jobs-done bar."""
     order, seen = [], set()
 
     def visit(job: Job) -> None:
@@ -144,10 +159,45 @@ def run_jobs(jobs: list[Job], cache: Path, workers: int, desc: str) -> None:
         visit(job)
     todo = [j for j in order if cached_result(j, cache) is None]
     with tqdm(total=len(order), initial=len(order) - len(todo), desc=desc, unit="job") as bar:
-        for job in todo:
-            bar.set_postfix_str(f"{job.kind} {job.params.get('task', '')}".strip())
-            run_job(job, cache, workers)
-            bar.update()
+        if parallel <= 1:
+            for job in todo:
+                bar.set_postfix_str(f"{job.kind} {job.params.get('task', '')}".strip())
+                run_job(job, cache, workers)
+                bar.update()
+            return
+        _run_in_processes(todo, cache, workers, parallel, bar)
+
+
+def _run_in_processes(todo: list[Job], cache: Path, workers: int, parallel: int, bar: tqdm) -> None:
+    running: dict[str, tuple[Job, subprocess.Popen, Path]] = {}
+    pending = list(todo)
+    try:
+        while pending or running:
+            for job in [j for j in pending if all(cached_result(n, cache) is not None for n in j.needs)]:
+                if len(running) >= parallel:
+                    break
+                pending.remove(job)
+                cmd = [sys.executable, "-m", "atg_maniskill.harness.jobs", str(cache), str(workers),
+                       json.dumps(job.to_dict())]
+                log = job.folder(cache).with_suffix(".log")  # the job's own output, beside its folder
+                log.parent.mkdir(parents=True, exist_ok=True)
+                with log.open("w") as f:
+                    running[job.key] = (job, subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT), log)
+            if not running:
+                raise JobError("jobs left whose inputs can never be ready: " + ", ".join(j.kind for j in pending))
+            time.sleep(0.2)
+            for key, (job, proc, log) in list(running.items()):
+                if proc.poll() is None:
+                    continue
+                del running[key]
+                if proc.returncode != 0 or cached_result(job, cache) is None:
+                    lines = log.read_text().strip().splitlines()
+                    raise JobError(f"{job.kind} job {job.key} failed (exit {proc.returncode}; log {log}): "
+                                   f"{lines[-1] if lines else 'no output'}")
+                bar.update()
+    finally:
+        for _, proc, _ in running.values():
+            proc.kill()
 
 
 def write_tables(table: pd.DataFrame, out: Path, name: str, title: str = "") -> None:
@@ -158,3 +208,7 @@ def write_tables(table: pd.DataFrame, out: Path, name: str, title: str = "") -> 
         tmp = out / f".{name}{suffix}.tmp"
         tmp.write_text(text)
         os.replace(tmp, out / f"{name}{suffix}")
+
+
+if __name__ == "__main__":  # one job in its own process: python -m atg_maniskill.harness.jobs CACHE WORKERS JOB_JSON
+    run_job(Job.from_dict(json.loads(sys.argv[3])), Path(sys.argv[1]), int(sys.argv[2]))

@@ -38,6 +38,8 @@ class Table1Config:
     """Evaluation episodes per seed (default: the preset's)."""
     workers: int = 2
     """Generation workers."""
+    parallel: int = 1
+    """Jobs run at once, each in its own process."""
     cache: Path = Path("results/cache")
     """Job cache (content-hashed; safe to keep between runs)."""
     out: Path = Path("results")
@@ -59,7 +61,8 @@ def table1_jobs(cfg: Table1Config) -> dict[tuple[str, str], tuple[Job, list[Job]
 
 def run_table1(cfg: Table1Config) -> pd.DataFrame:
     plan = table1_jobs(cfg)
-    run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg.cache, cfg.workers, "table1 jobs")
+    run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg.cache, cfg.workers, "table1 jobs",
+             cfg.parallel)
     table = table1_frame(plan, cfg.cache)
     write_tables(table, Path(cfg.out), "table1")
     return table

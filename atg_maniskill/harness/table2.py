@@ -36,6 +36,9 @@ class Table2Config:
     obs_noise_deg: float = 2.0
     """Std of the observed object orientations' noise (deg)."""
     workers: int = 2
+    """Generation workers."""
+    parallel: int = 1
+    """Jobs run at once, each in its own process."""
     cache: Path = Path("results/cache")
     out: Path = Path("results")
 
@@ -52,7 +55,7 @@ def table2_jobs(cfg: Table2Config) -> dict:
 
 def run_table2(cfg: Table2Config) -> pd.DataFrame:
     plan = table2_jobs(cfg)
-    run_jobs([e for evals in plan.values() for e in evals], cfg.cache, cfg.workers, "table2 jobs")
+    run_jobs([e for evals in plan.values() for e in evals], cfg.cache, cfg.workers, "table2 jobs", cfg.parallel)
     ref = pd.read_csv(REFERENCE, comment="#")
     ref = ref[ref.table == "II"].set_index(["task", "method"])["value"]
     rows = []

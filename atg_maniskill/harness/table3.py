@@ -34,6 +34,8 @@ class Table3Config:
     """Evaluation episodes per seed (default: the preset's)."""
     workers: int = 2
     """Generation workers."""
+    parallel: int = 1
+    """Jobs run at once, each in its own process."""
     cache: Path = Path("results/cache")
     """Job cache (shared with the other tables: 1:1 reuses Table I's weighted runs)."""
     out: Path = Path("results")
@@ -55,7 +57,8 @@ def table3_jobs(cfg: Table3Config) -> dict[tuple[str, str], tuple]:
 
 def run_table3(cfg: Table3Config) -> pd.DataFrame:
     plan = table3_jobs(cfg)
-    run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg.cache, cfg.workers, "table3 jobs")
+    run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg.cache, cfg.workers, "table3 jobs",
+             cfg.parallel)
     table = table3_frame(plan, cfg.cache)
     write_tables(table, Path(cfg.out), "table3")
     plot_table3(table, Path(cfg.out) / "table3.png")

@@ -24,7 +24,7 @@ def test_job_keys_follow_their_inputs_and_everything_upstream():
 
 def test_smoke_table1_runs_end_to_end_with_real_numbers_and_a_rerun_computes_nothing(tmp_path):
     cmd = [sys.executable, "-m", "atg_maniskill.cli", "table1", "--preset", "smoke", "--tasks", "button_pressing",
-           "--episodes", "2", "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "results")]
+           "--episodes", "2", "--parallel", "2", "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "results")]
     first = subprocess.run(cmd, capture_output=True, text=True)
     assert first.returncode == 0, first.stderr[-3000:]
     table = pd.read_csv(tmp_path / "results" / "table1.csv")
