@@ -59,7 +59,6 @@ def make_env():
 def source(tmp_path_factory):
     """Source datasets of every task, recorded once per test session: task -> folder."""
     from atg_maniskill.demos.collect import collect_source
-    from atg_maniskill.envs.spec import task_names
 
     class Lazy(dict):
         def __missing__(self, task):
