@@ -16,8 +16,8 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
-from atg_maniskill.harness.jobs import (PRESETS, Job, cached_result, check_tasks, generation_job, policy_jobs,
-                                        run_jobs, write_tables)
+from atg_maniskill.harness.jobs import (Job, check_tasks, generation_job, policy_jobs, preset_settings, run_jobs,
+                                        save_figure, success_percent, write_tables)
 
 FIG5_TASKS = ["button_pressing", "cup_hanging", "tea_pouring"]
 SIZES = {"smoke": [5, 10], "cpu": [50, 100], "paper": [50, 100, 500, 1000]}
@@ -45,9 +45,8 @@ class Fig5Config:
 def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:
     """(task, source, size) -> evaluation jobs; source is generated (weighted) or expert."""
     check_tasks(cfg.tasks)
-    preset = PRESETS[cfg.preset]
+    preset, seeds, episodes = preset_settings(cfg)
     sizes = sorted(cfg.sizes or SIZES[cfg.preset])
-    seeds, episodes = cfg.seeds or list(preset.seeds), cfg.episodes or preset.episodes
     plan = {}
     for task in cfg.tasks:
         sources = {"generated": generation_job(task, "weighted", sizes[-1]),
@@ -63,7 +62,7 @@ def run_fig5(cfg: Fig5Config) -> pd.DataFrame:
     run_jobs([e for evals in plan.values() for e in evals], cfg.cache, cfg.workers, "fig5 jobs", cfg.parallel)
     rows = []
     for (task, source, n), evals in plan.items():
-        success = [100 * cached_result(e, cfg.cache)["success_once"] for e in evals]
+        success = success_percent(evals, cfg.cache)
         rows.append(dict(task=task, source=source, demos=n, success=np.mean(success), success_std=np.std(success)))
     table = pd.DataFrame(rows)
     write_tables(table, Path(cfg.out), "fig5")
@@ -92,7 +91,4 @@ def plot_fig5(table: pd.DataFrame, path: Path) -> None:
     axes[0][0].set_ylabel("policy success (%)")
     axes[0][0].legend(fontsize=8)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path)

@@ -120,6 +120,33 @@ PRESETS = {
 }
 
 
+def preset_settings(cfg) -> tuple[HarnessPreset, list[int], int]:
+    """A table config's preset, policy seeds and episodes per seed (its own, else the preset's)."""
+    preset = PRESETS[cfg.preset]
+    return preset, list(cfg.seeds or preset.seeds), cfg.episodes or preset.episodes
+
+
+def success_percent(evals: list[Job], cache: Path) -> list[float]:
+    """success_once (%) of each finished evaluation job."""
+    return [100 * cached_result(e, cache)["success_once"] for e in evals]
+
+
+def with_averaged_row(table: pd.DataFrame) -> pd.DataFrame:
+    """The table with one "averaged" row per method appended."""
+    averaged = table.groupby("method", sort=False).mean(numeric_only=True).reset_index().assign(task="averaged")
+    return pd.concat([table, averaged[table.columns]], ignore_index=True)
+
+
+def save_figure(fig, path: Path) -> None:
+    """Write a matplotlib figure atomically and close it."""
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=120)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    tmp.replace(path)
+
+
 def check_tasks(tasks: list[str]) -> None:
     unknown = sorted(set(tasks) - set(task_names()))
     if unknown:

@@ -16,8 +16,8 @@ import numpy as np
 import pandas as pd
 
 from atg_maniskill.envs.spec import task_names
-from atg_maniskill.harness.jobs import (PRESETS, cached_result, check_tasks, generation_job, policy_jobs, run_jobs,
-                                        write_tables)
+from atg_maniskill.harness.jobs import (cached_result, check_tasks, generation_job, policy_jobs, preset_settings,
+                                        run_jobs, success_percent, with_averaged_row, write_tables)
 
 METHODS = {"random": "MimicGen", "weighted": "AutoTrialGen"}
 REFERENCE = Path(__file__).resolve().parents[1] / "eval_specs" / "paper_reference.csv"
@@ -48,9 +48,8 @@ class Table1Config:
 
 def table1_jobs(cfg: Table1Config) -> dict[tuple[str, str], tuple[Job, list[Job]]]:
     """(task, method) -> (its generation job, its evaluation jobs: one per seed)."""
-    preset = PRESETS[cfg.preset]
     check_tasks(cfg.tasks)
-    seeds, episodes = cfg.seeds or list(preset.seeds), cfg.episodes or preset.episodes
+    preset, seeds, episodes = preset_settings(cfg)
     plan = {}
     for task in cfg.tasks:
         for method in METHODS:
@@ -74,12 +73,10 @@ def table1_frame(plan, cache: Path) -> pd.DataFrame:
     rows = []
     for (task, method), (gen, evals) in plan.items():
         g = cached_result(gen, cache)
-        success = [100 * cached_result(e, cache)["success_once"] for e in evals]
+        success = success_percent(evals, cache)
         rows.append(dict(task=task, method=METHODS[method], policy_success=np.mean(success),
                          policy_success_std=np.std(success), generation_success=100 * g["success_rate"],
                          smoothness_deg_s=g["smoothness_deg_s"], seeds=len(evals),
                          paper_policy_success=ref.get((task, method, "policy_success"), np.nan),
                          paper_generation_success=ref.get((task, method, "generation_success"), np.nan)))
-    table = pd.DataFrame(rows)
-    averaged = table.groupby("method", sort=False).mean(numeric_only=True).reset_index().assign(task="averaged")
-    return pd.concat([table, averaged[table.columns]], ignore_index=True)
+    return with_averaged_row(pd.DataFrame(rows))

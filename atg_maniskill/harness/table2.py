@@ -12,8 +12,8 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
-from atg_maniskill.harness.jobs import (PRESETS, cached_result, check_tasks, generation_job, policy_jobs, run_jobs,
-                                        write_tables)
+from atg_maniskill.harness.jobs import (check_tasks, generation_job, policy_jobs, preset_settings, run_jobs,
+                                        success_percent, with_averaged_row, write_tables)
 from atg_maniskill.harness.table1 import METHODS, REFERENCE
 
 TABLE2_TASKS = ["button_pressing", "mouse_placement", "cup_hanging", "beverage_placement", "storage_box_t0", "tea_pouring"]
@@ -45,8 +45,7 @@ class Table2Config:
 
 def table2_jobs(cfg: Table2Config) -> dict:
     check_tasks(cfg.tasks)
-    preset = PRESETS[cfg.preset]
-    seeds, episodes = cfg.seeds or list(preset.seeds), cfg.episodes or preset.episodes
+    preset, seeds, episodes = preset_settings(cfg)
     return {(task, method): policy_jobs(generation_job(task, method, preset.demos), preset, seeds, episodes,
                                         obs_noise_m=cfg.obs_noise_m, obs_noise_deg=cfg.obs_noise_deg,
                                         dynamics="held_out")
@@ -60,12 +59,10 @@ def run_table2(cfg: Table2Config) -> pd.DataFrame:
     ref = ref[ref.table == "II"].set_index(["task", "method"])["value"]
     rows = []
     for (task, method), evals in plan.items():
-        success = [100 * cached_result(e, cfg.cache)["success_once"] for e in evals]
+        success = success_percent(evals, cfg.cache)
         rows.append(dict(task=task, method=METHODS[method], sim_proxy_success=np.mean(success),
                          sim_proxy_success_std=np.std(success), paper_real_success=ref.get((task, method), np.nan)))
-    table = pd.DataFrame(rows)
-    averaged = table.groupby("method", sort=False).mean(numeric_only=True).reset_index().assign(task="averaged")
-    table = pd.concat([table, averaged[table.columns]], ignore_index=True)
+    table = with_averaged_row(pd.DataFrame(rows))
     write_tables(table, Path(cfg.out), "table2", f"Table II, SIMULATION PROXY (no real robot): held-out dynamics and "
                  f"pose noise {cfg.obs_noise_m * 1000:g} mm / {cfg.obs_noise_deg:g} deg; the paper's column is its real UR10.")
     return table

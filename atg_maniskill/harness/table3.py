@@ -12,8 +12,8 @@ import numpy as np
 import pandas as pd
 
 from atg_maniskill.envs.spec import load_spec, task_names
-from atg_maniskill.harness.jobs import (PRESETS, cached_result, check_tasks, generation_job, policy_jobs, run_jobs,
-                                        write_tables)
+from atg_maniskill.harness.jobs import (check_tasks, generation_job, policy_jobs, preset_settings, run_jobs,
+                                        save_figure, success_percent, write_tables)
 from atg_maniskill.harness.table1 import REFERENCE
 
 RATIOS = ((0, 1), (1, 5), (1, 2), (1, 1), (2, 1), (5, 1), (1, 0))
@@ -45,8 +45,7 @@ class Table3Config:
 def table3_jobs(cfg: Table3Config) -> dict[tuple[str, str], tuple]:
     """(task, "l1:l2") -> (generation job, evaluation jobs)."""
     check_tasks(cfg.tasks)
-    preset = PRESETS[cfg.preset]
-    seeds, episodes = cfg.seeds or list(preset.seeds), cfg.episodes or preset.episodes
+    preset, seeds, episodes = preset_settings(cfg)
     plan = {}
     for task in cfg.tasks:
         for l1, l2 in RATIOS:
@@ -70,7 +69,7 @@ def table3_frame(plan, cache: Path) -> pd.DataFrame:
     ref = pd.read_csv(REFERENCE, comment="#")
     ref = ref[ref.table == "III"].set_index(["task", "metric"])["value"]
     per_task = pd.DataFrame([dict(task=task, ratio=ratio, horizon=load_spec(task).horizon,
-                                  success=100 * np.mean([cached_result(e, cache)["success_once"] for e in evals]))
+                                  success=np.mean(success_percent(evals, cache)))
                              for (task, ratio), (_, evals) in plan.items()])
     rows = []
     for group, members in (("short_horizon", per_task[per_task.horizon == "short"]),
@@ -100,7 +99,4 @@ def plot_table3(table: pd.DataFrame, path: Path) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path)
