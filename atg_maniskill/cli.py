@@ -145,58 +145,29 @@ def _evaluate(argv: list[str]) -> int:
     return 0
 
 
-def _table1(argv: list[str]) -> int:
-    """Reproduce Table I: policy, generation and smoothness for random vs weighted selection."""
+def _harness(name: str, argv: list[str]) -> int:
+    """One table or figure: its config from the flags, its jobs run, then the table printed and the files named."""
+    import importlib
+
     import tyro
 
-    from atg_maniskill.harness.table1 import Table1Config, run_table1
-
-    cfg = tyro.cli(Table1Config, args=argv, prog="atg table1")
-    table = run_table1(cfg)
-    print(table.round(1).to_markdown(index=False))
-    print(f"written to {cfg.out / 'table1.csv'} and {cfg.out / 'table1.md'}")
+    module = importlib.import_module(f"atg_maniskill.harness.{name}")
+    cfg = tyro.cli(getattr(module, f"{name.capitalize()}Config"), args=argv, prog=f"atg {name}")
+    getattr(module, f"run_{name}")(cfg)
+    print((cfg.out / f"{name}.md").read_text(), end="")
+    print("written to " + ", ".join(str(p) for p in sorted(cfg.out.glob(f"{name}.*"))))
     return 0
 
 
-def _table3(argv: list[str]) -> int:
-    """Reproduce Table III: the lambda_1 : lambda_2 ablation of weighted selection."""
-    import tyro
-
-    from atg_maniskill.harness.table3 import Table3Config, run_table3
-
-    cfg = tyro.cli(Table3Config, args=argv, prog="atg table3")
-    print(run_table3(cfg).round(1).to_markdown(index=False))
-    print(f"written to {cfg.out / 'table3.csv'}, {cfg.out / 'table3.md'} and {cfg.out / 'table3.png'}")
-    return 0
+HARNESS_COMMANDS = {
+    "table1": "Reproduce Table I: policy, generation and smoothness for random vs weighted selection.",
+    "table2": "Table II as a simulation proxy: Table I's policies in a held-out twin (dynamics, pose noise).",
+    "table3": "Reproduce Table III: the lambda_1 : lambda_2 ablation of weighted selection.",
+    "fig5": "Fig. 5: policy success against data scale, generated vs expert demos.",
+}
 
 
-def _table2(argv: list[str]) -> int:
-    """Table II as a simulation proxy: Table I's policies in a held-out twin (dynamics, pose noise)."""
-    import tyro
-
-    from atg_maniskill.harness.table2 import Table2Config, run_table2
-
-    cfg = tyro.cli(Table2Config, args=argv, prog="atg table2")
-    print("Table II -- SIMULATION PROXY (held-out dynamics + pose noise), not a real robot:")
-    print(run_table2(cfg).round(1).to_markdown(index=False))
-    print(f"written to {cfg.out / 'table2.csv'} and {cfg.out / 'table2.md'}")
-    return 0
-
-
-def _fig5(argv: list[str]) -> int:
-    """Fig. 5: policy success against data scale, generated vs expert demos."""
-    import tyro
-
-    from atg_maniskill.harness.fig5 import Fig5Config, run_fig5
-
-    cfg = tyro.cli(Fig5Config, args=argv, prog="atg fig5")
-    print(run_fig5(cfg).round(1).to_markdown(index=False))
-    print(f"written to {cfg.out / 'fig5.csv'}, {cfg.out / 'fig5.md'} and {cfg.out / 'fig5.png'}")
-    return 0
-
-
-TYPED_COMMANDS = {"generate": _generate, "train": _train, "evaluate": _evaluate, "table1": _table1,
-                  "table2": _table2, "table3": _table3, "fig5": _fig5}
+TYPED_COMMANDS = {"generate": _generate, "train": _train, "evaluate": _evaluate}
 """Subcommands with typed dataclass configs: tyro parses their flags."""
 
 
@@ -231,6 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("replay", help=_replay.__doc__ + " (see `atg replay --help`)", add_help=False)
     for name, run in TYPED_COMMANDS.items():
         sub.add_parser(name, help=run.__doc__, add_help=False)
+    for name, about in HARNESS_COMMANDS.items():
+        sub.add_parser(name, help=about, add_help=False)
     return parser
 
 
@@ -251,6 +224,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if argv[:1] and argv[0] in TYPED_COMMANDS:
             return TYPED_COMMANDS[argv[0]](argv[1:])
+        if argv[:1] and argv[0] in HARNESS_COMMANDS:
+            return _harness(argv[0], argv[1:])
         args = build_parser().parse_args(argv)
         return args.func(args)
     except (SpecError, DemoError, LogError, DecompositionError, LibraryError, RunConfigError, WorkerStartError,

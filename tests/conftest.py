@@ -84,3 +84,29 @@ def skills(source, tmp_path_factory):
             return out
 
     return Lazy()
+
+
+@pytest.fixture(scope="session")
+def ray_cluster():
+    """A local Ray head node for the session: (address, environment for its clients).
+
+    Ray >= 2.61 requires a token on every cluster (older versions ignore these variables)."""
+    import os
+    import secrets
+    import shutil
+    import socket
+    import subprocess
+    import sys
+
+    ray = shutil.which("ray", path=os.path.dirname(sys.executable))
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=secrets.token_hex(16))
+    started = subprocess.run([ray, "start", "--head", "--port", str(port), "--num-cpus", "2", "--include-dashboard",
+                              "false", "--disable-usage-stats"], capture_output=True, text=True, env=env)
+    assert started.returncode == 0, started.stderr[-2000:]
+    try:
+        yield f"127.0.0.1:{port}", env
+    finally:
+        subprocess.run([ray, "stop", "--force"], capture_output=True, env=env)

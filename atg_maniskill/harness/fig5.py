@@ -11,12 +11,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 import pandas as pd
 
-from atg_maniskill.harness.jobs import (Job, check_tasks, generation_job, policy_jobs, preset_settings, run_jobs,
+from atg_maniskill.harness.jobs import (HarnessConfig, Job, generation_job, policy_jobs, run_jobs,
                                         save_figure, success_percent, write_tables)
 
 FIG5_TASKS = ["button_pressing", "cup_hanging", "tea_pouring"]
@@ -24,28 +23,18 @@ SIZES = {"smoke": [5, 10], "cpu": [50, 100], "paper": [50, 100, 500, 1000]}
 
 
 @dataclass
-class Fig5Config:
+class Fig5Config(HarnessConfig):
     """Fig. 5: success vs data scale, and generated vs expert data of equal size."""
 
-    preset: Literal["smoke", "cpu", "paper"] = "smoke"
-    """Sizes per preset: smoke 5, 10; cpu 50, 100; paper 50, 100, 500, 1000."""
     tasks: list[str] = field(default_factory=lambda: list(FIG5_TASKS))
+    """Task variants to run (default: the paper's three)."""
     sizes: list[int] | None = None
-    """Dataset sizes (default: the preset's)."""
-    seeds: list[int] | None = None
-    episodes: int | None = None
-    workers: int = 2
-    """Generation workers."""
-    parallel: int = 1
-    """Jobs run at once, each in its own process."""
-    cache: Path = Path("results/cache")
-    out: Path = Path("results")
+    """Dataset sizes (default: the preset's: smoke 5, 10; cpu 50, 100; paper 50, 100, 500, 1000)."""
 
 
 def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:
     """(task, source, size) -> evaluation jobs; source is generated (weighted) or expert."""
-    check_tasks(cfg.tasks)
-    preset, seeds, episodes = preset_settings(cfg)
+    preset, seeds, episodes = cfg.settings()
     sizes = sorted(cfg.sizes or SIZES[cfg.preset])
     plan = {}
     for task in cfg.tasks:
@@ -59,7 +48,7 @@ def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:
 
 def run_fig5(cfg: Fig5Config) -> pd.DataFrame:
     plan = fig5_jobs(cfg)
-    run_jobs([e for evals in plan.values() for e in evals], cfg.cache, cfg.workers, "fig5 jobs", cfg.parallel)
+    run_jobs([e for evals in plan.values() for e in evals], cfg, "fig5 jobs")
     rows = []
     for (task, source, n), evals in plan.items():
         success = success_percent(evals, cfg.cache)

@@ -17,7 +17,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import pandas as pd
 from tqdm import tqdm
@@ -120,10 +120,34 @@ PRESETS = {
 }
 
 
-def preset_settings(cfg) -> tuple[HarnessPreset, list[int], int]:
-    """A table config's preset, policy seeds and episodes per seed (its own, else the preset's)."""
-    preset = PRESETS[cfg.preset]
-    return preset, list(cfg.seeds or preset.seeds), cfg.episodes or preset.episodes
+@dataclass
+class HarnessConfig:
+    """The settings every table and figure shares; each adds its own fields."""
+
+    preset: Literal["smoke", "cpu", "paper"] = "smoke"
+    """smoke: minutes (CI); cpu: one 2-core machine, hours to days (docs/reproducing.md); paper: the paper's scale (GPU / cluster)."""
+    tasks: list[str] = field(default_factory=task_names)
+    """Task variants to run (default: all eight)."""
+    seeds: list[int] | None = None
+    """Policy seeds (default: the preset's)."""
+    episodes: int | None = None
+    """Evaluation episodes per seed (default: the preset's)."""
+    workers: int = 2
+    """Generation workers inside each generation job."""
+    parallel: int = 1
+    """Jobs run at once, each in its own process (or Ray task)."""
+    ray_address: str | None = None
+    """Run the jobs as Ray tasks on the cluster at this address; every node must see the cache folder."""
+    cache: Path = Path("results/cache")
+    """Job cache (content-hashed; safe to keep between runs)."""
+    out: Path = Path("results")
+    """Where the tables (csv, md) and plots go."""
+
+    def settings(self) -> tuple[HarnessPreset, list[int], int]:
+        """The preset, the policy seeds and the episodes per seed (this config's own, else the preset's)."""
+        check_tasks(self.tasks)
+        preset = PRESETS[self.preset]
+        return preset, list(self.seeds or preset.seeds), self.episodes or preset.episodes
 
 
 def success_percent(evals: list[Job], cache: Path) -> list[float]:
@@ -170,9 +194,10 @@ def policy_jobs(dataset: Job, preset: HarnessPreset, seeds: list[int], episodes:
     return evals
 
 
-def run_jobs(jobs: list[Job], cache: Path, workers: int, desc: str, parallel: int = 1) -> None:
-    """Run every job not cached yet, each after the jobs it needs, ``parallel`` at a time (each in
-    its own process when more than one), with a jobs-done bar."""
+def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str) -> None:
+    """Run every job not cached yet, each after the jobs it needs, ``cfg.parallel`` at a time (each in
+    its own process when more than one, or as a Ray task with ``cfg.ray_address``), with a jobs-done bar."""
+    cache, workers = Path(cfg.cache), cfg.workers
     order, seen = [], set()
 
     def visit(job: Job) -> None:
@@ -186,17 +211,69 @@ def run_jobs(jobs: list[Job], cache: Path, workers: int, desc: str, parallel: in
         visit(job)
     todo = [j for j in order if cached_result(j, cache) is None]
     with tqdm(total=len(order), initial=len(order) - len(todo), desc=desc, unit="job") as bar:
-        if parallel <= 1:
+        if cfg.parallel <= 1 and cfg.ray_address is None:
             for job in todo:
                 bar.set_postfix_str(f"{job.kind} {job.params.get('task', '')}".strip())
                 run_job(job, cache, workers)
                 bar.update()
             return
-        _run_in_processes(todo, cache, workers, parallel, bar)
+        launcher = RayLauncher(cfg.ray_address) if cfg.ray_address else LocalLauncher()
+        _run_launched(todo, cache, workers, max(cfg.parallel, 1), launcher, bar)
 
 
-def _run_in_processes(todo: list[Job], cache: Path, workers: int, parallel: int, bar: tqdm) -> None:
-    running: dict[str, tuple[Job, subprocess.Popen, Path]] = {}
+def _job_command(cache: Path, workers: int, job: Job, python: str) -> list[str]:
+    return [python, "-m", "atg_maniskill.harness.jobs", str(cache), str(workers), json.dumps(job.to_dict())]
+
+
+class LocalLauncher:
+    """Each job in its own local process."""
+
+    def start(self, job: Job, cache: Path, workers: int, log: Path) -> subprocess.Popen:
+        with log.open("w") as f:
+            return subprocess.Popen(_job_command(cache, workers, job, sys.executable), stdout=f, stderr=subprocess.STDOUT)
+
+    def exit_code(self, proc: subprocess.Popen) -> int | None:
+        return proc.poll()
+
+    def stop(self, proc: subprocess.Popen) -> None:
+        proc.kill()
+
+
+def _job_process_on_node(cache: str, workers: int, job: dict, log: str) -> int:
+    """Runs in a Ray worker: the job in its own process there (a simulator crash stays a failed job)."""
+    with open(log, "w") as f:
+        return subprocess.run(_job_command(Path(cache), workers, Job.from_dict(job), sys.executable),
+                              stdout=f, stderr=subprocess.STDOUT).returncode
+
+
+class RayLauncher:
+    """Each job as a Ray task on the cluster at ``address``: a generation job reserves its workers' CPUs."""
+
+    def __init__(self, address: str):
+        try:
+            import ray
+        except ImportError:
+            raise ValueError("--ray-address needs Ray: pip install 'atg_maniskill[cluster]'") from None
+        self._ray = ray
+        if not ray.is_initialized():
+            ray.init(address=address, log_to_driver=False)
+        self._remote = ray.remote(max_retries=0)(_job_process_on_node)
+
+    def start(self, job: Job, cache: Path, workers: int, log: Path):
+        cpus = workers if job.kind == "generate" else 1
+        return self._remote.options(num_cpus=cpus).remote(str(Path(cache).resolve()), workers, job.to_dict(),
+                                                          str(log.resolve()))
+
+    def exit_code(self, ref) -> int | None:
+        ready, _ = self._ray.wait([ref], timeout=0)
+        return self._ray.get(ref) if ready else None
+
+    def stop(self, ref) -> None:
+        self._ray.cancel(ref, force=True)
+
+
+def _run_launched(todo: list[Job], cache: Path, workers: int, parallel: int, launcher, bar: tqdm) -> None:
+    running: dict[str, tuple[Job, Any, Path]] = {}
     pending = list(todo)
     try:
         while pending or running:
@@ -204,27 +281,25 @@ def _run_in_processes(todo: list[Job], cache: Path, workers: int, parallel: int,
                 if len(running) >= parallel:
                     break
                 pending.remove(job)
-                cmd = [sys.executable, "-m", "atg_maniskill.harness.jobs", str(cache), str(workers),
-                       json.dumps(job.to_dict())]
                 log = job.folder(cache).with_suffix(".log")  # the job's own output, beside its folder
                 log.parent.mkdir(parents=True, exist_ok=True)
-                with log.open("w") as f:
-                    running[job.key] = (job, subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT), log)
+                running[job.key] = (job, launcher.start(job, cache, workers, log), log)
             if not running:
                 raise JobError("jobs left whose inputs can never be ready: " + ", ".join(j.kind for j in pending))
             time.sleep(0.2)
-            for key, (job, proc, log) in list(running.items()):
-                if proc.poll() is None:
+            for key, (job, handle, log) in list(running.items()):
+                code = launcher.exit_code(handle)
+                if code is None:
                     continue
                 del running[key]
-                if proc.returncode != 0 or cached_result(job, cache) is None:
-                    lines = log.read_text().strip().splitlines()
-                    raise JobError(f"{job.kind} job {job.key} failed (exit {proc.returncode}; log {log}): "
+                if code != 0 or cached_result(job, cache) is None:
+                    lines = log.read_text().strip().splitlines() if log.is_file() else []
+                    raise JobError(f"{job.kind} job {job.key} failed (exit {code}; log {log}): "
                                    f"{lines[-1] if lines else 'no output'}")
                 bar.update()
     finally:
-        for _, proc, _ in running.values():
-            proc.kill()
+        for _, handle, _ in running.values():
+            launcher.stop(handle)
 
 
 def write_tables(table: pd.DataFrame, out: Path, name: str, title: str = "") -> None:

@@ -8,15 +8,13 @@ order and are cached (``harness/jobs.py``), so a rerun only computes what is mis
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 import pandas as pd
 
-from atg_maniskill.envs.spec import task_names
-from atg_maniskill.harness.jobs import (cached_result, check_tasks, generation_job, policy_jobs, preset_settings,
+from atg_maniskill.harness.jobs import (HarnessConfig, Job, cached_result, generation_job, policy_jobs,
                                         run_jobs, success_percent, with_averaged_row, write_tables)
 
 METHODS = {"random": "MimicGen", "weighted": "AutoTrialGen"}
@@ -25,31 +23,13 @@ REFERENCE = Path(__file__).resolve().parents[1] / "eval_specs" / "paper_referenc
 
 
 @dataclass
-class Table1Config:
+class Table1Config(HarnessConfig):
     """Reproduce Table I: train and evaluate policies on random- and weighted-selection datasets."""
-
-    preset: Literal["smoke", "cpu", "paper"] = "smoke"
-    """smoke: minutes (CI); cpu: a 2-core machine overnight; paper: the paper's scale (GPU / cluster)."""
-    tasks: list[str] = field(default_factory=task_names)
-    """Task variants to run (default: all eight)."""
-    seeds: list[int] | None = None
-    """Policy seeds (default: the preset's)."""
-    episodes: int | None = None
-    """Evaluation episodes per seed (default: the preset's)."""
-    workers: int = 2
-    """Generation workers."""
-    parallel: int = 1
-    """Jobs run at once, each in its own process."""
-    cache: Path = Path("results/cache")
-    """Job cache (content-hashed; safe to keep between runs)."""
-    out: Path = Path("results")
-    """Where table1.csv and table1.md go."""
 
 
 def table1_jobs(cfg: Table1Config) -> dict[tuple[str, str], tuple[Job, list[Job]]]:
     """(task, method) -> (its generation job, its evaluation jobs: one per seed)."""
-    check_tasks(cfg.tasks)
-    preset, seeds, episodes = preset_settings(cfg)
+    preset, seeds, episodes = cfg.settings()
     plan = {}
     for task in cfg.tasks:
         for method in METHODS:
@@ -60,8 +40,7 @@ def table1_jobs(cfg: Table1Config) -> dict[tuple[str, str], tuple[Job, list[Job]
 
 def run_table1(cfg: Table1Config) -> pd.DataFrame:
     plan = table1_jobs(cfg)
-    run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg.cache, cfg.workers, "table1 jobs",
-             cfg.parallel)
+    run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg, "table1 jobs")
     table = table1_frame(plan, cfg.cache)
     write_tables(table, Path(cfg.out), "table1")
     return table

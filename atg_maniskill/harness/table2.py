@@ -7,12 +7,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 import pandas as pd
 
-from atg_maniskill.harness.jobs import (check_tasks, generation_job, policy_jobs, preset_settings, run_jobs,
+from atg_maniskill.harness.jobs import (HarnessConfig, generation_job, policy_jobs, run_jobs,
                                         success_percent, with_averaged_row, write_tables)
 from atg_maniskill.harness.table1 import METHODS, REFERENCE
 
@@ -20,32 +19,19 @@ TABLE2_TASKS = ["button_pressing", "mouse_placement", "cup_hanging", "beverage_p
 
 
 @dataclass
-class Table2Config:
+class Table2Config(HarnessConfig):
     """Table II, simulation proxy: Table I's policies in a held-out twin (dynamics, pose noise)."""
 
-    preset: Literal["smoke", "cpu", "paper"] = "smoke"
-    """smoke / cpu / paper, as for table1 (the trained policies are shared with it)."""
     tasks: list[str] = field(default_factory=lambda: list(TABLE2_TASKS))
-    """Task variants (default: the paper's six real-robot tasks)."""
-    seeds: list[int] | None = None
-    """Policy seeds (default: the preset's)."""
-    episodes: int | None = None
-    """Evaluation episodes per seed (default: the preset's)."""
+    """Task variants to run (default: the six of the paper's Table II)."""
     obs_noise_m: float = 0.005
-    """Std of the observed object positions' noise (m)."""
+    """Std of the noise on observed object positions (m), like a pose estimator's."""
     obs_noise_deg: float = 2.0
-    """Std of the observed object orientations' noise (deg)."""
-    workers: int = 2
-    """Generation workers."""
-    parallel: int = 1
-    """Jobs run at once, each in its own process."""
-    cache: Path = Path("results/cache")
-    out: Path = Path("results")
+    """Std of the noise on observed object rotations (deg)."""
 
 
 def table2_jobs(cfg: Table2Config) -> dict:
-    check_tasks(cfg.tasks)
-    preset, seeds, episodes = preset_settings(cfg)
+    preset, seeds, episodes = cfg.settings()
     return {(task, method): policy_jobs(generation_job(task, method, preset.demos), preset, seeds, episodes,
                                         obs_noise_m=cfg.obs_noise_m, obs_noise_deg=cfg.obs_noise_deg,
                                         dynamics="held_out")
@@ -54,7 +40,7 @@ def table2_jobs(cfg: Table2Config) -> dict:
 
 def run_table2(cfg: Table2Config) -> pd.DataFrame:
     plan = table2_jobs(cfg)
-    run_jobs([e for evals in plan.values() for e in evals], cfg.cache, cfg.workers, "table2 jobs", cfg.parallel)
+    run_jobs([e for evals in plan.values() for e in evals], cfg, "table2 jobs")
     ref = pd.read_csv(REFERENCE, comment="#")
     ref = ref[ref.table == "II"].set_index(["task", "method"])["value"]
     rows = []

@@ -4,15 +4,14 @@ ours beside the paper's."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 import pandas as pd
 
-from atg_maniskill.envs.spec import load_spec, task_names
-from atg_maniskill.harness.jobs import (check_tasks, generation_job, policy_jobs, preset_settings, run_jobs,
+from atg_maniskill.envs.spec import load_spec
+from atg_maniskill.harness.jobs import (HarnessConfig, generation_job, policy_jobs, run_jobs,
                                         save_figure, success_percent, write_tables)
 from atg_maniskill.harness.table1 import REFERENCE
 
@@ -21,31 +20,13 @@ RATIOS = ((0, 1), (1, 5), (1, 2), (1, 1), (2, 1), (5, 1), (1, 0))
 
 
 @dataclass
-class Table3Config:
+class Table3Config(HarnessConfig):
     """Reproduce Table III: weighted selection at seven lambda_1 : lambda_2 ratios."""
-
-    preset: Literal["smoke", "cpu", "paper"] = "smoke"
-    """smoke: minutes; cpu: a 2-core machine over days; paper: the paper's scale."""
-    tasks: list[str] = field(default_factory=task_names)
-    """Task variants to run (default: all eight)."""
-    seeds: list[int] | None = None
-    """Policy seeds (default: the preset's)."""
-    episodes: int | None = None
-    """Evaluation episodes per seed (default: the preset's)."""
-    workers: int = 2
-    """Generation workers."""
-    parallel: int = 1
-    """Jobs run at once, each in its own process."""
-    cache: Path = Path("results/cache")
-    """Job cache (shared with the other tables: 1:1 reuses Table I's weighted runs)."""
-    out: Path = Path("results")
-    """Where table3.csv, table3.md and table3.png go."""
 
 
 def table3_jobs(cfg: Table3Config) -> dict[tuple[str, str], tuple]:
     """(task, "l1:l2") -> (generation job, evaluation jobs)."""
-    check_tasks(cfg.tasks)
-    preset, seeds, episodes = preset_settings(cfg)
+    preset, seeds, episodes = cfg.settings()
     plan = {}
     for task in cfg.tasks:
         for l1, l2 in RATIOS:
@@ -56,8 +37,7 @@ def table3_jobs(cfg: Table3Config) -> dict[tuple[str, str], tuple]:
 
 def run_table3(cfg: Table3Config) -> pd.DataFrame:
     plan = table3_jobs(cfg)
-    run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg.cache, cfg.workers, "table3 jobs",
-             cfg.parallel)
+    run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg, "table3 jobs")
     table = table3_frame(plan, cfg.cache)
     write_tables(table, Path(cfg.out), "table3")
     plot_table3(table, Path(cfg.out) / "table3.png")

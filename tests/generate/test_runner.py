@@ -3,10 +3,8 @@ crashes, replay with ManiSkill's tool, and clear errors."""
 
 import json
 import os
-import secrets
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -115,26 +113,11 @@ def test_a_crashing_worker_costs_one_attempt_and_is_replaced(skills, tmp_path):
     assert 1 not in episodes(tmp_path)[0]
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def test_ray_backend_gives_the_same_episodes(reference, skills, tmp_path):
-    ray = shutil.which("ray", path=os.path.dirname(sys.executable))
-    port = _free_port()
-    # Ray >= 2.61 requires a token on every cluster (older versions ignore these variables).
-    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=secrets.token_hex(16))
-    started = subprocess.run([ray, "start", "--head", "--port", str(port), "--num-cpus", "2", "--include-dashboard",
-                              "false", "--disable-usage-stats"], capture_output=True, text=True, env=env)
-    assert started.returncode == 0, started.stderr[-2000:]
-    try:
-        out = atg("generate", TASK, "--num", NUM, "--seed", 3, "--workers", 2, "--skills", skills[TASK], "--out",
-                  tmp_path, "--no-progress", "--ray-address", f"127.0.0.1:{port}", env=env)
-        assert out.returncode == 0, out.stderr[-2000:]
-    finally:
-        subprocess.run([ray, "stop", "--force"], capture_output=True, env=env)
+def test_ray_backend_gives_the_same_episodes(reference, skills, ray_cluster, tmp_path):
+    address, env = ray_cluster
+    out = atg("generate", TASK, "--num", NUM, "--seed", 3, "--workers", 2, "--skills", skills[TASK], "--out",
+              tmp_path, "--no-progress", "--ray-address", address, env=env)
+    assert out.returncode == 0, out.stderr[-2000:]
     assert_same_run(reference[0], tmp_path)
     assert json.loads((tmp_path / "stats.json").read_text())["backend"] == "ray"
 

@@ -1,0 +1,54 @@
+"""The harness's job backends: the same jobs in-process, in local processes and as Ray tasks give the
+same results, and a failing job is one clear error naming it."""
+
+import json
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+
+from atg_maniskill.harness.jobs import HarnessConfig, Job, JobError, cached_result, generation_job, run_jobs
+
+TASK = "button_pressing"
+
+
+def actions(run_folder):
+    with h5py.File(run_folder / "trajectory.h5") as f:
+        return [f[k]["actions"][()] for k in sorted(f.keys(), key=lambda k: int(k.split("_")[1]))]
+
+
+@pytest.fixture(scope="module")
+def in_process(tmp_path_factory):
+    """A cache with the task's skills job and a 3-demo generation job, both run in this process."""
+    cache = tmp_path_factory.mktemp("cache_in_process")
+    gen = generation_job(TASK, "random", 3)
+    run_jobs([gen], HarnessConfig(cache=cache, workers=1), "jobs")
+    return cache, gen
+
+
+def test_a_generation_job_on_ray_gives_the_same_result_as_in_process(in_process, ray_cluster, tmp_path, monkeypatch):
+    import ray
+
+    cache, gen = in_process
+    skills = gen.needs[0]
+    shutil.copytree(skills.folder(cache), skills.folder(tmp_path))  # only the generation job runs on Ray
+    address, env = ray_cluster
+    for name in ("RAY_AUTH_MODE", "RAY_AUTH_TOKEN"):
+        monkeypatch.setenv(name, env[name])
+    try:
+        run_jobs([gen], HarnessConfig(cache=tmp_path, workers=1, ray_address=address), "jobs")
+    finally:
+        ray.shutdown()
+    assert cached_result(gen, tmp_path) == cached_result(gen, cache)
+    for a, b in zip(actions(gen.folder(tmp_path)), actions(gen.folder(cache)), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert gen.folder(tmp_path).with_suffix(".log").is_file()  # the job's output, written on the node
+
+
+def test_a_failing_job_in_its_own_process_is_one_error_naming_it(tmp_path):
+    broken = Job("evaluate", dict(episodes=1, seed=0), (Job("train", dict(preset="smoke", demos=1, seed=0)),))
+    (broken.needs[0].folder(tmp_path)).mkdir(parents=True)
+    (broken.needs[0].folder(tmp_path) / "job.json").write_text(json.dumps(dict(result={})))  # "done", but no policy
+    with pytest.raises(JobError, match=rf"evaluate job {broken.key} failed \(exit 1; log .*\): .*policy"):
+        run_jobs([broken], HarnessConfig(cache=tmp_path, parallel=2), "jobs")
