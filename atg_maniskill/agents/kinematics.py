@@ -155,13 +155,58 @@ def _wrap_near(angles: np.ndarray, ref: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(dist.min(-1)), best, np.nan)
 
 
+def _ik_branches(T: np.ndarray, q6_singular: np.ndarray, tol: float) -> np.ndarray:
+    """The eight analytic branches (shoulder left/right x wrist flip x elbow up/down) for each tcp
+    pose, solved together as arrays: (N, 4, 4) -> (N, 8, 6), NaN rows where a branch does not
+    exist or misses the pose by more than ``tol``. At a wrist singularity (q5 = 0) q6 is not
+    determined and is taken from ``q6_singular`` (N,)."""
+    n = len(T)
+    d1, d4, d5, d6 = DH_D[0], DH_D[3], DH_D[4], DH_D[5]
+    a2, a3 = DH_A[1], DH_A[2]
+    T06 = T @ _rigid_inverse(_tool())
+    p05 = T06[:, :3, 3] - d6 * T06[:, :3, 2]
+    r = np.hypot(p05[:, 0], p05[:, 1])
+    reachable = r >= abs(d4)
+    r = np.where(reachable, r, 1.0)
+
+    # Shoulder (q1): two branches; wrist (q5): two per q1 -> 4; elbow (q3): two per (q1, q5) -> 8.
+    psi = np.arccos(np.clip(d4 / r, -1.0, 1.0))
+    q1 = np.arctan2(p05[:, 1], p05[:, 0])[:, None] + np.pi / 2 + np.stack([psi, -psi], axis=1)  # (N, 2)
+    s1, c1 = np.sin(q1), np.cos(q1)
+    c5 = (T06[:, 0, 3, None] * s1 - T06[:, 1, 3, None] * c1 - d4) / d6
+    q1, s1, c1 = (np.repeat(v, 2, axis=1) for v in (q1, s1, c1))  # (N, 4)
+    q5 = np.repeat(np.arccos(np.clip(c5, -1, 1)), 2, axis=1) * np.tile([1.0, -1.0], 2)
+    ok5 = np.repeat(np.abs(c5) <= 1.0 + 1e-9, 2, axis=1) & reachable[:, None]
+    s5 = np.sin(q5)
+    T60 = _rigid_inverse(T06)
+    x, y = T60[:, None, :3, 0], T60[:, None, :3, 1]  # (N, 1, 3)
+    singular = np.abs(s5) < _SINGULAR_EPS
+    s5_safe = np.where(singular, 1.0, s5)
+    q6 = np.where(singular, q6_singular[:, None],
+                  np.arctan2((-x[..., 1] * s1 + y[..., 1] * c1) / s5_safe, (x[..., 0] * s1 - y[..., 0] * c1) / s5_safe))
+    T14 = (_rigid_inverse(_dh(q1, d1, 0.0, DH_ALPHA[0])) @ T06[:, None]
+           @ _rigid_inverse(_dh(q5, d5, 0.0, DH_ALPHA[4]) @ _dh(q6, d6, 0.0, DH_ALPHA[5])))  # (N, 4, 4, 4)
+    p13 = T14[..., :3, 3] - d4 * T14[..., :3, 1]
+    c3 = (p13[..., 0] ** 2 + p13[..., 1] ** 2 - a2**2 - a3**2) / (2 * a2 * a3)
+    ok = np.repeat(ok5 & (np.abs(c3) <= 1.0 + 1e-9), 2, axis=1)  # (N, 8)
+    q3 = np.repeat(np.arccos(np.clip(c3, -1, 1)), 2, axis=1) * np.tile([1.0, -1.0], 4)
+    q1, q5, q6 = (np.repeat(v, 2, axis=1) for v in (q1, q5, q6))
+    p13, T14 = np.repeat(p13, 2, axis=1), np.repeat(T14, 2, axis=1)
+    q2 = np.arctan2(p13[..., 1], p13[..., 0]) - np.arctan2(a3 * np.sin(q3), a2 + a3 * np.cos(q3))
+    T34 = _rigid_inverse(_dh(q2, 0.0, a2, 0.0) @ _dh(q3, 0.0, a3, 0.0)) @ T14
+    q4 = np.arctan2(T34[..., 1, 0], T34[..., 0, 0])
+
+    q = np.stack([q1, q2, q3, q4, q5, q6], axis=-1)  # (N, 8, 6)
+    ok &= np.abs(fk(np.where(ok[..., None], q, 0.0)) - T[:, None]).reshape(n, 8, -1).max(axis=-1) <= tol
+    return np.where(ok[..., None], q, np.nan)
+
+
 def ik(T: np.ndarray, q_seed: np.ndarray | None = None, tol: float = 1e-6) -> np.ndarray:
     """Every analytic UR10 solution reaching tcp pose ``T`` (base frame, (4, 4)) within the joint limits.
 
     Returns ``(n, 6)``, ``0 <= n <= 8``, sorted by distance to ``q_seed`` (default zeros); each angle
     is the 2*pi-equivalent nearest to the seed. An unreachable pose gives ``(0, 6)``. At a wrist
-    singularity (q5 = 0) q6 is not determined and is taken from the seed. The eight branches
-    (shoulder left/right x wrist flip x elbow up/down) are solved together as arrays.
+    singularity (q5 = 0) q6 is not determined and is taken from the seed.
     """
     T = _as_pose_array(T)
     if T.shape != (4, 4):
@@ -169,48 +214,38 @@ def ik(T: np.ndarray, q_seed: np.ndarray | None = None, tol: float = 1e-6) -> np
     seed = np.zeros(6) if q_seed is None else _as_joint_array(q_seed)
     if seed.shape != (6,):
         raise ValueError(f"q_seed must have shape (6,), got {seed.shape}")
-
-    d1, d4, d5, d6 = DH_D[0], DH_D[3], DH_D[4], DH_D[5]
-    a2, a3 = DH_A[1], DH_A[2]
-    T06 = T @ _rigid_inverse(_tool())
-    p05 = T06[:3, 3] - d6 * T06[:3, 2]
-    r = np.hypot(p05[0], p05[1])
-    if r < abs(d4):
-        return np.zeros((0, 6))
-
-    # Shoulder (q1): two branches; wrist (q5): two per q1 -> 4; elbow (q3): two per (q1, q5) -> 8.
-    psi = np.arccos(np.clip(d4 / r, -1.0, 1.0))
-    q1 = np.arctan2(p05[1], p05[0]) + np.pi / 2 + np.array([psi, -psi])
-    s1, c1 = np.sin(q1), np.cos(q1)
-    c5 = (T06[0, 3] * s1 - T06[1, 3] * c1 - d4) / d6
-    q1 = np.repeat(q1, 2)
-    s1, c1 = np.repeat(s1, 2), np.repeat(c1, 2)
-    q5 = np.repeat(np.arccos(np.clip(c5, -1, 1)), 2) * np.tile([1.0, -1.0], 2)
-    ok5 = np.repeat(np.abs(c5) <= 1.0 + 1e-9, 2)
-    s5 = np.sin(q5)
-    T60 = _rigid_inverse(T06)
-    x, y = T60[:3, 0], T60[:3, 1]
-    singular = np.abs(s5) < _SINGULAR_EPS
-    s5_safe = np.where(singular, 1.0, s5)
-    q6 = np.where(singular, seed[5],
-                  np.arctan2((-x[1] * s1 + y[1] * c1) / s5_safe, (x[0] * s1 - y[0] * c1) / s5_safe))
-    T14 = (_rigid_inverse(_dh(q1, d1, 0.0, DH_ALPHA[0])) @ T06
-           @ _rigid_inverse(_dh(q5, d5, 0.0, DH_ALPHA[4]) @ _dh(q6, d6, 0.0, DH_ALPHA[5])))
-    p13 = T14[:, :3, 3] - d4 * T14[:, :3, 1]
-    c3 = (p13[:, 0] ** 2 + p13[:, 1] ** 2 - a2**2 - a3**2) / (2 * a2 * a3)
-    ok = np.repeat(ok5 & (np.abs(c3) <= 1.0 + 1e-9), 2)
-    q3 = np.repeat(np.arccos(np.clip(c3, -1, 1)), 2) * np.tile([1.0, -1.0], 4)
-    q1, q5, q6 = (np.repeat(v, 2) for v in (q1, q5, q6))
-    p13, T14 = np.repeat(p13, 2, axis=0), np.repeat(T14, 2, axis=0)
-    q2 = np.arctan2(p13[:, 1], p13[:, 0]) - np.arctan2(a3 * np.sin(q3), a2 + a3 * np.cos(q3))
-    T34 = _rigid_inverse(_dh(q2, 0.0, a2, 0.0) @ _dh(q3, 0.0, a3, 0.0)) @ T14
-    q4 = np.arctan2(T34[:, 1, 0], T34[:, 0, 0])
-
-    q = _wrap_near(np.stack([q1, q2, q3, q4, q5, q6], axis=1)[ok], seed)
+    q = _ik_branches(T[None], seed[5:], tol)[0]
+    q = _wrap_near(q[~np.isnan(q).any(axis=1)], seed)
     q = q[~np.isnan(q).any(axis=1)]
-    if len(q):
-        q = q[np.abs(fk(q) - T).reshape(len(q), -1).max(axis=1) <= tol]
     q = q[np.argsort(np.linalg.norm(q - seed, axis=1), kind="stable")]
     # Branches coincide at singular poses: keep the first of each group of equal solutions.
     same = np.abs(q[:, None, :] - q[None, :, :]).max(axis=-1) <= 1e-7
     return q[~np.tril(same, k=-1).any(axis=1)]
+
+
+def ik_path(T: np.ndarray, q_seed: np.ndarray, max_step: float, tol: float = 1e-6) -> tuple[np.ndarray, str]:
+    """Joints along a path of tcp poses (base frame, (N, 4, 4)), all branches solved in one batch:
+    at each pose the solution nearest the previous joints (the first: ``q_seed``), as ``ik`` picks it.
+
+    Returns ``(q, stop)``: ``q`` is ``(n, 6)`` for the first ``n`` poses; ``stop`` is ``""`` when
+    ``n == N``, else why pose ``n`` has none: ``"unreachable"`` (no solution within the joint
+    limits) or ``"jump"`` (every solution moves a joint by more than ``max_step`` rad, i.e. the path
+    needs a branch change). Singular q6 is taken from ``q_seed``.
+    """
+    T = _as_pose_array(T)
+    if T.ndim != 3:
+        raise ValueError(f"ik_path takes poses of shape (N, 4, 4), got {T.shape}")
+    q = _as_joint_array(q_seed)
+    if len(T) == 0:
+        return np.zeros((0, 6)), ""
+    out = []
+    for b in _ik_branches(T, np.full(len(T), q[5]), tol):
+        b = _wrap_near(b[~np.isnan(b).any(axis=1)], q)
+        b = b[~np.isnan(b).any(axis=1)]
+        if not len(b):
+            return np.array(out).reshape(-1, 6), "unreachable"
+        best = b[np.argmin(np.linalg.norm(b - q, axis=1))]
+        if np.abs(best - q).max() > max_step:
+            return np.array(out).reshape(-1, 6), "jump"
+        out.append(q := best)
+    return np.array(out).reshape(-1, 6), ""

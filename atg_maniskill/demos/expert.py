@@ -103,17 +103,29 @@ class TcpDriver:
 
     def step(self, T_world_cmd: np.ndarray, gripper: float) -> None:
         """One control step towards the commanded tcp pose."""
-        sols = kin.ik(self.T_base_world @ T_world_cmd, q_seed=self.q)
-        if len(sols) == 0:
-            raise ExecutionFailure("ik", f"no IK solution for tcp at {np.round(T_world_cmd[:3, 3], 3)}")
-        if np.abs(sols[0] - self.q).max() > MAX_JOINT_STEP:
+        self.follow(T_world_cmd[None], gripper)
+
+    def follow(self, T_world_cmds: np.ndarray, gripper: float | np.ndarray) -> None:
+        """One control step per commanded tcp pose (N, 4, 4), with the IK of the whole path solved
+        at once; stops early when the task succeeds. ``gripper``: one command, or one per pose."""
+        T_base = self.T_base_world @ T_world_cmds
+        qs, stop = kin.ik_path(T_base, self.q, MAX_JOINT_STEP)
+        for q, T, g in zip(qs, T_world_cmds, np.broadcast_to(gripper, len(T_world_cmds))):
+            self._apply(q, T, float(g))
+            if self.done:
+                return
+        if stop == "unreachable":
+            raise ExecutionFailure("ik", f"no IK solution for tcp at {np.round(T_world_cmds[len(qs), :3, 3], 3)}")
+        if stop == "jump":
             raise ExecutionFailure("ik", "joint jump (IK branch change) on the path")
-        self.q, self.T_cmd = sols[0], T_world_cmd
-        action = np.r_[self.q, gripper].astype(np.float32)
+
+    def _apply(self, q: np.ndarray, T_world_cmd: np.ndarray, gripper: float) -> None:
+        self.q, self.T_cmd = q, T_world_cmd
+        action = np.r_[q, gripper].astype(np.float32)
         _, _, terminated, truncated, info = self.env.step(action)
         self.rec.actions.append(action)
         self.rec.tcp_cmd.append(matrix_to_pose(T_world_cmd))
-        self.rec.gripper_cmd.append(float(gripper))
+        self.rec.gripper_cmd.append(gripper)
         self.rec.flags.append(np.array([bool(info[k][0]) for k in self.flag_keys]))
         self.rec.success.append(bool(info["success"][0]))
         self._snapshot()
@@ -132,17 +144,12 @@ class TcpDriver:
         # Minimum-jerk peak speed is 1.875x the mean: size the duration so the peak obeys the limit.
         steps = max(2, int(np.ceil(1.875 * max(dist / speed, angle / rot_speed) / dt)))
         slerp = Slerp([0.0, 1.0], rots)
-        for s in min_jerk(np.arange(1, steps + 1) / steps):
-            T = np.eye(4)
-            T[:3, :3] = slerp(s).as_matrix()
-            T[:3, 3] = (1 - s) * start[:3, 3] + s * T_world_goal[:3, 3]
-            self.step(T, gripper)
-            if self.done:
-                return
-        for _ in range(hold):
-            self.step(T_world_goal, gripper)
-            if self.done:
-                return
+        s = min_jerk(np.arange(1, steps + 1) / steps)
+        path = np.repeat(np.eye(4)[None], steps + hold, axis=0)
+        path[:steps, :3, :3] = slerp(s).as_matrix()
+        path[:steps, :3, 3] = (1 - s)[:, None] * start[:3, 3] + s[:, None] * T_world_goal[:3, 3]
+        path[steps:] = T_world_goal
+        self.follow(path, gripper)
 
 
 def run_expert(env, spec: TaskSpec, variant: str) -> Recording:
@@ -165,7 +172,7 @@ def run_expert(env, spec: TaskSpec, variant: str) -> Recording:
             if driver.done:
                 return driver.rec
         if not driver.rec.flags or not driver.rec.flags[-1][k]:
-            raise ExecutionFailure(f"subtask:{subtask.name}", f"not achieved after the expert's waypoints")
+            raise ExecutionFailure(f"subtask:{subtask.name}", "not achieved after the expert's waypoints")
     raise ExecutionFailure("timeout", "all waypoints done without task success")
 
 

@@ -99,12 +99,11 @@ class Attempter:
         opts, dt = self.options, 1.0 / self.env.unwrapped.control_freq
         gripper = None
 
-        def step(T: np.ndarray, g: float) -> bool:
+        def noisy(poses: np.ndarray) -> np.ndarray:
             if opts.action_noise > 0:
-                T = T.copy()
-                T[:3, 3] += rng.normal(0.0, opts.action_noise, 3)
-            driver.step(T, g)
-            return driver.done
+                poses = poses.copy()
+                poses[:, :3, 3] += rng.normal(0.0, opts.action_noise, (len(poses), 3))
+            return poses
 
         for k, sub in enumerate(self.spec.subtasks):
             T_W_O = driver.object_world(sub.object)  # observed when the subtask starts (A3)
@@ -116,13 +115,11 @@ class Attempter:
             outcome.skills.append(chosen.skill.key)
             poses, grip = adapt(chosen.skill, T_W_O), chosen.skill.gripper
             hold_gripper = grip[0] if gripper is None else gripper
-            for T in plan_transition(driver.T_cmd, poses[0], driver.q, driver.T_base_world, dt, opts.speed_scale):
-                if step(T, hold_gripper):
-                    break
+            transition = plan_transition(driver.T_cmd, poses[0], driver.q, driver.T_base_world, dt, opts.speed_scale)
+            driver.follow(noisy(transition), hold_gripper)
             start = len(driver.rec.actions)
-            for T, g in zip(poses, grip):
-                if driver.done or step(T, float(g)):
-                    break
+            if not driver.done:
+                driver.follow(noisy(poses), grip)
             gripper = float(grip[-1])
             if driver.done:
                 outcome.success = True
@@ -133,10 +130,10 @@ class Attempter:
             if driver.done:
                 outcome.success = True
                 return
-        for _ in range(SUCCESS_BUDGET_STEPS):
-            if step(driver.T_cmd, gripper):
-                outcome.success = True
-                return
+        driver.follow(noisy(np.repeat(driver.T_cmd[None], SUCCESS_BUDGET_STEPS, axis=0)), gripper)
+        if driver.done:
+            outcome.success = True
+            return
         raise ExecutionFailure("timeout", f"no task success within {SUCCESS_BUDGET_STEPS} steps of the last subtask")
 
     def _fired(self, driver: TcpDriver, k: int, start: int, T_hold: np.ndarray, gripper: float) -> bool:

@@ -68,16 +68,13 @@ def _line(T_from: np.ndarray, T_to: np.ndarray, q_from: np.ndarray, T_base_world
     n = int(np.ceil(max(dist / PATH_RESOLUTION_M, angle / PATH_RESOLUTION_RAD)))
     if n == 0:
         return np.zeros((0, 4, 4)), q_from
-    s_grid = np.linspace(0.0, 1.0, n + 1)
-    q, seed = [], q_from
-    for T in cartesian_path(T_from, T_to, s_grid):
-        sols = kin.ik(T_base_world @ T, q_seed=seed)
-        if len(sols) == 0:
-            raise ExecutionFailure("ik", f"transition leaves the workspace at {np.round(T[:3, 3], 3)}")
-        if np.abs(sols[0] - seed).max() > MAX_JOINT_STEP:
-            raise ExecutionFailure("ik", "transition needs an IK branch change")
-        q.append(seed := sols[0])
-    dq_ds = np.abs(np.diff(np.array(q), axis=0)).max(axis=0) * n  # (6,) max |dq_j/ds| along the path
+    grid = cartesian_path(T_from, T_to, np.linspace(0.0, 1.0, n + 1))
+    q, stop = kin.ik_path(T_base_world @ grid, q_from, MAX_JOINT_STEP)
+    if stop == "unreachable":
+        raise ExecutionFailure("ik", f"transition leaves the workspace at {np.round(grid[len(q), :3, 3], 3)}")
+    if stop == "jump":
+        raise ExecutionFailure("ik", "transition needs an IK branch change")
+    dq_ds = np.abs(np.diff(q, axis=0)).max(axis=0) * n  # (6,) max |dq_j/ds| along the path
     dq_ds = np.maximum(dq_ds, 1e-9)
     v = min(np.min(kin.VELOCITY_LIMIT / dq_ds), TCP_SPEED_MAX / max(dist, 1e-9),
             TCP_ROT_SPEED_MAX / max(angle, 1e-9)) * speed_scale

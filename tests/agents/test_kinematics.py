@@ -58,6 +58,32 @@ def test_unreachable_pose_gives_empty_solution_set():
     assert kin.ik(T).shape == (0, 6)
 
 
+
+def test_ik_path_picks_what_ik_picks_pose_by_pose():
+    for _ in range(20):
+        q0, q1 = random_q(2)
+        path = kin.fk(q0 + np.linspace(0, 1, 60)[:, None] * 0.3 * np.tanh(q1 - q0))  # a smooth joint path
+        q, stop = kin.ik_path(path, q0, max_step=0.3)
+        seed, expected = q0, []
+        for T in path:
+            sols = kin.ik(T, q_seed=seed)
+            if not len(sols) or np.abs(sols[0] - seed).max() > 0.3:
+                break
+            expected.append(seed := sols[0])
+        np.testing.assert_array_equal(q, np.array(expected).reshape(-1, 6))
+        assert (stop == "") == (len(q) == len(path))
+
+
+def test_ik_path_stops_where_the_path_leaves_the_workspace_or_needs_a_branch_change():
+    q0 = np.array([0.3, -1.2, 1.5, -1.9, -1.6, 0.2])
+    line = np.repeat(kin.fk(q0)[None], 30, axis=0)
+    line[:, 0, 3] -= np.linspace(0.0, 1.0, 30)  # radially out, past the reach
+    q, stop = kin.ik_path(line, q0, max_step=0.3)
+    assert stop == "unreachable" and 0 < len(q) < 30
+    assert np.allclose(kin.fk(q)[:, :3, 3], line[: len(q), :3, 3])
+    q, stop = kin.ik_path(kin.fk(np.stack([q0, -q0])), q0, max_step=0.3)  # a jump to another pose
+    assert stop == "jump" and len(q) == 1
+
 @pytest.mark.parametrize(
     "call",
     [
@@ -70,6 +96,7 @@ def test_unreachable_pose_gives_empty_solution_set():
         lambda: kin.ik(np.full((4, 4), np.nan)),
         lambda: kin.ik(np.diag([2.0, 1.0, 1.0, 1.0])),  # not a rotation
         lambda: kin.ik(kin.fk(np.zeros(6)), q_seed=np.zeros(3)),
+        lambda: kin.ik_path(np.eye(4), np.zeros(6), 0.3),
     ],
 )
 def test_bad_input_raises_a_clear_error(call):
