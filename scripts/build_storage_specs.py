@@ -4,8 +4,10 @@ Each object gets a grasp-place subtask pair; the expert's waypoints follow from 
 (``assets/objects/<object>/object.json``): grasp across its narrow side as low as the gripper's
 body allows (its underside 5 mm over the object's top; lower grasps swing less), at least 24 mm above
 the table, fingers opened 3 cm wider than the object; place it in one of the box's
-5 x 2 cells, long side along the box's y axis, 1 cm above the floor. Variant ``forward`` fills the
-cells in order, ``reverse`` from the other end with the grasp turned 180 deg.
+5 x 2 cells, long side along the box's y axis, 1 cm above the floor. Each object has its own cell
+in both demos (the k-th object the k-th cell): the two demos differ in the grasp, ``wrist_0`` and
+``wrist_180`` (turned 180 deg about the tool axis), which is the kinematic choice that selection
+makes. With a different cell per demo, mixing their place segments stacks objects in one cell.
 Run: ``python scripts/build_storage_specs.py`` (``make assets`` does it).
 """
 
@@ -70,8 +72,8 @@ def spec(variant: str, n: int) -> dict:
     for name in items:
         subtasks += [{"name": f"grasp_{name}", "object": name, "kind": "grasp"},
                      {"name": f"place_{name}", "object": "storage_box", "kind": "place"}]
-    forward = [s for k, name in enumerate(items) for s in segments(name, cells[k], 0)]
-    reverse = [s for k, name in enumerate(items) for s in segments(name, cells[len(cells) - 1 - k], 180)]
+    experts = {f"wrist_{yaw}": [s for k, name in enumerate(items) for s in segments(name, cells[k], yaw)]
+               for yaw in (0, 180)}
     listed = ", ".join(items)
     return {
         "name": f"storage_box_{variant.lower()}", "env_id": f"ATG-StorageBox{variant}-v1", "horizon": "long",
@@ -82,8 +84,8 @@ def spec(variant: str, n: int) -> dict:
                    "each object, grasp(object) relative to that object's frame, then place(storage_box) "
                    "relative to the box's frame. Frames have their origin at the object's bottom centre, z up."),
         "objects": objects, "subtasks": subtasks,
-        "expert": {"forward": forward, "reverse": reverse},
-        "source_demos": [{"variant": "forward"}, {"variant": "reverse"}],
+        "expert": experts,
+        "source_demos": [{"variant": demo} for demo in experts],
     }
 
 

@@ -57,7 +57,7 @@ subtasks:
 - {name: grasp_spice, object: spice, kind: grasp}
 - {name: place_spice, object: storage_box, kind: place}
 expert:
-  forward:
+  wrist_0:
   - subtask: grasp_soap
     waypoints:
     - xyz: [0, 0, 0.13]
@@ -202,7 +202,7 @@ expert:
       gripper: 0.768
       relative: true
       speed: 0.2
-  reverse:
+  wrist_180:
   - subtask: grasp_soap
     waypoints:
     - xyz: [0, 0, 0.13]
@@ -223,14 +223,14 @@ expert:
   - subtask: place_soap
     carry: soap
     waypoints:
-    - xyz: [0.2, 0.075, 0.13]
+    - xyz: [-0.2, -0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [0.2, 0.075, 0.018]
+    - xyz: [-0.2, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [0.2, 0.075, 0.018]
+    - xyz: [-0.2, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 1.0
       hold: 6
@@ -259,14 +259,14 @@ expert:
   - subtask: place_tea_box
     carry: tea_box
     waypoints:
-    - xyz: [0.1, 0.075, 0.13]
+    - xyz: [-0.1, -0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [0.1, 0.075, 0.018]
+    - xyz: [-0.1, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [0.1, 0.075, 0.018]
+    - xyz: [-0.1, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 1.0
       hold: 6
@@ -295,14 +295,14 @@ expert:
   - subtask: place_jar
     carry: jar
     waypoints:
-    - xyz: [0.0, 0.075, 0.13]
+    - xyz: [0.0, -0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [0.0, 0.075, 0.018]
+    - xyz: [0.0, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [0.0, 0.075, 0.018]
+    - xyz: [0.0, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 1.0
       hold: 6
@@ -331,14 +331,14 @@ expert:
   - subtask: place_spice
     carry: spice
     waypoints:
-    - xyz: [-0.1, 0.075, 0.13]
+    - xyz: [0.1, -0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [-0.1, 0.075, 0.018]
+    - xyz: [0.1, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [-0.1, 0.075, 0.018]
+    - xyz: [0.1, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 0.768
       hold: 6
@@ -348,5 +348,5 @@ expert:
       relative: true
       speed: 0.2
 source_demos:
-- {variant: forward}
-- {variant: reverse}
+- {variant: wrist_0}
+- {variant: wrist_180}

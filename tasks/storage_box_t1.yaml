@@ -87,7 +87,7 @@ subtasks:
 - {name: grasp_tin, object: tin, kind: grasp}
 - {name: place_tin, object: storage_box, kind: place}
 expert:
-  forward:
+  wrist_0:
   - subtask: grasp_soap
     waypoints:
     - xyz: [0, 0, 0.13]
@@ -340,7 +340,7 @@ expert:
       gripper: 1.0
       relative: true
       speed: 0.2
-  reverse:
+  wrist_180:
   - subtask: grasp_soap
     waypoints:
     - xyz: [0, 0, 0.13]
@@ -361,14 +361,14 @@ expert:
   - subtask: place_soap
     carry: soap
     waypoints:
-    - xyz: [0.2, 0.075, 0.13]
+    - xyz: [-0.2, -0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [0.2, 0.075, 0.018]
+    - xyz: [-0.2, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [0.2, 0.075, 0.018]
+    - xyz: [-0.2, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 1.0
       hold: 6
@@ -397,14 +397,14 @@ expert:
   - subtask: place_tea_box
     carry: tea_box
     waypoints:
-    - xyz: [0.1, 0.075, 0.13]
+    - xyz: [-0.1, -0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [0.1, 0.075, 0.018]
+    - xyz: [-0.1, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [0.1, 0.075, 0.018]
+    - xyz: [-0.1, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 1.0
       hold: 6
@@ -433,14 +433,14 @@ expert:
   - subtask: place_jar
     carry: jar
     waypoints:
-    - xyz: [0.0, 0.075, 0.13]
+    - xyz: [0.0, -0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [0.0, 0.075, 0.018]
+    - xyz: [0.0, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [0.0, 0.075, 0.018]
+    - xyz: [0.0, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 1.0
       hold: 6
@@ -469,14 +469,14 @@ expert:
   - subtask: place_spice
     carry: spice
     waypoints:
-    - xyz: [-0.1, 0.075, 0.13]
+    - xyz: [0.1, -0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [-0.1, 0.075, 0.018]
+    - xyz: [0.1, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [-0.1, 0.075, 0.018]
+    - xyz: [0.1, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 0.768
       hold: 6
@@ -505,14 +505,14 @@ expert:
   - subtask: place_sponge
     carry: sponge
     waypoints:
-    - xyz: [-0.2, 0.075, 0.13]
+    - xyz: [0.2, -0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [-0.2, 0.075, 0.018]
+    - xyz: [0.2, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [-0.2, 0.075, 0.018]
+    - xyz: [0.2, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 1.0
       hold: 6
@@ -541,14 +541,14 @@ expert:
   - subtask: place_toothpaste
     carry: toothpaste
     waypoints:
-    - xyz: [0.2, -0.075, 0.13]
+    - xyz: [-0.2, 0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [0.2, -0.075, 0.018]
+    - xyz: [-0.2, 0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [0.2, -0.075, 0.018]
+    - xyz: [-0.2, 0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 0.684
       hold: 6
@@ -577,14 +577,14 @@ expert:
   - subtask: place_tin
     carry: tin
     waypoints:
-    - xyz: [0.1, -0.075, 0.13]
+    - xyz: [-0.1, 0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [0.1, -0.075, 0.018]
+    - xyz: [-0.1, 0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [0.1, -0.075, 0.018]
+    - xyz: [-0.1, 0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 1.0
       hold: 6
@@ -594,5 +594,5 @@ expert:
       relative: true
       speed: 0.2
 source_demos:
-- {variant: forward}
-- {variant: reverse}
+- {variant: wrist_0}
+- {variant: wrist_180}

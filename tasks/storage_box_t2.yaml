@@ -117,7 +117,7 @@ subtasks:
 - {name: grasp_roll, object: roll, kind: grasp}
 - {name: place_roll, object: storage_box, kind: place}
 expert:
-  forward:
+  wrist_0:
   - subtask: grasp_soap
     waypoints:
     - xyz: [0, 0, 0.13]
@@ -478,7 +478,7 @@ expert:
       gripper: 1.0
       relative: true
       speed: 0.2
-  reverse:
+  wrist_180:
   - subtask: grasp_soap
     waypoints:
     - xyz: [0, 0, 0.13]
@@ -499,14 +499,14 @@ expert:
   - subtask: place_soap
     carry: soap
     waypoints:
-    - xyz: [0.2, 0.075, 0.13]
+    - xyz: [-0.2, -0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [0.2, 0.075, 0.018]
+    - xyz: [-0.2, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [0.2, 0.075, 0.018]
+    - xyz: [-0.2, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 1.0
       hold: 6
@@ -535,14 +535,14 @@ expert:
   - subtask: place_tea_box
     carry: tea_box
     waypoints:
-    - xyz: [0.1, 0.075, 0.13]
+    - xyz: [-0.1, -0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [0.1, 0.075, 0.018]
+    - xyz: [-0.1, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [0.1, 0.075, 0.018]
+    - xyz: [-0.1, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 1.0
       hold: 6
@@ -571,14 +571,14 @@ expert:
   - subtask: place_jar
     carry: jar
     waypoints:
-    - xyz: [0.0, 0.075, 0.13]
+    - xyz: [0.0, -0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [0.0, 0.075, 0.018]
+    - xyz: [0.0, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [0.0, 0.075, 0.018]
+    - xyz: [0.0, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 1.0
       hold: 6
@@ -607,14 +607,14 @@ expert:
   - subtask: place_spice
     carry: spice
     waypoints:
-    - xyz: [-0.1, 0.075, 0.13]
+    - xyz: [0.1, -0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [-0.1, 0.075, 0.018]
+    - xyz: [0.1, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [-0.1, 0.075, 0.018]
+    - xyz: [0.1, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 0.768
       hold: 6
@@ -643,14 +643,14 @@ expert:
   - subtask: place_sponge
     carry: sponge
     waypoints:
-    - xyz: [-0.2, 0.075, 0.13]
+    - xyz: [0.2, -0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [-0.2, 0.075, 0.018]
+    - xyz: [0.2, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [-0.2, 0.075, 0.018]
+    - xyz: [0.2, -0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 1.0
       hold: 6
@@ -679,14 +679,14 @@ expert:
   - subtask: place_toothpaste
     carry: toothpaste
     waypoints:
-    - xyz: [0.2, -0.075, 0.13]
+    - xyz: [-0.2, 0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [0.2, -0.075, 0.018]
+    - xyz: [-0.2, 0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [0.2, -0.075, 0.018]
+    - xyz: [-0.2, 0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 0.684
       hold: 6
@@ -715,14 +715,14 @@ expert:
   - subtask: place_tin
     carry: tin
     waypoints:
-    - xyz: [0.1, -0.075, 0.13]
+    - xyz: [-0.1, 0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [0.1, -0.075, 0.018]
+    - xyz: [-0.1, 0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [0.1, -0.075, 0.018]
+    - xyz: [-0.1, 0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 1.0
       hold: 6
@@ -751,14 +751,14 @@ expert:
   - subtask: place_eraser
     carry: eraser
     waypoints:
-    - xyz: [0.0, -0.075, 0.13]
+    - xyz: [0.0, 0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [0.0, -0.075, 0.018]
+    - xyz: [0.0, 0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [0.0, -0.075, 0.018]
+    - xyz: [0.0, 0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 0.579
       hold: 6
@@ -787,14 +787,14 @@ expert:
   - subtask: place_block
     carry: block
     waypoints:
-    - xyz: [-0.1, -0.075, 0.13]
+    - xyz: [0.1, 0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [-0.1, -0.075, 0.018]
+    - xyz: [0.1, 0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [-0.1, -0.075, 0.018]
+    - xyz: [0.1, 0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 0.895
       hold: 6
@@ -823,14 +823,14 @@ expert:
   - subtask: place_roll
     carry: roll
     waypoints:
-    - xyz: [-0.2, -0.075, 0.13]
+    - xyz: [0.2, 0.075, 0.13]
       rpy: [0, 0, 90]
       gripper: -1
-    - xyz: [-0.2, -0.075, 0.018]
+    - xyz: [0.2, 0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: -1
       speed: 0.08
-    - xyz: [-0.2, -0.075, 0.018]
+    - xyz: [0.2, 0.075, 0.018]
       rpy: [0, 0, 90]
       gripper: 1.0
       hold: 6
@@ -840,5 +840,5 @@ expert:
       relative: true
       speed: 0.2
 source_demos:
-- {variant: forward}
-- {variant: reverse}
+- {variant: wrist_0}
+- {variant: wrist_180}
