@@ -47,8 +47,7 @@ def _stack_states(states: list[dict]) -> dict[str, dict[str, np.ndarray]]:
 def write_dataset(out_dir: Path, env_id: str, env_kwargs: dict, max_episode_steps: int,
                   episodes: list[Episode], subtask_names: list[str]) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
-    h5_path, json_path = out_dir / "trajectory.h5", out_dir / "trajectory.json"
-    h5_tmp, json_tmp = h5_path.with_suffix(".h5.tmp"), json_path.with_suffix(".json.tmp")
+    h5_tmp = out_dir / ".trajectory.h5.tmp"
     meta = []
     with h5py.File(h5_tmp, "w") as f:
         for i, ep in enumerate(episodes):
@@ -79,8 +78,16 @@ def write_dataset(out_dir: Path, env_id: str, env_kwargs: dict, max_episode_step
                 reset_kwargs=dict(seed=ep.seed, options=ep.reset_options),
                 variant=ep.variant, subtask_ends=ep.subtask_ends, dynamics=ep.dynamics, **ep.extra,
             ))
+    return publish_dataset(out_dir, h5_tmp, env_id, env_kwargs, max_episode_steps, subtask_names, meta)
+
+
+def publish_dataset(out_dir: Path, h5_tmp: Path, env_id: str, env_kwargs: dict, max_episode_steps: int,
+                    subtask_names: list[str], episodes_meta: list[dict]) -> Path:
+    """Move a written ``h5_tmp`` into place as ``trajectory.h5`` and write the ``trajectory.json`` that
+    describes its episodes (ManiSkill's format plus our ``subtasks``), each file atomically."""
+    h5_path, json_path, json_tmp = out_dir / "trajectory.h5", out_dir / "trajectory.json", out_dir / ".trajectory.json.tmp"
     info = dict(env_info=dict(env_id=env_id, env_kwargs=env_kwargs, max_episode_steps=max_episode_steps),
-                subtasks=subtask_names, episodes=meta)
+                subtasks=subtask_names, episodes=episodes_meta)
     json_tmp.write_text(json.dumps(info, indent=1) + "\n")
     os.replace(h5_tmp, h5_path)
     os.replace(json_tmp, json_path)

@@ -22,7 +22,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from atg_maniskill.demos.dataset import Episode, write_dataset
+from atg_maniskill.demos.dataset import Episode, publish_dataset, write_dataset
 from atg_maniskill.generate.attempt import Outcome
 
 SMOOTHNESS_TOP_FRACTION = 0.05
@@ -74,8 +74,7 @@ class RunStore:
     def assemble(self, chosen: list[int], env_id: str, env_kwargs: dict, max_episode_steps: int,
                  subtasks: list[str]) -> Path:
         """Merge the chosen successes (attempt indices, in order) into ``trajectory.h5`` / ``.json``."""
-        h5_path, json_path = self.out / "trajectory.h5", self.out / "trajectory.json"
-        h5_tmp, json_tmp = self.out / ".trajectory.h5.tmp", self.out / ".trajectory.json.tmp"
+        h5_tmp = self.out / ".trajectory.h5.tmp"
         episodes = []
         with h5py.File(h5_tmp, "w") as dst:
             for i, index in enumerate(chosen):
@@ -84,12 +83,7 @@ class RunStore:
                     src.copy(src["traj_0"], dst, name=f"traj_{i}")
                 meta = json.loads((folder / "trajectory.json").read_text())["episodes"][0]
                 episodes.append(dict(meta, episode_id=i))
-        info = dict(env_info=dict(env_id=env_id, env_kwargs=env_kwargs, max_episode_steps=max_episode_steps),
-                    subtasks=subtasks, episodes=episodes)
-        json_tmp.write_text(json.dumps(info, indent=1) + "\n")
-        os.replace(h5_tmp, h5_path)
-        os.replace(json_tmp, json_path)
-        return h5_path
+        return publish_dataset(self.out, h5_tmp, env_id, env_kwargs, max_episode_steps, subtasks, episodes)
 
     def write_stats(self, stats: dict[str, Any]) -> None:
         _write_json(self.out / "stats.json", stats)
