@@ -10,6 +10,7 @@ candidate, or a pose on the way has no IK solution or needs a branch change), ``
 
 from __future__ import annotations
 
+import gc
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -69,6 +70,11 @@ class Attempter:
         self.spec, self.library, self.options = spec, library, options
         self.env_kwargs = demo_env_kwargs(options.randomize_dynamics)
         self.env = gym.make(spec.env_id, **self.env_kwargs)
+        # Each reset rebuilds the scene, and ManiSkill's rebuild calls gc.collect, which walks every
+        # object in the process: 0.25 s with torch and SAPIEN loaded, more than a short attempt's
+        # physics. What exists now lives as long as this worker, so keep it out of that walk
+        # (gc.freeze): a rebuild then takes 0.02 s, and memory stays flat over 400 rebuilds.
+        gc.freeze()
         self.flag_keys = discriminator_names(spec)
         self.sandbox = Sandbox(library.discriminators, self.flag_keys)
         self.objects = list(spec.objects)
