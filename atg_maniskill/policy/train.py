@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import time
+import warnings
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Annotated, Literal
@@ -69,6 +70,33 @@ class DiffusionPolicy(torch.nn.Module):
         self.obs_norm, self.action_norm = Normalizer(obs_dim), Normalizer(ACTION_DIM)
         self.net = ConditionalUnet1D(ACTION_DIM, cfg.obs_horizon * obs_dim, NETWORK_PRESETS[cfg.network])
         self.sampler = ddim(cfg)
+        self._traced: dict[tuple, torch.jit.ScriptModule] = {}
+
+    def train(self, mode: bool = True) -> "DiffusionPolicy":
+        self._traced = {}  # weights may change from here on
+        return super().train(mode)
+
+    def load_state_dict(self, *args, **kwargs):
+        self._traced = {}
+        return super().load_state_dict(*args, **kwargs)
+
+    def _denoiser(self, x: torch.Tensor, k: torch.Tensor, cond: torch.Tensor):
+        """The noise network for inference. On the CPU, a frozen TorchScript trace with oneDNN fusion:
+        at batch 1 the U-Net is some 200 tiny operators, and fusing them takes one evaluation from
+        3.5 to 1.7 ms (outputs within 2e-6 of eager). One trace per input shape, dropped when the
+        module changes mode or loads weights."""
+        if self.training or x.device.type != "cpu":
+            return self.net
+        key = (tuple(x.shape), tuple(cond.shape))
+        if key not in self._traced:
+            torch.jit.enable_onednn_fusion(True)  # a global flag, read only by TorchScript graphs
+            with warnings.catch_warnings():
+                # TorchScript is deprecated upstream, but torch.compile gains only 18 % here; and the
+                # trace's shape checks (GroupNorm's) hold because each shape gets its own trace.
+                warnings.simplefilter("ignore", DeprecationWarning)
+                warnings.simplefilter("ignore", torch.jit.TracerWarning)
+                self._traced[key] = torch.jit.freeze(torch.jit.trace(self.net, (x, k, cond)))
+        return self._traced[key]
 
     def loss(self, obs: torch.Tensor, actions: torch.Tensor, scheduler: DDPMScheduler) -> torch.Tensor:
         """obs: (B, T_obs, O), actions: (B, T_pred, A), both raw -> the epsilon-prediction MSE."""
@@ -87,8 +115,9 @@ class DiffusionPolicy(torch.nn.Module):
         cond = self.obs_norm.normalize(obs).flatten(1)
         x = torch.randn((len(obs), self.cfg.pred_horizon, ACTION_DIM), generator=generator, device=obs.device)
         self.sampler.set_timesteps(self.cfg.inference_steps)
+        net = self._denoiser(x, self.sampler.timesteps[:1].expand(len(x)).to(obs.device), cond)
         for k in self.sampler.timesteps:
-            eps = self.net(x, k.expand(len(x)).to(obs.device), cond)
+            eps = net(x, k.expand(len(x)).to(obs.device), cond)
             x = self.sampler.step(eps, k, x).prev_sample
         start = self.cfg.obs_horizon - 1
         return self.action_norm.unnormalize(x[:, start:start + self.cfg.action_horizon])

@@ -31,6 +31,19 @@ def test_network_sizes_grow_from_smoke_to_paper():
     assert 3e6 < count["cpu"] < 6e6 and count["paper"] > 50e6
 
 
+def test_cpu_inference_runs_a_fused_trace_that_matches_the_eager_network():
+    torch.manual_seed(0)
+    policy = DiffusionPolicy(PRESETS["cpu"], 27).eval()
+    x, k, cond = torch.randn(1, 16, ACTION_DIM), torch.tensor([7]), torch.randn(1, 54)
+    fused = policy._denoiser(x, k, cond)
+    assert isinstance(fused, torch.jit.ScriptModule)
+    with torch.no_grad():
+        for step in (99, 50, 0):
+            k = torch.tensor([step])
+            torch.testing.assert_close(fused(x, k, cond), policy.net(x, k, cond), atol=1e-5, rtol=1e-4)
+    assert policy.train()._denoiser(x, k, cond) is policy.net  # training (and new weights) drop the trace
+
+
 def test_pose_features_round_trip_through_the_6d_rotation():
     rng = np.random.default_rng(0)
     q = Rotation.random(20, random_state=1).as_quat(scalar_first=True)
