@@ -73,6 +73,9 @@ def plot_fig5(table: pd.DataFrame, path: Path) -> None:
             ax.errorbar(rows.demos, rows.success, yerr=rows.success_std, fmt=style, capsize=3,
                         label="AutoTrialGen (generated)" if source == "generated" else "expert demos")
         ax.set_xscale("log")
+        sizes = sorted(set(table.demos))
+        ax.set_xticks(sizes, [str(n) for n in sizes])
+        ax.minorticks_off()
         ax.set_title(task.replace("_", " "))
         ax.set_xlabel("demonstrations")
         ax.set_ylim(0, 100)
