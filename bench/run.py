@@ -139,7 +139,7 @@ def generation_benchmarks() -> dict[str, dict]:
 
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for task, attempts in (("button_pressing", 120), ("storage_box_t0", 8)):
+        for task, attempts in (("button_pressing", 480), ("storage_box_t0", 24)):
             skills = skill_library(task, Path(tmp) / task)
             runs = {f"workers_{w}": generation_throughput(task, skills, attempts, w, Path(tmp)) for w in (1, 2)}
             runs["speedup_2_vs_1"] = runs["workers_2"]["attempts_per_min"] / runs["workers_1"]["attempts_per_min"]
