@@ -150,15 +150,22 @@ def _ray_attempt(task: str, library: SkillLibrary, options: AttemptOptions, inde
     return _attempt(_RAY_ATTEMPTERS[key], index, seed)
 
 
+def connect_ray(address: str):
+    """The ``ray`` module, connected to the cluster at ``address`` (once per process)."""
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("--ray-address needs Ray: pip install 'atg_maniskill[cluster]'") from None
+    if not ray.is_initialized():
+        ray.init(address=address, log_to_driver=False)
+    return ray
+
+
 class RayPool:
     """The same attempts as Ray tasks on the cluster at ``address``, at most ``workers`` at a time."""
 
     def __init__(self, address: str, workers: int, task: str, library: SkillLibrary, options: AttemptOptions):
-        import ray
-
-        self._ray = ray
-        if not ray.is_initialized():
-            ray.init(address=address, log_to_driver=False)
+        self._ray = ray = connect_ray(address)
         self.capacity = workers
         self._remote = ray.remote(max_retries=0)(_ray_attempt)
         self._args = (task, ray.put(library), options)

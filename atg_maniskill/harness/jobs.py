@@ -221,8 +221,9 @@ def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str) -> None:
         _run_launched(todo, cache, workers, max(cfg.parallel, 1), launcher, bar)
 
 
-def _job_command(cache: Path, workers: int, job: Job, python: str) -> list[str]:
-    return [python, "-m", "atg_maniskill.harness.jobs", str(cache), str(workers), json.dumps(job.to_dict())]
+def _job_command(cache: Path, workers: int, job: Job) -> list[str]:
+    """This interpreter running one job: ``python -m atg_maniskill.harness.jobs CACHE WORKERS JOB_JSON``."""
+    return [sys.executable, "-m", "atg_maniskill.harness.jobs", str(cache), str(workers), json.dumps(job.to_dict())]
 
 
 class LocalLauncher:
@@ -230,7 +231,7 @@ class LocalLauncher:
 
     def start(self, job: Job, cache: Path, workers: int, log: Path) -> subprocess.Popen:
         with log.open("w") as f:
-            return subprocess.Popen(_job_command(cache, workers, job, sys.executable), stdout=f, stderr=subprocess.STDOUT)
+            return subprocess.Popen(_job_command(cache, workers, job), stdout=f, stderr=subprocess.STDOUT)
 
     def exit_code(self, proc: subprocess.Popen) -> int | None:
         return proc.poll()
@@ -239,30 +240,24 @@ class LocalLauncher:
         proc.kill()
 
 
-def _job_process_on_node(cache: str, workers: int, job: dict, log: str) -> int:
+def _job_process_on_node(cache: Path, workers: int, job: Job, log: Path) -> int:
     """Runs in a Ray worker: the job in its own process there (a simulator crash stays a failed job)."""
-    with open(log, "w") as f:
-        return subprocess.run(_job_command(Path(cache), workers, Job.from_dict(job), sys.executable),
-                              stdout=f, stderr=subprocess.STDOUT).returncode
+    with log.open("w") as f:
+        return subprocess.run(_job_command(cache, workers, job), stdout=f, stderr=subprocess.STDOUT).returncode
 
 
 class RayLauncher:
     """Each job as a Ray task on the cluster at ``address``: a generation job reserves its workers' CPUs."""
 
     def __init__(self, address: str):
-        try:
-            import ray
-        except ImportError:
-            raise ValueError("--ray-address needs Ray: pip install 'atg_maniskill[cluster]'") from None
-        self._ray = ray
-        if not ray.is_initialized():
-            ray.init(address=address, log_to_driver=False)
-        self._remote = ray.remote(max_retries=0)(_job_process_on_node)
+        from atg_maniskill.generate.workers import connect_ray
+
+        self._ray = connect_ray(address)
+        self._remote = self._ray.remote(max_retries=0)(_job_process_on_node)
 
     def start(self, job: Job, cache: Path, workers: int, log: Path):
         cpus = workers if job.kind == "generate" else 1
-        return self._remote.options(num_cpus=cpus).remote(str(Path(cache).resolve()), workers, job.to_dict(),
-                                                          str(log.resolve()))
+        return self._remote.options(num_cpus=cpus).remote(Path(cache).resolve(), workers, job, log.resolve())
 
     def exit_code(self, ref) -> int | None:
         ready, _ = self._ray.wait([ref], timeout=0)
