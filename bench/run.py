@@ -104,32 +104,36 @@ def generation_throughput(task: str, skills: Path, attempts: int, workers: int, 
 
 def generator_vs_ceiling(task: str, skills: Path, attempts: int) -> dict[str, float]:
     """Control steps/s of the generator's execution (selection, transitions, IK, discriminators, recording)
-    beside a bare ``env.step`` loop replaying the same joint targets in the same scenes (resets excluded)."""
+    beside a bare ``env.step`` loop replaying the same joint targets in the same scenes (resets excluded).
+    The bare loop runs the env as a user makes it (state observations, dense reward); the generator
+    runs its own lean env (no observations, no reward), which is part of what is measured. Each
+    success is replayed right after its attempt, so a change in machine load hits both sides alike."""
+    from atg_maniskill.demos.collect import demo_env_kwargs
     from atg_maniskill.generate.attempt import Attempter, AttemptOptions
     from atg_maniskill.generate.skills import load_library
 
     spec = load_spec(task)
     attempter = Attempter(spec, load_library(skills, spec), AttemptOptions())
-    env, replays, gen_steps, gen_s = attempter.env, [], 0, 0.0
+    bare = gym.make(spec.env_id, **demo_env_kwargs(randomize_dynamics=True))
+    gen_steps, gen_s, bare_steps, bare_s = 0, 0.0, 0, 0.0
     for i in range(attempts):
         start = time.perf_counter()
-        env.reset(seed=i, options=dict(reconfigure=True))
+        attempter.env.reset(seed=i, options=dict(reconfigure=True))
         reset_s = time.perf_counter() - start
         start = time.perf_counter()
         outcome, episode = attempter.run(i, i)  # resets again inside: that reset's time is taken off
         gen_s += time.perf_counter() - start - reset_s
         gen_steps += outcome.steps
-        if episode is not None:
-            replays.append(episode)
-    bare_steps, bare_s = 0, 0.0
-    for episode in replays:
-        env.reset(seed=episode.seed, options=dict(reconfigure=True))
+        if episode is None:
+            continue
+        bare.reset(seed=i, options=dict(reconfigure=True))
         start = time.perf_counter()
         for action in episode.recording.actions:
-            env.step(action)
+            bare.step(action)
         bare_s += time.perf_counter() - start
         bare_steps += len(episode.recording.actions)
     attempter.close()
+    bare.close()
     generator, ceiling = gen_steps / gen_s, bare_steps / bare_s
     return {"generator_steps_per_s": generator, "bare_env_step_per_s": ceiling, "ratio": generator / ceiling}
 

@@ -68,8 +68,10 @@ class Attempter:
 
     def __init__(self, spec: TaskSpec, library: SkillLibrary, options: AttemptOptions):
         self.spec, self.library, self.options = spec, library, options
-        self.env_kwargs = demo_env_kwargs(options.randomize_dynamics)
-        self.env = gym.make(spec.env_id, **self.env_kwargs)
+        # Generation records the simulator's state and never reads an observation or a reward, so
+        # the env builds neither: that is a third of a button step. Neither mode touches the
+        # physics, so the datasets still name the standard kwargs (obs_mode="state") for replay.
+        self.env = gym.make(spec.env_id, **lean_env_kwargs(options.randomize_dynamics))
         # Each reset rebuilds the scene, and ManiSkill's rebuild calls gc.collect, which walks every
         # object in the process: 0.25 s with torch and SAPIEN loaded, more than a short attempt's
         # physics. What exists now lives as long as this worker, so keep it out of that walk
@@ -153,6 +155,11 @@ class Attempter:
             if driver.done or self.sandbox.evaluate(recording_states(rec, self.objects, t - 1, t))[0, k]:
                 return True
         return False
+
+
+def lean_env_kwargs(randomize_dynamics: bool) -> dict:
+    """``demo_env_kwargs`` without observations or rewards: what attempts run in."""
+    return dict(demo_env_kwargs(randomize_dynamics), obs_mode="none", reward_mode="none")
 
 
 def _velocity_changes(driver: TcpDriver, env) -> np.ndarray:

@@ -10,6 +10,7 @@ from typing import Annotated, Literal
 import tyro
 from tqdm import tqdm
 
+from atg_maniskill.demos.collect import demo_env_kwargs
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.generate.attempt import AttemptOptions
 from atg_maniskill.generate.selection import Weights
@@ -82,7 +83,7 @@ def generate(cfg: GenerateConfig) -> dict:
     max_attempts = cfg.max_attempts or 10 * cfg.num + 20
     store = RunStore(out, dict(task=cfg.task, env_id=spec.env_id, seed=cfg.seed, library=library.digest,
                                **asdict(options)))
-    env_kwargs = dict(control_mode="pd_joint_pos", obs_mode="state", randomize_dynamics=cfg.dynamics)
+    env_kwargs = demo_env_kwargs(cfg.dynamics)
     subtasks = [s.name for s in spec.subtasks]
     outcomes = store.done()
     if settle(outcomes, cfg.num, max_attempts) is not None and (previous := store.stats()) \

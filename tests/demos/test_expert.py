@@ -12,7 +12,7 @@ import pytest
 
 from atg_maniskill.demos.collect import collect_retargeted, demo_env_kwargs
 from atg_maniskill.demos.dataset import read_dataset
-from atg_maniskill.demos.expert import ExecutionFailure, run_expert
+from atg_maniskill.demos.expert import ExecutionFailure, TcpDriver, run_expert
 from atg_maniskill.envs.spec import load_spec, task_names
 
 TASKS = task_names()
@@ -102,3 +102,22 @@ def test_unknown_task_is_one_clear_error():
     assert out.returncode == 1
     lines = out.stderr.strip().splitlines()
     assert lines[-1].startswith("error: unknown task 'no_such_task'; known tasks:") and "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_recorded_joint_positions_and_object_poses_are_the_simulators(task):
+    """The driver takes them from the recorded state; they must equal the live reads."""
+    spec = load_spec(task)
+    env = gym.make(spec.env_id, **demo_env_kwargs())
+    env.reset(seed=0)
+    u = env.unwrapped
+    driver = TcpDriver(env, [])
+    target = driver.T_cmd.copy()
+    target[2, 3] += 0.05
+    driver.move(target, 1.0, 0.2, 0.5)
+    rec = driver.rec
+    assert np.array_equal(rec.qpos[-1], u.agent.robot.get_qpos()[0].numpy())
+    assert not np.array_equal(rec.qpos[0], rec.qpos[-1])
+    for name, obj in u.objects.items():
+        assert np.array_equal(rec.object_poses[name][-1], obj.pose.raw_pose[0].numpy()), name
+    env.close()
