@@ -92,11 +92,19 @@ def skill_library(task: str, folder: Path) -> Path:
 
 
 def generation_throughput(task: str, skills: Path, attempts: int, workers: int, folder: Path) -> dict[str, float]:
-    """Demos/min and attempts/min of ``atg generate`` over a fixed number of attempts, worker start included."""
-    from atg_maniskill.generate.runner import GenerateConfig, generate
+    """Demos/min and attempts/min of ``atg generate`` over a fixed number of attempts, each run a fresh
+    command as a user starts it, so worker start-up counts in full every time."""
+    import subprocess
+    import sys
 
-    stats = generate(GenerateConfig(task, num=10**6, max_attempts=attempts, workers=workers, skills=skills,
-                                    out=folder / f"{task}-w{workers}", progress=False))
+    out = folder / f"{task}-w{workers}"
+    # --num equal to --max-attempts: exactly that many attempts (the exit status says whether all succeeded)
+    run = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "generate", task, "--num", str(attempts),
+                          "--max-attempts", str(attempts), "--workers", str(workers), "--skills", str(skills),
+                          "--out", str(out), "--no-progress"], capture_output=True, text=True)
+    if not (out / "stats.json").is_file():
+        raise RuntimeError(f"atg generate {task} failed: {run.stderr[-2000:]}")
+    stats = json.loads((out / "stats.json").read_text())
     minutes = stats["wall_s"] / 60
     return {"attempts": stats["attempts"], "successes": stats["successes"], "wall_s": stats["wall_s"],
             "attempts_per_min": stats["attempts"] / minutes, "demos_per_min": stats["successes"] / minutes}

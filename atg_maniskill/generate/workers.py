@@ -2,8 +2,9 @@
 
 Both take (index, seed) attempts and hand back (Outcome, Episode | None) in completion order. A
 worker that dies mid-attempt (a simulator segfault included) turns that attempt into a ``crash``
-outcome and is replaced. ``ATG_CRASH_ATTEMPTS`` (comma-separated attempt indices) makes a worker
-kill itself with SIGSEGV at those attempts: the fault injection the tests use.
+outcome and is replaced. ``ATG_CRASH_ATTEMPTS`` (comma-separated attempt indices, read when the
+pool starts) makes a worker kill itself with SIGSEGV at those attempts: the fault injection the
+tests use.
 """
 
 from __future__ import annotations
@@ -29,8 +30,8 @@ def _crash_points() -> set[int]:
     return {int(x) for x in os.environ.get("ATG_CRASH_ATTEMPTS", "").split(",") if x.strip()}
 
 
-def _attempt(attempter: Attempter, index: int, seed: int) -> Result:
-    if index in _crash_points():
+def _attempt(attempter: Attempter, index: int, seed: int, crash_at: set[int]) -> Result:
+    if index in crash_at:
         os.kill(os.getpid(), signal.SIGSEGV)
     return attempter.run(index, seed)
 
@@ -49,7 +50,8 @@ class Backend(Protocol):
     def close(self) -> None: ...
 
 
-def _worker_main(conn: Connection, task: str, library: SkillLibrary, options: AttemptOptions) -> None:
+def _worker_main(conn: Connection, task: str, library: SkillLibrary, options: AttemptOptions,
+                 crash_at: set[int]) -> None:
     from atg_maniskill.envs.spec import load_spec
 
     try:
@@ -59,7 +61,7 @@ def _worker_main(conn: Connection, task: str, library: SkillLibrary, options: At
         return
     conn.send(("ready", None))
     while (job := conn.recv()) is not None:
-        conn.send(("result", _attempt(attempter, *job)))
+        conn.send(("result", _attempt(attempter, *job, crash_at)))
     attempter.close()
 
 
@@ -74,12 +76,17 @@ class _Worker:
 
 
 class LocalPool:
-    """``workers`` processes (spawned: each imports SAPIEN afresh)."""
+    """``workers`` processes, forked from a server process that has imported SAPIEN, ManiSkill and
+    torch once (multiprocessing's forkserver). A worker then starts in about 0.5 s instead of the
+    3.6 s of a fresh import, which counts at every start and every replacement after a crash. The
+    server itself never builds a scene or runs torch, so forking it is safe, which forking the
+    calling process (it may hold a render device or torch threads) would not be."""
 
     def __init__(self, workers: int, task: str, library: SkillLibrary, options: AttemptOptions):
         self.capacity = workers
-        self._ctx = mp.get_context("spawn")
-        self._args = (task, library, options)
+        self._ctx = mp.get_context("forkserver")
+        self._ctx.set_forkserver_preload([__name__])  # has effect when the server starts (once per process)
+        self._args = (task, library, options, _crash_points())
         self._workers = [_Worker(self._ctx, self._args) for _ in range(workers)]
         self._queue: list[tuple[int, int]] = []
 
@@ -147,7 +154,7 @@ def _ray_attempt(task: str, library: SkillLibrary, options: AttemptOptions, inde
     key = (task, library.digest, options)
     if key not in _RAY_ATTEMPTERS:
         _RAY_ATTEMPTERS[key] = Attempter(load_spec(task), library, options)
-    return _attempt(_RAY_ATTEMPTERS[key], index, seed)
+    return _attempt(_RAY_ATTEMPTERS[key], index, seed, _crash_points())
 
 
 def connect_ray(address: str):
