@@ -217,8 +217,9 @@ def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str) -> None:
                 run_job(job, cache, workers)
                 bar.update()
             return
-        launcher = RayLauncher(cfg.ray_address) if cfg.ray_address else LocalLauncher()
-        _run_launched(todo, cache, workers, max(cfg.parallel, 1), launcher, bar)
+        parallel = max(cfg.parallel, 1)
+        launcher = RayLauncher(cfg.ray_address) if cfg.ray_address else LocalLauncher(parallel)
+        _run_launched(todo, cache, workers, parallel, launcher, bar)
 
 
 def _job_command(cache: Path, workers: int, job: Job) -> list[str]:
@@ -227,11 +228,18 @@ def _job_command(cache: Path, workers: int, job: Job) -> list[str]:
 
 
 class LocalLauncher:
-    """Each job in its own local process."""
+    """Each job in its own local process, its torch threads capped at this machine's share per job.
+
+    Uncapped, every job's torch takes all cores and its OpenMP threads spin waiting for each other:
+    two button evaluations at once took 288 s here against 9 s with one thread each."""
+
+    def __init__(self, parallel: int):
+        self._env = dict(os.environ, OMP_NUM_THREADS=str(max(1, (os.cpu_count() or 1) // parallel)))
 
     def start(self, job: Job, cache: Path, workers: int, log: Path) -> subprocess.Popen:
         with log.open("w") as f:
-            return subprocess.Popen(_job_command(cache, workers, job), stdout=f, stderr=subprocess.STDOUT)
+            return subprocess.Popen(_job_command(cache, workers, job), stdout=f, stderr=subprocess.STDOUT,
+                                    env=self._env)
 
     def exit_code(self, proc: subprocess.Popen) -> int | None:
         return proc.poll()

@@ -52,3 +52,20 @@ def test_a_failing_job_in_its_own_process_is_one_error_naming_it(tmp_path):
     (broken.needs[0].folder(tmp_path) / "job.json").write_text(json.dumps(dict(result={})))  # "done", but no policy
     with pytest.raises(JobError, match=rf"evaluate job {broken.key} failed \(exit 1; log .*\): .*policy"):
         run_jobs([broken], HarnessConfig(cache=tmp_path, parallel=2), "jobs")
+
+
+@pytest.mark.parametrize("parallel", [1, 2])
+def test_local_jobs_get_their_share_of_torch_threads(parallel, tmp_path, monkeypatch):
+    """Uncapped, parallel torch jobs oversubscribe the cores (a 30x slowdown measured here)."""
+    import os
+    import sys
+
+    import atg_maniskill.harness.jobs as jobs
+
+    script = "import os, torch; print('threads', os.environ['OMP_NUM_THREADS'], torch.get_num_threads())"
+    monkeypatch.setattr(jobs, "_job_command", lambda cache, workers, job: [sys.executable, "-c", script])
+    log = tmp_path / "job.log"
+    proc = jobs.LocalLauncher(parallel).start(Job("train", {}, ()), tmp_path, 1, log)
+    assert proc.wait() == 0
+    share = max(1, os.cpu_count() // parallel)
+    assert log.read_text().split()[-3:] == ["threads", str(share), str(share)]
