@@ -77,8 +77,9 @@ class _Worker:
 
 class LocalPool:
     """``workers`` processes, forked from a server process that has imported SAPIEN, ManiSkill and
-    torch once (multiprocessing's forkserver). A worker then starts in about 0.5 s instead of the
-    3.6 s of a fresh import, which counts at every start and every replacement after a crash. The
+    torch once (multiprocessing's forkserver). A worker then only makes its env and sandbox (under
+    a second) instead of first importing them again (about 3.5 s here), at every start and every
+    replacement after a crash. The
     server itself never builds a scene or runs torch, so forking it is safe, which forking the
     calling process (it may hold a render device or torch threads) would not be."""
 
