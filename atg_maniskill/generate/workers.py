@@ -79,9 +79,8 @@ class LocalPool:
     """``workers`` processes, forked from a server process that has imported SAPIEN, ManiSkill and
     torch once (multiprocessing's forkserver). A worker then only makes its env and sandbox (under
     a second) instead of first importing them again (about 3.5 s here), at every start and every
-    replacement after a crash. The
-    server itself never builds a scene or runs torch, so forking it is safe, which forking the
-    calling process (it may hold a render device or torch threads) would not be."""
+    replacement after a crash. The server never builds a scene or runs torch, so forking it is
+    safe, which forking the calling process (it may hold a render device or torch threads) is not."""
 
     def __init__(self, workers: int, task: str, library: SkillLibrary, options: AttemptOptions):
         self.capacity = workers
