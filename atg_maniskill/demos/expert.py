@@ -15,11 +15,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import sapien
 import torch
-from mani_skill.utils.structs import Articulation
 from scipy.spatial.transform import Rotation, Slerp
 
 from atg_maniskill.agents import kinematics as kin
-from atg_maniskill.demos.sim_state import StateReader
+from atg_maniskill.demos.sim_state import StateReader, joint_positions, root_pose
 from atg_maniskill.envs.spec import TaskSpec, Waypoint
 
 MAX_JOINT_STEP = 0.3
@@ -88,13 +87,6 @@ class TcpDriver:
         self.rec = Recording()
         self.done = False
         self._reader = StateReader(env)
-        # Joint positions and object poses are read from the recorded state (an articulation's
-        # state is root pose (7), root velocity (6), qpos, qvel; an actor's starts with its pose):
-        # one read of the simulator per step instead of one per object.
-        robot = self.unwrapped.agent.robot
-        self._qpos_at = ("articulations", robot.name, slice(13, 13 + int(robot.dof[0])))
-        self._pose_at = {name: ("articulations" if isinstance(obj, Articulation) else "actors", obj.name, slice(0, 7))
-                         for name, obj in self.unwrapped.objects.items()}
         self._snapshot()
 
     def tcp_world(self) -> np.ndarray:
@@ -104,13 +96,15 @@ class TcpDriver:
         return pose_to_matrix(self.unwrapped.objects[name].pose.raw_pose[0])
 
     def _snapshot(self) -> None:
+        # Joint positions and object poses are sliced from the recorded state: one read of the
+        # simulator per step instead of one per object.
+        u = self.unwrapped
         state = self._reader.read()
         self.rec.states.append(state)
         self.rec.tcp_pose.append(self._reader.tcp_pose())
-        kind, key, part = self._qpos_at
-        self.rec.qpos.append(state[kind][key][part])
-        for name, (kind, key, part) in self._pose_at.items():
-            self.rec.object_poses.setdefault(name, []).append(state[kind][key][part])
+        self.rec.qpos.append(joint_positions(state, u.agent.robot.name))
+        for name, obj in u.objects.items():
+            self.rec.object_poses.setdefault(name, []).append(root_pose(state, obj.name))
 
     def step(self, T_world_cmd: np.ndarray, gripper: float) -> None:
         """One control step towards the commanded tcp pose."""

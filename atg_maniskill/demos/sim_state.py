@@ -49,3 +49,21 @@ class StateReader:
                                       root.angular_velocity, art.qpos, art.qvel])
                 for name, root, art in self._articulations}
         return state
+
+
+def root_pose(state: dict[str, dict[str, np.ndarray]], name: str) -> np.ndarray:
+    """Pose (7,) p + wxyz of actor or articulation ``name`` in a recorded state."""
+    actors = state.get("actors", {})
+    return (actors[name] if name in actors else state["articulations"][name])[:7]
+
+
+def joint_positions(state: dict[str, dict[str, np.ndarray]], name: str) -> np.ndarray:
+    """qpos (dof,) of articulation ``name`` in a recorded state."""
+    s = state["articulations"][name]
+    return s[13:13 + (len(s) - 13) // 2]
+
+
+def joint_velocities(state: dict[str, dict[str, np.ndarray]], name: str) -> np.ndarray:
+    """qvel (dof,) of articulation ``name`` in a recorded state."""
+    s = state["articulations"][name]
+    return s[13 + (len(s) - 13) // 2:]

@@ -23,6 +23,7 @@ from atg_maniskill.decompose.state import recording_states
 from atg_maniskill.demos.collect import demo_env_kwargs
 from atg_maniskill.demos.dataset import Episode
 from atg_maniskill.demos.expert import ExecutionFailure, TcpDriver
+from atg_maniskill.demos.sim_state import joint_velocities
 from atg_maniskill.envs.spec import TaskSpec
 from atg_maniskill.generate.selection import Weights, adapt, select
 from atg_maniskill.generate.skills import SkillLibrary
@@ -164,7 +165,7 @@ def lean_env_kwargs(randomize_dynamics: bool) -> dict:
 
 def _velocity_changes(driver: TcpDriver, env) -> np.ndarray:
     """|qdot_{t+1} - qdot_t| over the arm joints, per step (deg/s), from the simulator's joint
-    velocities (an articulation's state is root pose (7), root velocity (6), qpos, qvel)."""
-    name, dof = env.agent.robot.name, len(driver.rec.qpos[0])
-    qvel = np.stack([s["articulations"][name][13 + dof:13 + dof + 6] for s in driver.rec.states])
+    velocities."""
+    name = env.agent.robot.name
+    qvel = np.stack([joint_velocities(s, name)[:6] for s in driver.rec.states])
     return np.rad2deg(np.linalg.norm(np.diff(qvel, axis=0), axis=1))

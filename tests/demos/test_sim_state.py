@@ -7,7 +7,7 @@ import pytest
 
 from atg_maniskill.agents.ur10_robotiq import REST_QPOS
 from atg_maniskill.demos.collect import demo_env_kwargs
-from atg_maniskill.demos.sim_state import StateReader
+from atg_maniskill.demos.sim_state import StateReader, joint_velocities
 from atg_maniskill.envs.spec import load_spec, task_names
 
 
@@ -36,7 +36,7 @@ def test_reader_equals_get_state_dict(task):
             for name, value in expected[kind].items():
                 assert got[kind][name].dtype == value.dtype
                 assert np.array_equal(got[kind][name], value), (step, kind, name)
-                if np.abs(value[7:13] if kind == "actors" else value[13 + (len(value) - 13) // 2:]).max() > 1e-3:
+                if np.abs(value[7:13] if kind == "actors" else joint_velocities(expected, name)).max() > 1e-3:
                     moving.add(name)
     assert env.unwrapped.agent.robot.name in moving
     assert len(moving) > 1 or not got.get("actors"), "no object moved: the velocity fields went untested"
