@@ -214,9 +214,9 @@ def main(argv: list[str] | None = None) -> int:
     from atg_maniskill.envs.spec import SpecError
     from atg_maniskill.generate.skills import LibraryError
     from atg_maniskill.generate.store import RunConfigError
-    from atg_maniskill.generate.workers import WorkerStartError
     from atg_maniskill.harness.jobs import JobError
     from atg_maniskill.policy.data import PolicyDataError
+    from atg_maniskill.process_pool import WorkerStartError
 
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["replay"]:  # ManiSkill's own parser takes every flag after it

@@ -16,7 +16,7 @@ from atg_maniskill.generate.attempt import AttemptOptions
 from atg_maniskill.generate.selection import Weights
 from atg_maniskill.generate.skills import load_library
 from atg_maniskill.generate.store import RunStore, run_stats, settle
-from atg_maniskill.generate.workers import Backend, LocalPool, RayPool
+from atg_maniskill.generate.workers import Backend, RayPool, local_pool
 
 
 @dataclass
@@ -64,7 +64,7 @@ class GenerateConfig:
 def _backend(cfg: GenerateConfig, library, options: AttemptOptions) -> Backend:
     if cfg.ray_address:
         return RayPool(cfg.ray_address, cfg.workers, cfg.task, library, options)
-    return LocalPool(cfg.workers, cfg.task, library, options)
+    return local_pool(cfg.workers, cfg.task, library, options)
 
 
 def generate(cfg: GenerateConfig) -> dict:

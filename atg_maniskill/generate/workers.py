@@ -2,42 +2,24 @@
 
 Both take (index, seed) attempts and hand back (Outcome, Episode | None) in completion order. A
 worker that dies mid-attempt (a simulator segfault included) turns that attempt into a ``crash``
-outcome and is replaced. ``ATG_CRASH_ATTEMPTS`` (comma-separated attempt indices, read when the
-pool starts) makes a worker kill itself with SIGSEGV at those attempts: the fault injection the
-tests use.
+outcome (see ``atg_maniskill.process_pool``, which also runs evaluation episodes).
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import os
-import signal
-from multiprocessing.connection import Connection, wait
+from functools import partial
 from typing import Protocol
 
 from atg_maniskill.demos.dataset import Episode
 from atg_maniskill.generate.attempt import Attempter, AttemptOptions, Outcome
 from atg_maniskill.generate.skills import SkillLibrary
+from atg_maniskill.process_pool import LocalPool, crash_points, run_or_crash
 
 Result = tuple[Outcome, Episode | None]
 
 
-class WorkerStartError(RuntimeError):
-    """A worker could not build its env or sandbox (the same would happen to every worker)."""
-
-
-def _crash_points() -> set[int]:
-    return {int(x) for x in os.environ.get("ATG_CRASH_ATTEMPTS", "").split(",") if x.strip()}
-
-
-def _attempt(attempter: Attempter, index: int, seed: int, crash_at: set[int]) -> Result:
-    if index in crash_at:
-        os.kill(os.getpid(), signal.SIGSEGV)
-    return attempter.run(index, seed)
-
-
-def crash_outcome(index: int, seed: int, detail: str) -> Outcome:
-    return Outcome(index, seed, success=False, reason="crash", detail=detail)
+def crash_result(index: int, seed: int, detail: str) -> Result:
+    return Outcome(index, seed, success=False, reason="crash", detail=detail), None
 
 
 class Backend(Protocol):
@@ -50,98 +32,16 @@ class Backend(Protocol):
     def close(self) -> None: ...
 
 
-def _worker_main(conn: Connection, task: str, library: SkillLibrary, options: AttemptOptions,
-                 crash_at: set[int]) -> None:
+def make_attempter(task: str, library: SkillLibrary, options: AttemptOptions) -> Attempter:
     from atg_maniskill.envs.spec import load_spec
 
-    try:
-        attempter = Attempter(load_spec(task), library, options)
-    except Exception as e:  # reported to the parent, which stops the run with this message
-        conn.send(("error", f"{type(e).__name__}: {e}"))
-        return
-    conn.send(("ready", None))
-    while (job := conn.recv()) is not None:
-        conn.send(("result", _attempt(attempter, *job, crash_at)))
-    attempter.close()
+    return Attempter(load_spec(task), library, options)
 
 
-class _Worker:
-    def __init__(self, ctx, args):
-        self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker_main, args=(child, *args), daemon=True)
-        self.proc.start()
-        child.close()
-        self.job: tuple[int, int] | None = None
-        self.ready = False
-
-
-class LocalPool:
-    """``workers`` processes, forked from a server process that has imported SAPIEN, ManiSkill and
-    torch once (multiprocessing's forkserver). A worker then only makes its env and sandbox (under
-    a second) instead of first importing them again (about 3.5 s here), at every start and every
-    replacement after a crash. The server never builds a scene or runs torch, so forking it is
-    safe, which forking the calling process (it may hold a render device or torch threads) is not."""
-
-    def __init__(self, workers: int, task: str, library: SkillLibrary, options: AttemptOptions):
-        self.capacity = workers
-        self._ctx = mp.get_context("forkserver")
-        self._ctx.set_forkserver_preload([__name__])  # has effect when the server starts (once per process)
-        self._args = (task, library, options, _crash_points())
-        self._workers = [_Worker(self._ctx, self._args) for _ in range(workers)]
-        self._queue: list[tuple[int, int]] = []
-
-    def submit(self, index: int, seed: int) -> None:
-        self._queue.append((index, seed))
-        self._dispatch()
-
-    def _dispatch(self) -> None:
-        for w in self._workers:
-            if w.ready and w.job is None and self._queue:
-                w.job = self._queue.pop(0)
-                w.conn.send(w.job)
-
-    def next_result(self) -> Result:
-        while True:
-            busy = {w.conn: w for w in self._workers} | {w.proc.sentinel: w for w in self._workers}
-            for ready in wait(list(busy)):
-                w = busy[ready]
-                if w not in self._workers:  # replaced earlier in this round
-                    continue
-                try:
-                    message = w.conn.recv() if w.conn.poll() else None
-                except EOFError:
-                    message = None
-                if message is None:
-                    if not w.proc.is_alive():
-                        return self._replace(w)
-                    continue
-                kind, payload = message
-                if kind == "error":
-                    raise WorkerStartError(payload)
-                if kind == "ready":
-                    w.ready = True
-                else:
-                    w.job = None
-                self._dispatch()
-                if kind == "result":
-                    return payload
-
-    def _replace(self, dead: _Worker) -> Result:
-        dead.proc.join()
-        job, code = dead.job, dead.proc.exitcode
-        dead.conn.close()
-        self._workers[self._workers.index(dead)] = _Worker(self._ctx, self._args)
-        if job is None:
-            raise WorkerStartError(f"a worker exited (code {code}) before it was ready")
-        self._dispatch()
-        return crash_outcome(*job, f"worker died (exit code {code})"), None
-
-    def close(self) -> None:
-        for w in self._workers:
-            if w.proc.is_alive():
-                w.proc.kill()
-            w.proc.join()
-            w.conn.close()
+def local_pool(workers: int, task: str, library: SkillLibrary, options: AttemptOptions) -> LocalPool:
+    """``workers`` local attempt processes."""
+    return LocalPool(workers, partial(make_attempter, task, library, options), preload=__name__,
+                     on_crash=crash_result)
 
 
 _RAY_ATTEMPTERS: dict[tuple, Attempter] = {}
@@ -149,12 +49,10 @@ _RAY_ATTEMPTERS: dict[tuple, Attempter] = {}
 
 def _ray_attempt(task: str, library: SkillLibrary, options: AttemptOptions, index: int, seed: int) -> Result:
     """Runs in a Ray worker process, which keeps its env between tasks."""
-    from atg_maniskill.envs.spec import load_spec
-
     key = (task, library.digest, options)
     if key not in _RAY_ATTEMPTERS:
-        _RAY_ATTEMPTERS[key] = Attempter(load_spec(task), library, options)
-    return _attempt(_RAY_ATTEMPTERS[key], index, seed, _crash_points())
+        _RAY_ATTEMPTERS[key] = make_attempter(task, library, options)
+    return run_or_crash(_RAY_ATTEMPTERS[key], index, seed, crash_points())
 
 
 def connect_ray(address: str):
@@ -188,7 +86,7 @@ class RayPool:
         try:
             return self._ray.get(ref)
         except (self._ray.exceptions.WorkerCrashedError, self._ray.exceptions.RayTaskError) as e:
-            return crash_outcome(*job, f"ray worker failed: {type(e).__name__}"), None
+            return crash_result(*job, f"ray worker failed: {type(e).__name__}")
 
     def close(self) -> None:
         for ref in self._pending:

@@ -93,8 +93,9 @@ def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
 
         report = evaluate(EvaluateConfig(job.needs[0].folder(cache), episodes=p["episodes"], seed=p["seed"],
                                          obs_noise_m=p.get("obs_noise_m", 0.0), obs_noise_deg=p.get("obs_noise_deg", 0.0),
-                                         dynamics=p.get("dynamics", "nominal"), out=out / "eval.json", progress=False))
-        result = {k: report[k] for k in ("success_once", "success_at_end", "episodes")}
+                                         dynamics=p.get("dynamics", "nominal"), workers=workers, out=out / "eval.json",
+                                         progress=False))
+        result = {k: report[k] for k in ("success_once", "success_at_end", "episodes", "crashed")}
     else:
         raise ValueError(f"unknown job kind {job.kind!r}")
     tmp = out / ".job.json.tmp"
@@ -133,7 +134,7 @@ class HarnessConfig:
     episodes: int | None = None
     """Evaluation episodes per seed (default: the preset's)."""
     workers: int = 2
-    """Generation workers inside each generation job."""
+    """Worker processes inside each generation and each evaluation job."""
     parallel: int = 1
     """Jobs run at once, each in its own process (or Ray task)."""
     ray_address: str | None = None
@@ -255,7 +256,7 @@ def _job_process_on_node(cache: Path, workers: int, job: Job, log: Path) -> int:
 
 
 class RayLauncher:
-    """Each job as a Ray task on the cluster at ``address``: a generation job reserves its workers' CPUs."""
+    """Each job as a Ray task on the cluster at ``address``: a generation or evaluation job reserves its workers' CPUs."""
 
     def __init__(self, address: str):
         from atg_maniskill.generate.workers import connect_ray
@@ -264,7 +265,7 @@ class RayLauncher:
         self._remote = self._ray.remote(max_retries=0)(_job_process_on_node)
 
     def start(self, job: Job, cache: Path, workers: int, log: Path):
-        cpus = workers if job.kind == "generate" else 1
+        cpus = workers if job.kind in ("generate", "evaluate") else 1
         return self._remote.options(num_cpus=cpus).remote(Path(cache).resolve(), workers, job, log.resolve())
 
     def exit_code(self, ref) -> int | None:

@@ -1,16 +1,22 @@
 """`atg evaluate`: roll a trained policy out in its task through ``pd_ee_pose``.
 
-Episodes use seeds ``EVAL_SEED_OFFSET + 10_000 * seed + i``: never those of generation (S + attempt)
-or of re-targeted expert demos (1 000 000 + S + j). The episode limit is twice the training data's
-mean length. The policy predicts 16 steps and executes 8 (receding horizon).
+Episode i of seed set S resets with seed ``EVAL_SEED_OFFSET + 10_000 * S + i``: never those of
+generation (S + attempt) or of re-targeted expert demos (1 000 000 + S + j). Its diffusion noise,
+observation noise and held-out dynamics are drawn from that seed alone, so episodes are independent:
+they run in worker processes (``atg_maniskill.process_pool``), an episode whose simulator crashes
+counts as a failure (``crashed``) without ending the evaluation, and an interrupted evaluation
+resumes from its finished episodes (``<out>.episodes.jsonl``). The episode limit is twice the
+training data's mean length. The policy predicts 16 steps and executes 8 (receding horizon).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections import deque
-from dataclasses import dataclass
+from functools import partial
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -25,6 +31,7 @@ import atg_maniskill  # noqa: F401  (registers the envs)
 from atg_maniskill.demos.expert import pose_to_matrix
 from atg_maniskill.policy.data import features_to_matrix, observation
 from atg_maniskill.policy.train import load_checkpoint
+from atg_maniskill.process_pool import LocalPool
 
 EVAL_SEED_OFFSET = 2_000_000
 HELD_OUT_MARGIN = 0.3
@@ -48,6 +55,8 @@ class EvaluateConfig:
     """Object friction and mass: nominal, drawn from the spec's (training) ranges, or held out --
     drawn from just outside them (up to HELD_OUT_MARGIN beyond either end), the simulation proxy
     for a real robot's unknown dynamics."""
+    workers: int = 1
+    """Episodes run at once, each worker process with its own env (and its share of torch threads)."""
     out: Path | None = None
     """Result JSON path (default CKPT_DIR/eval-s<SEED>.json)."""
     progress: bool = True
@@ -78,58 +87,126 @@ def held_out_dynamics(spec, rng: np.random.Generator) -> dict[str, dict[str, flo
     return out
 
 
-def evaluate(cfg: EvaluateConfig) -> dict:
-    policy, summary = load_checkpoint(cfg.checkpoint)
-    if cfg.episodes < 1:
-        raise ValueError(f"--episodes must be at least 1, got {cfg.episodes}")
-    from atg_maniskill.envs.spec import load_spec
+def episode_limit(summary: dict) -> int:
+    """Steps an evaluation episode may take: twice the training demos' mean length."""
+    return int(2 * summary["mean_episode_length"])
 
-    spec = load_spec(summary["task"])
-    env = gym.make(summary["env_id"], control_mode="pd_ee_pose", obs_mode="state",
-                   randomize_dynamics=cfg.dynamics == "training")
-    u = env.unwrapped
-    T_base_world = np.linalg.inv(pose_to_matrix(u.agent.robot.pose.raw_pose[0]))
-    max_steps = int(2 * summary["mean_episode_length"])
-    rng = np.random.default_rng([cfg.seed, 7])
-    generator = torch.Generator().manual_seed(cfg.seed)
-    results = []
-    for i in tqdm(range(cfg.episodes), desc="evaluate", unit="episode", disable=not cfg.progress):
-        seed = EVAL_SEED_OFFSET + 10_000 * cfg.seed + i
+
+class Rollout:
+    """One env and the policy, in a worker process: ``run(i, seed)`` plays evaluation episode i."""
+
+    def __init__(self, cfg: EvaluateConfig, threads: int):
+        from atg_maniskill.envs.spec import load_spec
+
+        torch.set_num_threads(threads)
+        self.cfg = cfg
+        self.policy, self.summary = load_checkpoint(cfg.checkpoint)
+        self.spec = load_spec(self.summary["task"])
+        self.env = gym.make(self.summary["env_id"], control_mode="pd_ee_pose", obs_mode="state",
+                            randomize_dynamics=cfg.dynamics == "training")
+        self.T_base_world = np.linalg.inv(pose_to_matrix(self.env.unwrapped.agent.robot.pose.raw_pose[0]))
+        self.max_steps = episode_limit(self.summary)
+
+    def run(self, index: int, seed: int) -> dict:
+        cfg, u, objects = self.cfg, self.env.unwrapped, self.summary["objects"]
+        rng = np.random.default_rng([seed, 7])
+        generator = torch.Generator().manual_seed(seed)
         options = dict(reconfigure=True)
         if cfg.dynamics == "held_out":
-            options["dynamics"] = held_out_dynamics(spec, rng)
-        env.reset(seed=seed, options=options)
+            options["dynamics"] = held_out_dynamics(self.spec, rng)
+        self.env.reset(seed=seed, options=options)
         dynamics = {k: dict(v) for k, v in u.dynamics.items()}
 
         def observe() -> np.ndarray:
-            objects = [_noisy(u.objects[n].pose.raw_pose[0].numpy(), rng, cfg.obs_noise_m, cfg.obs_noise_deg)
-                       for n in summary["objects"]]
-            return observation(u.agent.robot.get_qpos()[0].numpy(), u.agent.tcp_pose.raw_pose[0].numpy(), objects)
+            poses = [_noisy(u.objects[n].pose.raw_pose[0].numpy(), rng, cfg.obs_noise_m, cfg.obs_noise_deg)
+                     for n in objects]
+            return observation(u.agent.robot.get_qpos()[0].numpy(), u.agent.tcp_pose.raw_pose[0].numpy(), poses)
 
-        history = deque([observe()] * policy.cfg.obs_horizon, maxlen=policy.cfg.obs_horizon)
+        # history: (obs_horizon, obs_dim), the newest last
+        history = deque([observe()] * self.policy.cfg.obs_horizon, maxlen=self.policy.cfg.obs_horizon)
         success_once, success, steps = False, False, 0
-        while steps < max_steps:
-            obs = torch.as_tensor(np.stack(history), dtype=torch.float32)[None]
-            for a in policy.act(obs, generator)[0].numpy():
-                T = T_base_world @ features_to_matrix(a[:9])
+        while steps < self.max_steps:
+            obs = torch.as_tensor(np.stack(history), dtype=torch.float32)[None]  # (1, obs_horizon, obs_dim)
+            for a in self.policy.act(obs, generator)[0].numpy():  # action_horizon actions of (10,)
+                T = self.T_base_world @ features_to_matrix(a[:9])
                 action = np.r_[T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_euler("XYZ"), np.clip(a[9], -1, 1)]
-                *_, info = env.step(action.astype(np.float32))
+                *_, info = self.env.step(action.astype(np.float32))
                 steps += 1
                 success = bool(info["success"][0])
                 success_once |= success
                 history.append(observe())
-                if steps >= max_steps:
+                if steps >= self.max_steps:
                     break
-        results.append(dict(episode=i, seed=seed, success_once=success_once, success_at_end=success, steps=steps,
-                            dynamics=dynamics))
-    env.close()
-    report = dict(checkpoint=str(cfg.checkpoint), task=summary["task"], dataset_hash=summary["dataset_hash"],
-                  seed=cfg.seed, episodes=cfg.episodes, max_steps=max_steps, obs_noise_m=cfg.obs_noise_m,
-                  obs_noise_deg=cfg.obs_noise_deg, dynamics=cfg.dynamics,
-                  success_once=float(np.mean([r["success_once"] for r in results])),
-                  success_at_end=float(np.mean([r["success_at_end"] for r in results])), per_episode=results)
+        return dict(episode=index, seed=seed, success_once=success_once, success_at_end=success, steps=steps,
+                    dynamics=dynamics)
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def crashed_episode(index: int, seed: int, detail: str) -> dict:
+    """The record of an episode whose worker died: a failure, marked as a crash."""
+    return dict(episode=index, seed=seed, success_once=False, success_at_end=False, crashed=detail)
+
+
+class EpisodeLog:
+    """Finished episodes, one JSON line each after a header naming what is evaluated, so that an
+    interrupted evaluation resumes. A log with another header (other settings) is started afresh."""
+
+    def __init__(self, path: Path, header: dict):
+        self.path, self.done = path, {}
+        if path.is_file():
+            lines = path.read_text().splitlines()
+            if lines and json.loads(lines[0]) == header:
+                for line in lines[1:]:
+                    try:
+                        record = json.loads(line)
+                    except json.JSONDecodeError:  # the line being written when the run was killed
+                        break
+                    self.done[record["episode"]] = record
+        tmp = path.with_name(f".{path.name}.tmp")  # rewritten whole, atomically: drops a torn last line
+        tmp.write_text(json.dumps(header) + "\n" + "".join(json.dumps(r) + "\n" for r in self.done.values()))
+        os.replace(tmp, path)
+
+    def add(self, record: dict) -> None:
+        self.done[record["episode"]] = record
+        with self.path.open("a") as f:
+            f.write(json.dumps(record) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def evaluate(cfg: EvaluateConfig) -> dict:
+    if cfg.episodes < 1:
+        raise ValueError(f"--episodes must be at least 1, got {cfg.episodes}")
+    if cfg.workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {cfg.workers}")
+    _, summary = load_checkpoint(cfg.checkpoint)
     out = cfg.out or Path(cfg.checkpoint) / f"eval-s{cfg.seed}.json"
+    settings = {k: v for k, v in asdict(cfg).items() if k not in ("checkpoint", "episodes", "workers", "out", "progress")}
+    weights = hashlib.sha256((Path(cfg.checkpoint) / "policy.pt").read_bytes()).hexdigest()
+    log = EpisodeLog(out.with_name(out.name + ".episodes.jsonl"), dict(policy_sha256=weights, **settings))
+    todo = [i for i in range(cfg.episodes) if i not in log.done]
+    if todo:
+        threads = max(1, torch.get_num_threads() // cfg.workers)
+        pool = LocalPool(min(cfg.workers, len(todo)), partial(Rollout, cfg, threads), preload=__name__,
+                         on_crash=crashed_episode)
+        try:
+            for i in todo:
+                pool.submit(i, EVAL_SEED_OFFSET + 10_000 * cfg.seed + i)
+            for _ in tqdm(todo, desc="evaluate", unit="episode", disable=not cfg.progress):
+                log.add(pool.next_result())
+        finally:
+            pool.close()
+    results = [log.done[i] for i in range(cfg.episodes)]
+    report = dict(checkpoint=str(cfg.checkpoint), task=summary["task"], dataset_hash=summary["dataset_hash"],
+                  seed=cfg.seed, episodes=cfg.episodes, max_steps=episode_limit(summary),
+                  obs_noise_m=cfg.obs_noise_m, obs_noise_deg=cfg.obs_noise_deg, dynamics=cfg.dynamics,
+                  success_once=float(np.mean([r["success_once"] for r in results])),
+                  success_at_end=float(np.mean([r["success_at_end"] for r in results])),
+                  crashed=sum("crashed" in r for r in results), per_episode=results)
     tmp = out.with_name(f".{out.name}.tmp")
     tmp.write_text(json.dumps(report, indent=1) + "\n")
     os.replace(tmp, out)
+    log.path.unlink()
     return report

@@ -102,7 +102,7 @@ def test_kill_9_mid_run_then_the_same_command_resumes_without_loss_or_duplicates
 
 
 def test_a_crashing_worker_costs_one_attempt_and_is_replaced(skills, tmp_path):
-    env = dict(os.environ, ATG_CRASH_ATTEMPTS="1")
+    env = dict(os.environ, ATG_CRASH_AT="1")
     out = atg("generate", TASK, "--num", 3, "--seed", 3, "--workers", 2, "--skills", skills[TASK], "--out", tmp_path,
               "--no-progress", env=env)
     assert out.returncode == 0, out.stderr[-2000:]

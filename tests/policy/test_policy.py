@@ -56,13 +56,6 @@ def test_pose_features_round_trip_through_the_6d_rotation():
         np.testing.assert_allclose(T[:3, 3], p[:3])
 
 
-@pytest.fixture(scope="module")
-def smoke_checkpoint(source, tmp_path_factory):
-    out = tmp_path_factory.mktemp("ckpt")
-    summary = train(TrainConfig(source["button_pressing"], out, preset="smoke", iters=20, progress=False))
-    return out, summary
-
-
 def test_a_checkpoint_round_trip_gives_identical_actions(smoke_checkpoint):
     out, summary = smoke_checkpoint
     assert summary["obs_dim"] == 8 + 9 + 1 + 9 and summary["episodes"] == 4
@@ -90,27 +83,6 @@ def test_bad_inputs_are_clear_errors(source, smoke_checkpoint, tmp_path):
     policy, _ = load_checkpoint(smoke_checkpoint[0])
     with pytest.raises(PolicyDataError, match=r"this policy takes \(2, 27\)"):
         policy.act(torch.randn(1, policy.cfg.obs_horizon, policy.obs_dim + 9))  # another task's obs size
-
-
-def test_evaluate_rolls_the_policy_out_on_unseen_seeds_and_writes_json(smoke_checkpoint, tmp_path):
-    from atg_maniskill.policy.rollout import EVAL_SEED_OFFSET, EvaluateConfig, evaluate
-
-    out, summary = smoke_checkpoint
-    report = evaluate(EvaluateConfig(out, episodes=1, seed=2, out=tmp_path / "eval.json", progress=False))
-    assert report == json.loads((tmp_path / "eval.json").read_text())
-    [episode] = report["per_episode"]
-    assert episode["seed"] == EVAL_SEED_OFFSET + 20_000 and episode["seed"] >= 2_000_000
-    assert episode["steps"] == report["max_steps"] == int(2 * summary["mean_episode_length"])
-    assert isinstance(episode["success_once"], bool) and report["success_once"] in (0.0, 1.0)
-
-
-def test_evaluating_a_missing_checkpoint_is_one_clear_error(tmp_path):
-    import subprocess
-    import sys
-
-    out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "evaluate", str(tmp_path)], capture_output=True,
-                         text=True)
-    assert out.returncode == 1 and out.stderr.strip().splitlines()[-1].startswith("error: no checkpoint in")
 
 
 @pytest.mark.slow

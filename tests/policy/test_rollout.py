@@ -1,0 +1,81 @@
+"""`atg evaluate`: unseen seeds, independent episodes, crashes survived, interrupted runs resumed."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from atg_maniskill.policy.rollout import EVAL_SEED_OFFSET, EvaluateConfig, evaluate
+from atg_maniskill.process_pool import LocalPool
+
+
+def test_evaluate_rolls_the_policy_out_on_unseen_seeds_and_writes_json(smoke_checkpoint, tmp_path):
+    out, summary = smoke_checkpoint
+    report = evaluate(EvaluateConfig(out, episodes=1, seed=2, out=tmp_path / "eval.json", progress=False))
+    assert report == json.loads((tmp_path / "eval.json").read_text())
+    [episode] = report["per_episode"]
+    assert episode["seed"] == EVAL_SEED_OFFSET + 20_000 and episode["seed"] >= 2_000_000
+    assert episode["steps"] == report["max_steps"] == int(2 * summary["mean_episode_length"])
+    assert isinstance(episode["success_once"], bool) and report["success_once"] in (0.0, 1.0)
+    assert report["crashed"] == 0 and list(tmp_path.iterdir()) == [tmp_path / "eval.json"]  # no episode log left
+
+
+def test_a_crashing_episode_is_a_failure_and_the_others_are_as_without_it(smoke_checkpoint, tmp_path, monkeypatch):
+    out, _ = smoke_checkpoint
+    monkeypatch.setenv("ATG_CRASH_AT", "1")  # the worker running episode 1 dies of SIGSEGV
+    crashed = evaluate(EvaluateConfig(out, episodes=3, seed=2, workers=2, out=tmp_path / "a.json", progress=False))
+    monkeypatch.delenv("ATG_CRASH_AT")
+    clean = evaluate(EvaluateConfig(out, episodes=3, seed=2, workers=1, out=tmp_path / "b.json", progress=False))
+    episodes = crashed["per_episode"]
+    assert [e["episode"] for e in episodes] == [0, 1, 2] and crashed["crashed"] == 1
+    assert "exit code -11" in episodes[1]["crashed"] and not episodes[1]["success_once"]
+    assert "crashed" not in clean["per_episode"][1]
+    # episodes depend on their own seed only: not on the worker count, the order, or a crash beside them
+    assert [episodes[0], episodes[2]] == [clean["per_episode"][0], clean["per_episode"][2]]
+
+
+def test_an_interrupted_evaluation_resumes_from_its_finished_episodes(smoke_checkpoint, tmp_path, monkeypatch):
+    out, _ = smoke_checkpoint
+    result = tmp_path / "eval.json"
+    next_result = LocalPool.next_result
+    calls = []
+
+    def interrupted_after_one(pool):
+        if calls:
+            raise KeyboardInterrupt
+        calls.append(1)
+        return next_result(pool)
+
+    monkeypatch.setattr(LocalPool, "next_result", interrupted_after_one)
+    with pytest.raises(KeyboardInterrupt):
+        evaluate(EvaluateConfig(out, episodes=2, seed=2, out=result, progress=False))
+    log = tmp_path / "eval.json.episodes.jsonl"
+    header, first = map(json.loads, log.read_text().splitlines())
+    assert not result.exists() and first["episode"] in (0, 1)
+    log.write_text(log.read_text() + '{"episode": 1, "se')  # a line torn by the interruption
+
+    monkeypatch.setattr(LocalPool, "next_result", next_result)
+    submitted = []
+    submit = LocalPool.submit
+    monkeypatch.setattr(LocalPool, "submit", lambda pool, i, seed: (submitted.append(i), submit(pool, i, seed)))
+    report = evaluate(EvaluateConfig(out, episodes=2, seed=2, out=result, progress=False))
+    assert submitted == [1 - first["episode"]] and report["per_episode"][first["episode"]] == first
+    assert not log.exists()
+
+    # another seed set is another evaluation: nothing is taken from a log written for seed 2
+    log.write_text(json.dumps(header) + "\n" + json.dumps(first) + "\n")
+    submitted.clear()
+    evaluate(EvaluateConfig(out, episodes=2, seed=3, out=result, progress=False))
+    assert submitted == [0, 1]
+
+
+def test_evaluating_a_missing_checkpoint_is_one_clear_error(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "evaluate", str(tmp_path)], capture_output=True,
+                         text=True)
+    assert out.returncode == 1 and out.stderr.strip().splitlines()[-1].startswith("error: no checkpoint in")
+
+
+def test_zero_workers_is_one_clear_error(smoke_checkpoint):
+    with pytest.raises(ValueError, match="--workers must be at least 1"):
+        evaluate(EvaluateConfig(smoke_checkpoint[0], episodes=1, workers=0, progress=False))
