@@ -141,7 +141,8 @@ def _evaluate(argv: list[str]) -> int:
 
     report = evaluate(tyro.cli(EvaluateConfig, args=argv, prog="atg evaluate"))
     print(f"{report['task']}: success_once {report['success_once']:.0%}, success_at_end "
-          f"{report['success_at_end']:.0%} over {report['episodes']} episodes")
+          f"{report['success_at_end']:.0%} over {report['episodes']} episodes"
+          + (f" ({report['crashed']} crashed the simulator, counted as failures)" if report["crashed"] else ""))
     return 0
 
 
