@@ -33,6 +33,7 @@ def test_smoke_table1_runs_end_to_end_with_real_numbers_and_a_rerun_computes_not
     assert set(rows.index) == {"MimicGen", "AutoTrialGen"}
     assert rows.generation_success.between(1, 100).all() and (rows.smoothness_deg_s > 0).all()
     assert rows.policy_success.isin([0.0, 50.0, 100.0]).all()  # 2 episodes, one seed
+    assert (rows.crashed_episodes == 0).all()
     assert rows.loc["AutoTrialGen", "paper_policy_success"] == 86.0
     assert "| task" in (tmp_path / "results" / "table1.md").read_text()
     stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "cache").rglob("job.json")}
