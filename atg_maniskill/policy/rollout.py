@@ -124,7 +124,7 @@ class Rollout:
 
         # history: (obs_horizon, obs_dim), the newest last
         history = deque([observe()] * self.policy.cfg.obs_horizon, maxlen=self.policy.cfg.obs_horizon)
-        success_once, success, steps = False, False, 0
+        success_once, success, steps, subtasks = False, False, 0, {}
         while steps < self.max_steps:
             obs = torch.as_tensor(np.stack(history), dtype=torch.float32)[None]  # (1, obs_horizon, obs_dim)
             for a in self.policy.act(obs, generator)[0].numpy():  # action_horizon actions of (10,)
@@ -134,14 +134,23 @@ class Rollout:
                 steps += 1
                 success = bool(info["success"][0])
                 success_once |= success
+                for key in (k for k in info if k.startswith("subtask_")):
+                    subtasks[key] = subtasks.get(key, False) or bool(info[key][0])
                 history.append(observe())
                 if steps >= self.max_steps:
                     break
         return dict(episode=index, seed=seed, success_once=success_once, success_at_end=success, steps=steps,
-                    dynamics=dynamics)
+                    subtask_once=subtasks, dynamics=dynamics)
 
     def close(self) -> None:
         self.env.close()
+
+
+def subtask_rates(results: list[dict]) -> dict[str, float]:
+    """Per subtask flag, the fraction of episodes in which it held at some step (a crash: never):
+    where a failing policy gets to."""
+    keys = sorted({k for r in results for k in r.get("subtask_once", {})})
+    return {k: float(np.mean([r.get("subtask_once", {}).get(k, False) for r in results])) for k in keys}
 
 
 def crashed_episode(index: int, seed: int, detail: str) -> dict:
@@ -204,7 +213,8 @@ def evaluate(cfg: EvaluateConfig) -> dict:
                   obs_noise_m=cfg.obs_noise_m, obs_noise_deg=cfg.obs_noise_deg, dynamics=cfg.dynamics,
                   success_once=float(np.mean([r["success_once"] for r in results])),
                   success_at_end=float(np.mean([r["success_at_end"] for r in results])),
-                  crashed=sum("crashed" in r for r in results), per_episode=results)
+                  subtask_once=subtask_rates(results), crashed=sum("crashed" in r for r in results),
+                  per_episode=results)
     tmp = out.with_name(f".{out.name}.tmp")
     tmp.write_text(json.dumps(report, indent=1) + "\n")
     os.replace(tmp, out)

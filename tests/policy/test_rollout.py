@@ -18,6 +18,9 @@ def test_evaluate_rolls_the_policy_out_on_unseen_seeds_and_writes_json(smoke_che
     assert episode["seed"] == EVAL_SEED_OFFSET + 20_000 and episode["seed"] >= 2_000_000
     assert episode["steps"] == report["max_steps"] == int(2 * summary["mean_episode_length"])
     assert isinstance(episode["success_once"], bool) and report["success_once"] in (0.0, 1.0)
+    # button pressing's one subtask is its success condition
+    assert episode["subtask_once"] == {"subtask_0_press": episode["success_once"]}
+    assert report["subtask_once"] == {"subtask_0_press": report["success_once"]}
     assert report["crashed"] == 0 and list(tmp_path.iterdir()) == [tmp_path / "eval.json"]  # no episode log left
 
 
@@ -30,6 +33,7 @@ def test_a_crashing_episode_is_a_failure_and_the_others_are_as_without_it(smoke_
     episodes = crashed["per_episode"]
     assert [e["episode"] for e in episodes] == [0, 1, 2] and crashed["crashed"] == 1
     assert "exit code -11" in episodes[1]["crashed"] and not episodes[1]["success_once"]
+    assert list(crashed["subtask_once"]) == ["subtask_0_press"]  # a crashed episode reached no subtask
     assert "crashed" not in clean["per_episode"][1]
     # episodes depend on their own seed only: not on the worker count, the order, or a crash beside them
     assert [episodes[0], episodes[2]] == [clean["per_episode"][0], clean["per_episode"][2]]
