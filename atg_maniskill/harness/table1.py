@@ -56,6 +56,7 @@ def table1_frame(plan, cache: Path) -> pd.DataFrame:
         rows.append(dict(task=task, method=METHODS[method], policy_success=np.mean(success),
                          policy_success_std=np.std(success), generation_success=100 * g["success_rate"],
                          smoothness_deg_s=g["smoothness_deg_s"], seeds=len(evals),
+                         # evaluations cached before crashes were counted carry no "crashed"
                          crashed_episodes=sum(cached_result(e, cache).get("crashed", 0) for e in evals),
                          paper_policy_success=ref.get((task, method, "policy_success"), np.nan),
                          paper_generation_success=ref.get((task, method, "generation_success"), np.nan)))
