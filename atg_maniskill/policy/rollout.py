@@ -15,8 +15,8 @@ import hashlib
 import json
 import os
 from collections import deque
-from functools import partial
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 from typing import Annotated, Literal
 
