@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 
 def _envs(args: argparse.Namespace) -> int:
@@ -40,8 +41,6 @@ def _check(args: argparse.Namespace) -> int:
 
 def _demos(args: argparse.Namespace) -> int:
     """Record expert demonstrations: the task's source demos, or --num re-targeted ones."""
-    from pathlib import Path
-
     from atg_maniskill.demos.collect import collect_retargeted, collect_source
 
     if args.num is None:
@@ -58,8 +57,6 @@ def _demos(args: argparse.Namespace) -> int:
 
 def _import_demos(args: argparse.Namespace) -> int:
     """Import real-robot teleoperation logs (NPZ/CSV) by replaying them in the twin."""
-    from pathlib import Path
-
     from atg_maniskill.demos.teleop_log import import_logs
     from atg_maniskill.envs.spec import load_spec
 
@@ -73,8 +70,6 @@ def _import_demos(args: argparse.Namespace) -> int:
 
 def _decompose(args: argparse.Namespace) -> int:
     """Decompose the source demos into subtask discriminators and an object-centric skill library."""
-    from pathlib import Path
-
     from atg_maniskill.decompose.pipeline import VLMConfig, decompose
     from atg_maniskill.envs.spec import load_spec
 
@@ -96,12 +91,16 @@ def _decompose(args: argparse.Namespace) -> int:
 
 
 def _replay(argv: list[str]) -> int:
-    """ManiSkill's replay tool with our envs registered; every flag is passed through."""
-    from mani_skill.trajectory import replay_trajectory
+    """ManiSkill's replay tool with our envs registered, every flag passed through; with --save-traj,
+    each saved trajectory is checked against its source episode."""
+    from atg_maniskill.demos.replay import replay
 
-    import atg_maniskill  # noqa: F401
-
-    replay_trajectory.main(replay_trajectory.parse_args(argv))
+    report = replay(argv)
+    if report is not None:
+        failed = [e["episode_id"] for e in report["episodes"] if not e["success"]]
+        print(f"{report['output']}: {report['saved']}/{report['replayed']} episodes replayed to success and saved, "
+              f"each checked against its source; not replayed: {failed or 'none'}; per episode in "
+              f"{Path(report['output']).with_suffix('.replay.json')}")
     return 0
 
 
@@ -211,6 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     from atg_maniskill.decompose.pipeline import DecompositionError
     from atg_maniskill.demos.collect import DemoError
+    from atg_maniskill.demos.replay import ReplayError
     from atg_maniskill.demos.teleop_log import LogError
     from atg_maniskill.envs.spec import SpecError
     from atg_maniskill.generate.skills import LibraryError
@@ -220,9 +220,9 @@ def main(argv: list[str] | None = None) -> int:
     from atg_maniskill.process_pool import WorkerStartError
 
     argv = sys.argv[1:] if argv is None else argv
-    if argv[:1] == ["replay"]:  # ManiSkill's own parser takes every flag after it
-        return _replay(argv[1:])
     try:
+        if argv[:1] == ["replay"]:  # ManiSkill's own parser takes every flag after it
+            return _replay(argv[1:])
         if argv[:1] and argv[0] in TYPED_COMMANDS:
             return TYPED_COMMANDS[argv[0]](argv[1:])
         if argv[:1] and argv[0] in HARNESS_COMMANDS:
@@ -230,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         return args.func(args)
     except (SpecError, DemoError, LogError, DecompositionError, LibraryError, RunConfigError, WorkerStartError,
-            PolicyDataError, JobError,
+            PolicyDataError, JobError, ReplayError,
             ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 from pathlib import Path
 
 import gymnasium as gym
@@ -10,7 +11,7 @@ from PIL import Image
 from tqdm import tqdm
 
 import atg_maniskill  # noqa: F401  (registers the envs)
-from atg_maniskill.demos.dataset import Episode, write_dataset
+from atg_maniskill.demos.dataset import Episode, reset_for_recording, write_dataset
 from atg_maniskill.demos.expert import ExecutionFailure, run_expert
 from atg_maniskill.envs.spec import TaskSpec, load_spec
 
@@ -28,8 +29,8 @@ def demo_env_kwargs(randomize_dynamics: bool = False) -> dict:
 
 
 def attempt(env, spec: TaskSpec, variant: str, seed: int, options: dict) -> Episode:
-    """Reset with ``seed``/``options`` and run the expert; raises ``ExecutionFailure``."""
-    env.reset(seed=seed, options=options)
+    """Reset with ``seed``/``options`` (and a scene rebuild) and run the expert; raises ``ExecutionFailure``."""
+    options = reset_for_recording(env, seed, options)
     dynamics = {k: dict(v) for k, v in env.unwrapped.dynamics.items()}
     return Episode(seed, options, variant, run_expert(env, spec, variant), dynamics)
 
@@ -75,6 +76,7 @@ def collect_retargeted(task: str, num: int, seed: int, out: Path | None = None,
     spec = load_spec(task)
     kwargs = demo_env_kwargs(randomize_dynamics)
     env = gym.make(spec.env_id, **kwargs)
+    gc.freeze()  # every reset rebuilds the scene, and each rebuild's gc.collect would walk all of this
     variants = sorted(spec.expert)
     max_attempts = max_attempts or 3 * num + 10
     episodes, failures = [], {}

@@ -6,13 +6,18 @@
 p + wxyz (the commanded absolute tcp pose is the paper's action, A1), ``gripper_cmd`` (T,),
 ``qpos`` (T+1, 8), ``object_poses/<name>`` (T+1, 7), ``subtask_flags`` (T, K).
 ``trajectory.json``: ManiSkill's ``env_info`` and ``episodes`` (with ``reset_kwargs``), each episode
-also carrying ``variant``, ``subtask_ends`` (ground truth, for tests only) and ``dynamics``.
+also carrying ``variant``, ``subtask_ends`` (ground truth, for tests only) and ``dynamics``, and our
+``atg_format`` (``DATASET_FORMAT``).
 Both files are written to temporary names and renamed, so a crash never leaves a half dataset.
+
+Every episode is recorded from a rebuilt scene (``reset_for_recording``), and its ``reset_kwargs``
+say so (``options.reconfigure``), so ManiSkill's replay tool resets exactly as the recording did.
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +27,23 @@ import h5py
 import numpy as np
 
 from atg_maniskill.demos.expert import Recording, subtask_ends
+
+log = logging.getLogger(__name__)
+
+DATASET_FORMAT = 2
+"""``atg_format`` of ``trajectory.json``. 2: every episode's ``reset_kwargs`` rebuild the scene, as its
+recording did. Files without it (format 1) recorded ``options`` without ``reconfigure``."""
+
+
+def reset_for_recording(env, seed: int, options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Reset ``env`` for an episode that will be recorded; returns the reset options to store with it.
+
+    The reset rebuilds the scene (``reconfigure``). PhysX keeps contact state across plain resets, so an
+    episode after a plain reset depends on the episodes before it in the same process, and ManiSkill's
+    replay tool, which resets each episode on its own from its ``reset_kwargs``, drifts from it."""
+    options = dict(options or {}, reconfigure=True)
+    env.reset(seed=seed, options=dict(options))
+    return options
 
 
 @dataclass
@@ -87,11 +109,47 @@ def publish_dataset(out_dir: Path, h5_tmp: Path, env_id: str, env_kwargs: dict, 
     describes its episodes (ManiSkill's format plus our ``subtasks``), each file atomically."""
     h5_path, json_path, json_tmp = out_dir / "trajectory.h5", out_dir / "trajectory.json", out_dir / ".trajectory.json.tmp"
     info = dict(env_info=dict(env_id=env_id, env_kwargs=env_kwargs, max_episode_steps=max_episode_steps),
-                subtasks=subtask_names, episodes=episodes_meta)
+                atg_format=DATASET_FORMAT, subtasks=subtask_names, episodes=episodes_meta)
     json_tmp.write_text(json.dumps(info, indent=1) + "\n")
     os.replace(h5_tmp, h5_path)
     os.replace(json_tmp, json_path)
     return h5_path
+
+
+def upgrade_episode_meta(meta: dict[str, Any]) -> bool:
+    """Give one format-1 episode's ``reset_kwargs`` the rebuild its replay needs; True if it changed."""
+    options = meta.setdefault("reset_kwargs", {}).setdefault("options", {})
+    if options.get("reconfigure") is True:
+        return False
+    options["reconfigure"] = True
+    return True
+
+
+def upgrade_dataset_json(json_path: Path) -> str | None:
+    """Bring a format-1 ``trajectory.json`` to ``DATASET_FORMAT`` in place (atomically); returns the
+    note to show the user, or None when the file is current.
+
+    Generated episodes were always recorded from a rebuilt scene, so adding ``reconfigure`` makes them
+    replay exactly. Format-1 source, expert and imported demos were recorded after plain resets, which
+    no ``reset_kwargs`` can reproduce: they get the rebuild too (their replay no longer depends on the
+    episodes replayed before them), and the note says to record them again for an exact replay."""
+    json_path = Path(json_path)
+    info = json.loads(json_path.read_text())
+    if info.get("atg_format", 1) >= DATASET_FORMAT:
+        return None
+    changed = [ep for ep in info["episodes"] if upgrade_episode_meta(ep)]
+    info["atg_format"] = DATASET_FORMAT
+    tmp = json_path.with_name(f".{json_path.name}.tmp")
+    tmp.write_text(json.dumps(info, indent=1) + "\n")
+    os.replace(tmp, json_path)
+    note = (f"{json_path}: older dataset format; added the scene rebuild (reset_kwargs.options.reconfigure) "
+            f"to {len(changed)} of {len(info['episodes'])} episodes, so that ManiSkill's replay tool resets "
+            "them as they were recorded")
+    unsure = sum("attempt" not in ep for ep in changed)
+    if unsure:
+        note += (f"; {unsure} of them are not generated and were recorded after plain resets, which no "
+                 "reset can reproduce: record them again (atg demos / atg import-demos) for an exact replay")
+    return note
 
 
 def read_dataset(folder: Path, body_states: bool = False) -> tuple[dict, list[dict[str, Any]]]:
@@ -101,6 +159,8 @@ def read_dataset(folder: Path, body_states: bool = False) -> tuple[dict, list[di
     h5_path, json_path = Path(folder) / "trajectory.h5", Path(folder) / "trajectory.json"
     if not h5_path.is_file() or not json_path.is_file():
         raise FileNotFoundError(f"no dataset in {folder} (expected trajectory.h5 and trajectory.json)")
+    if note := upgrade_dataset_json(json_path):
+        log.warning("note: %s", note)
     info = json.loads(json_path.read_text())
     episodes = []
     with h5py.File(h5_path, "r") as f:

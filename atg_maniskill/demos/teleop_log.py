@@ -25,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from atg_maniskill.demos.dataset import Episode, write_dataset
+from atg_maniskill.demos.dataset import Episode, reset_for_recording, write_dataset
 from atg_maniskill.demos.expert import ExecutionFailure, TcpDriver, pose_to_matrix
 from atg_maniskill.envs.spec import TaskSpec
 from atg_maniskill.envs.table_top import ROBOT_MOUNT
@@ -160,8 +160,7 @@ def replay_log(log: TeleopLog, spec: TaskSpec, env_kwargs: dict, seed: int = 0) 
     for name, pose in log.objects.items():
         T = _world_from_base(pose)
         layout[name] = [float(T[0, 3]), float(T[1, 3]), float(np.degrees(np.arctan2(T[1, 0], T[0, 0])))]
-    options = {"object_poses": layout}
-    env.reset(seed=seed, options=options)
+    options = reset_for_recording(env, seed, {"object_poses": layout})
     dt = 1.0 / env.unwrapped.control_freq
     times = np.minimum(np.arange(dt, log.t[-1] + 1e-9, dt), log.t[-1])
     slerp = Slerp(log.t, Rotation.from_quat(log.tcp_pose[:, 3:], scalar_first=True))

@@ -21,7 +21,7 @@ from atg_maniskill.decompose.pipeline import discriminator_names
 from atg_maniskill.decompose.sandbox import Sandbox
 from atg_maniskill.decompose.state import recording_states
 from atg_maniskill.demos.collect import demo_env_kwargs
-from atg_maniskill.demos.dataset import Episode
+from atg_maniskill.demos.dataset import Episode, reset_for_recording
 from atg_maniskill.demos.expert import ExecutionFailure, TcpDriver
 from atg_maniskill.demos.sim_state import joint_velocities
 from atg_maniskill.envs.spec import TaskSpec
@@ -89,7 +89,7 @@ class Attempter:
     def run(self, index: int, seed: int) -> tuple[Outcome, Episode | None]:
         """Attempt ``index`` of a run, on the scene of ``seed``; never raises ``ExecutionFailure``."""
         outcome = Outcome(index, seed, success=False)
-        self.env.reset(seed=seed, options=dict(reconfigure=True))
+        reset_options = reset_for_recording(self.env, seed)
         driver = TcpDriver(self.env, self.flag_keys)
         try:
             self._execute(driver, outcome, np.random.default_rng([seed, 1]))
@@ -100,7 +100,7 @@ class Attempter:
             return outcome, None
         outcome.vel_change_deg_s = _velocity_changes(driver, self.env.unwrapped).round(3).tolist()
         dynamics = {k: dict(v) for k, v in self.env.unwrapped.dynamics.items()}
-        episode = Episode(seed, {}, "generated", driver.rec, dynamics,
+        episode = Episode(seed, reset_options, "generated", driver.rec, dynamics,
                           extra=dict(attempt=index, skills=outcome.skills, strategy=self.options.strategy))
         return outcome, episode
 

@@ -4,9 +4,11 @@
 
     P(s) = lambda_manip * P_manip(s) + lambda_prox * (alpha * d_trans(s) + beta * d_rot(s))
 
-- P_manip (eq. 1) = 1 / ((w(q_s) + EPS) * MANIPULABILITY_MAX), with w the Yoshikawa index at q_s, the
-  IK solution of the candidate's adapted initiation pose nearest the current joints. This is the
-  paper's formula as printed; only relative values matter for the argmin.
+- P_manip (eq. 1), with w the Yoshikawa index at q_s, the IK solution of the candidate's adapted
+  initiation pose nearest the current joints, in one of two readings (``MANIP_PENALTIES``):
+  ``printed`` = 1 / ((w + EPS) * MANIPULABILITY_MAX), the paper's formula as printed, which runs from
+  about 7.8 upwards; ``normalized`` = 1 - w / MANIPULABILITY_MAX, in [0, 1] like the proximity terms,
+  as the paper's text says every term is (docs/generation.md says why this definition).
 - d_trans (eq. 2) = |p_s - p_now| / D_TRANS_MAX with D_TRANS_MAX = 2 * REACH, the diameter of the
   UR10's workspace sphere (the largest displacement between two reachable tcp positions), so it
   lies in [0, 1].
@@ -20,6 +22,7 @@ between the current tcp and the adapted initiation pose; uniform among the ``TOP
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -27,6 +30,9 @@ from atg_maniskill.agents import kinematics as kin
 from atg_maniskill.generate.skills import Skill
 
 STRATEGIES = ("weighted", "random", "nearest_object", "nearest_robot")
+MANIP_PENALTIES = ("printed", "normalized")
+"""The two readings of eq. 1 (see the module docstring)."""
+ManipPenalty = Literal["printed", "normalized"]
 EPS = 1e-3
 """epsilon of eq. 1: bounds the penalty at a singularity."""
 D_TRANS_MAX = 2 * kin.REACH
@@ -37,12 +43,14 @@ TOP_K = 3
 
 @dataclass(frozen=True)
 class Weights:
-    """lambda_1 : lambda_2 and alpha, beta of eq. 4 (the paper's defaults: all equal)."""
+    """lambda_1 : lambda_2 and alpha, beta of eq. 4 (the paper's defaults: all equal), and the reading
+    of eq. 1."""
 
     lambda_manip: float = 1.0
     lambda_prox: float = 1.0
     alpha: float = 1.0
     beta: float = 1.0
+    manip_penalty: ManipPenalty = "printed"
 
 
 @dataclass
@@ -60,18 +68,28 @@ def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
     return float(np.arccos(np.clip((np.trace(R_a.T @ R_b) - 1) / 2, -1.0, 1.0)))
 
 
-def manipulability_penalty(q: np.ndarray) -> float:
-    """Eq. 1."""
-    return float(1.0 / ((kin.manipulability(q) + EPS) * kin.MANIPULABILITY_MAX))
+def manipulability_penalty(w: float | np.ndarray, reading: ManipPenalty = "printed") -> float | np.ndarray:
+    """Eq. 1 of the Yoshikawa index ``w``, in the given reading."""
+    if reading == "printed":
+        return 1.0 / ((w + EPS) * kin.MANIPULABILITY_MAX)
+    if reading == "normalized":
+        return np.clip(1.0 - w / kin.MANIPULABILITY_MAX, 0.0, 1.0)
+    raise ValueError(f"unknown manipulability penalty {reading!r}; use one of {', '.join(MANIP_PENALTIES)}")
+
+
+def index_from_printed(manip: float | np.ndarray) -> float | np.ndarray:
+    """The Yoshikawa index behind a printed eq. 1 value (runs recorded before ``w`` was stored)."""
+    return 1.0 / (np.asarray(manip) * kin.MANIPULABILITY_MAX) - EPS
 
 
 def weighted_penalty(q_start: np.ndarray, T_start: np.ndarray, T_now: np.ndarray, w: Weights) -> dict[str, float]:
-    """Eq. 1-4 for one candidate: its terms and the total ``P``."""
-    manip = manipulability_penalty(q_start)
+    """Eq. 1-4 for one candidate: the index ``w``, its terms and the total ``P``."""
+    index = float(kin.manipulability(q_start))
+    manip = float(manipulability_penalty(index, w.manip_penalty))
     d_trans = float(np.linalg.norm(T_start[:3, 3] - T_now[:3, 3]) / D_TRANS_MAX)
     d_rot = rotation_angle(T_start[:3, :3], T_now[:3, :3]) / D_ROT_MAX
     total = w.lambda_manip * manip + w.lambda_prox * (w.alpha * d_trans + w.beta * d_rot)
-    return dict(manip=manip, d_trans=d_trans, d_rot=d_rot, P=total)
+    return dict(w=index, manip=manip, d_trans=d_trans, d_rot=d_rot, P=total)
 
 
 def pose_cost(T_a: np.ndarray, T_b: np.ndarray) -> float:

@@ -22,7 +22,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from atg_maniskill.demos.dataset import Episode, publish_dataset, write_dataset
+from atg_maniskill.demos.dataset import Episode, publish_dataset, upgrade_episode_meta, write_dataset
 from atg_maniskill.generate.attempt import Outcome
 
 SMOOTHNESS_TOP_FRACTION = 0.05
@@ -82,6 +82,7 @@ class RunStore:
                 with h5py.File(folder / "trajectory.h5", "r") as src:
                     src.copy(src["traj_0"], dst, name=f"traj_{i}")
                 meta = json.loads((folder / "trajectory.json").read_text())["episodes"][0]
+                upgrade_episode_meta(meta)  # an attempt committed before datasets recorded the rebuild
                 episodes.append(dict(meta, episode_id=i))
         return publish_dataset(self.out, h5_tmp, env_id, env_kwargs, max_episode_steps, subtasks, episodes)
 
