@@ -145,6 +145,20 @@ def _evaluate(argv: list[str]) -> int:
     return 0
 
 
+def _selection_report(argv: list[str]) -> int:
+    """Recompute a weighted run's choices offline at every Table III ratio, both readings of eq. 1."""
+    import tyro
+
+    from atg_maniskill.generate.selection_report import SelectionReportConfig, run_selection_report
+
+    cfg = tyro.cli(SelectionReportConfig, args=argv, prog="atg selection-report")
+    run_selection_report(cfg)
+    out = cfg.out or cfg.run
+    print((out / "selection_report.md").read_text(), end="")
+    print("written to " + ", ".join(str(p) for p in sorted(out.glob("selection_report.*"))))
+    return 0
+
+
 def _harness(name: str, argv: list[str]) -> int:
     """One table or figure: its config from the flags, its jobs run, then the table printed and the files named."""
     import importlib
@@ -167,7 +181,8 @@ HARNESS_COMMANDS = {
 }
 
 
-TYPED_COMMANDS = {"generate": _generate, "train": _train, "evaluate": _evaluate}
+TYPED_COMMANDS = {"generate": _generate, "train": _train, "evaluate": _evaluate,
+                  "selection-report": _selection_report}
 """Subcommands with typed dataclass configs: tyro parses their flags."""
 
 
@@ -213,6 +228,7 @@ def main(argv: list[str] | None = None) -> int:
     from atg_maniskill.demos.replay import ReplayError
     from atg_maniskill.demos.teleop_log import LogError
     from atg_maniskill.envs.spec import SpecError
+    from atg_maniskill.generate.selection_report import SelectionReportError
     from atg_maniskill.generate.skills import LibraryError
     from atg_maniskill.generate.store import RunConfigError
     from atg_maniskill.harness.jobs import JobError
@@ -230,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         return args.func(args)
     except (SpecError, DemoError, LogError, DecompositionError, LibraryError, RunConfigError, WorkerStartError,
-            PolicyDataError, JobError, ReplayError,
+            PolicyDataError, JobError, ReplayError, SelectionReportError,
             ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -25,7 +25,7 @@ from atg_maniskill.demos.dataset import Episode, reset_for_recording
 from atg_maniskill.demos.expert import ExecutionFailure, TcpDriver
 from atg_maniskill.demos.sim_state import joint_velocities
 from atg_maniskill.envs.spec import TaskSpec
-from atg_maniskill.generate.selection import Weights, adapt, select
+from atg_maniskill.generate.selection import Weights, adapt, rotation_angle, select
 from atg_maniskill.generate.skills import SkillLibrary
 from atg_maniskill.generate.transition import plan_transition
 
@@ -60,6 +60,9 @@ class Outcome:
     """Key of the source segment each executed subtask used (``demo<i>_sub<k>``)."""
     penalties: list[dict[str, dict]] = field(default_factory=list)
     """Per subtask: candidate key -> its selection terms."""
+    transitions: list[dict[str, float]] = field(default_factory=list)
+    """Per executed subtask: the transition the choice implies, from the commanded tcp pose to the
+    chosen segment's adapted start (``trans_m``, ``rot_deg``)."""
     vel_change_deg_s: list[float] = field(default_factory=list)
     """|qdot_{t+1} - qdot_t| of the arm joints per step (deg/s), for the smoothness metric."""
 
@@ -122,6 +125,9 @@ class Attempter:
             if chosen is None:
                 raise ExecutionFailure("ik", f"no candidate for {sub.name} is reachable")
             outcome.skills.append(chosen.skill.key)
+            outcome.transitions.append(dict(
+                trans_m=round(float(np.linalg.norm(chosen.T_W_start[:3, 3] - driver.T_cmd[:3, 3])), 5),
+                rot_deg=round(float(np.degrees(rotation_angle(chosen.T_W_start[:3, :3], driver.T_cmd[:3, :3]))), 3)))
             poses, grip = adapt(chosen.skill, T_W_O), chosen.skill.gripper
             hold_gripper = grip[0] if gripper is None else gripper
             transition = plan_transition(driver.T_cmd, poses[0], driver.q, driver.T_base_world, dt, opts.speed_scale)

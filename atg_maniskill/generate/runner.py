@@ -41,6 +41,9 @@ class GenerateConfig:
     """Weight of the translation distance in the proximity penalty."""
     beta: float = 1.0
     """Weight of the rotation distance in the proximity penalty."""
+    manip_penalty: Literal["printed", "normalized"] = "printed"
+    """Reading of eq. 1: printed = 1 / ((w + eps) P_max), as the paper prints it (7.8 and up); normalized =
+    1 - w / P_max, in [0, 1] like the proximity terms (docs/generation.md)."""
     max_attempts: int | None = None
     """Stop after this many attempts even if short of NUM (default: 10 x NUM + 20)."""
     action_noise: float = 0.0
@@ -77,7 +80,8 @@ def generate(cfg: GenerateConfig) -> dict:
     if min(cfg.lambda_manip, cfg.lambda_prox, cfg.alpha, cfg.beta) < 0:
         raise ValueError("--lambda-manip, --lambda-prox, --alpha and --beta must not be negative")
     library = load_library(cfg.skills or Path(f"runs/{cfg.task}/skills"), spec)
-    options = AttemptOptions(cfg.strategy, Weights(cfg.lambda_manip, cfg.lambda_prox, cfg.alpha, cfg.beta),
+    options = AttemptOptions(cfg.strategy, Weights(cfg.lambda_manip, cfg.lambda_prox, cfg.alpha, cfg.beta,
+                                                           cfg.manip_penalty),
                              cfg.action_noise, cfg.speed_scale, cfg.dynamics)
     out = cfg.out or Path(f"runs/{cfg.task}/{cfg.strategy}")
     max_attempts = cfg.max_attempts or 10 * cfg.num + 20

@@ -37,6 +37,8 @@ EPS = 1e-3
 """epsilon of eq. 1: bounds the penalty at a singularity."""
 D_TRANS_MAX = 2 * kin.REACH
 D_ROT_MAX = np.pi
+TABLE3_RATIOS = ((0, 1), (1, 5), (1, 2), (1, 1), (2, 1), (5, 1), (1, 0))
+"""lambda_1 (manipulability) : lambda_2 (pose proximity), the paper's seven (Table III)."""
 TOP_K = 3
 """MimicGen's ``nn_k``: the nearest-neighbour strategies pick uniformly among this many."""
 

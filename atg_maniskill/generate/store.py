@@ -32,6 +32,21 @@ class RunConfigError(ValueError):
     """The output folder holds a run made with other settings."""
 
 
+SETTINGS_ADDED_LATER = {("weights", "manip_penalty"): "printed"}
+"""Settings that ``run.json`` files written before they existed lack, with the value every such run had."""
+
+
+def _with_later_settings(config: dict[str, Any]) -> dict[str, Any]:
+    """An older ``run.json``'s settings with those added since, at the value they implicitly had."""
+    config = json.loads(json.dumps(config))
+    for (*parents, key), value in SETTINGS_ADDED_LATER.items():
+        node = config
+        for name in parents:
+            node = node.setdefault(name, {})
+        node.setdefault(key, value)
+    return config
+
+
 def _write_json(path: Path, data: Any) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(json.dumps(data, indent=1) + "\n")
@@ -45,7 +60,7 @@ class RunStore:
         self.config = config
         existing = self.out / "run.json"
         if existing.is_file():
-            old = json.loads(existing.read_text())
+            old = _with_later_settings(json.loads(existing.read_text()))
             changed = sorted(k for k in set(old) | set(config) if old.get(k) != config.get(k))
             if changed:
                 raise RunConfigError(f"{self.out} holds a run with other settings ({', '.join(changed)} differ); "

@@ -79,8 +79,9 @@ def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
 
         stats = generate(GenerateConfig(p["task"], num=p["num"], strategy=p["strategy"], seed=p["seed"],
                                         lambda_manip=p["lambda_manip"], lambda_prox=p["lambda_prox"],
-                                        workers=workers, skills=job.needs[0].folder(cache) / "skills", out=out,
-                                        progress=False))
+                                        manip_penalty=p.get("manip_penalty", "printed"),
+                                        max_attempts=p.get("max_attempts"), workers=workers,
+                                        skills=job.needs[0].folder(cache) / "skills", out=out, progress=False))
         result = {k: stats[k] for k in ("attempts", "successes", "success_rate", "smoothness_deg_s", "failures")}
     elif job.kind == "train":
         from atg_maniskill.policy.train import TrainConfig, train
@@ -178,10 +179,19 @@ def check_tasks(tasks: list[str]) -> None:
         raise ValueError(f"unknown task(s) {', '.join(unknown)}; known tasks: {', '.join(task_names())}")
 
 
-def generation_job(task: str, strategy: str, num: int, lambda_manip: float = 1.0, lambda_prox: float = 1.0) -> Job:
-    """``num`` generated successes (seed 0) from the task's source demos and synth decomposition."""
-    return Job("generate", dict(task=task, strategy=strategy, num=num, seed=0, lambda_manip=lambda_manip,
-                                lambda_prox=lambda_prox), (Job("skills", dict(task=task)),))
+def generation_job(task: str, strategy: str, num: int, lambda_manip: float = 1.0, lambda_prox: float = 1.0,
+                   manip_penalty: str = "printed", max_attempts: int | None = None) -> Job:
+    """``num`` generated successes (seed 0) from the task's source demos and synth decomposition, in
+    at most ``max_attempts`` attempts (default: generate's).
+
+    The params name the reading of eq. 1 and the attempt cap only when they are not the defaults, so
+    jobs cached before those settings existed keep their keys."""
+    params = dict(task=task, strategy=strategy, num=num, seed=0, lambda_manip=lambda_manip, lambda_prox=lambda_prox)
+    if manip_penalty != "printed":
+        params["manip_penalty"] = manip_penalty
+    if max_attempts is not None:
+        params["max_attempts"] = max_attempts
+    return Job("generate", params, (Job("skills", dict(task=task)),))
 
 
 def policy_jobs(dataset: Job, preset: HarnessPreset, seeds: list[int], episodes: int, demos: int | None = None,
@@ -307,9 +317,12 @@ def _run_launched(todo: list[Job], cache: Path, workers: int, parallel: int, lau
 
 
 def write_tables(table: pd.DataFrame, out: Path, name: str, title: str = "") -> None:
-    """``name``.csv and ``name``.md (ours beside the paper's; ``title`` heads the markdown), atomically."""
+    """``name``.csv and ``name``.md (ours beside the paper's; ``title`` heads the markdown), atomically.
+    The markdown rounds to one decimal, p-values (``p_*`` columns) to three significant digits."""
     out.mkdir(parents=True, exist_ok=True)
-    markdown = (f"{title}\n\n" if title else "") + table.round(1).to_markdown(index=False) + "\n"
+    shown = table.round({c: 1 for c in table.columns if not c.startswith("p_")})  # p-values keep 3 digits
+    shown = shown.assign(**{c: table[c].map(lambda v: f"{v:.3g}") for c in table.columns if c.startswith("p_")})
+    markdown = (f"{title}\n\n" if title else "") + shown.to_markdown(index=False) + "\n"
     for suffix, text in ((".csv", table.to_csv(index=False)), (".md", markdown)):
         tmp = out / f".{name}{suffix}.tmp"
         tmp.write_text(text)

@@ -1,47 +1,119 @@
-"""`atg table3`: Table III -- the lambda_1 : lambda_2 ablation of weighted selection. Policy success
-averaged over the short-horizon tasks, the long-horizon tasks and all, for each ratio; a PNG plots
-ours beside the paper's."""
+"""`atg table3`: Table III -- the lambda_1 : lambda_2 ablation of weighted selection, in either reading
+of eq. 1 (``--manip-penalty``).
+
+Policy success averaged over the short-horizon tasks, the long-horizon tasks and all, for each ratio;
+a PNG plots ours beside the paper's. With ``--attempts N``, the generation side only: per task and
+ratio, N attempts, their success rate with its Wilson interval and Fisher's p against 1:1, smoothness
+and failure reasons, and a PNG of the rates."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import pandas as pd
 
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.harness.jobs import (HarnessConfig, generation_job, policy_jobs, run_jobs,
+from atg_maniskill.generate.selection import TABLE3_RATIOS
+from atg_maniskill.harness.jobs import (HarnessConfig, cached_result, generation_job, policy_jobs, run_jobs,
                                         save_figure, success_percent, write_tables)
 from atg_maniskill.harness.table1 import REFERENCE
-
-RATIOS = ((0, 1), (1, 5), (1, 2), (1, 1), (2, 1), (5, 1), (1, 0))
-"""lambda_1 (manipulability) : lambda_2 (pose proximity), the paper's seven."""
+from atg_maniskill.stats import fisher_p, wilson_interval
 
 
 @dataclass
 class Table3Config(HarnessConfig):
     """Reproduce Table III: weighted selection at seven lambda_1 : lambda_2 ratios."""
 
+    manip_penalty: Literal["printed", "normalized"] = "printed"
+    """Reading of eq. 1 at every ratio (docs/generation.md). 0:1 and 1:0 choose alike in both readings and
+    share their jobs."""
+    attempts: int | None = None
+    """Generation side only: every cell runs exactly this many attempts (seed 0), and no policy is trained."""
+    ratios: list[str] | None = None
+    """Ratios to run, as l1:l2 (default: the paper's seven)."""
+
+    def ratio_pairs(self) -> list[tuple[int, int]]:
+        known = {f"{a}:{b}": (a, b) for a, b in TABLE3_RATIOS}
+        unknown = sorted(set(self.ratios or []) - set(known))
+        if unknown:
+            raise ValueError(f"unknown ratio(s) {', '.join(unknown)}; Table III's are {', '.join(known)}")
+        return [known[r] for r in self.ratios] if self.ratios else list(TABLE3_RATIOS)
+
 
 def table3_jobs(cfg: Table3Config) -> dict[tuple[str, str], tuple]:
-    """(task, "l1:l2") -> (generation job, evaluation jobs)."""
+    """(task, "l1:l2") -> (generation job, evaluation jobs; none with ``attempts``)."""
     preset, seeds, episodes = cfg.settings()
+    if cfg.attempts is not None and cfg.attempts < 1:
+        raise ValueError(f"--attempts must be at least 1, got {cfg.attempts}")
     plan = {}
     for task in cfg.tasks:
-        for l1, l2 in RATIOS:
-            gen = generation_job(task, "weighted", preset.demos, float(l1), float(l2))
-            plan[(task, f"{l1}:{l2}")] = (gen, policy_jobs(gen, preset, seeds, episodes))
+        for l1, l2 in cfg.ratio_pairs():
+            # With one term weighted 0 the argmin is the same in both readings: one job serves both.
+            reading = cfg.manip_penalty if l1 and l2 else "printed"
+            gen = generation_job(task, "weighted", cfg.attempts or preset.demos, float(l1), float(l2), reading,
+                                 max_attempts=cfg.attempts)
+            evals = [] if cfg.attempts else policy_jobs(gen, preset, seeds, episodes)
+            plan[(task, f"{l1}:{l2}")] = (gen, evals)
     return plan
 
 
 def run_table3(cfg: Table3Config) -> pd.DataFrame:
     plan = table3_jobs(cfg)
     run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg, "table3 jobs")
+    if cfg.attempts:
+        table = table3_generation_frame(plan, cfg.cache)
+        title = f"Table III, generation side: {cfg.attempts} attempts per cell, seed 0, eq. 1 {cfg.manip_penalty}"
+        write_tables(table, Path(cfg.out), "table3", title)
+        plot_table3_generation(table, title, Path(cfg.out) / "table3.png")
+        return table
     table = table3_frame(plan, cfg.cache)
-    write_tables(table, Path(cfg.out), "table3")
+    write_tables(table, Path(cfg.out), "table3", f"Table III, policy success (%), eq. 1 {cfg.manip_penalty}")
     plot_table3(table, Path(cfg.out) / "table3.png")
     return table
+
+
+def table3_generation_frame(plan, cache: Path) -> pd.DataFrame:
+    """Per task and ratio: generation success (%) with its 95 % Wilson interval, Fisher's two-sided p
+    against the task's 1:1 cell (when it ran), smoothness and failures by reason."""
+    results = {cell: cached_result(gen, cache) for cell, (gen, _) in plan.items()}
+    rows = []
+    for (task, ratio), r in results.items():
+        low, high = wilson_interval(r["successes"], r["attempts"])
+        base = results.get((task, "1:1"))
+        rows.append(dict(task=task, ratio=ratio, attempts=r["attempts"], successes=r["successes"],
+                         generation_success=100 * r["successes"] / r["attempts"], ci95_low=100 * low,
+                         ci95_high=100 * high,
+                         p_vs_1_1=np.nan if base is None or ratio == "1:1" else
+                         fisher_p(r["successes"], r["attempts"], base["successes"], base["attempts"]),
+                         smoothness_deg_s=r["smoothness_deg_s"],
+                         failures=", ".join(f"{k} {v}" for k, v in r["failures"].items()) or "none"))
+    return pd.DataFrame(rows)
+
+
+def plot_table3_generation(table: pd.DataFrame, title: str, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for i, (task, rows) in enumerate(table.groupby("task", sort=False)):
+        x = np.arange(len(rows)) + (i - table.task.nunique() / 2) * 0.05
+        ax.errorbar(x, rows.generation_success, yerr=[rows.generation_success - rows.ci95_low,
+                                                       rows.ci95_high - rows.generation_success],
+                    fmt="o-", capsize=3, label=task)
+        ax.set_xticks(np.arange(len(rows)), list(rows.ratio))
+    ax.set_xlabel("lambda_1 (manipulability) : lambda_2 (pose proximity)")
+    ax.set_ylabel("generation success (%), 95 % Wilson interval")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, path)
 
 
 def table3_frame(plan, cache: Path) -> pd.DataFrame:
@@ -67,7 +139,7 @@ def plot_table3(table: pd.DataFrame, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ratios = [f"{a}:{b}" for a, b in RATIOS]
+    ratios = [f"{a}:{b}" for a, b in TABLE3_RATIOS if f"{a}:{b}" in table.columns]
     fig, ax = plt.subplots(figsize=(7, 4))
     for i, row in table.iterrows():
         color = f"C{i}"

@@ -39,12 +39,15 @@ CANDIDATES = [
 
 
 def by_hand(s: Skill, w: Weights) -> float:
-    """Eq. 4 written out from the paper's definitions."""
+    """Eq. 4 written out from the paper's definitions, eq. 1 in ``w``'s reading."""
     T = T_W_O @ s.initiation
     q = kin.ik(T_BASE_WORLD @ T, q_seed=Q_NOW)[0]
     J = kin.jacobian(q)
     yoshikawa = np.sqrt(np.linalg.det(J @ J.T))
-    p_manip = 1.0 / ((yoshikawa + 1e-3) * kin.MANIPULABILITY_MAX)
+    if w.manip_penalty == "printed":
+        p_manip = 1.0 / ((yoshikawa + 1e-3) * kin.MANIPULABILITY_MAX)
+    else:
+        p_manip = 1.0 - yoshikawa / kin.MANIPULABILITY_MAX
     d_trans = np.linalg.norm(T[:3, 3] - T_W_TCP[:3, 3]) / (2 * kin.REACH)
     d_rot = np.arccos(np.clip((np.trace(T[:3, :3].T @ T_W_TCP[:3, :3]) - 1) / 2, -1, 1)) / np.pi
     return w.lambda_manip * p_manip + w.lambda_prox * (w.alpha * d_trans + w.beta * d_rot)
@@ -54,7 +57,8 @@ def choose(strategy, skills=CANDIDATES, w=Weights(), rng=None):
     return select(strategy, skills, T_W_O, T_W_TCP, Q_NOW, T_BASE_WORLD, rng or np.random.default_rng(0), w)
 
 
-@pytest.mark.parametrize("w", [Weights(), Weights(1, 2, 1, 1), Weights(5, 1, 2, 0.5)])
+@pytest.mark.parametrize("w", [Weights(), Weights(1, 2, 1, 1), Weights(5, 1, 2, 0.5),
+                               Weights(manip_penalty="normalized"), Weights(5, 1, 2, 0.5, "normalized")])
 def test_weighted_picks_the_argmin_of_the_hand_computed_penalty(w):
     chosen, scored = choose("weighted", w=w)
     expected = [by_hand(s, w) for s in CANDIDATES]
@@ -74,6 +78,17 @@ def test_lambda_extremes_reduce_to_pure_manipulability_and_pure_proximity():
     # the manipulability term alone is the most manipulable start
     yoshikawa = [kin.manipulability(c.q_start) for c in scored]
     assert int(np.argmax(yoshikawa)) == int(np.argmin(manip))
+
+
+def test_the_normalized_reading_lies_in_0_1_and_ranks_like_the_printed_one():
+    _, printed = choose("weighted")
+    _, normalized = choose("weighted", w=Weights(manip_penalty="normalized"))
+    a, b = (np.array([c.penalty["manip"] for c in scored]) for scored in (printed, normalized))
+    assert (a > 7.8).all() and ((b >= 0) & (b <= 1)).all()
+    assert list(np.argsort(a)) == list(np.argsort(b))  # both fall as the index w rises
+    assert [c.penalty["w"] for c in printed] == [c.penalty["w"] for c in normalized]
+    # so with manipulability alone, both readings pick the same candidate
+    assert choose("weighted", w=Weights(1, 0))[0].skill is choose("weighted", w=Weights(1, 0, manip_penalty="normalized"))[0].skill
 
 
 def test_a_tool_roll_leaves_the_manipulability_penalty_unchanged():

@@ -1,0 +1,72 @@
+"""Replay a dataset through ``atg replay`` into each control mode, and once as the older format did
+(``reset_kwargs`` without the rebuild), and write the success rates to a JSON file (docs/replay.md).
+
+    python scripts/replay_conversions.py runs/mouse_placement/weighted --out bench/replay_mouse.json
+
+The dataset is copied to a temporary folder first, so it is left as it is.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import atg_maniskill  # noqa: F401  (registers the envs)
+from atg_maniskill.demos.replay import replay
+from atg_maniskill.stats import wilson_interval
+
+TARGETS = ("pd_joint_pos", "pd_ee_pose", "pd_ee_delta_pose", "pd_joint_delta_pos")
+
+
+def _format_1_success(folder: Path) -> tuple[int, int]:
+    """Successes of ManiSkill's own tool on the dataset with its rebuilds removed from the json."""
+    from mani_skill.trajectory import replay_trajectory
+
+    info = json.loads((folder / "trajectory.json").read_text())
+    for ep in info["episodes"]:
+        ep["reset_kwargs"]["options"].pop("reconfigure", None)
+    info.pop("atg_format", None)
+    (folder / "trajectory.json").write_text(json.dumps(info))
+    replay_trajectory.main(replay_trajectory.parse_args(["--traj-path", str(folder / "trajectory.h5"), "--save-traj"]))
+    saved = json.loads((folder / "trajectory.state.pd_joint_pos.physx_cpu.json").read_text())["episodes"]
+    return len(saved), len(info["episodes"])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("dataset", type=Path, help="folder with trajectory.h5 and trajectory.json")
+    parser.add_argument("--out", type=Path, required=True, help="JSON file to write")
+    args = parser.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for target in (*TARGETS, "format 1"):
+            folder = Path(tmp) / target.replace(" ", "_")
+            folder.mkdir()
+            for name in ("trajectory.h5", "trajectory.json"):
+                shutil.copy(args.dataset / name, folder / name)
+            started = time.perf_counter()
+            if target == "format 1":
+                saved, n = _format_1_success(folder)
+            else:
+                report = replay(["--traj-path", str(folder / "trajectory.h5"), "-c", target, "--save-traj"])
+                saved, n = report["saved"], report["replayed"]
+                failed = [e["episode_id"] for e in report["episodes"] if not e["success"]]
+            low, high = wilson_interval(saved, n)
+            rows.append(dict(target=target, saved=saved, episodes=n, rate=saved / n, ci95=[low, high],
+                             failed=failed if target != "format 1" else None,
+                             wall_s=round(time.perf_counter() - started, 1)))
+            print(json.dumps(rows[-1]), flush=True)
+    info = json.loads((args.dataset / "trajectory.json").read_text())
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp_out = args.out.with_name(f".{args.out.name}.tmp")
+    tmp_out.write_text(json.dumps(dict(dataset=str(args.dataset), env_id=info["env_info"]["env_id"], rows=rows),
+                                  indent=1) + "\n")
+    tmp_out.replace(args.out)
+
+
+if __name__ == "__main__":
+    main()
