@@ -90,6 +90,14 @@ def _decompose(args: argparse.Namespace) -> int:
     return 0
 
 
+def _convert_checkpoint(args: argparse.Namespace) -> int:
+    """Convert an earlier version's pickle checkpoint (policy.pt) to safetensors + JSON."""
+    from atg_maniskill.policy.train import convert_legacy_checkpoint
+
+    print(f"wrote {convert_legacy_checkpoint(Path(args.checkpoint), args.trust)}")
+    return 0
+
+
 def _replay(argv: list[str]) -> int:
     """ManiSkill's replay tool with our envs registered, every flag passed through; with --save-traj,
     each saved trajectory is checked against its source episode."""
@@ -214,6 +222,11 @@ def build_parser() -> argparse.ArgumentParser:
     dec.add_argument("--vlm-timeout", type=float, default=120.0, help="seconds to wait for the reply")
     dec.add_argument("--no-fallback", action="store_true", help="fail instead of falling back to synth")
     dec.set_defaults(func=_decompose)
+    conv = sub.add_parser("convert-checkpoint", help=_convert_checkpoint.__doc__)
+    conv.add_argument("checkpoint", help="checkpoint folder holding policy.pt")
+    conv.add_argument("--trust", action="store_true",
+                      help="you trust where the file came from (it is read with torch's restricted unpickler even so)")
+    conv.set_defaults(func=_convert_checkpoint)
     sub.add_parser("replay", help=_replay.__doc__ + " (see `atg replay --help`)", add_help=False)
     for name, run in TYPED_COMMANDS.items():
         sub.add_parser(name, help=run.__doc__, add_help=False)
@@ -223,16 +236,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one subcommand. A bad input file is one line on stderr and exit status 2
+    (``inputs.EXIT_BAD_INPUT``); any other known failure is one line and status 1."""
     from atg_maniskill.decompose.pipeline import DecompositionError
     from atg_maniskill.demos.collect import DemoError
-    from atg_maniskill.demos.replay import ReplayError
-    from atg_maniskill.demos.teleop_log import LogError
-    from atg_maniskill.envs.spec import SpecError
-    from atg_maniskill.generate.selection_report import SelectionReportError
-    from atg_maniskill.generate.skills import LibraryError
-    from atg_maniskill.generate.store import RunConfigError
+    from atg_maniskill.demos.replay import ReplayMismatchError
     from atg_maniskill.harness.jobs import JobError
-    from atg_maniskill.policy.data import PolicyDataError
+    from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
     from atg_maniskill.process_pool import WorkerStartError
 
     argv = sys.argv[1:] if argv is None else argv
@@ -245,9 +255,10 @@ def main(argv: list[str] | None = None) -> int:
             return _harness(argv[0], argv[1:])
         args = build_parser().parse_args(argv)
         return args.func(args)
-    except (SpecError, DemoError, LogError, DecompositionError, LibraryError, RunConfigError, WorkerStartError,
-            PolicyDataError, JobError, ReplayError, SelectionReportError,
-            ValueError, FileNotFoundError) as e:
+    except (InputError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except (DemoError, DecompositionError, WorkerStartError, JobError, ReplayMismatchError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
 

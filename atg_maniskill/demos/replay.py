@@ -31,6 +31,7 @@ import h5py
 import numpy as np
 
 from atg_maniskill.demos.dataset import upgrade_dataset_json
+from atg_maniskill.inputs import InputError
 
 log = logging.getLogger(__name__)
 
@@ -38,8 +39,12 @@ STATE_ATOL = 1e-6
 """Largest difference between a replay's first state and its source's (both float32 from the same reset)."""
 
 
-class ReplayError(RuntimeError):
-    """The dataset to replay is missing or the replay's output does not match it."""
+class ReplayError(InputError):
+    """The dataset to replay is missing or not in ManiSkill's format."""
+
+
+class ReplayMismatchError(RuntimeError):
+    """The replay tool saved trajectories that match no source episode (they were dropped)."""
 
 
 CUT_PREFIX = "began with a failed replay's steps (ManiSkill's recording buffer); cut back to its own steps"
@@ -206,6 +211,6 @@ def replay(argv: list[str]) -> dict[str, Any] | None:
     tmp.write_text(json.dumps(report, indent=1) + "\n")
     os.replace(tmp, report_path)
     if check.dropped:
-        raise ReplayError(f"{output_h5}: {len(check.dropped)} saved trajectories match no source episode of "
+        raise ReplayMismatchError(f"{output_h5}: {len(check.dropped)} saved trajectories match no source episode of "
                           f"{source_h5} and were dropped; the file now holds the {len(saved)} that do")
     return report

@@ -29,13 +29,14 @@ from atg_maniskill.demos.dataset import Episode, reset_for_recording, write_data
 from atg_maniskill.demos.expert import ExecutionFailure, TcpDriver, pose_to_matrix
 from atg_maniskill.envs.spec import TaskSpec
 from atg_maniskill.envs.table_top import ROBOT_MOUNT
+from atg_maniskill.inputs import InputError
 
 POSE_COLUMNS = ("x", "y", "z", "qw", "qx", "qy", "qz")
 MAX_REACH = 1.5
 """No UR10 tcp or task object is this far (m) from the base: larger values mean other units."""
 
 
-class LogError(ValueError):
+class LogError(InputError):
     """A teleoperation log is malformed."""
 
 

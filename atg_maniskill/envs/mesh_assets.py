@@ -20,13 +20,15 @@ import numpy as np
 import sapien
 import trimesh
 
+from atg_maniskill.inputs import InputError
+
 log = logging.getLogger(__name__)
 
 MIN_SIZE, MAX_SIZE = 0.005, 1.0
 """Plausible object extents (m) for a table-top task; outside them the units are probably wrong."""
 
 
-class MeshAssetError(ValueError):
+class MeshAssetError(InputError):
     """A mesh file cannot be used as a task object."""
 
 

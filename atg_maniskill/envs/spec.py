@@ -14,10 +14,12 @@ from typing import Any
 
 import yaml
 
+from atg_maniskill.inputs import InputError
+
 SPEC_DIR = Path(__file__).resolve().parents[1] / "task_specs"
 
 
-class SpecError(ValueError):
+class SpecError(InputError):
     """A task spec is malformed."""
 
 

@@ -29,11 +29,12 @@ import tyro
 
 from atg_maniskill.generate.selection import (D_ROT_MAX, D_TRANS_MAX, MANIP_PENALTIES, TABLE3_RATIOS,
                                               index_from_printed, manipulability_penalty)
+from atg_maniskill.inputs import InputError
 
 TERMS = ("manip", "d_trans", "d_rot")
 
 
-class SelectionReportError(ValueError):
+class SelectionReportError(InputError):
     """The run folder holds no recorded weighted-selection terms."""
 
 

@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 
 from atg_maniskill.envs.spec import TaskSpec
+from atg_maniskill.inputs import InputError
 
 
-class LibraryError(ValueError):
+class LibraryError(InputError):
     """The skill library is missing or does not belong to the task."""
 
 

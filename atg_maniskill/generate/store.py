@@ -24,11 +24,12 @@ import numpy as np
 
 from atg_maniskill.demos.dataset import Episode, publish_dataset, upgrade_episode_meta, write_dataset
 from atg_maniskill.generate.attempt import Outcome
+from atg_maniskill.inputs import InputError
 
 SMOOTHNESS_TOP_FRACTION = 0.05
 
 
-class RunConfigError(ValueError):
+class RunConfigError(InputError):
     """The output folder holds a run made with other settings."""
 
 

@@ -22,7 +22,7 @@ from typing import Any, Literal
 import pandas as pd
 from tqdm import tqdm
 
-from atg_maniskill.envs.spec import task_names
+from atg_maniskill.envs.spec import SpecError, task_names
 
 
 @dataclass(frozen=True)
@@ -176,7 +176,7 @@ def save_figure(fig, path: Path) -> None:
 def check_tasks(tasks: list[str]) -> None:
     unknown = sorted(set(tasks) - set(task_names()))
     if unknown:
-        raise ValueError(f"unknown task(s) {', '.join(unknown)}; known tasks: {', '.join(task_names())}")
+        raise SpecError(f"unknown task(s) {', '.join(unknown)}; known tasks: {', '.join(task_names())}")
 
 
 def generation_job(task: str, strategy: str, num: int, lambda_manip: float = 1.0, lambda_prox: float = 1.0,

@@ -19,11 +19,12 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from atg_maniskill.demos.dataset import read_dataset
+from atg_maniskill.inputs import InputError
 
 ACTION_DIM = 10
 
 
-class PolicyDataError(ValueError):
+class PolicyDataError(InputError):
     """A dataset or checkpoint the policy cannot use."""
 
 

@@ -30,7 +30,7 @@ from tqdm import tqdm
 import atg_maniskill  # noqa: F401  (registers the envs)
 from atg_maniskill.demos.expert import pose_to_matrix
 from atg_maniskill.policy.data import features_to_matrix, observation
-from atg_maniskill.policy.train import load_checkpoint
+from atg_maniskill.policy.train import WEIGHTS_FILE, load_checkpoint
 from atg_maniskill.process_pool import LocalPool
 
 EVAL_SEED_OFFSET = 2_000_000
@@ -193,7 +193,7 @@ def evaluate(cfg: EvaluateConfig) -> dict:
     _, summary = load_checkpoint(cfg.checkpoint)
     out = cfg.out or Path(cfg.checkpoint) / f"eval-s{cfg.seed}.json"
     settings = {k: v for k, v in asdict(cfg).items() if k not in ("checkpoint", "episodes", "workers", "out", "progress")}
-    weights = hashlib.sha256((Path(cfg.checkpoint) / "policy.pt").read_bytes()).hexdigest()
+    weights = hashlib.sha256((Path(cfg.checkpoint) / WEIGHTS_FILE).read_bytes()).hexdigest()
     log = EpisodeLog(out.with_name(out.name + ".episodes.jsonl"), dict(policy_sha256=weights, **settings))
     todo = [i for i in range(cfg.episodes) if i not in log.done]
     if todo:

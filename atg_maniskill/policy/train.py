@@ -1,5 +1,10 @@
 """`atg train`: DDPM training of the Diffusion Policy on a dataset; the checkpoint holds everything
-inference needs (config, normalizers, EMA weights, task, dataset hash)."""
+inference needs (config, normalizers, EMA weights, task, dataset hash).
+
+A checkpoint folder holds ``policy.safetensors`` (the weights and the normalizers' buffers) and
+``config.json`` (the training summary, with the policy config). Loading parses JSON and safetensors
+only, so a checkpoint cannot run code. Checkpoints from before (``policy.pt``, a pickle) are refused;
+``atg convert-checkpoint CKPT --trust`` converts one, reading it with torch's restricted unpickler."""
 
 from __future__ import annotations
 
@@ -20,6 +25,7 @@ from diffusers.training_utils import EMAModel
 from tqdm import tqdm
 
 from atg_maniskill.envs.spec import load_spec
+from atg_maniskill.inputs import read_json, require
 from atg_maniskill.policy.data import ACTION_DIM, Demos, Normalizer, PolicyDataError, load_demos, windows
 from atg_maniskill.policy.network import NETWORK_PRESETS, ConditionalUnet1D
 
@@ -130,7 +136,7 @@ class TrainConfig:
     dataset: Annotated[Path, tyro.conf.Positional, tyro.conf.arg(metavar="DATASET_DIR")]
     """Folder with trajectory.h5 + trajectory.json (source, expert or generated demos)."""
     out: Path
-    """Checkpoint folder (policy.pt + config.json)."""
+    """Checkpoint folder (policy.safetensors + config.json)."""
     preset: Literal["smoke", "cpu", "paper"] = "cpu"
     """Network size and schedule: smoke (seconds), cpu (minutes on 2 cores), paper (GPU)."""
     demos: int | None = None
@@ -211,22 +217,100 @@ def _task_of(env_id: str) -> str:
     raise PolicyDataError(f"the dataset's env {env_id} is not one of our tasks")
 
 
+WEIGHTS_FILE = "policy.safetensors"
+CONFIG_FILE = "config.json"
+LEGACY_FILE = "policy.pt"
+"""The pickle checkpoints of earlier versions: never loaded, only converted on request."""
+CHECKPOINT_FORMAT = 2
+MAX_CONFIG_BYTES = 2**20
+
+
+class CheckpointError(PolicyDataError):
+    """A checkpoint folder that cannot be loaded: missing, damaged, inconsistent, or an old pickle."""
+
+
 def save_checkpoint(out: Path, policy: DiffusionPolicy, summary: dict) -> None:
+    """Weights first, then the config that names them, each atomically."""
+    from safetensors.torch import save_file
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / ".policy.pt.tmp"
-    torch.save(dict(summary=summary, state=policy.state_dict()), tmp)
-    os.replace(tmp, out / "policy.pt")
-    (out / ".config.json.tmp").write_text(json.dumps(summary, indent=1) + "\n")
-    os.replace(out / ".config.json.tmp", out / "config.json")
+    tmp = out / f".{WEIGHTS_FILE}.tmp"
+    save_file({k: v.detach().cpu().contiguous() for k, v in policy.state_dict().items()}, str(tmp))
+    os.replace(tmp, out / WEIGHTS_FILE)
+    (out / f".{CONFIG_FILE}.tmp").write_text(json.dumps(dict(summary, checkpoint_format=CHECKPOINT_FORMAT), indent=1) + "\n")
+    os.replace(out / f".{CONFIG_FILE}.tmp", out / CONFIG_FILE)
+
+
+def _policy_from(summary: dict, state: dict[str, torch.Tensor], where: Path) -> DiffusionPolicy:
+    try:
+        pcfg = PolicyConfig(**summary["policy"])
+        if pcfg.network not in NETWORK_PRESETS:
+            raise TypeError(f"unknown network {pcfg.network!r}")
+        policy = DiffusionPolicy(pcfg, int(summary["obs_dim"]))
+    except (TypeError, ValueError) as e:
+        raise CheckpointError(f"{where / CONFIG_FILE}: not a policy config ({e})") from None
+    try:
+        policy.load_state_dict(state)
+    except RuntimeError as e:
+        raise CheckpointError(f"{where / WEIGHTS_FILE}: does not fit {where / CONFIG_FILE} "
+                              f"({str(e).splitlines()[0].strip()} ...)") from None
+    if not all(torch.isfinite(t).all() for t in state.values()):
+        raise CheckpointError(f"{where / WEIGHTS_FILE}: holds NaN or infinite weights")
+    return policy.eval()
 
 
 def load_checkpoint(folder: Path) -> tuple[DiffusionPolicy, dict]:
-    path = Path(folder) / "policy.pt"
-    if not path.is_file():
-        raise PolicyDataError(f"no checkpoint in {folder} (expected policy.pt; run `atg train` first)")
-    blob = torch.load(path, map_location="cpu", weights_only=False)
-    summary = blob["summary"]
-    policy = DiffusionPolicy(PolicyConfig(**summary["policy"]), summary["obs_dim"])
-    policy.load_state_dict(blob["state"])
-    return policy.eval(), summary
+    """The policy and its summary; ``CheckpointError`` for anything but a sound checkpoint folder."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    folder = Path(folder)
+    weights = folder / WEIGHTS_FILE
+    if not weights.is_file():
+        if (folder / LEGACY_FILE).is_file():
+            raise CheckpointError(f"{folder / LEGACY_FILE}: a checkpoint of an earlier version, a pickle that can "
+                                  f"run code when loaded, so it is not loaded; if you trust where it came from, "
+                                  f"convert it with `atg convert-checkpoint {folder} --trust`, or train again")
+        raise CheckpointError(f"no checkpoint in {folder} (expected {WEIGHTS_FILE} and {CONFIG_FILE}; "
+                              "run `atg train` first)")
+    summary = read_json(folder / CONFIG_FILE, CheckpointError, MAX_CONFIG_BYTES)
+    require(summary, folder / CONFIG_FILE, dict(policy=dict, obs_dim=int, task=str, env_id=str), CheckpointError)
+    if summary.get("checkpoint_format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{folder / CONFIG_FILE}: checkpoint format {summary.get('checkpoint_format')!r}, "
+                              f"this version reads {CHECKPOINT_FORMAT}")
+    try:
+        state = load_file(str(weights))
+    except (SafetensorError, OSError, ValueError) as e:
+        raise CheckpointError(f"{weights}: not a readable safetensors file ({str(e).splitlines()[0]})") from None
+    return _policy_from(summary, state, folder), summary
+
+
+def convert_legacy_checkpoint(folder: Path, trust: bool) -> Path:
+    """Write ``policy.safetensors`` + ``config.json`` from an earlier version's ``policy.pt``.
+
+    Only with ``trust``; even then the pickle is read by torch's restricted unpickler
+    (``weights_only=True``), which refuses anything but tensors and plain containers, so a file
+    crafted to run code fails here instead."""
+    import pickle
+
+    folder = Path(folder)
+    legacy = folder / LEGACY_FILE
+    if not legacy.is_file():
+        raise CheckpointError(f"{legacy}: no such file (nothing to convert)")
+    if not trust:
+        raise CheckpointError(f"{legacy}: a pickle can run code when loaded; add --trust if you trust where it came "
+                              "from (it is then read with torch's restricted unpickler)")
+    try:
+        blob = torch.load(legacy, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        raise CheckpointError(f"{legacy}: holds objects other than tensors and plain values, which could run "
+                              f"code; refused even with --trust ({str(e).splitlines()[0][:120]})") from None
+    except (EOFError, RuntimeError, OSError) as e:
+        raise CheckpointError(f"{legacy}: not a readable torch checkpoint ({str(e).splitlines()[0][:120]})") from None
+    if not isinstance(blob, dict) or not isinstance(blob.get("summary"), dict) or not isinstance(blob.get("state"), dict):
+        raise CheckpointError(f"{legacy}: not a checkpoint of ours (expected a summary and a state dict)")
+    summary = {k: v for k, v in blob["summary"].items() if k != "checkpoint_format"}
+    policy = _policy_from(summary, blob["state"], folder)
+    save_checkpoint(folder, policy, summary)
+    return folder / WEIGHTS_FILE

@@ -99,7 +99,7 @@ def test_source_demos_replay_with_maniskills_tool(source, task, tmp_path):
 def test_unknown_task_is_one_clear_error():
     out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "demos", "no_such_task"],
                          capture_output=True, text=True)
-    assert out.returncode == 1
+    assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
     assert lines[-1].startswith("error: unknown task 'no_such_task'; known tasks:") and "Traceback" not in out.stderr
 

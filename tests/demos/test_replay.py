@@ -12,7 +12,7 @@ from mani_skill.trajectory import replay_trajectory
 
 from atg_maniskill.cli import main as atg
 from atg_maniskill.demos.dataset import DATASET_FORMAT
-from atg_maniskill.demos.replay import CUT_PREFIX, ReplayError, check_replayed, replay
+from atg_maniskill.demos.replay import CUT_PREFIX, ReplayMismatchError, check_replayed, replay
 from atg_maniskill.generate.runner import GenerateConfig, generate
 
 TASK = "mouse_placement"
@@ -121,7 +121,7 @@ def test_a_saved_trajectory_that_matches_no_source_is_dropped_and_the_command_fa
             f["traj_1/actions"][0] += 0.01
 
     monkeypatch.setattr(replay_trajectory, "main", tool_saving_a_wrong_episode)
-    with pytest.raises(ReplayError, match="1 saved trajectories match no source episode"):
+    with pytest.raises(ReplayMismatchError, match="1 saved trajectories match no source episode"):
         replay(["--traj-path", str(source), "--save-traj"])
     with h5py.File(output) as f:
         assert sorted(f) == ["traj_0", "traj_1"]
@@ -132,6 +132,6 @@ def test_a_saved_trajectory_that_matches_no_source_is_dropped_and_the_command_fa
 
 
 def test_a_missing_trajectory_is_one_clear_error(tmp_path, capsys):
-    assert atg(["replay", "--traj-path", str(tmp_path / "missing.h5")]) == 1
+    assert atg(["replay", "--traj-path", str(tmp_path / "missing.h5")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"error: {tmp_path / 'missing.h5'}: no trajectory file with its .json beside it (ManiSkill's format)"]

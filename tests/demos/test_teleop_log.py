@@ -58,7 +58,7 @@ def test_bad_logs_get_one_clear_error_and_write_nothing(source_log, tmp_path, br
         read_log(path, SPEC)
     out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "import-demos", str(path), "--task",
                           "mouse_placement", "--out", str(tmp_path / "out")], capture_output=True, text=True)
-    assert out.returncode == 1 and "Traceback" not in out.stderr
+    assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.strip().startswith("error:") and len(out.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
 

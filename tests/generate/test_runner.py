@@ -131,20 +131,20 @@ def test_generated_episodes_replay_with_maniskills_tool_and_succeed(reference, t
     assert len(replayed) == NUM and all(e["success"] for e in replayed)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--num", "0"], "error: --num must be at least 1, got 0"),
-    (["--skills", "/nonexistent"], "error: no skill library in /nonexistent"),
+@pytest.mark.parametrize("args, code, message", [
+    (["--num", "0"], 1, "error: --num must be at least 1, got 0"),
+    (["--skills", "/nonexistent"], 2, "error: no skill library in /nonexistent"),
 ])
-def test_bad_input_is_one_clear_error(args, message, tmp_path):
+def test_bad_input_is_one_clear_error(args, code, message, tmp_path):
     out = atg("generate", TASK, "--out", tmp_path, *args)
-    assert out.returncode == 1 and out.stderr.strip().splitlines()[-1].startswith(message)
+    assert out.returncode == code and out.stderr.strip().splitlines()[-1].startswith(message)
     assert "Traceback" not in out.stderr
 
 
 def test_an_output_folder_of_another_run_is_refused(reference, skills, tmp_path):
     shutil.copytree(reference[0], tmp_path, dirs_exist_ok=True)
     out = atg("generate", TASK, "--num", NUM, "--seed", 4, "--skills", skills[TASK], "--out", tmp_path)
-    assert out.returncode == 1 and "holds a run with other settings (seed differ)" in out.stderr
+    assert out.returncode == 2 and "holds a run with other settings (seed differ)" in out.stderr
 
 
 def test_videos_show_every_recorded_state(reference, tmp_path):

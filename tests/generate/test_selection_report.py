@@ -88,5 +88,5 @@ def test_a_run_without_weighted_terms_is_one_clear_error(tmp_path, capsys):
     run = write_run(tmp_path / "random", strategy="random")
     with pytest.raises(SelectionReportError, match="only --strategy weighted records them"):
         load_selections(run)
-    assert atg(["selection-report", str(tmp_path / "nowhere")]) == 1
+    assert atg(["selection-report", str(tmp_path / "nowhere")]) == 2
     assert capsys.readouterr().err.strip() == f"error: {tmp_path / 'nowhere'}: no run.json; give a folder written by atg generate"

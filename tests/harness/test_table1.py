@@ -47,4 +47,4 @@ def test_smoke_table1_runs_end_to_end_with_real_numbers_and_a_rerun_computes_not
 def test_an_unknown_task_is_one_clear_error(tmp_path):
     out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "table1", "--tasks", "no_such_task", "--cache",
                           str(tmp_path)], capture_output=True, text=True)
-    assert out.returncode == 1 and out.stderr.strip().splitlines()[-1].startswith("error: unknown task(s) no_such_task")
+    assert out.returncode == 2 and out.stderr.strip().splitlines()[-1].startswith("error: unknown task(s) no_such_task")

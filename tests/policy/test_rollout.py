@@ -77,7 +77,7 @@ def test_an_interrupted_evaluation_resumes_from_its_finished_episodes(smoke_chec
 def test_evaluating_a_missing_checkpoint_is_one_clear_error(tmp_path):
     out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "evaluate", str(tmp_path)], capture_output=True,
                          text=True)
-    assert out.returncode == 1 and out.stderr.strip().splitlines()[-1].startswith("error: no checkpoint in")
+    assert out.returncode == 2 and out.stderr.strip().splitlines()[-1].startswith("error: no checkpoint in")
 
 
 def test_zero_workers_is_one_clear_error(smoke_checkpoint):

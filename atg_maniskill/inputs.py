@@ -1,0 +1,67 @@
+"""Reading the files users hand us: one exception base for bad input, and guarded readers.
+
+Every error about an input file subclasses ``InputError``; its message is one line that names the
+file and the problem. The CLI prints that line and exits with ``EXIT_BAD_INPUT``. Nothing we read is
+executable: JSON and safetensors only, never a pickle.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+EXIT_BAD_INPUT = 2
+"""Exit status of every command given a bad input file (argparse's, for bad arguments)."""
+
+MAX_JSON_BYTES = 64 * 2**20
+"""The largest JSON file we read (a run's stats or a 10 000-episode dataset's json are far smaller)."""
+
+
+class InputError(ValueError):
+    """A file we were given cannot be used; the message names it and says what is wrong."""
+
+
+def _reject_constant(name: str) -> Any:
+    raise ValueError(f"holds {name}, which is not a number JSON allows")
+
+
+def read_json(path: Path, error: type[InputError] = InputError, max_bytes: int = MAX_JSON_BYTES) -> Any:
+    """The parsed JSON of ``path``; ``error`` (naming the file) if it is missing, empty, too large,
+    not UTF-8, torn or malformed, or holds NaN / Infinity."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+    except FileNotFoundError:
+        raise error(f"{path}: no such file") from None
+    except OSError as e:
+        raise error(f"{path}: cannot be read ({e.strerror})") from None
+    if size == 0:
+        raise error(f"{path}: empty file")
+    if size > max_bytes:
+        raise error(f"{path}: {size / 2**20:.0f} MiB, more than the {max_bytes / 2**20:.0f} MiB such a file can be")
+    try:
+        return json.loads(path.read_bytes().decode("utf-8"), parse_constant=_reject_constant)
+    except UnicodeDecodeError:
+        raise error(f"{path}: not a text file (not UTF-8)") from None
+    except json.JSONDecodeError as e:
+        torn = e.pos >= len(e.doc.rstrip()) - 1 or e.msg.startswith("Unterminated")
+        raise error(f"{path}: {'torn (it ends mid-value)' if torn else 'not valid JSON'}: {e.msg} at line {e.lineno}") from None
+    except ValueError as e:
+        raise error(f"{path}: {e}") from None
+
+
+def require(data: Any, path: Path, fields: dict[str, type | tuple[type, ...]], error: type[InputError] = InputError) -> None:
+    """``data`` is a JSON object holding each of ``fields`` with the given type (finite if a number)."""
+    if not isinstance(data, dict):
+        raise error(f"{path}: expected a JSON object, found {type(data).__name__}")
+    for name, kind in fields.items():
+        if name not in data:
+            raise error(f"{path}: missing the field {name!r}")
+        value = data[name]
+        if not isinstance(value, kind) or isinstance(value, bool) and bool not in (kind if isinstance(kind, tuple) else (kind,)):
+            raise error(f"{path}: the field {name!r} is {type(value).__name__}, expected "
+                        f"{' or '.join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))}")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise error(f"{path}: the field {name!r} is {value}")
