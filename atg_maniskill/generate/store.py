@@ -4,7 +4,10 @@
 digest); a later command with other settings into the same folder is refused.
 ``<out>/attempts/<i>.json``: attempt i's ``Outcome`` -- the commit marker, written last and atomically;
 for a success, ``<out>/attempts/<i>/trajectory.{h5,json}`` (one-episode dataset) is written before it.
-An attempt without its json is not done and is redone. When the run is complete, the dataset of the
+An attempt without its json is not done and is redone. On resume every committed attempt is checked:
+one whose outcome or episode is torn, empty or unreadable is moved to ``<out>/attempts/.damaged/``
+with a warning and redone with its own seed (so the dataset equals an undamaged run's); a stray file
+that is not an attempt is ignored with a warning. When the run is complete, the dataset of the
 first ``num`` successes in attempt order, ``trajectory.h5`` + ``trajectory.json``, and ``stats.json``
 are assembled from them (atomically). Because only attempt order counts, the dataset is the same for
 any number or kind of workers.
@@ -13,6 +16,7 @@ any number or kind of workers.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import shutil
 from dataclasses import asdict
@@ -24,9 +28,12 @@ import numpy as np
 
 from atg_maniskill.demos.dataset import Episode, publish_dataset, upgrade_episode_meta, write_dataset
 from atg_maniskill.generate.attempt import Outcome
-from atg_maniskill.inputs import InputError
+from atg_maniskill.inputs import InputError, read_json, require
+
+log = logging.getLogger(__name__)
 
 SMOOTHNESS_TOP_FRACTION = 0.05
+OUTCOME_FIELDS = {"index": int, "seed": int, "success": bool, "steps": int, "skills": list}
 
 
 class RunConfigError(InputError):
@@ -70,12 +77,51 @@ class RunStore:
         _write_json(existing, config)
 
     def done(self) -> dict[int, dict]:
-        """Committed outcomes by attempt index."""
+        """Committed outcomes by attempt index; damaged attempts are moved aside (and so redone)."""
         out = {}
-        for f in self.attempts.glob("*.json"):
-            if f.stem.isdigit():
-                out[int(f.stem)] = json.loads(f.read_text())
+        for f in sorted(self.attempts.glob("*.json")):
+            if not f.stem.isdigit():
+                log.warning("warning: %s: not an attempt of this run (attempts are <index>.json); ignored", f)
+                continue
+            try:
+                outcome = read_json(f)
+                require(outcome, f, OUTCOME_FIELDS)
+                if outcome["index"] != int(f.stem):
+                    raise InputError(f"{f}: holds attempt {outcome['index']}")
+                if outcome["success"]:
+                    self._check_episode(self.attempts / f.stem)
+            except InputError as e:
+                self._set_aside(f, str(e))
+                continue
+            out[int(f.stem)] = outcome
         return out
+
+    @staticmethod
+    def _check_episode(folder: Path) -> None:
+        """A successful attempt's one-episode dataset opens and holds its episode."""
+        info = read_json(folder / "trajectory.json")
+        require(info, folder / "trajectory.json", {"episodes": list, "env_info": dict})
+        try:
+            with h5py.File(folder / "trajectory.h5", "r") as f:
+                if len(f["traj_0/actions"]) != info["episodes"][0]["elapsed_steps"]:
+                    raise InputError(f"{folder / 'trajectory.h5'}: its episode's length differs from its json")
+        except (OSError, KeyError, IndexError) as e:
+            raise InputError(f"{folder / 'trajectory.h5'}: unreadable ({str(e).splitlines()[0]})") from None
+
+    def _set_aside(self, outcome_json: Path, problem: str) -> None:
+        """Move a damaged attempt (outcome and episode) to attempts/.damaged/ so that it is redone."""
+        damaged = self.attempts / ".damaged"
+        damaged.mkdir(exist_ok=True)
+        n = 0
+        while (damaged / f"{outcome_json.stem}.{n}").exists():
+            n += 1
+        dest = damaged / f"{outcome_json.stem}.{n}"
+        dest.mkdir()
+        episode = self.attempts / outcome_json.stem
+        if episode.exists():
+            os.replace(episode, dest / "episode")
+        os.replace(outcome_json, dest / outcome_json.name)
+        log.warning("warning: %s; moved to %s, the attempt runs again", problem, dest)
 
     def commit(self, outcome: Outcome, episode: Episode | None, env_id: str, env_kwargs: dict,
                max_episode_steps: int, subtasks: list[str]) -> None:

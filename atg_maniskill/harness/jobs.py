@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import subprocess
 import sys
@@ -23,6 +24,9 @@ import pandas as pd
 from tqdm import tqdm
 
 from atg_maniskill.envs.spec import SpecError, task_names
+from atg_maniskill.inputs import InputError, read_json, require
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -51,9 +55,32 @@ class JobError(RuntimeError):
     """A harness job failed; the message names it and ends with its last error line."""
 
 
+OUTPUTS = {"skills": ("skills/library.json", "source/trajectory.h5"), "expert": ("trajectory.h5", "trajectory.json"),
+           "generate": ("trajectory.h5", "trajectory.json", "stats.json"),
+           "train": ("policy.safetensors", "config.json"), "evaluate": ("eval.json",)}
+"""The files each kind of job leaves: a cache entry without them is not a result."""
+
+
 def cached_result(job: Job, cache: Path) -> dict | None:
-    path = job.folder(cache) / "job.json"
-    return json.loads(path.read_text())["result"] if path.is_file() else None
+    """The job's committed result, or None. An entry that is damaged (unreadable ``job.json``, another
+    job's, or outputs missing) is never trusted: it is named in a warning and the job runs again."""
+    folder = job.folder(cache)
+    path = folder / "job.json"
+    if not path.is_file():
+        return None
+    try:
+        entry = read_json(path)
+        require(entry, path, {"kind": str, "params": dict, "result": dict})
+        if entry["kind"] != job.kind or entry["params"] != job.params:
+            raise InputError(f"{path}: the entry of another job")
+        missing = [name for name in OUTPUTS.get(job.kind, ()) if not (folder / name).is_file()]
+        if missing:
+            raise InputError(f"{path}: its job's output {', '.join(missing)} is missing")
+    except InputError as e:
+        log.warning("warning: damaged cache entry, recomputed: %s", e)
+        os.replace(path, folder / f"job.json.damaged.{time.time_ns()}")
+        return None
+    return entry["result"]
 
 
 def run_job(job: Job, cache: Path, workers: int = 1) -> dict:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 from collections import deque
 from dataclasses import asdict, dataclass
@@ -32,6 +33,8 @@ from atg_maniskill.demos.expert import pose_to_matrix
 from atg_maniskill.policy.data import features_to_matrix, observation
 from atg_maniskill.policy.train import WEIGHTS_FILE, load_checkpoint
 from atg_maniskill.process_pool import LocalPool
+
+logger = logging.getLogger(__name__)
 
 EVAL_SEED_OFFSET = 2_000_000
 HELD_OUT_MARGIN = 0.3
@@ -146,6 +149,14 @@ class Rollout:
         self.env.close()
 
 
+def _json_line(line: str):
+    """One line's JSON value, or None where the line is not JSON (torn or corrupted)."""
+    try:
+        return json.loads(line)
+    except json.JSONDecodeError:
+        return None
+
+
 def subtask_rates(results: list[dict]) -> dict[str, float]:
     """Per subtask flag, the fraction of episodes in which it held at some step (a crash: never):
     where a failing policy gets to."""
@@ -160,19 +171,29 @@ def crashed_episode(index: int, seed: int, detail: str) -> dict:
 
 class EpisodeLog:
     """Finished episodes, one JSON line each after a header naming what is evaluated, so that an
-    interrupted evaluation resumes. A log with another header (other settings) is started afresh."""
+    interrupted evaluation resumes. A log with another header (other settings) is started afresh; a
+    damaged header or line (torn by a kill, or corrupted) is dropped with a warning, and its episodes
+    run again: each depends only on its seed, so the report is the same as an undamaged run's."""
+
+    RECORD_FIELDS = ("episode", "seed", "success_once", "success_at_end")
 
     def __init__(self, path: Path, header: dict):
         self.path, self.done = path, {}
         if path.is_file():
-            lines = path.read_text().splitlines()
-            if lines and json.loads(lines[0]) == header:
+            lines = path.read_bytes().decode("utf-8", errors="replace").splitlines()
+            if lines and _json_line(lines[0]) == header:
+                damaged = 0
                 for line in lines[1:]:
-                    try:
-                        record = json.loads(line)
-                    except json.JSONDecodeError:  # the line being written when the run was killed
-                        break
+                    record = _json_line(line)
+                    if not isinstance(record, dict) or not all(k in record for k in self.RECORD_FIELDS) \
+                            or not isinstance(record["episode"], int):
+                        damaged += 1
+                        continue
                     self.done[record["episode"]] = record
+                if damaged > 1 or damaged == 1 and _json_line(lines[-1]) is not None:  # more than the killed write
+                    logger.warning("warning: %s: dropped %d damaged line(s); their episodes run again", path, damaged)
+            elif lines and _json_line(lines[0]) is None:
+                logger.warning("warning: %s: its header is damaged; the evaluation starts afresh", path)
         tmp = path.with_name(f".{path.name}.tmp")  # rewritten whole, atomically: drops a torn last line
         tmp.write_text(json.dumps(header) + "\n" + "".join(json.dumps(r) + "\n" for r in self.done.values()))
         os.replace(tmp, path)
@@ -185,6 +206,13 @@ class EpisodeLog:
             os.fsync(f.fileno())
 
 
+def episode_log_header(cfg: EvaluateConfig) -> dict:
+    """What an episode log's records depend on: the weights and every setting but the episode count."""
+    settings = {k: v for k, v in asdict(cfg).items() if k not in ("checkpoint", "episodes", "workers", "out", "progress")}
+    weights = hashlib.sha256((Path(cfg.checkpoint) / WEIGHTS_FILE).read_bytes()).hexdigest()
+    return dict(policy_sha256=weights, **settings)
+
+
 def evaluate(cfg: EvaluateConfig) -> dict:
     if cfg.episodes < 1:
         raise ValueError(f"--episodes must be at least 1, got {cfg.episodes}")
@@ -192,9 +220,7 @@ def evaluate(cfg: EvaluateConfig) -> dict:
         raise ValueError(f"--workers must be at least 1, got {cfg.workers}")
     _, summary = load_checkpoint(cfg.checkpoint)
     out = cfg.out or Path(cfg.checkpoint) / f"eval-s{cfg.seed}.json"
-    settings = {k: v for k, v in asdict(cfg).items() if k not in ("checkpoint", "episodes", "workers", "out", "progress")}
-    weights = hashlib.sha256((Path(cfg.checkpoint) / WEIGHTS_FILE).read_bytes()).hexdigest()
-    log = EpisodeLog(out.with_name(out.name + ".episodes.jsonl"), dict(policy_sha256=weights, **settings))
+    log = EpisodeLog(out.with_name(out.name + ".episodes.jsonl"), episode_log_header(cfg))
     todo = [i for i in range(cfg.episodes) if i not in log.done]
     if todo:
         threads = max(1, torch.get_num_threads() // cfg.workers)

@@ -159,3 +159,23 @@ def test_videos_show_every_recorded_state(reference, tmp_path):
     with h5py.File(tmp_path / "trajectory.h5", "r") as f:
         assert len(frames) == len(f["traj_0"]["actions"]) + 1
     assert frames.std() > 10  # a rendered scene, not a blank image
+
+
+def test_a_damaged_run_folder_heals_into_the_undamaged_dataset(reference, skills, tmp_path, caplog):
+    """A torn outcome json, a truncated episode and a stray file: named, set aside, redone."""
+    shutil.copytree(reference[0], tmp_path, dirs_exist_ok=True)
+    successes = sorted(int(p.stem) for p in (tmp_path / "attempts").glob("*.json")
+                       if json.loads(p.read_text())["success"])
+    torn, truncated = (tmp_path / "attempts" / f"{i:06d}.json" for i in successes[:2])
+    torn.write_text(torn.read_text()[:40])
+    h5 = tmp_path / "attempts" / truncated.stem / "trajectory.h5"
+    h5.write_bytes(h5.read_bytes()[:2000])
+    (tmp_path / "attempts" / "notes.json").write_text("mine")
+    stats = generate(GenerateConfig(TASK, num=NUM, seed=3, skills=skills[TASK], out=tmp_path, progress=False))
+    assert stats["successes"] == NUM
+    assert f"{torn}: torn" in caplog.text and f"{h5}: unreadable" in caplog.text
+    assert "notes.json: not an attempt of this run" in caplog.text
+    damaged = sorted(p.name for p in (tmp_path / "attempts" / ".damaged").iterdir())
+    assert damaged == [f"{torn.stem}.0", f"{truncated.stem}.0"]
+    assert (tmp_path / "attempts" / ".damaged" / f"{truncated.stem}.0" / "episode" / "trajectory.h5").is_file()
+    assert_same_run(tmp_path, reference[0])

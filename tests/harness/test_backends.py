@@ -48,9 +48,12 @@ def test_a_generation_job_on_ray_gives_the_same_result_as_in_process(in_process,
 
 def test_a_failing_job_in_its_own_process_is_one_error_naming_it(tmp_path):
     broken = Job("evaluate", dict(episodes=1, seed=0), (Job("train", dict(preset="smoke", demos=1, seed=0)),))
-    (broken.needs[0].folder(tmp_path)).mkdir(parents=True)
-    (broken.needs[0].folder(tmp_path) / "job.json").write_text(json.dumps(dict(result={})))  # "done", but no policy
-    with pytest.raises(JobError, match=rf"evaluate job {broken.key} failed \(exit 1; log .*\): .*policy"):
+    train = broken.needs[0]
+    train.folder(tmp_path).mkdir(parents=True)
+    (train.folder(tmp_path) / "job.json").write_text(json.dumps(dict(kind=train.kind, params=train.params, result={})))
+    for name in ("policy.safetensors", "config.json"):  # "done", but its checkpoint is empty
+        (train.folder(tmp_path) / name).touch()
+    with pytest.raises(JobError, match=rf"evaluate job {broken.key} failed \(exit 1; log .*\): .*config.json: empty file"):
         run_jobs([broken], HarnessConfig(cache=tmp_path, parallel=2), "jobs")
 
 

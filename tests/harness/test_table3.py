@@ -8,7 +8,7 @@ import pytest
 
 from atg_maniskill.generate.selection import TABLE3_RATIOS
 from atg_maniskill.harness.jobs import cached_result
-from atg_maniskill.harness.table3 import Table3Config, plot_table3, table3_frame, table3_jobs
+from atg_maniskill.harness.table3 import Table3Config, plot_table3, run_table3, table3_frame, table3_jobs
 
 
 def test_table3_averages_each_ratio_over_short_long_and_all_tasks(tmp_path):
@@ -22,7 +22,9 @@ def test_table3_averages_each_ratio_over_short_long_and_all_tasks(tmp_path):
         success[(task, ratio)] = 100 * values.mean()
         for job, value in zip(evals, values):
             job.folder(tmp_path).mkdir(parents=True)
-            (job.folder(tmp_path) / "job.json").write_text(json.dumps(dict(result=dict(success_once=value))))
+            (job.folder(tmp_path) / "eval.json").touch()
+            (job.folder(tmp_path) / "job.json").write_text(json.dumps(dict(kind=job.kind, params=job.params,
+                                                                          result=dict(success_once=value))))
     table = table3_frame(plan, tmp_path).set_index("group")
     assert list(table.index) == ["short_horizon", "long_horizon", "all"]
     for a, b in TABLE3_RATIOS:
@@ -60,3 +62,15 @@ def test_the_generation_side_runs_end_to_end_with_intervals_and_p_values(tmp_pat
 def test_an_unknown_ratio_is_one_clear_error():
     with pytest.raises(ValueError, match="unknown ratio"):
         table3_jobs(Table3Config(tasks=["button_pressing"], ratios=["3:1"]))
+
+
+def test_a_damaged_cache_entry_is_recomputed_into_the_same_result(tmp_path, caplog):
+    cfg = Table3Config(tasks=["button_pressing"], attempts=3, ratios=["1:1"], cache=tmp_path / "cache",
+                       out=tmp_path / "results")
+    first = run_table3(cfg)
+    entry = next((tmp_path / "cache").glob("generate/*/job.json"))
+    entry.write_text(entry.read_text()[:30])  # torn
+    second = run_table3(cfg)
+    assert "damaged cache entry, recomputed" in caplog.text and str(entry) in caplog.text
+    pd.testing.assert_frame_equal(first, second)
+    assert json.loads(entry.read_text())["result"]["attempts"] == 3

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from atg_maniskill.policy.rollout import EVAL_SEED_OFFSET, EvaluateConfig, evaluate
+from atg_maniskill.policy.rollout import EVAL_SEED_OFFSET, EvaluateConfig, episode_log_header, evaluate
 from atg_maniskill.process_pool import LocalPool
 
 
@@ -83,3 +83,17 @@ def test_evaluating_a_missing_checkpoint_is_one_clear_error(tmp_path):
 def test_zero_workers_is_one_clear_error(smoke_checkpoint):
     with pytest.raises(ValueError, match="--workers must be at least 1"):
         evaluate(EvaluateConfig(smoke_checkpoint[0], episodes=1, workers=0, progress=False))
+
+
+def test_a_corrupted_episode_log_line_is_dropped_and_its_episode_run_again(smoke_checkpoint, tmp_path, caplog):
+    out, _ = smoke_checkpoint
+    clean = evaluate(EvaluateConfig(out, episodes=3, seed=2, out=tmp_path / "clean.json", progress=False))
+    result = tmp_path / "eval.json"
+    log = tmp_path / "eval.json.episodes.jsonl"
+    header = json.dumps(episode_log_header(EvaluateConfig(out, episodes=3, seed=2, out=result)))
+    # episode 0's line corrupted on disk; episode 2's intact; episode 1 never finished
+    lines = [header, "\x00\xff not json", json.dumps(clean["per_episode"][2])]
+    log.write_text("\n".join(lines) + "\n")
+    report = evaluate(EvaluateConfig(out, episodes=3, seed=2, out=result, progress=False))
+    assert "dropped 1 damaged line(s); their episodes run again" in caplog.text
+    assert report["per_episode"] == clean["per_episode"]
