@@ -52,6 +52,36 @@ def read_json(path: Path, error: type[InputError] = InputError, max_bytes: int =
         raise error(f"{path}: {e}") from None
 
 
+MAX_NPZ_BYTES = 256 * 2**20
+"""The most an NPZ file we read may unpack to (a long teleoperation log or a skill library is far less)."""
+
+
+def read_npz(path: Path, error: type[InputError] = InputError, max_bytes: int = MAX_NPZ_BYTES) -> dict[str, Any]:
+    """Every array of an NPZ file as float64, never unpickling; ``error`` for a missing, empty,
+    damaged or non-numeric file, or one that would unpack to more than ``max_bytes`` (checked from
+    the archive's directory before anything is unpacked)."""
+    import zipfile
+    import zlib
+
+    import numpy as np
+
+    path = Path(path)
+    if not path.is_file():
+        raise error(f"{path}: no such file")
+    if path.stat().st_size == 0:
+        raise error(f"{path}: empty file")
+    try:
+        with zipfile.ZipFile(path) as z:
+            declared = sum(i.file_size for i in z.infolist())
+        if declared > max_bytes:
+            raise error(f"{path}: unpacks to {declared / 2**20:.0f} MiB, more than the {max_bytes / 2**20:.0f} MiB "
+                        "such a file can be")
+        with np.load(path, allow_pickle=False) as data:
+            return {k: np.asarray(data[k], dtype=np.float64) for k in data.files}
+    except (OSError, ValueError, TypeError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as e:
+        raise error(f"{path}: not a readable NPZ file ({str(e).splitlines()[0][:100] if str(e) else type(e).__name__})") from None
+
+
 def require(data: Any, path: Path, fields: dict[str, type | tuple[type, ...]], error: type[InputError] = InputError) -> None:
     """``data`` is a JSON object holding each of ``fields`` with the given type (finite if a number)."""
     if not isinstance(data, dict):

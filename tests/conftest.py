@@ -110,3 +110,13 @@ def ray_cluster():
         yield f"127.0.0.1:{port}", env
     finally:
         subprocess.run([ray, "stop", "--force"], capture_output=True, env=env)
+
+
+@pytest.fixture(scope="session")
+def smoke_checkpoint(source, tmp_path_factory):
+    """A 20-iteration smoke policy on button pressing's source demos: (folder, summary)."""
+    from atg_maniskill.policy.train import TrainConfig, train
+
+    out = tmp_path_factory.mktemp("ckpt")
+    summary = train(TrainConfig(source["button_pressing"], out, preset="smoke", iters=20, progress=False))
+    return out, summary

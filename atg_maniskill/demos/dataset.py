@@ -27,8 +27,17 @@ import h5py
 import numpy as np
 
 from atg_maniskill.demos.expert import Recording, subtask_ends
+from atg_maniskill.inputs import InputError, read_json, require
 
 log = logging.getLogger(__name__)
+
+class DatasetError(InputError):
+    """A dataset folder that is missing, damaged, or not one of ours."""
+
+
+EPISODE_FIELDS = {"episode_id": int, "episode_seed": int, "reset_kwargs": dict}
+STEP_ARRAYS = ("tcp_pose", "tcp_cmd", "gripper_cmd", "qpos", "subtask_flags")
+"""Our per-step extras under ``atg/`` (with ``object_poses/<name>``)."""
 
 DATASET_FORMAT = 2
 """``atg_format`` of ``trajectory.json``. 2: every episode's ``reset_kwargs`` rebuild the scene, as its
@@ -134,7 +143,7 @@ def upgrade_dataset_json(json_path: Path) -> str | None:
     no ``reset_kwargs`` can reproduce: they get the rebuild too (their replay no longer depends on the
     episodes replayed before them), and the note says to record them again for an exact replay."""
     json_path = Path(json_path)
-    info = json.loads(json_path.read_text())
+    info = read_trajectory_json(json_path)
     if info.get("atg_format", 1) >= DATASET_FORMAT:
         return None
     changed = [ep for ep in info["episodes"] if upgrade_episode_meta(ep)]
@@ -152,26 +161,80 @@ def upgrade_dataset_json(json_path: Path) -> str | None:
     return note
 
 
+def read_dataset_info(folder: Path) -> dict[str, Any]:
+    """A dataset folder's ``trajectory.json``, checked (and upgraded, with a note); ``DatasetError`` otherwise."""
+    h5_path, json_path = Path(folder) / "trajectory.h5", Path(folder) / "trajectory.json"
+    if not h5_path.is_file() or not json_path.is_file():
+        raise DatasetError(f"no dataset in {folder} (expected trajectory.h5 and trajectory.json)")
+    info = read_trajectory_json(json_path)
+    if info.get("atg_format", 1) < DATASET_FORMAT and (note := upgrade_dataset_json(json_path)):
+        log.warning("note: %s", note)
+        info = read_trajectory_json(json_path)
+    return info
+
+
+def read_trajectory_json(json_path: Path) -> dict[str, Any]:
+    """A ``trajectory.json`` (ManiSkill's format, ours or not) checked for what every reader needs;
+    ``DatasetError`` otherwise."""
+    info = read_json(json_path, DatasetError)
+    require(info, json_path, {"env_info": dict, "episodes": list}, DatasetError)
+    require(info["env_info"], json_path, {"env_id": str, "env_kwargs": dict}, DatasetError)
+    for i, ep in enumerate(info["episodes"]):
+        try:
+            require(ep, json_path, EPISODE_FIELDS, DatasetError)
+        except DatasetError as e:
+            raise DatasetError(f"{e} (episode {i})") from None
+    if not isinstance(info.get("atg_format", 1), int):
+        raise DatasetError(f"{json_path}: atg_format {info['atg_format']!r} is not a format number")
+    return info
+
+
+def _episode_arrays(g: h5py.Group, where: str, body_states: bool) -> dict[str, Any]:
+    if "atg" not in g:
+        raise DatasetError(f"{where}: no atg/ group, so not a dataset of ours (a plain ManiSkill trajectory, such "
+                           "as one converted by atg replay?); train on the dataset atg demos, atg generate or "
+                           "atg import-demos wrote")
+    missing = [k for k in ("actions", "success") if k not in g] + [f"atg/{k}" for k in (*STEP_ARRAYS, "object_poses")
+                                                                   if k not in g["atg"]]
+    if missing:
+        raise DatasetError(f"{where}: lacks {', '.join(missing)}")
+    arrays = {"actions": g["actions"][()], "success": g["success"][()]}
+    for key, item in g["atg"].items():
+        arrays[key] = {n: d[()] for n, d in item.items()} if isinstance(item, h5py.Group) else item[()]
+    T = len(arrays["actions"])
+    expected = dict(tcp_pose=(T + 1, 7), tcp_cmd=(T, 7), gripper_cmd=(T,), qpos=(T + 1, 8))
+    for key, shape in expected.items():
+        if arrays[key].shape != shape:
+            raise DatasetError(f"{where}: atg/{key} has shape {arrays[key].shape}, expected {shape}")
+    for name, poses in arrays["object_poses"].items():
+        if poses.shape != (T + 1, 7):
+            raise DatasetError(f"{where}: atg/object_poses/{name} has shape {poses.shape}, expected {(T + 1, 7)}")
+    for key in ("actions", *expected):
+        if not np.isfinite(arrays[key]).all():
+            raise DatasetError(f"{where}: {'atg/' if key != 'actions' else ''}{key} holds NaN or inf")
+    if body_states:
+        states = g["env_states"]
+        arrays["body_states"] = {n: d[()] for n, d in states["actors"].items()}
+        arrays["body_states"].update({n: d[:, :13] for n, d in states["articulations"].items()})
+    return arrays
+
+
 def read_dataset(folder: Path, body_states: bool = False) -> tuple[dict, list[dict[str, Any]]]:
     """The json metadata and, per episode, its arrays (``actions`` and the ``atg/`` extras; with
     ``body_states``, also ``body_states``: actor or articulation name -> (T+1, 13) simulator
-    states of the body (of the root link): p, wxyz, linear and angular velocity)."""
+    states of the body (of the root link): p, wxyz, linear and angular velocity).
+    ``DatasetError`` (one line naming the file) for a missing, damaged or foreign dataset."""
+    info = read_dataset_info(folder)
     h5_path, json_path = Path(folder) / "trajectory.h5", Path(folder) / "trajectory.json"
-    if not h5_path.is_file() or not json_path.is_file():
-        raise FileNotFoundError(f"no dataset in {folder} (expected trajectory.h5 and trajectory.json)")
-    if note := upgrade_dataset_json(json_path):
-        log.warning("note: %s", note)
-    info = json.loads(json_path.read_text())
     episodes = []
-    with h5py.File(h5_path, "r") as f:
-        for ep in info["episodes"]:
-            g = f[f"traj_{ep['episode_id']}"]
-            arrays = {"actions": g["actions"][()], "success": g["success"][()]}
-            for key, item in g["atg"].items():
-                arrays[key] = {n: d[()] for n, d in item.items()} if isinstance(item, h5py.Group) else item[()]
-            if body_states:
-                states = g["env_states"]
-                arrays["body_states"] = {n: d[()] for n, d in states["actors"].items()}
-                arrays["body_states"].update({n: d[:, :13] for n, d in states["articulations"].items()})
-            episodes.append(arrays)
+    try:
+        with h5py.File(h5_path, "r") as f:
+            for ep in info["episodes"]:
+                name = f"traj_{ep['episode_id']}"
+                if name not in f:
+                    raise DatasetError(f"{h5_path}: no group {name}, which {json_path.name} lists")
+                episodes.append(_episode_arrays(f[name], f"{h5_path}: {name}", body_states))
+    except OSError as e:  # h5py: truncated, not HDF5, or a damaged block
+        raise DatasetError(f"{h5_path}: not a readable HDF5 file, truncated or damaged "
+                           f"({str(e).splitlines()[0][:100]})") from None
     return info, episodes

@@ -29,7 +29,7 @@ from atg_maniskill.demos.dataset import Episode, reset_for_recording, write_data
 from atg_maniskill.demos.expert import ExecutionFailure, TcpDriver, pose_to_matrix
 from atg_maniskill.envs.spec import TaskSpec
 from atg_maniskill.envs.table_top import ROBOT_MOUNT
-from atg_maniskill.inputs import InputError
+from atg_maniskill.inputs import InputError, read_npz
 
 POSE_COLUMNS = ("x", "y", "z", "qw", "qx", "qy", "qz")
 MAX_REACH = 1.5
@@ -48,17 +48,17 @@ class TeleopLog:
     objects: dict[str, np.ndarray]  # name -> (7,) base frame, before contact
 
 
-def _read_npz(path: Path) -> dict[str, np.ndarray]:
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            return {k: np.asarray(data[k], dtype=np.float64) for k in data.files}
-    except (OSError, ValueError) as e:
-        raise LogError(f"{path}: not a readable NPZ file ({e})") from None
+MAX_CSV_BYTES = 64 * 2**20
 
 
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
+    if path.stat().st_size > MAX_CSV_BYTES:
+        raise LogError(f"{path}: {path.stat().st_size / 2**20:.0f} MiB, more than a log can be")
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.DictReader(f))
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise LogError(f"{path}: not a readable CSV text file ({str(e)[:100]})") from None
     if not rows:
         raise LogError(f"{path}: no data rows")
     columns = rows[0].keys()
@@ -94,7 +94,7 @@ def read_log(path: Path, spec: TaskSpec) -> TeleopLog:
     suffix = path.suffix.lower()
     if suffix not in (".npz", ".csv"):
         raise LogError(f"{path}: unsupported log type {suffix!r}; use .npz or .csv")
-    data = _read_npz(path) if suffix == ".npz" else _read_csv(path)
+    data = read_npz(path, LogError) if suffix == ".npz" else _read_csv(path)
     missing = [k for k in ("t", "tcp_pose", "gripper") if k not in data]
     if missing:
         raise LogError(f"{path}: missing field(s) {', '.join(missing)}")

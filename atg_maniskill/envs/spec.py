@@ -17,6 +17,7 @@ import yaml
 from atg_maniskill.inputs import InputError
 
 SPEC_DIR = Path(__file__).resolve().parents[1] / "task_specs"
+MAX_SPEC_BYTES = 2**20
 
 
 class SpecError(InputError):
@@ -187,11 +188,13 @@ def load_spec_file(path: Path) -> TaskSpec:
     path = Path(path)
     if not path.is_file():
         raise SpecError(f"no spec file {path}")
-    with open(path) as f:
+    if path.stat().st_size > MAX_SPEC_BYTES:
+        raise SpecError(f"{path}: {path.stat().st_size / 2**20:.0f} MiB, more than a task spec can be")
+    with open(path, encoding="utf-8") as f:
         try:
-            data = yaml.safe_load(f)
-        except yaml.YAMLError as e:
-            raise SpecError(f"{path}: not valid YAML ({e})") from None
+            data = yaml.safe_load(f)  # safe: plain data only, no tags that build objects
+        except (yaml.YAMLError, UnicodeDecodeError) as e:
+            raise SpecError(f"{path}: not valid YAML ({' '.join(str(e).split())[:160]})") from None
     return parse_spec(data, path)
 
 

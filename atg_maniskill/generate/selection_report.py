@@ -18,7 +18,6 @@ from the run's own earlier choices, so for them the other ratios are what that s
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
@@ -29,7 +28,7 @@ import tyro
 
 from atg_maniskill.generate.selection import (D_ROT_MAX, D_TRANS_MAX, MANIP_PENALTIES, TABLE3_RATIOS,
                                               index_from_printed, manipulability_penalty)
-from atg_maniskill.inputs import InputError
+from atg_maniskill.inputs import InputError, read_json
 
 TERMS = ("manip", "d_trans", "d_rot")
 
@@ -68,13 +67,13 @@ def load_selections(run: Path) -> tuple[list[Selection], dict]:
     config_path = run / "run.json"
     if not config_path.is_file():
         raise SelectionReportError(f"{run}: no run.json; give a folder written by atg generate")
-    weights = json.loads(config_path.read_text()).get("weights", {})
+    weights = read_json(config_path, SelectionReportError).get("weights", {})
     reading = weights.get("manip_penalty", "printed")
     selections = []
     for path in sorted((run / "attempts").glob("*.json")):
         if not path.stem.isdigit():
             continue
-        outcome = json.loads(path.read_text())
+        outcome = read_json(path, SelectionReportError)
         for k, candidates in enumerate(outcome.get("penalties", [])):
             if not candidates or "d_rot" not in next(iter(candidates.values())):
                 continue

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import hashlib
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from atg_maniskill.envs.spec import TaskSpec
-from atg_maniskill.inputs import InputError
+from atg_maniskill.inputs import InputError, read_json, read_npz, require
 
 
 class LibraryError(InputError):
@@ -54,16 +53,34 @@ def load_library(folder: Path, spec: TaskSpec) -> SkillLibrary:
         raise LibraryError(f"no skill library in {folder} (missing {', '.join(missing)}); "
                            f"run `atg decompose {spec.name}` first")
     digest = hashlib.sha256(b"".join(f.read_bytes() for f in files)).hexdigest()[:16]
-    entries = json.loads(files[0].read_text())["skills"]
+    index = read_json(files[0], LibraryError)
+    require(index, files[0], {"skills": list}, LibraryError)
     skills = []
-    with np.load(files[1]) as arrays:
-        for e in entries:
-            if e["subtask"] >= len(spec.subtasks) or spec.subtasks[e["subtask"]].name != e["name"]:
-                raise LibraryError(f"{folder}: skill {e['arrays']} ({e['name']}) does not match the subtasks of "
-                                   f"{spec.name} ({', '.join(s.name for s in spec.subtasks)})")
-            key = e["arrays"]
-            skills.append(Skill(key, e["demo"], e["subtask"], e["object"], arrays[f"{key}_T_O_E"],
-                                arrays[f"{key}_gripper"], arrays[f"{key}_T_W_O"]))
+    arrays = read_npz(files[1], LibraryError)
+    for i, e in enumerate(index["skills"]):
+        try:
+            require(e, files[0], {"arrays": str, "name": str, "demo": int, "subtask": int, "object": str}, LibraryError)
+        except LibraryError as error:
+            raise LibraryError(f"{error} (skill {i})") from None
+        if not 0 <= e["subtask"] < len(spec.subtasks) or spec.subtasks[e["subtask"]].name != e["name"]:
+            raise LibraryError(f"{folder}: skill {e['arrays']} ({e['name']}) does not match the subtasks of "
+                               f"{spec.name} ({', '.join(s.name for s in spec.subtasks)})")
+        if e["object"] not in spec.objects:
+            raise LibraryError(f"{files[0]}: skill {e['arrays']} names unknown object {e['object']!r}; "
+                               f"{spec.name}'s objects: {', '.join(spec.objects)}")
+        key = e["arrays"]
+        parts = {}
+        for suffix, shape in (("T_O_E", (None, 4, 4)), ("gripper", (None,)), ("T_W_O", (4, 4))):
+            a = arrays.get(f"{key}_{suffix}")
+            if a is None or a.ndim != len(shape) or any(n is not None and n != m for n, m in zip(shape, a.shape)):
+                raise LibraryError(f"{files[1]}: {key}_{suffix} is {'missing' if a is None else f'of shape {a.shape}'}")
+            if not np.isfinite(a).all():
+                raise LibraryError(f"{files[1]}: {key}_{suffix} holds NaN or inf")
+            parts[suffix] = a
+        if len(parts["T_O_E"]) == 0 or len(parts["gripper"]) != len(parts["T_O_E"]):
+            raise LibraryError(f"{files[1]}: {key} has {len(parts['T_O_E'])} poses and {len(parts['gripper'])} "
+                               "gripper commands")
+        skills.append(Skill(key, e["demo"], e["subtask"], e["object"], parts["T_O_E"], parts["gripper"], parts["T_W_O"]))
     for k, sub in enumerate(spec.subtasks):
         if not any(s.subtask == k for s in skills):
             raise LibraryError(f"{folder}: no skill for subtask {k} ({sub.name})")

@@ -68,7 +68,7 @@ class RunStore:
         self.config = config
         existing = self.out / "run.json"
         if existing.is_file():
-            old = _with_later_settings(json.loads(existing.read_text()))
+            old = _with_later_settings(read_json(existing, RunConfigError))
             changed = sorted(k for k in set(old) | set(config) if old.get(k) != config.get(k))
             if changed:
                 raise RunConfigError(f"{self.out} holds a run with other settings ({', '.join(changed)} differ); "
@@ -153,7 +153,7 @@ class RunStore:
 
     def stats(self) -> dict[str, Any] | None:
         path = self.out / "stats.json"
-        return json.loads(path.read_text()) if path.is_file() else None
+        return self._optional_json(path)
 
     def add_wall_time(self, seconds: float) -> None:
         """Wall time spent attempting, summed over the commands that worked on this run."""
@@ -161,7 +161,19 @@ class RunStore:
 
     def wall_time(self) -> float:
         path = self.out / "wall_time.json"
-        return json.loads(path.read_text())["wall_s"] if path.is_file() else 0.0
+        recorded = self._optional_json(path)
+        return float(recorded["wall_s"]) if isinstance(recorded, dict) and isinstance(recorded.get("wall_s"), (int, float)) else 0.0
+
+    @staticmethod
+    def _optional_json(path: Path) -> Any:
+        """A file the run rewrites (stats, wall time): None if absent; if damaged, None and a warning."""
+        if not path.is_file():
+            return None
+        try:
+            return read_json(path)
+        except InputError as e:
+            log.warning("warning: %s; it is written anew", e)
+            return None
 
 
 def settle(outcomes: dict[int, dict], num: int, max_attempts: int) -> tuple[list[int], int] | None:

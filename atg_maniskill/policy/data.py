@@ -71,10 +71,7 @@ class Demos:
 
 def load_demos(folder: Path, objects: list[str], limit: int | None = None) -> Demos:
     """The first ``limit`` episodes of ``folder``'s dataset as policy arrays; raises ``PolicyDataError``."""
-    try:
-        info, episodes = read_dataset(Path(folder))
-    except FileNotFoundError as e:
-        raise PolicyDataError(str(e)) from None
+    info, episodes = read_dataset(Path(folder))
     episodes = episodes[:limit] if limit else episodes
     if not episodes:
         raise PolicyDataError(f"{folder}: the dataset holds no episodes")

@@ -24,6 +24,7 @@ from diffusers.optimization import get_cosine_schedule_with_warmup
 from diffusers.training_utils import EMAModel
 from tqdm import tqdm
 
+from atg_maniskill.demos.dataset import read_dataset_info
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.inputs import read_json, require
 from atg_maniskill.policy.data import ACTION_DIM, Demos, Normalizer, PolicyDataError, load_demos, windows
@@ -158,10 +159,7 @@ def _device(name: str) -> torch.device:
 
 def train(cfg: TrainConfig) -> dict:
     """Train and write ``cfg.out``/policy.pt; returns the training summary (also in config.json)."""
-    info_path = Path(cfg.dataset) / "trajectory.json"
-    if not info_path.is_file():
-        raise PolicyDataError(f"no dataset in {cfg.dataset} (expected trajectory.h5 and trajectory.json)")
-    env_id = json.loads(info_path.read_text())["env_info"]["env_id"]
+    env_id = read_dataset_info(cfg.dataset)["env_info"]["env_id"]
     task = _task_of(env_id)
     spec = load_spec(task)
     demos = load_demos(cfg.dataset, list(spec.objects), cfg.demos)

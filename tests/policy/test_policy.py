@@ -8,6 +8,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
+from atg_maniskill.demos.dataset import DatasetError
 from atg_maniskill.policy.data import ACTION_DIM, PolicyDataError, features_to_matrix, pose_features
 from atg_maniskill.policy.network import NETWORK_PRESETS, ConditionalUnet1D
 from atg_maniskill.policy.train import PRESETS, DiffusionPolicy, TrainConfig, load_checkpoint, train
@@ -69,7 +70,7 @@ def test_a_checkpoint_round_trip_gives_identical_actions(smoke_checkpoint):
 
 
 def test_bad_inputs_are_clear_errors(source, smoke_checkpoint, tmp_path):
-    with pytest.raises(PolicyDataError, match="no dataset in"):
+    with pytest.raises(DatasetError, match="no dataset in"):
         train(TrainConfig(tmp_path / "nothing", tmp_path / "out", preset="smoke", iters=1, progress=False))
     empty = tmp_path / "empty"
     empty.mkdir()
