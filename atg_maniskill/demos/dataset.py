@@ -234,7 +234,9 @@ def read_dataset(folder: Path, body_states: bool = False) -> tuple[dict, list[di
                 if name not in f:
                     raise DatasetError(f"{h5_path}: no group {name}, which {json_path.name} lists")
                 episodes.append(_episode_arrays(f[name], f"{h5_path}: {name}", body_states))
-    except OSError as e:  # h5py: truncated, not HDF5, or a damaged block
+    except DatasetError:
+        raise
+    except (OSError, KeyError, TypeError, ValueError, RuntimeError) as e:  # h5py on a truncated or damaged file
         raise DatasetError(f"{h5_path}: not a readable HDF5 file, truncated or damaged "
                            f"({str(e).splitlines()[0][:100]})") from None
     return info, episodes
