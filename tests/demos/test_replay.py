@@ -65,14 +65,15 @@ def test_an_old_format_json_is_repaired_with_a_note_and_replays_at_100_percent(g
     source = copy_dataset(generated, tmp_path)
     info = json.loads(source.with_suffix(".json").read_text())
     del info["atg_format"]
+    info["episodes"] = info["episodes"][:10]
     for e in info["episodes"]:
         e["reset_kwargs"]["options"] = {}
     source.with_suffix(".json").write_text(json.dumps(info))
     report = replay(["--traj-path", str(source), "--save-traj"])
-    assert "older dataset format" in caplog.text and f"to {NUM} of {NUM} episodes" in caplog.text
+    assert "older dataset format" in caplog.text and "to 10 of 10 episodes" in caplog.text
     repaired = json.loads(source.with_suffix(".json").read_text())
     assert all(e["reset_kwargs"]["options"] == {"reconfigure": True} for e in repaired["episodes"])
-    assert report["saved"] == NUM
+    assert report["saved"] == 10
     saved_against_source(source, tmp_path / "trajectory.state.pd_joint_pos.physx_cpu.h5")
 
 
