@@ -117,13 +117,14 @@ def _generate(argv: list[str]) -> int:
     import tyro
 
     from atg_maniskill.generate.runner import GenerateConfig, generate
+    from atg_maniskill.stats import rate_text
 
     cfg = tyro.cli(GenerateConfig, args=argv, prog="atg generate")
     stats = generate(cfg)
     failures = ", ".join(f"{k} {v}" for k, v in stats["failures"].items()) or "none"
     smooth = "n/a" if stats["smoothness_deg_s"] is None else f"{stats['smoothness_deg_s']:.1f} deg/s"
     print(f"{cfg.task} {cfg.strategy}: {stats['successes']}/{stats['attempts']} attempts succeeded "
-          f"({stats['success_rate']:.0%}); failures: {failures}; smoothness {smooth}; "
+          f"({rate_text(stats['successes'], stats['attempts'])}); failures: {failures}; smoothness {smooth}; "
           f"written to {cfg.out or f'runs/{cfg.task}/{cfg.strategy}'}")
     return 0 if stats["successes"] >= cfg.num else 1
 
@@ -145,10 +146,12 @@ def _evaluate(argv: list[str]) -> int:
     import tyro
 
     from atg_maniskill.policy.rollout import EvaluateConfig, evaluate
+    from atg_maniskill.stats import rate_text
 
     report = evaluate(tyro.cli(EvaluateConfig, args=argv, prog="atg evaluate"))
-    print(f"{report['task']}: success_once {report['success_once']:.0%}, success_at_end "
-          f"{report['success_at_end']:.0%} over {report['episodes']} episodes"
+    n = report["episodes"]
+    print(f"{report['task']}: success_once {rate_text(round(report['success_once'] * n), n)}, success_at_end "
+          f"{rate_text(round(report['success_at_end'] * n), n)} (95 % Wilson intervals)"
           + (f" ({report['crashed']} crashed the simulator, counted as failures)" if report["crashed"] else ""))
     return 0
 

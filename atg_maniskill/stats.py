@@ -1,9 +1,11 @@
-"""Statistics for every success rate we report: Wilson intervals and Fisher's exact test (scipy.stats)."""
+"""Statistics for every success rate we report: Wilson intervals, Fisher's exact test (scipy.stats),
+and a hierarchical bootstrap for policy success over seeds and episodes."""
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 from scipy import stats
 
 
@@ -27,3 +29,30 @@ def rate_text(successes: int, n: int) -> str:
         return "n = 0"
     low, high = wilson_interval(successes, n)
     return f"{100 * successes / n:.0f} % [{100 * low:.0f}, {100 * high:.0f}], n = {n}"
+
+
+def bootstrap_difference_p(a: list[list[bool]], b: list[list[bool]], resamples: int = 10_000,
+                           seed: int = 0) -> tuple[float, float]:
+    """(mean(b) - mean(a), two-sided p) for success outcomes grouped by policy seed: ``a[s][e]`` is
+    episode ``e`` of seed ``s``. A hierarchical bootstrap resamples seeds, then episodes within each
+    resampled seed, for both methods; p is twice the smaller tail of the resampled differences
+    around 0 (the confidence-interval inversion of the percentile bootstrap), at most 1."""
+    rng = np.random.default_rng(seed)
+
+    def resample(groups: list[list[bool]]) -> np.ndarray:
+        arrays = [np.asarray(g, dtype=float) for g in groups]
+        picks = rng.integers(0, len(arrays), (resamples, len(arrays)))
+        means = np.zeros(resamples)
+        for j in range(len(arrays)):
+            for s, arr in enumerate(arrays):
+                rows = picks[:, j] == s
+                if rows.any():
+                    means[rows] += arr[rng.integers(0, len(arr), (int(rows.sum()), len(arr)))].mean(axis=1)
+        return means / len(arrays)
+
+    observed = float(np.mean(np.concatenate([np.asarray(g, float) for g in b])) -
+                     np.mean(np.concatenate([np.asarray(g, float) for g in a])))
+    diffs = resample(b) - resample(a)
+    if np.all(diffs == 0):
+        return observed, 1.0
+    return observed, float(min(1.0, 2 * min(np.mean(diffs <= 0), np.mean(diffs >= 0))))

@@ -29,6 +29,7 @@ import numpy as np
 from atg_maniskill.demos.dataset import Episode, publish_dataset, upgrade_episode_meta, write_dataset
 from atg_maniskill.generate.attempt import Outcome
 from atg_maniskill.inputs import InputError, read_json, require
+from atg_maniskill.stats import wilson_interval
 
 log = logging.getLogger(__name__)
 
@@ -192,7 +193,8 @@ def settle(outcomes: dict[int, dict], num: int, max_attempts: int) -> tuple[list
 
 
 def run_stats(outcomes: list[dict]) -> dict[str, Any]:
-    """attempts, successes, success_rate, failures by reason, smoothness_deg_s, sim_steps."""
+    """attempts, successes, success_rate with its 95 % Wilson interval, failures by reason,
+    smoothness_deg_s, sim_steps."""
     failures: dict[str, int] = {}
     for o in outcomes:
         if not o["success"]:
@@ -203,6 +205,7 @@ def run_stats(outcomes: list[dict]) -> dict[str, Any]:
     successes = sum(o["success"] for o in outcomes)
     return dict(attempts=len(outcomes), successes=successes,
                 success_rate=successes / len(outcomes) if outcomes else 0.0,
+                success_ci95=list(wilson_interval(successes, len(outcomes))),
                 failures=dict(sorted(failures.items())),
                 smoothness_deg_s=float(top.mean()) if len(changes) else None,
                 sim_steps=int(sum(o["steps"] for o in outcomes)))

@@ -184,10 +184,18 @@ def success_percent(evals: list[Job], cache: Path) -> list[float]:
     return [100 * cached_result(e, cache)["success_once"] for e in evals]
 
 
-def with_averaged_row(table: pd.DataFrame) -> pd.DataFrame:
-    """The table with one "averaged" row per method appended."""
+def with_averaged_row(table: pd.DataFrame, per_task_only: tuple[str, ...] = ()) -> pd.DataFrame:
+    """The table with one "averaged" row per method appended; the ``per_task_only`` columns
+    (intervals, p-values: meaningless as means) are left empty there."""
     averaged = table.groupby("method", sort=False).mean(numeric_only=True).reset_index().assign(task="averaged")
+    for column in per_task_only:
+        averaged[column] = float("nan")
     return pd.concat([table, averaged[table.columns]], ignore_index=True)
+
+
+def episode_outcomes(evals: list[Job], cache: Path) -> list[list[bool]]:
+    """Per evaluation job (one per policy seed), each episode's ``success_once``."""
+    return [[bool(e["success_once"]) for e in read_json(e.folder(cache) / "eval.json")["per_episode"]] for e in evals]
 
 
 def save_figure(fig, path: Path) -> None:

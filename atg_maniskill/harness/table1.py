@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from atg_maniskill.harness.jobs import (HarnessConfig, Job, cached_result, generation_job, policy_jobs,
-                                        run_jobs, success_percent, with_averaged_row, write_tables)
+from atg_maniskill.harness.jobs import (HarnessConfig, Job, cached_result, episode_outcomes, generation_job,
+                                        policy_jobs, run_jobs, success_percent, with_averaged_row, write_tables)
+from atg_maniskill.stats import bootstrap_difference_p, fisher_p, wilson_interval
 
 METHODS = {"random": "MimicGen", "weighted": "AutoTrialGen"}
 REFERENCE = Path(__file__).resolve().parents[1] / "eval_specs" / "paper_reference.csv"
@@ -46,18 +47,42 @@ def run_table1(cfg: Table1Config) -> pd.DataFrame:
     return table
 
 
+PER_TASK_ONLY = ("policy_ci95_low", "policy_ci95_high", "policy_diff_pts", "p_policy", "generation_ci95_low",
+                 "generation_ci95_high", "generation_diff_pts", "p_generation")
+"""Intervals and tests: given per task, left empty in the averaged rows."""
+
+
 def table1_frame(plan, cache: Path) -> pd.DataFrame:
+    """Per task and method: policy success (mean and std over seeds; pooled over every episode with its
+    95 % Wilson interval), generation success with its interval, smoothness. On the AutoTrialGen row,
+    the differences from MimicGen's in points with two-sided p-values: a hierarchical bootstrap over
+    seeds and episodes for policy success, Fisher's exact test for generation success."""
     ref = pd.read_csv(REFERENCE, comment="#")
     ref = ref[ref.table == "I"].set_index(["task", "method", "metric"])["value"]
-    rows = []
+    rows, outcomes, generated = [], {}, {}
     for (task, method), (gen, evals) in plan.items():
         g = cached_result(gen, cache)
         success = success_percent(evals, cache)
-        rows.append(dict(task=task, method=METHODS[method], policy_success=np.mean(success),
-                         policy_success_std=np.std(success), generation_success=100 * g["success_rate"],
-                         smoothness_deg_s=g["smoothness_deg_s"], seeds=len(evals),
-                         # evaluations cached before crashes were counted carry no "crashed"
-                         crashed_episodes=sum(cached_result(e, cache).get("crashed", 0) for e in evals),
-                         paper_policy_success=ref.get((task, method, "policy_success"), np.nan),
-                         paper_generation_success=ref.get((task, method, "generation_success"), np.nan)))
-    return with_averaged_row(pd.DataFrame(rows))
+        episodes = outcomes[(task, method)] = episode_outcomes(evals, cache)
+        generated[(task, method)] = (g["successes"], g["attempts"])
+        k, n = sum(map(sum, episodes)), sum(map(len, episodes))
+        p_low, p_high = wilson_interval(k, n)
+        g_low, g_high = wilson_interval(g["successes"], g["attempts"])
+        row = dict(task=task, method=METHODS[method], policy_success=np.mean(success),
+                   policy_success_std=np.std(success), seeds=len(evals), episodes=n,
+                   policy_ci95_low=100 * p_low, policy_ci95_high=100 * p_high,
+                   generation_success=100 * g["success_rate"], attempts=g["attempts"],
+                   generation_ci95_low=100 * g_low, generation_ci95_high=100 * g_high,
+                   smoothness_deg_s=g["smoothness_deg_s"],
+                   # evaluations cached before crashes were counted carry no "crashed"
+                   crashed_episodes=sum(cached_result(e, cache).get("crashed", 0) for e in evals),
+                   paper_policy_success=ref.get((task, method, "policy_success"), np.nan),
+                   paper_generation_success=ref.get((task, method, "generation_success"), np.nan),
+                   policy_diff_pts=np.nan, p_policy=np.nan, generation_diff_pts=np.nan, p_generation=np.nan)
+        if method == "weighted" and (task, "random") in outcomes:
+            diff, p = bootstrap_difference_p(outcomes[(task, "random")], episodes)
+            (ka, na), (kb, nb) = generated[(task, "random")], generated[(task, "weighted")]
+            row.update(policy_diff_pts=100 * diff, p_policy=p, generation_diff_pts=100 * (kb / nb - ka / na),
+                       p_generation=fisher_p(kb, nb, ka, na))
+        rows.append(row)
+    return with_averaged_row(pd.DataFrame(rows), PER_TASK_ONLY)

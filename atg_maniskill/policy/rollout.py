@@ -33,6 +33,7 @@ from atg_maniskill.demos.expert import pose_to_matrix
 from atg_maniskill.policy.data import features_to_matrix, observation
 from atg_maniskill.policy.train import WEIGHTS_FILE, load_checkpoint
 from atg_maniskill.process_pool import LocalPool
+from atg_maniskill.stats import wilson_interval
 
 logger = logging.getLogger(__name__)
 
@@ -238,7 +239,9 @@ def evaluate(cfg: EvaluateConfig) -> dict:
                   seed=cfg.seed, episodes=cfg.episodes, max_steps=episode_limit(summary),
                   obs_noise_m=cfg.obs_noise_m, obs_noise_deg=cfg.obs_noise_deg, dynamics=cfg.dynamics,
                   success_once=float(np.mean([r["success_once"] for r in results])),
+                  success_once_ci95=list(wilson_interval(sum(r["success_once"] for r in results), len(results))),
                   success_at_end=float(np.mean([r["success_at_end"] for r in results])),
+                  success_at_end_ci95=list(wilson_interval(sum(r["success_at_end"] for r in results), len(results))),
                   subtask_once=subtask_rates(results), crashed=sum("crashed" in r for r in results),
                   per_episode=results)
     tmp = out.with_name(f".{out.name}.tmp")

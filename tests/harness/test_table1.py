@@ -4,6 +4,7 @@ import subprocess
 import sys
 
 import pandas as pd
+import pytest
 
 from atg_maniskill.harness.jobs import Job
 from atg_maniskill.harness.table1 import Table1Config, table1_jobs
@@ -35,6 +36,12 @@ def test_smoke_table1_runs_end_to_end_with_real_numbers_and_a_rerun_computes_not
     assert rows.policy_success.isin([0.0, 50.0, 100.0]).all()  # 2 episodes, one seed
     assert (rows.crashed_episodes == 0).all()
     assert rows.loc["AutoTrialGen", "paper_policy_success"] == 86.0
+    assert (rows.episodes == 2).all() and (rows.policy_ci95_low <= rows.policy_ci95_high).all()
+    assert (rows.generation_ci95_low <= rows.generation_success).all()
+    assert 0 <= rows.loc["AutoTrialGen", "p_generation"] <= 1 and 0 <= rows.loc["AutoTrialGen", "p_policy"] <= 1
+    assert rows.loc["AutoTrialGen", "generation_diff_pts"] == pytest.approx(
+        rows.loc["AutoTrialGen", "generation_success"] - rows.loc["MimicGen", "generation_success"])
+    assert table[table.task == "averaged"].p_generation.isna().all()  # no test of averages
     assert "| task" in (tmp_path / "results" / "table1.md").read_text()
     stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "cache").rglob("job.json")}
     assert len(stamps) == 1 + 2 * 3  # skills, and per method: generate, train, evaluate
