@@ -103,10 +103,18 @@ def term_values(sel: Selection, lambdas: tuple[float, float], reading: str, alph
                      l2 * beta * sel.d_rot], axis=1)
 
 
+def totals(sel: Selection, lambdas: tuple[float, float], reading: str, alpha: float = 1.0,
+           beta: float = 1.0) -> np.ndarray:
+    """Eq. 4 per candidate, in the very order of operations of ``selection.weighted_penalty``, so that
+    near-ties (two grasps a tool roll apart share their manipulability) break as the run broke them."""
+    l1, l2 = lambdas
+    return l1 * manipulability_penalty(sel.w, reading) + l2 * (alpha * sel.d_trans + beta * sel.d_rot)
+
+
 def choice(sel: Selection, lambdas: tuple[float, float], reading: str, alpha: float = 1.0,
            beta: float = 1.0) -> int:
     """Index of the candidate eq. 5 picks (the first of equal totals, as ``select`` does)."""
-    return int(np.argmin(term_values(sel, lambdas, reading, alpha, beta).sum(axis=1)))
+    return int(np.argmin(totals(sel, lambdas, reading, alpha, beta)))
 
 
 def margin_shares(sel: Selection, lambdas: tuple[float, float], reading: str, alpha: float = 1.0,
@@ -115,8 +123,7 @@ def margin_shares(sel: Selection, lambdas: tuple[float, float], reading: str, al
     if len(sel.keys) < 2:
         return None
     terms = term_values(sel, lambdas, reading, alpha, beta)
-    totals = terms.sum(axis=1)
-    order = np.argsort(totals, kind="stable")
+    order = np.argsort(totals(sel, lambdas, reading, alpha, beta), kind="stable")
     contributions = terms[order[1]] - terms[order[0]]
     margin = contributions.sum()
     return None if margin <= 0 else contributions / margin
