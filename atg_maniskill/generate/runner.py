@@ -13,7 +13,7 @@ from tqdm import tqdm
 from atg_maniskill.demos.collect import demo_env_kwargs
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.generate.attempt import AttemptOptions
-from atg_maniskill.generate.selection import Weights
+from atg_maniskill.generate.selection import DEFAULT_MANIP_PENALTY, Weights
 from atg_maniskill.generate.skills import load_library
 from atg_maniskill.generate.store import RunStore, run_stats, settle
 from atg_maniskill.generate.workers import Backend, RayPool, local_pool
@@ -41,9 +41,9 @@ class GenerateConfig:
     """Weight of the translation distance in the proximity penalty."""
     beta: float = 1.0
     """Weight of the rotation distance in the proximity penalty."""
-    manip_penalty: Literal["printed", "normalized"] = "printed"
+    manip_penalty: Literal["printed", "normalized"] = DEFAULT_MANIP_PENALTY
     """Reading of eq. 1: printed = 1 / ((w + eps) P_max), as the paper prints it (7.8 and up); normalized =
-    1 - w / P_max, in [0, 1] like the proximity terms (docs/generation.md)."""
+    1 - w / P_max, in [0, 1] like the proximity terms, the default (docs/generation.md says why)."""
     max_attempts: int | None = None
     """Stop after this many attempts even if short of NUM (default: 10 x NUM + 20)."""
     action_noise: float = 0.0

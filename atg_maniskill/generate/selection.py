@@ -33,6 +33,9 @@ STRATEGIES = ("weighted", "random", "nearest_object", "nearest_robot")
 MANIP_PENALTIES = ("printed", "normalized")
 """The two readings of eq. 1 (see the module docstring)."""
 ManipPenalty = Literal["printed", "normalized"]
+DEFAULT_MANIP_PENALTY: ManipPenalty = "normalized"
+"""The reading the measurements support (docs/generation.md, "The default"): on cup hanging the
+printed reading's 1:1 generates 80 % against the normalized reading's 95 % (p = 0.002)."""
 EPS = 1e-3
 """epsilon of eq. 1: bounds the penalty at a singularity."""
 D_TRANS_MAX = 2 * kin.REACH
@@ -52,7 +55,7 @@ class Weights:
     lambda_prox: float = 1.0
     alpha: float = 1.0
     beta: float = 1.0
-    manip_penalty: ManipPenalty = "printed"
+    manip_penalty: ManipPenalty = DEFAULT_MANIP_PENALTY
 
 
 @dataclass
@@ -70,7 +73,7 @@ def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
     return float(np.arccos(np.clip((np.trace(R_a.T @ R_b) - 1) / 2, -1.0, 1.0)))
 
 
-def manipulability_penalty(w: float | np.ndarray, reading: ManipPenalty = "printed") -> float | np.ndarray:
+def manipulability_penalty(w: float | np.ndarray, reading: ManipPenalty) -> float | np.ndarray:
     """Eq. 1 of the Yoshikawa index ``w``, in the given reading."""
     if reading == "printed":
         return 1.0 / ((w + EPS) * kin.MANIPULABILITY_MAX)

@@ -24,6 +24,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from atg_maniskill.envs.spec import SpecError, task_names
+from atg_maniskill.generate.selection import DEFAULT_MANIP_PENALTY
 from atg_maniskill.inputs import InputError, read_json, require
 
 log = logging.getLogger(__name__)
@@ -215,12 +216,12 @@ def check_tasks(tasks: list[str]) -> None:
 
 
 def generation_job(task: str, strategy: str, num: int, lambda_manip: float = 1.0, lambda_prox: float = 1.0,
-                   manip_penalty: str = "printed", max_attempts: int | None = None) -> Job:
+                   manip_penalty: str = DEFAULT_MANIP_PENALTY, max_attempts: int | None = None) -> Job:
     """``num`` generated successes (seed 0) from the task's source demos and synth decomposition, in
     at most ``max_attempts`` attempts (default: generate's).
 
-    The params name the reading of eq. 1 and the attempt cap only when they are not the defaults, so
-    jobs cached before those settings existed keep their keys."""
+    The params name the reading of eq. 1 only when it is not ``printed`` (the reading of every job
+    cached before the setting existed), and the attempt cap only when set, so those jobs keep their keys."""
     params = dict(task=task, strategy=strategy, num=num, seed=0, lambda_manip=lambda_manip, lambda_prox=lambda_prox)
     if manip_penalty != "printed":
         params["manip_penalty"] = manip_penalty

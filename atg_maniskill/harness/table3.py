@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.generate.selection import TABLE3_RATIOS
+from atg_maniskill.generate.selection import DEFAULT_MANIP_PENALTY, TABLE3_RATIOS
 from atg_maniskill.harness.jobs import (HarnessConfig, cached_result, generation_job, policy_jobs, run_jobs,
                                         save_figure, success_percent, write_tables)
 from atg_maniskill.harness.table1 import REFERENCE
@@ -27,7 +27,7 @@ from atg_maniskill.stats import fisher_p, wilson_interval
 class Table3Config(HarnessConfig):
     """Reproduce Table III: weighted selection at seven lambda_1 : lambda_2 ratios."""
 
-    manip_penalty: Literal["printed", "normalized"] = "printed"
+    manip_penalty: Literal["printed", "normalized"] = DEFAULT_MANIP_PENALTY
     """Reading of eq. 1 at every ratio (docs/generation.md). 0:1 and 1:0 choose alike in both readings and
     share their jobs."""
     attempts: int | None = None

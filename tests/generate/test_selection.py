@@ -57,8 +57,8 @@ def choose(strategy, skills=CANDIDATES, w=Weights(), rng=None):
     return select(strategy, skills, T_W_O, T_W_TCP, Q_NOW, T_BASE_WORLD, rng or np.random.default_rng(0), w)
 
 
-@pytest.mark.parametrize("w", [Weights(), Weights(1, 2, 1, 1), Weights(5, 1, 2, 0.5),
-                               Weights(manip_penalty="normalized"), Weights(5, 1, 2, 0.5, "normalized")])
+@pytest.mark.parametrize("w", [Weights(manip_penalty="printed"), Weights(1, 2, 1, 1, "printed"),
+                               Weights(5, 1, 2, 0.5, "printed"), Weights(), Weights(5, 1, 2, 0.5, "normalized")])
 def test_weighted_picks_the_argmin_of_the_hand_computed_penalty(w):
     chosen, scored = choose("weighted", w=w)
     expected = [by_hand(s, w) for s in CANDIDATES]
@@ -81,14 +81,15 @@ def test_lambda_extremes_reduce_to_pure_manipulability_and_pure_proximity():
 
 
 def test_the_normalized_reading_lies_in_0_1_and_ranks_like_the_printed_one():
-    _, printed = choose("weighted")
+    _, printed = choose("weighted", w=Weights(manip_penalty="printed"))
     _, normalized = choose("weighted", w=Weights(manip_penalty="normalized"))
     a, b = (np.array([c.penalty["manip"] for c in scored]) for scored in (printed, normalized))
     assert (a > 7.8).all() and ((b >= 0) & (b <= 1)).all()
     assert list(np.argsort(a)) == list(np.argsort(b))  # both fall as the index w rises
     assert [c.penalty["w"] for c in printed] == [c.penalty["w"] for c in normalized]
     # so with manipulability alone, both readings pick the same candidate
-    assert choose("weighted", w=Weights(1, 0))[0].skill is choose("weighted", w=Weights(1, 0, manip_penalty="normalized"))[0].skill
+    assert choose("weighted", w=Weights(1, 0, manip_penalty="printed"))[0].skill is \
+        choose("weighted", w=Weights(1, 0, manip_penalty="normalized"))[0].skill
 
 
 def test_a_tool_roll_leaves_the_manipulability_penalty_unchanged():

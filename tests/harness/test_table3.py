@@ -54,7 +54,8 @@ def test_the_generation_side_runs_end_to_end_with_intervals_and_p_values(tmp_pat
     assert not list((tmp_path / "cache").glob("train/*"))
     jobs = [json.loads(p.read_text()) for p in (tmp_path / "cache").glob("generate/*/job.json")]
     assert sorted(j["params"].get("manip_penalty", "printed") for j in jobs) == ["normalized", "printed", "printed"]
-    printed = Table3Config(tasks=["button_pressing"], attempts=6, ratios=["0:1", "1:1", "1:0"], cache=tmp_path / "cache")
+    printed = Table3Config(tasks=["button_pressing"], attempts=6, ratios=["0:1", "1:1", "1:0"], cache=tmp_path / "cache",
+                           manip_penalty="printed")
     plan = table3_jobs(printed)
     assert sum(cached_result(gen, tmp_path / "cache") is not None for gen, _ in plan.values()) == 2  # only 1:1 is new
 
