@@ -161,9 +161,8 @@ def check_replayed(source_h5: Path, output_h5: Path, same_actions: bool, recorde
     return check
 
 
-def _output_path(args: Any, source_h5: Path) -> Path:
+def _output_path(args: Any, source_h5: Path, env_kwargs: dict[str, Any]) -> Path:
     """Where ManiSkill's tool saves: ``<stem>.<obs_mode>.<control_mode>.<sim_backend>.h5`` beside the source."""
-    env_kwargs = read_trajectory_json(source_h5.with_suffix(".json"))["env_info"]["env_kwargs"]
     obs_mode = args.obs_mode or env_kwargs.get("obs_mode", "state")
     control_mode = args.target_control_mode or env_kwargs.get("control_mode", "pd_joint_pos")
     backend = args.sim_backend or env_kwargs.get("sim_backend", "physx_cpu")
@@ -181,15 +180,16 @@ def replay(argv: list[str]) -> dict[str, Any] | None:
     source_h5 = Path(args.traj_path)
     if source_h5.suffix != ".h5" or not source_h5.is_file() or not source_h5.with_suffix(".json").is_file():
         raise ReplayError(f"{source_h5}: no trajectory file with its .json beside it (ManiSkill's format)")
-    read_trajectory_json(source_h5.with_suffix(".json"))  # a damaged json is one line, not the tool's traceback
+    # reads and checks the json first: a damaged one is one line, not the tool's traceback
     if note := upgrade_dataset_json(source_h5.with_suffix(".json")):
         log.warning("note: %s", note)
     replay_trajectory.main(args)
     if not args.save_traj:
         return None
     source_info = read_trajectory_json(source_h5.with_suffix(".json"))
-    output_h5 = _output_path(args, source_h5)
-    control_mode = source_info["env_info"]["env_kwargs"].get("control_mode", "pd_joint_pos")
+    env_kwargs = source_info["env_info"]["env_kwargs"]
+    output_h5 = _output_path(args, source_h5, env_kwargs)
+    control_mode = env_kwargs.get("control_mode", "pd_joint_pos")
     same_actions = args.target_control_mode in (None, control_mode)
     check = check_replayed(source_h5, output_h5, same_actions,
                            recorded_first=int(args.use_first_env_state or args.use_env_states))
