@@ -123,7 +123,7 @@ def _generate(argv: list[str]) -> int:
     stats = generate(cfg)
     failures = ", ".join(f"{k} {v}" for k, v in stats["failures"].items()) or "none"
     smooth = "n/a" if stats["smoothness_deg_s"] is None else f"{stats['smoothness_deg_s']:.1f} deg/s"
-    print(f"{cfg.task} {cfg.strategy}: {stats['successes']}/{stats['attempts']} attempts succeeded "
+    print(f"{cfg.task} {stats['method']} ({stats['strategy']}): {stats['successes']}/{stats['attempts']} attempts succeeded "
           f"({rate_text(stats['successes'], stats['attempts'])}); failures: {failures}; smoothness {smooth}; "
           f"written to {cfg.out or f'runs/{cfg.task}/{cfg.strategy}'}")
     return 0 if stats["successes"] >= cfg.num else 1

@@ -84,8 +84,24 @@ def build_library(spec: TaskSpec, demos_arrays: list[dict], segmentations: list[
     return entries, arrays
 
 
+def build_source_demos(spec: TaskSpec, demos_arrays: list[dict], segmentations: list[Segmentation]) -> dict:
+    """The whole source demos for ``source_demos.npz`` (name -> array), per demo ``i``:
+    ``demo<i>_tcp_cmd`` (T, 4, 4) world poses commanded, ``demo<i>_tcp_pose0`` (4, 4) the tcp measured
+    before the first action, ``demo<i>_gripper`` (T,), ``demo<i>_ends`` (K,) each subtask's end (action
+    index), and ``demo<i>_object_<name>`` (T+1, 4, 4) for every reference object."""
+    arrays = {}
+    for i, (ep, seg) in enumerate(zip(demos_arrays, segmentations)):
+        arrays[f"demo{i}_tcp_cmd"] = np.stack([pose_to_matrix(p) for p in ep["tcp_cmd"]])
+        arrays[f"demo{i}_tcp_pose0"] = pose_to_matrix(ep["tcp_pose"][0])
+        arrays[f"demo{i}_gripper"] = np.asarray(ep["gripper_cmd"], dtype=np.float64)
+        arrays[f"demo{i}_ends"] = np.asarray(seg.ends, dtype=np.int64)
+        for name in dict.fromkeys(sub.object for sub in spec.subtasks):
+            arrays[f"demo{i}_object_{name}"] = np.stack([pose_to_matrix(p) for p in ep["object_poses"][name]])
+    return arrays
+
+
 def write_skills(out: Path, *, prompt: str, code: str, segmentation: dict, entries: list[dict],
-                 arrays: dict, backend: str) -> None:
+                 arrays: dict, source_arrays: dict, backend: str) -> None:
     """All outputs of `atg decompose`, each written to a temporary name and renamed."""
     out.mkdir(parents=True, exist_ok=True)
 
@@ -94,9 +110,10 @@ def write_skills(out: Path, *, prompt: str, code: str, segmentation: dict, entri
         tmp.write_text(text)
         os.replace(tmp, out / name)
 
-    tmp = out / ".library.tmp.npz"
-    np.savez(tmp, **arrays)
-    os.replace(tmp, out / "library.npz")
+    for name, content in (("library.npz", arrays), ("source_demos.npz", source_arrays)):
+        tmp = out / f".{name}.tmp.npz"
+        np.savez(tmp, **content)
+        os.replace(tmp, out / name)
     put("prompt.txt", prompt)
     put("discriminators.py", code)
     put("segmentation.json", json.dumps(dict(backend=backend, demos=segmentation), indent=1) + "\n")

@@ -7,7 +7,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from atg_maniskill.decompose.library import ValidationError, build_library, segment, write_skills
+from atg_maniskill.decompose.library import (ValidationError, build_library, build_source_demos, segment,
+                                             write_skills)
 from atg_maniskill.decompose.sandbox import Sandbox, SandboxError
 from atg_maniskill.decompose.synth import load_demo_states, synthesize
 from atg_maniskill.decompose.vlm import VLMError, ask_vlm, build_prompt, pose_arrays
@@ -41,7 +42,8 @@ def segment_demos(code: str, spec: TaskSpec, demos: list[list[dict]]):
 
 
 def decompose(spec: TaskSpec, source: Path, out: Path, backend: str = "synth", vlm: VLMConfig | None = None) -> dict:
-    """Write ``out``/{prompt.txt, discriminators.py, segmentation.json, library.json, library.npz}."""
+    """Write ``out``/{prompt.txt, discriminators.py, segmentation.json, library.json, library.npz,
+    source_demos.npz}."""
     _, arrays = read_dataset(source)
     demos = load_demo_states(source)
     prompt = build_prompt(spec, len(demos))
@@ -73,5 +75,5 @@ def decompose(spec: TaskSpec, source: Path, out: Path, backend: str = "synth", v
                          free_space=[[(s.ends[k - 1] + 1) if k else 0, s.starts[k] - 1] for k in range(len(s.ends))])
                     for i, s in enumerate(segmentations)]
     write_skills(out, prompt=prompt, code=code, segmentation=segmentation, entries=entries, arrays=lib_arrays,
-                 backend=used)
+                 source_arrays=build_source_demos(spec, arrays, segmentations), backend=used)
     return dict(backend=used, note=note, demos=len(demos), skills=len(entries), segmentation=segmentation)

@@ -1,17 +1,22 @@
 """One trial-and-error attempt (paper IV-C): reset to a random scene, then for every subtask select a
-skill, adapt it to the object's pose, bridge to it, execute it, and check its discriminator.
+skill, adapt it to the object's pose, bridge to it, execute it, and (with ``checks``) check its
+discriminator.
 
-Execution goes through our IK to ``pd_joint_pos`` targets (``demos.expert.TcpDriver``); the recorded
-action of the paper is the commanded absolute tcp pose. Failure reasons: ``ik`` (no reachable
-candidate, or a pose on the way has no IK solution or needs a branch change), ``subtask:<name>``
-(its discriminator did not fire within ``SUBTASK_BUDGET_STEPS`` after the segment), ``timeout``
-(the episode step limit, or no task success within ``SUCCESS_BUDGET_STEPS`` after the last subtask).
+How each of those steps is done is set by ``AttemptOptions``, whose named bundles are the methods
+(``generate/methods.py``: ours, ``autotrialgen``, and ``mimicgen``). The recorded action of the paper is
+the commanded absolute tcp pose, whatever the executor (``generate/executors.py``). Failure reasons:
+``ik`` (no reachable candidate, or a pose on the way has no IK solution or needs a branch change: our
+executor and transitions only), ``subtask:<name>`` (its discriminator did not fire within
+``SUBTASK_BUDGET_STEPS`` after the segment; without checks, the first subtask whose discriminator never
+fired in the episode), ``timeout`` (the episode step limit, or no task success within
+``SUCCESS_BUDGET_STEPS`` after the last subtask).
 """
 
 from __future__ import annotations
 
 import gc
 from dataclasses import dataclass, field
+from typing import Literal
 
 import gymnasium as gym
 import numpy as np
@@ -22,27 +27,58 @@ from atg_maniskill.decompose.sandbox import Sandbox
 from atg_maniskill.decompose.state import recording_states
 from atg_maniskill.demos.collect import demo_env_kwargs
 from atg_maniskill.demos.dataset import Episode, reset_for_recording
-from atg_maniskill.demos.expert import ExecutionFailure, TcpDriver
+from atg_maniskill.demos.expert import ExecutionFailure
 from atg_maniskill.demos.sim_state import joint_velocities
 from atg_maniskill.envs.spec import TaskSpec
+from atg_maniskill.generate.executors import EXECUTORS, IkExecutor
+from atg_maniskill.generate.segments import contiguous_skill, draw_ends
 from atg_maniskill.generate.selection import Weights, adapt, rotation_angle, select
-from atg_maniskill.generate.skills import SkillLibrary
-from atg_maniskill.generate.transition import plan_transition
+from atg_maniskill.generate.skills import LibraryError, SkillLibrary
+from atg_maniskill.generate.transition import interpolate_transition, plan_transition
 
 SUBTASK_BUDGET_STEPS = 20
 """Control steps (1 s) the subtask's discriminator may still take to fire after its segment ends."""
 SUCCESS_BUDGET_STEPS = 40
-"""Control steps (2 s) the task may take to succeed after the last subtask (objects settling)."""
+"""Control steps (2 s) the task may take to succeed after the last subtask (objects settling). Our
+source demos end at their first successful step, where a teleoperated demo runs on a little; both
+methods hold the last pose this long for that reason."""
 
 
 @dataclass(frozen=True)
 class AttemptOptions:
-    """Everything an attempt depends on besides its seed (picklable: sent to workers)."""
+    """Everything an attempt depends on besides its seed (picklable: sent to workers). The defaults
+    are our method, ``autotrialgen``; ``generate/methods.py`` names the bundles and cites MimicGen's."""
 
     strategy: str = "weighted"
+    """Skill selection (``selection.STRATEGIES``)."""
+    select_per_subtask: bool = True
+    """Select for every subtask; False: select a source demo for the first subtask and use its
+    segments for all the others (MimicGen's ``select_src_per_subtask=False``)."""
     weights: Weights = Weights()
+    segments: Literal["object_centric", "contiguous"] = "object_centric"
+    """object_centric: the library's skills, free-space approach cut off (ours); contiguous: the whole
+    source demo cut at the subtask ends, approach included (MimicGen's, ``generate/segments.py``)."""
+    term_offset: tuple[int, int] = (0, 0)
+    """Contiguous segments: each non-final end moves later by a uniform draw from this range (steps)."""
+    transition: Literal["ruckig", "interpolate"] = "ruckig"
+    """ruckig: our jerk-limited line timed from the joint limits, with a retreat; interpolate: MimicGen's
+    fixed number of interpolated steps from the last target pose."""
+    interpolation_steps: int = 5
+    """interpolate: poses strictly between the last target and the segment's first (MimicGen's
+    ``num_interpolation_steps``)."""
+    fixed_steps: int = 0
+    """interpolate: steps then held at the segment's first pose (MimicGen's ``num_fixed_steps``)."""
     action_noise: float = 0.0
+    """Std of Gaussian noise on each segment step's command, in MimicGen's normalized units
+    (x 0.05 m, x 0.5 rad per component; ``executors.POS_CLIP``/``ROT_CLIP``); never in transitions."""
+    executor: Literal["ik", "clipped_delta"] = "ik"
+    """ik: our IK, aborting on a branch change; clipped_delta: MimicGen's clipped deltas from the
+    measured pose (``generate/executors.py``)."""
+    checks: bool = True
+    """Check each subtask's discriminator after its segment and stop the attempt when it does not
+    fire (ours); False: run every segment to its end and judge only the task (MimicGen's)."""
     speed_scale: float = 0.5
+    """ruckig transitions: fraction of the UR10's joint speed (and its square/cube of acceleration/jerk)."""
     randomize_dynamics: bool = True
 
 
@@ -71,6 +107,9 @@ class Attempter:
     """Owns one env and one discriminator sandbox; runs attempts one after another."""
 
     def __init__(self, spec: TaskSpec, library: SkillLibrary, options: AttemptOptions):
+        if options.segments == "contiguous" and not library.sources:
+            raise LibraryError(f"{library.folder}: contiguous segments need the whole source demos "
+                               f"(source_demos.npz); run `atg decompose {spec.name}` again")
         self.spec, self.library, self.options = spec, library, options
         # Generation records the simulator's state and never reads an observation or a reward, so
         # the env builds neither: that is a third of a button step. Neither mode touches the
@@ -93,9 +132,9 @@ class Attempter:
         """Attempt ``index`` of a run, on the scene of ``seed``; never raises ``ExecutionFailure``."""
         outcome = Outcome(index, seed, success=False)
         reset_options = reset_for_recording(self.env, seed)
-        driver = TcpDriver(self.env, self.flag_keys)
+        driver = EXECUTORS[self.options.executor](self.env, self.flag_keys)
         try:
-            self._execute(driver, outcome, np.random.default_rng([seed, 1]))
+            self._execute(driver, outcome, seed)
         except ExecutionFailure as e:
             outcome.reason, outcome.detail = e.reason, str(e)
         outcome.steps = len(driver.rec.actions)
@@ -107,51 +146,61 @@ class Attempter:
                           extra=dict(attempt=index, skills=outcome.skills, strategy=self.options.strategy))
         return outcome, episode
 
-    def _execute(self, driver: TcpDriver, outcome: Outcome, rng: np.random.Generator) -> None:
+    def _execute(self, driver: IkExecutor, outcome: Outcome, seed: int) -> None:
         opts, dt = self.options, 1.0 / self.env.unwrapped.control_freq
-        gripper = None
-
-        def noisy(poses: np.ndarray) -> np.ndarray:
-            if opts.action_noise > 0:
-                poses = poses.copy()
-                poses[:, :3, 3] += rng.normal(0.0, opts.action_noise, (len(poses), 3))
-            return poses
-
+        # One random stream per purpose, so that adding one (noise, offsets) leaves the others' draws alone.
+        select_rng = np.random.default_rng([seed, 1])
+        offset_rng, noise_rng = np.random.default_rng([seed, 2]), np.random.default_rng([seed, 3])
+        ends = draw_ends(self.library.sources, opts.term_offset, offset_rng) if opts.segments == "contiguous" else None
+        gripper, demo = None, None
+        T_last_target = driver.T_cmd
         for k, sub in enumerate(self.spec.subtasks):
             T_W_O = driver.object_world(sub.object)  # observed when the subtask starts (A3)
-            chosen, candidates = select(opts.strategy, self.library.candidates(k), T_W_O, driver.T_cmd, driver.q,
-                                        driver.T_base_world, rng, opts.weights)
+            skills = (self.library.candidates(k) if ends is None else
+                      [contiguous_skill(self.library, i, k, ends) for i in range(len(self.library.sources))])
+            if demo is not None:
+                skills = [s for s in skills if s.demo == demo]
+            chosen, candidates = select(opts.strategy, skills, T_W_O, driver.T_cmd, driver.q,
+                                        driver.T_base_world, select_rng, opts.weights)
             outcome.penalties.append({c.skill.key: c.penalty for c in candidates if c.penalty is not None})
             if chosen is None:
                 raise ExecutionFailure("ik", f"no candidate for {sub.name} is reachable")
+            if not opts.select_per_subtask:
+                demo = chosen.skill.demo
             outcome.skills.append(chosen.skill.key)
             outcome.transitions.append(dict(
                 trans_m=round(float(np.linalg.norm(chosen.T_W_start[:3, 3] - driver.T_cmd[:3, 3])), 5),
                 rot_deg=round(float(np.degrees(rotation_angle(chosen.T_W_start[:3, :3], driver.T_cmd[:3, :3]))), 3)))
             poses, grip = adapt(chosen.skill, T_W_O), chosen.skill.gripper
             hold_gripper = grip[0] if gripper is None else gripper
-            transition = plan_transition(driver.T_cmd, poses[0], driver.q, driver.T_base_world, dt, opts.speed_scale)
-            driver.follow(noisy(transition), hold_gripper)
+            if opts.transition == "interpolate":
+                transition = interpolate_transition(T_last_target, poses[0], opts.interpolation_steps, opts.fixed_steps)
+            else:
+                transition = plan_transition(driver.T_cmd, poses[0], driver.q, driver.T_base_world, dt, opts.speed_scale)
+            driver.track(transition, hold_gripper)
             start = len(driver.rec.actions)
             if not driver.done:
-                driver.follow(noisy(poses), grip)
-            gripper = float(grip[-1])
+                noise = noise_rng.normal(0.0, opts.action_noise, (len(poses), 6)) if opts.action_noise > 0 else None
+                driver.track(poses, grip, noise)
+            gripper, T_last_target = float(grip[-1]), poses[-1]
             if driver.done:
                 outcome.success = True
                 return
-            if not self._fired(driver, k, start, poses[-1], gripper):
+            if opts.checks and not self._fired(driver, k, start, poses[-1], gripper):
                 raise ExecutionFailure(f"subtask:{sub.name}", f"its discriminator did not fire within "
                                        f"{SUBTASK_BUDGET_STEPS} steps of the segment's end")
             if driver.done:
                 outcome.success = True
                 return
-        driver.follow(noisy(np.repeat(driver.T_cmd[None], SUCCESS_BUDGET_STEPS, axis=0)), gripper)
+        driver.track(np.repeat(T_last_target[None], SUCCESS_BUDGET_STEPS, axis=0), gripper)
         if driver.done:
             outcome.success = True
             return
+        if not opts.checks and (unmet := self._first_unmet(driver)) is not None:
+            raise ExecutionFailure(f"subtask:{unmet}", "its discriminator never fired in the episode")
         raise ExecutionFailure("timeout", f"no task success within {SUCCESS_BUDGET_STEPS} steps of the last subtask")
 
-    def _fired(self, driver: TcpDriver, k: int, start: int, T_hold: np.ndarray, gripper: float) -> bool:
+    def _fired(self, driver: IkExecutor, k: int, start: int, T_hold: np.ndarray, gripper: float) -> bool:
         """Subtask ``k``'s discriminator fires on a state of its segment, or while holding the last pose."""
         rec = driver.rec
         if self.sandbox.evaluate(recording_states(rec, self.objects, start, len(rec.actions)))[:, k].any():
@@ -163,13 +212,25 @@ class Attempter:
                 return True
         return False
 
+    def _first_unmet(self, driver: IkExecutor) -> str | None:
+        """Without checks: the first subtask whose discriminator never fired (in order) in the episode."""
+        rec = driver.rec
+        flags = self.sandbox.evaluate(recording_states(rec, self.objects, 0, len(rec.actions)))
+        start = 0
+        for k, sub in enumerate(self.spec.subtasks):
+            hits = np.flatnonzero(flags[start:, k])
+            if len(hits) == 0:
+                return sub.name
+            start += int(hits[0])
+        return None
+
 
 def lean_env_kwargs(randomize_dynamics: bool) -> dict:
     """``demo_env_kwargs`` without observations or rewards: what attempts run in."""
     return dict(demo_env_kwargs(randomize_dynamics), obs_mode="none", reward_mode="none")
 
 
-def _velocity_changes(driver: TcpDriver, env) -> np.ndarray:
+def _velocity_changes(driver: IkExecutor, env) -> np.ndarray:
     """|qdot_{t+1} - qdot_t| over the arm joints, per step (deg/s), from the simulator's joint
     velocities."""
     name = env.agent.robot.name

@@ -13,6 +13,7 @@ from tqdm import tqdm
 from atg_maniskill.demos.collect import demo_env_kwargs
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.generate.attempt import AttemptOptions
+from atg_maniskill.generate.methods import method_options
 from atg_maniskill.generate.selection import DEFAULT_MANIP_PENALTY, Weights
 from atg_maniskill.generate.skills import load_library
 from atg_maniskill.generate.store import RunStore, run_stats, settle
@@ -27,8 +28,32 @@ class GenerateConfig:
     """Task name (a file stem in tasks/)."""
     num: int = 500
     """Successful demonstrations to keep."""
-    strategy: Literal["weighted", "random", "nearest_object", "nearest_robot"] = "weighted"
-    """Skill selection: weighted manipulability (eq. 1-5), or MimicGen's random / nearest-neighbour."""
+    method: Literal["autotrialgen", "mimicgen"] = "autotrialgen"
+    """Named bundle of generation settings (generate/methods.py, docs/generation.md): ours, or MimicGen's
+    as its code does it. The settings below, when given, replace the method's."""
+    strategy: Literal["weighted", "random", "nearest_object", "nearest_robot"] | None = None
+    """Skill selection: weighted manipulability (eq. 1-5), or MimicGen's random / nearest-neighbour
+    (default: the method's, weighted / random)."""
+    select_per_subtask: bool | None = None
+    """Select for every subtask (autotrialgen), or once per episode for all subtasks (mimicgen)."""
+    segments: Literal["object_centric", "contiguous"] | None = None
+    """object_centric: the library's skills (autotrialgen); contiguous: whole source demos cut at the
+    subtask ends, approach included (mimicgen)."""
+    term_offset: tuple[int, int] | None = None
+    """Contiguous segments: range (steps, inclusive) of the random delay of each non-final subtask end
+    (autotrialgen 0 0, mimicgen 10 20)."""
+    transition: Literal["ruckig", "interpolate"] | None = None
+    """ruckig: jerk-limited line timed from the joint limits (autotrialgen); interpolate: a fixed step
+    count from the last target pose (mimicgen)."""
+    interpolation_steps: int | None = None
+    """interpolate: interpolated poses per transition (mimicgen: 5)."""
+    fixed_steps: int | None = None
+    """interpolate: steps held at the segment's first pose after them (mimicgen: 0)."""
+    executor: Literal["ik", "clipped_delta"] | None = None
+    """ik: our IK, a branch change fails the attempt (autotrialgen); clipped_delta: deltas from the
+    measured pose clipped to 0.05 m / 0.5 rad per step (mimicgen)."""
+    checks: bool | None = None
+    """Check each subtask's discriminator and stop when it fails (autotrialgen), or judge only the task (mimicgen)."""
     seed: int = 0
     """Attempt i resets the scene with seed SEED + i."""
     workers: int = 1
@@ -46,10 +71,12 @@ class GenerateConfig:
     1 - w / P_max, in [0, 1] like the proximity terms, the default (docs/generation.md says why)."""
     max_attempts: int | None = None
     """Stop after this many attempts even if short of NUM (default: 10 x NUM + 20)."""
-    action_noise: float = 0.0
-    """Std (m) of Gaussian noise added to every commanded tcp position (MimicGen uses noise too)."""
-    speed_scale: float = 0.5
-    """Fraction of the UR10's joint speed (and its square/cube of acceleration/jerk) transitions use."""
+    action_noise: float | None = None
+    """Std of Gaussian noise on every segment step's command in MimicGen's normalized units (x 0.05 m,
+    x 0.5 rad per axis), never in transitions (autotrialgen 0, mimicgen 0.05)."""
+    speed_scale: float | None = None
+    """ruckig transitions: fraction of the UR10's joint speed (and its square/cube of acceleration/jerk)
+    (default 0.5)."""
     dynamics: bool = True
     """Randomize object friction and mass per attempt within the spec's ranges."""
     videos: int = 0
@@ -59,7 +86,7 @@ class GenerateConfig:
     skills: Path | None = None
     """Skill library folder (default runs/<task>/skills)."""
     out: Path | None = None
-    """Output folder (default runs/<task>/<strategy>)."""
+    """Output folder (default runs/<task>/<strategy> for autotrialgen, runs/<task>/<method> otherwise)."""
     progress: bool = True
     """Show a progress bar."""
 
@@ -68,6 +95,16 @@ def _backend(cfg: GenerateConfig, library, options: AttemptOptions) -> Backend:
     if cfg.ray_address:
         return RayPool(cfg.ray_address, cfg.workers, cfg.task, library, options)
     return local_pool(cfg.workers, cfg.task, library, options)
+
+
+def generation_options(cfg: GenerateConfig) -> AttemptOptions:
+    """The method's settings with the ones given on the command line in their place."""
+    return method_options(cfg.method, strategy=cfg.strategy, select_per_subtask=cfg.select_per_subtask,
+                          weights=Weights(cfg.lambda_manip, cfg.lambda_prox, cfg.alpha, cfg.beta, cfg.manip_penalty),
+                          segments=cfg.segments, term_offset=cfg.term_offset, transition=cfg.transition,
+                          interpolation_steps=cfg.interpolation_steps, fixed_steps=cfg.fixed_steps,
+                          action_noise=cfg.action_noise, executor=cfg.executor, checks=cfg.checks,
+                          speed_scale=cfg.speed_scale, randomize_dynamics=cfg.dynamics)
 
 
 def generate(cfg: GenerateConfig) -> dict:
@@ -79,11 +116,13 @@ def generate(cfg: GenerateConfig) -> dict:
         raise ValueError(f"--workers must be at least 1, got {cfg.workers}")
     if min(cfg.lambda_manip, cfg.lambda_prox, cfg.alpha, cfg.beta) < 0:
         raise ValueError("--lambda-manip, --lambda-prox, --alpha and --beta must not be negative")
+    if cfg.term_offset is not None and not 0 <= cfg.term_offset[0] <= cfg.term_offset[1]:
+        raise ValueError(f"--term-offset needs 0 <= low <= high, got {cfg.term_offset[0]} {cfg.term_offset[1]}")
+    if min(cfg.interpolation_steps or 0, cfg.fixed_steps or 0, cfg.action_noise or 0) < 0:
+        raise ValueError("--interpolation-steps, --fixed-steps and --action-noise must not be negative")
     library = load_library(cfg.skills or Path(f"runs/{cfg.task}/skills"), spec)
-    options = AttemptOptions(cfg.strategy, Weights(cfg.lambda_manip, cfg.lambda_prox, cfg.alpha, cfg.beta,
-                                                           cfg.manip_penalty),
-                             cfg.action_noise, cfg.speed_scale, cfg.dynamics)
-    out = cfg.out or Path(f"runs/{cfg.task}/{cfg.strategy}")
+    options = generation_options(cfg)
+    out = cfg.out or Path(f"runs/{cfg.task}/{options.strategy if cfg.method == 'autotrialgen' else cfg.method}")
     max_attempts = cfg.max_attempts or 10 * cfg.num + 20
     store = RunStore(out, dict(task=cfg.task, env_id=spec.env_id, seed=cfg.seed, library=library.digest,
                                **asdict(options)))
@@ -106,7 +145,7 @@ def generate(cfg: GenerateConfig) -> dict:
     for i in chosen:
         for key in outcomes[i]["skills"]:
             used[key] = used.get(key, 0) + 1
-    stats = dict(task=cfg.task, strategy=cfg.strategy, seed=cfg.seed, num=cfg.num,
+    stats = dict(task=cfg.task, method=cfg.method, strategy=options.strategy, seed=cfg.seed, num=cfg.num,
                  **run_stats([outcomes[i] for i in range(counted)]),
                  wall_s=round(store.wall_time(), 2), workers=cfg.workers,
                  backend="ray" if cfg.ray_address else "local", skills_used=dict(sorted(used.items())),
@@ -124,7 +163,7 @@ def _run_attempts(cfg: GenerateConfig, store: RunStore, outcomes: dict[int, dict
     """Keep the backend busy with the lowest attempts not yet committed until the run is decided."""
     in_flight: set[int] = set()
     successes = sum(o["success"] for o in outcomes.values())
-    bar = tqdm(total=cfg.num, initial=min(successes, cfg.num), desc=f"{cfg.task} {cfg.strategy}", unit="demo",
+    bar = tqdm(total=cfg.num, initial=min(successes, cfg.num), desc=f"{cfg.task} {cfg.method}", unit="demo",
                disable=not cfg.progress)
     try:
         while settle(outcomes, cfg.num, max_attempts) is None:

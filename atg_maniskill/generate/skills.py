@@ -34,11 +34,24 @@ class Skill:
 
 
 @dataclass(frozen=True)
+class SourceDemo:
+    """One whole source demo, for MimicGen's contiguous segments (``generate/segments.py``)."""
+
+    tcp_cmd: np.ndarray  # (T, 4, 4) commanded world tcp poses, one per action
+    tcp_pose0: np.ndarray  # (4, 4) the tcp measured before the first action
+    gripper: np.ndarray  # (T,)
+    ends: np.ndarray  # (K,) each subtask's end (action index at which its discriminator fired)
+    object_poses: dict[str, np.ndarray]  # reference object -> (T+1, 4, 4) world poses
+
+
+@dataclass(frozen=True)
 class SkillLibrary:
     folder: Path
     skills: tuple[Skill, ...]
     discriminators: str  # the discriminator source code
-    digest: str  # content hash of library.json, library.npz and discriminators.py
+    digest: str  # content hash of the library's files
+    sources: tuple[SourceDemo, ...] = ()
+    """The whole source demos (``source_demos.npz``); empty for a library decomposed before they were kept."""
 
     def candidates(self, subtask: int) -> list[Skill]:
         return [s for s in self.skills if s.subtask == subtask]
@@ -52,7 +65,8 @@ def load_library(folder: Path, spec: TaskSpec) -> SkillLibrary:
     if missing:
         raise LibraryError(f"no skill library in {folder} (missing {', '.join(missing)}); "
                            f"run `atg decompose {spec.name}` first")
-    digest = hashlib.sha256(b"".join(f.read_bytes() for f in files)).hexdigest()[:16]
+    source_file = folder / "source_demos.npz"
+    digest = hashlib.sha256(b"".join(f.read_bytes() for f in files + [source_file] if f.is_file())).hexdigest()[:16]
     index = read_json(files[0], LibraryError)
     require(index, files[0], {"skills": list}, LibraryError)
     skills = []
@@ -84,4 +98,31 @@ def load_library(folder: Path, spec: TaskSpec) -> SkillLibrary:
     for k, sub in enumerate(spec.subtasks):
         if not any(s.subtask == k for s in skills):
             raise LibraryError(f"{folder}: no skill for subtask {k} ({sub.name})")
-    return SkillLibrary(folder, tuple(skills), files[2].read_text(), digest)
+    sources = _load_sources(source_file, spec, 1 + max(s.demo for s in skills)) if source_file.is_file() else ()
+    return SkillLibrary(folder, tuple(skills), files[2].read_text(), digest, sources)
+
+
+def _load_sources(path: Path, spec: TaskSpec, demos: int) -> tuple[SourceDemo, ...]:
+    arrays = read_npz(path, LibraryError)
+    objects = list(dict.fromkeys(sub.object for sub in spec.subtasks))
+    sources = []
+    for i in range(demos):
+        names = ["tcp_cmd", "tcp_pose0", "gripper", "ends"] + [f"object_{o}" for o in objects]
+        missing = [n for n in names if f"demo{i}_{n}" not in arrays]
+        if missing:
+            raise LibraryError(f"{path}: demo {i} lacks {', '.join(missing)}")
+        a = {n: arrays[f"demo{i}_{n}"] for n in names}
+        T = len(a["tcp_cmd"])
+        shapes = dict(tcp_cmd=(T, 4, 4), tcp_pose0=(4, 4), gripper=(T,), ends=(len(spec.subtasks),),
+                      **{f"object_{o}": (T + 1, 4, 4) for o in objects})
+        for n, shape in shapes.items():
+            if a[n].shape != shape:
+                raise LibraryError(f"{path}: demo{i}_{n} has shape {a[n].shape}, expected {shape}")
+            if not np.isfinite(a[n]).all():
+                raise LibraryError(f"{path}: demo{i}_{n} holds NaN or inf")
+        ends = a["ends"]
+        if T == 0 or (np.diff(ends) <= 0).any() or ends[0] < 0 or ends[-1] >= T:
+            raise LibraryError(f"{path}: demo{i}_ends {ends.tolist()} do not increase within its {T} steps")
+        sources.append(SourceDemo(a["tcp_cmd"], a["tcp_pose0"], a["gripper"], ends.astype(int),
+                                  {o: a[f"object_{o}"] for o in objects}))
+    return tuple(sources)

@@ -41,7 +41,9 @@ class RunConfigError(InputError):
     """The output folder holds a run made with other settings."""
 
 
-SETTINGS_ADDED_LATER = {("weights", "manip_penalty"): "printed"}
+SETTINGS_ADDED_LATER = {("weights", "manip_penalty"): "printed", ("select_per_subtask",): True,
+                        ("segments",): "object_centric", ("term_offset",): [0, 0], ("transition",): "ruckig",
+                        ("interpolation_steps",): 5, ("fixed_steps",): 0, ("executor",): "ik", ("checks",): True}
 """Settings that ``run.json`` files written before they existed lack, with the value every such run had."""
 
 
@@ -66,7 +68,7 @@ class RunStore:
     def __init__(self, out: Path, config: dict[str, Any]):
         self.out = Path(out)
         self.attempts = self.out / "attempts"
-        self.config = config
+        self.config = config = json.loads(json.dumps(config))  # as run.json will hold it (tuples as lists)
         existing = self.out / "run.json"
         if existing.is_file():
             old = _with_later_settings(read_json(existing, RunConfigError))

@@ -1,4 +1,6 @@
-"""Transitions between skills (paper IV-C-3): a straight tcp line with slerped orientation from the
+"""Transitions between skills (paper IV-C-3), ours and MimicGen's.
+
+Ours (``plan_transition``): a straight tcp line with slerped orientation from the
 current pose to the next skill's initiation pose, timed by ruckig.
 
 The path is fixed in Cartesian space; ruckig times the path parameter s in [0, 1] (one degree of
@@ -12,6 +14,10 @@ One addition to the paper's single line: a transition that starts lower than ``C
 retreats straight up to it. Decomposed segments end where their discriminator fires -- for a place,
 with the gripper just opened inside the container -- and a single line from there to the next
 object would drag the fingers through the container's wall and the clutter beside it.
+
+MimicGen's (``interpolate_transition``): the same line and slerp, but always in a fixed number of
+steps (``num_interpolation_steps``, then ``num_fixed_steps`` holding the segment's first pose;
+``mimicgen/datagen/waypoint.py``, ``WaypointTrajectory.merge``), whatever the distance, and no retreat.
 """
 
 from __future__ import annotations
@@ -41,6 +47,14 @@ def cartesian_path(T_from: np.ndarray, T_to: np.ndarray, s: np.ndarray) -> np.nd
     T[:, :3, :3] = Slerp([0.0, 1.0], rots)(np.clip(s, 0.0, 1.0)).as_matrix()
     T[:, :3, 3] = (1 - s)[:, None] * T_from[:3, 3] + s[:, None] * T_to[:3, 3]
     return T
+
+
+def interpolate_transition(T_from: np.ndarray, T_to: np.ndarray, steps: int, fixed_steps: int = 0) -> np.ndarray:
+    """MimicGen's transition: ``steps`` poses evenly spaced strictly between ``T_from`` and ``T_to``,
+    then ``fixed_steps`` copies of ``T_to``: (steps + fixed_steps, 4, 4). The segment that follows
+    starts at ``T_to`` itself, as MimicGen's merge makes the segment's first pose the interpolation's last."""
+    s = np.arange(1, steps + 1) / (steps + 1)
+    return np.concatenate([cartesian_path(T_from, T_to, s), np.repeat(T_to[None], fixed_steps, axis=0)])
 
 
 def plan_transition(T_from: np.ndarray, T_to: np.ndarray, q_from: np.ndarray, T_base_world: np.ndarray,
