@@ -185,10 +185,11 @@ def _harness(name: str, argv: list[str]) -> int:
 
 
 HARNESS_COMMANDS = {
-    "table1": "Reproduce Table I: policy, generation and smoothness for random vs weighted selection.",
+    "table1": "Reproduce Table I: policy, generation and smoothness for the mimicgen vs autotrialgen methods.",
     "table2": "Table II as a simulation proxy: Table I's policies in a held-out twin (dynamics, pose noise).",
     "table3": "Reproduce Table III: the lambda_1 : lambda_2 ablation of weighted selection.",
     "fig5": "Fig. 5: policy success against data scale, generated vs expert demos.",
+    "ablation": "Selection {random, weighted} x pipeline {MimicGen's, ours}: which part of the gain comes from which.",
 }
 
 

@@ -56,3 +56,22 @@ def bootstrap_difference_p(a: list[list[bool]], b: list[list[bool]], resamples: 
     if np.all(diffs == 0):
         return observed, 1.0
     return observed, float(min(1.0, 2 * min(np.mean(diffs <= 0), np.mean(diffs >= 0))))
+
+
+def mean_interval(values: list[float] | np.ndarray, confidence: float = 0.95) -> tuple[float, float, float]:
+    """(mean, low, high): the mean with its Student-t interval; the interval is (nan, nan) below two values."""
+    x = np.asarray(values, dtype=float)
+    if len(x) == 0:
+        return math.nan, math.nan, math.nan
+    mean = float(x.mean())
+    if len(x) < 2:
+        return mean, math.nan, math.nan
+    half = float(stats.t.ppf(0.5 + confidence / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
+    return mean, mean - half, mean + half
+
+
+def welch_p(a: list[float] | np.ndarray, b: list[float] | np.ndarray) -> float:
+    """Two-sided p-value of Welch's t-test that two means are equal (nan below two values each)."""
+    if min(len(a), len(b)) < 2:
+        return math.nan
+    return float(stats.ttest_ind(np.asarray(a, float), np.asarray(b, float), equal_var=False).pvalue)

@@ -1,5 +1,7 @@
 """The intervals and tests against cases computed by hand."""
 
+import math
+
 import pytest
 
 from atg_maniskill.stats import bootstrap_difference_p, fisher_p, rate_text, wilson_interval
@@ -29,3 +31,15 @@ def test_the_bootstrap_finds_no_difference_between_equal_groups_and_a_clear_one_
 def test_rate_text_reads_like_a_report():
     assert rate_text(85, 100) == "85 % [77, 91], n = 100"
     assert rate_text(0, 0) == "n = 0"
+
+
+def test_the_mean_interval_and_welchs_test_match_hand_computed_cases():
+    from atg_maniskill.stats import mean_interval, welch_p
+
+    # values 1..5: mean 3, sd sqrt(2.5), t(0.975, 4) = 2.776445 -> half width 2.776445 * 1.581139 / sqrt(5) = 1.963243
+    mean, low, high = mean_interval([1, 2, 3, 4, 5])
+    assert mean == 3 and low == pytest.approx(3 - 1.963243, abs=1e-6) and high == pytest.approx(3 + 1.963243, abs=1e-6)
+    assert mean_interval([7.0])[0] == 7.0 and math.isnan(mean_interval([7.0])[1])
+    # Welch: a = 1..5, b = 3..7 -> t = -2 / sqrt(0.5 + 0.5) = -2, df = 8, two-sided p = 0.080516
+    assert welch_p([1, 2, 3, 4, 5], [3, 4, 5, 6, 7]) == pytest.approx(0.080516, abs=1e-6)
+    assert math.isnan(welch_p([1.0], [2.0, 3.0]))

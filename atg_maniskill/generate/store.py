@@ -29,7 +29,7 @@ import numpy as np
 from atg_maniskill.demos.dataset import Episode, publish_dataset, upgrade_episode_meta, write_dataset
 from atg_maniskill.generate.attempt import Outcome
 from atg_maniskill.inputs import InputError, read_json, require
-from atg_maniskill.stats import wilson_interval
+from atg_maniskill.stats import mean_interval, wilson_interval
 
 log = logging.getLogger(__name__)
 
@@ -179,6 +179,12 @@ class RunStore:
             return None
 
 
+def committed_outcomes(out: Path) -> list[dict]:
+    """A finished run's committed outcomes in attempt order (read only; ``RunStore.done`` checks them)."""
+    return sorted((read_json(f) for f in (Path(out) / "attempts").glob("*.json") if f.stem.isdigit()),
+                  key=lambda o: o["index"])
+
+
 def settle(outcomes: dict[int, dict], num: int, max_attempts: int) -> tuple[list[int], int] | None:
     """If the committed outcomes decide the run: (the first ``num`` successes' indices, attempts
     counted); the run is decided once attempts 0..m are all committed and hold ``num`` successes,
@@ -194,20 +200,34 @@ def settle(outcomes: dict[int, dict], num: int, max_attempts: int) -> tuple[list
     return chosen, max_attempts
 
 
+def smoothness(vel_change_deg_s: np.ndarray) -> float:
+    """The paper's smoothness: the mean of the largest ``SMOOTHNESS_TOP_FRACTION`` of the joint-velocity
+    changes |qdot_{t+1} - qdot_t| (norm over the six arm joints, deg/s, between consecutive 50 ms
+    control steps)."""
+    top = np.sort(vel_change_deg_s)[::-1][:max(1, int(np.ceil(SMOOTHNESS_TOP_FRACTION * len(vel_change_deg_s))))]
+    return float(top.mean())
+
+
 def run_stats(outcomes: list[dict]) -> dict[str, Any]:
     """attempts, successes, success_rate with its 95 % Wilson interval, failures by reason,
-    smoothness_deg_s, sim_steps."""
+    smoothness_deg_s (pooled over every successful step), smoothness per successful episode with
+    its mean and 95 % interval, sim_steps."""
     failures: dict[str, int] = {}
     for o in outcomes:
         if not o["success"]:
             failures[o["reason"]] = failures.get(o["reason"], 0) + 1
     changes = np.concatenate([np.asarray(o["vel_change_deg_s"], dtype=float) for o in outcomes if o["success"]]
                              or [np.zeros(0)])
-    top = np.sort(changes)[::-1][:max(1, int(np.ceil(SMOOTHNESS_TOP_FRACTION * len(changes))))]
+    per_episode = [round(smoothness(np.asarray(o["vel_change_deg_s"], dtype=float)), 3) for o in outcomes
+                   if o["success"] and len(o["vel_change_deg_s"])]
+    mean, low, high = mean_interval(per_episode)
     successes = sum(o["success"] for o in outcomes)
     return dict(attempts=len(outcomes), successes=successes,
                 success_rate=successes / len(outcomes) if outcomes else 0.0,
                 success_ci95=list(wilson_interval(successes, len(outcomes))),
                 failures=dict(sorted(failures.items())),
-                smoothness_deg_s=float(top.mean()) if len(changes) else None,
+                smoothness_deg_s=smoothness(changes) if len(changes) else None,
+                smoothness_episode_mean=None if not per_episode else mean,
+                smoothness_episode_ci95=None if len(per_episode) < 2 else [low, high],
+                smoothness_per_episode=per_episode,
                 sim_steps=int(sum(o["steps"] for o in outcomes)))

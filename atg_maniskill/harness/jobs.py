@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
@@ -56,7 +57,7 @@ class JobError(RuntimeError):
     """A harness job failed; the message names it and ends with its last error line."""
 
 
-OUTPUTS = {"skills": ("skills/library.json", "source/trajectory.h5"), "expert": ("trajectory.h5", "trajectory.json"),
+OUTPUTS = {"skills": ("skills/library.json", "skills/source_demos.npz", "source/trajectory.h5"), "expert": ("trajectory.h5", "trajectory.json"),
            "generate": ("trajectory.h5", "trajectory.json", "stats.json"),
            "train": ("policy.safetensors", "config.json"), "evaluate": ("eval.json",)}
 """The files each kind of job leaves: a cache entry without them is not a result."""
@@ -108,7 +109,8 @@ def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
         stats = generate(GenerateConfig(p["task"], num=p["num"], strategy=p["strategy"], seed=p["seed"],
                                         lambda_manip=p["lambda_manip"], lambda_prox=p["lambda_prox"],
                                         manip_penalty=p.get("manip_penalty", "printed"),
-                                        max_attempts=p.get("max_attempts"), workers=workers,
+                                        max_attempts=p.get("max_attempts"), method=p.get("method", "autotrialgen"),
+                                        **p.get("settings", {}), workers=workers,
                                         skills=job.needs[0].folder(cache) / "skills", out=out, progress=False))
         result = {k: stats[k] for k in ("attempts", "successes", "success_rate", "smoothness_deg_s", "failures")}
     elif job.kind == "train":
@@ -194,6 +196,14 @@ def with_averaged_row(table: pd.DataFrame, per_task_only: tuple[str, ...] = ()) 
     return pd.concat([table, averaged[table.columns]], ignore_index=True)
 
 
+def episode_smoothness(gen: Job, cache: Path) -> list[float]:
+    """Smoothness (``generate/store.smoothness``) of each successful episode of a finished generation job."""
+    from atg_maniskill.generate.store import committed_outcomes, smoothness
+
+    outcomes = committed_outcomes(gen.folder(cache))[:cached_result(gen, cache)["attempts"]]
+    return [smoothness(np.asarray(o["vel_change_deg_s"], float)) for o in outcomes if o["success"] and o["vel_change_deg_s"]]
+
+
 def episode_outcomes(evals: list[Job], cache: Path) -> list[list[bool]]:
     """Per evaluation job (one per policy seed), each episode's ``success_once``."""
     return [[bool(e["success_once"]) for e in read_json(e.folder(cache) / "eval.json")["per_episode"]] for e in evals]
@@ -216,17 +226,25 @@ def check_tasks(tasks: list[str]) -> None:
 
 
 def generation_job(task: str, strategy: str, num: int, lambda_manip: float = 1.0, lambda_prox: float = 1.0,
-                   manip_penalty: str = DEFAULT_MANIP_PENALTY, max_attempts: int | None = None) -> Job:
+                   manip_penalty: str = DEFAULT_MANIP_PENALTY, max_attempts: int | None = None,
+                   method: str = "autotrialgen", settings: dict[str, Any] | None = None) -> Job:
     """``num`` generated successes (seed 0) from the task's source demos and synth decomposition, in
-    at most ``max_attempts`` attempts (default: generate's).
+    at most ``max_attempts`` attempts (default: generate's), with the ``method``'s settings
+    (``generate/methods.py``), ``strategy`` and any other ``settings`` (``GenerateConfig`` fields) in
+    their place.
 
     The params name the reading of eq. 1 only when it is not ``printed`` (the reading of every job
-    cached before the setting existed), and the attempt cap only when set, so those jobs keep their keys."""
+    cached before the setting existed), and the attempt cap, the method and other settings only when
+    set, so those jobs keep their keys."""
     params = dict(task=task, strategy=strategy, num=num, seed=0, lambda_manip=lambda_manip, lambda_prox=lambda_prox)
     if manip_penalty != "printed":
         params["manip_penalty"] = manip_penalty
     if max_attempts is not None:
         params["max_attempts"] = max_attempts
+    if method != "autotrialgen":
+        params["method"] = method
+    if settings:
+        params["settings"] = dict(settings)
     return Job("generate", params, (Job("skills", dict(task=task)),))
 
 

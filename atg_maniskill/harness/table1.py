@@ -1,5 +1,6 @@
 """`atg table1`: Table I -- policy success (mean +/- std over seeds), generation success and
-smoothness for MimicGen's selection (``random``) and ours (``weighted``), beside the paper's numbers.
+smoothness for the ``mimicgen`` and ``autotrialgen`` methods (``generate/methods.py``), beside the
+paper's numbers.
 
 Per task: one skills job; per method one generation run of ``demos`` successes (seed 0); per
 policy seed one training run and one evaluation of ``episodes`` episodes. Jobs run in dependency
@@ -14,18 +15,26 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from atg_maniskill.harness.jobs import (HarnessConfig, Job, cached_result, episode_outcomes, generation_job,
+from atg_maniskill.generate.methods import METHODS as PROFILES
+from atg_maniskill.harness.jobs import (HarnessConfig, Job, cached_result, episode_outcomes, episode_smoothness,
+                                        generation_job,
                                         policy_jobs, run_jobs, success_percent, with_averaged_row, write_tables)
-from atg_maniskill.stats import bootstrap_difference_p, fisher_p, wilson_interval
+from atg_maniskill.stats import bootstrap_difference_p, fisher_p, mean_interval, welch_p, wilson_interval
 
-METHODS = {"random": "MimicGen", "weighted": "AutoTrialGen"}
+METHODS = {"mimicgen": "MimicGen", "autotrialgen": "AutoTrialGen"}
+"""Our method names (the ``method`` column of ``eval_specs/paper_reference.csv``) -> the paper's."""
 REFERENCE = Path(__file__).resolve().parents[1] / "eval_specs" / "paper_reference.csv"
 """The paper's numbers (``eval/`` in the repository, shipped as ``atg_maniskill/eval_specs``)."""
 
 
 @dataclass
 class Table1Config(HarnessConfig):
-    """Reproduce Table I: train and evaluate policies on random- and weighted-selection datasets."""
+    """Reproduce Table I: train and evaluate policies on datasets of the mimicgen and autotrialgen methods."""
+
+
+def method_job(task: str, method: str, num: int) -> Job:
+    """``num`` successes of a named method with all its own settings (seed 0)."""
+    return generation_job(task, PROFILES[method].strategy, num, method=method)
 
 
 def table1_jobs(cfg: Table1Config) -> dict[tuple[str, str], tuple[Job, list[Job]]]:
@@ -34,7 +43,7 @@ def table1_jobs(cfg: Table1Config) -> dict[tuple[str, str], tuple[Job, list[Job]
     plan = {}
     for task in cfg.tasks:
         for method in METHODS:
-            gen = generation_job(task, method, preset.demos)
+            gen = method_job(task, method, preset.demos)
             plan[(task, method)] = (gen, policy_jobs(gen, preset, seeds, episodes))
     return plan
 
@@ -48,18 +57,20 @@ def run_table1(cfg: Table1Config) -> pd.DataFrame:
 
 
 PER_TASK_ONLY = ("policy_ci95_low", "policy_ci95_high", "policy_diff_pts", "p_policy", "generation_ci95_low",
-                 "generation_ci95_high", "generation_diff_pts", "p_generation")
+                 "generation_ci95_high", "generation_diff_pts", "p_generation", "smoothness_ci95_low",
+                 "smoothness_ci95_high", "smoothness_diff", "p_smoothness")
 """Intervals and tests: given per task, left empty in the averaged rows."""
 
 
 def table1_frame(plan, cache: Path) -> pd.DataFrame:
     """Per task and method: policy success (mean and std over seeds; pooled over every episode with its
-    95 % Wilson interval), generation success with its interval, smoothness. On the AutoTrialGen row,
-    the differences from MimicGen's in points with two-sided p-values: a hierarchical bootstrap over
-    seeds and episodes for policy success, Fisher's exact test for generation success."""
+    95 % Wilson interval), generation success with its interval, smoothness per successful episode
+    (mean, 95 % t-interval). On the AutoTrialGen row, the differences from MimicGen's with two-sided
+    p-values: a hierarchical bootstrap over seeds and episodes for policy success, Fisher's exact test
+    for generation success, Welch's t-test for smoothness."""
     ref = pd.read_csv(REFERENCE, comment="#")
     ref = ref[ref.table == "I"].set_index(["task", "method", "metric"])["value"]
-    rows, outcomes, generated = [], {}, {}
+    rows, outcomes, generated, smooth = [], {}, {}, {}
     for (task, method), (gen, evals) in plan.items():
         g = cached_result(gen, cache)
         success = success_percent(evals, cache)
@@ -68,21 +79,26 @@ def table1_frame(plan, cache: Path) -> pd.DataFrame:
         k, n = sum(map(sum, episodes)), sum(map(len, episodes))
         p_low, p_high = wilson_interval(k, n)
         g_low, g_high = wilson_interval(g["successes"], g["attempts"])
+        smooth[(task, method)] = episode_smoothness(gen, cache)
+        s_mean, s_low, s_high = mean_interval(smooth[(task, method)])
         row = dict(task=task, method=METHODS[method], policy_success=np.mean(success),
                    policy_success_std=np.std(success), seeds=len(evals), episodes=n,
                    policy_ci95_low=100 * p_low, policy_ci95_high=100 * p_high,
                    generation_success=100 * g["success_rate"], attempts=g["attempts"],
                    generation_ci95_low=100 * g_low, generation_ci95_high=100 * g_high,
-                   smoothness_deg_s=g["smoothness_deg_s"],
+                   smoothness_deg_s=s_mean, smoothness_ci95_low=s_low, smoothness_ci95_high=s_high,
                    # evaluations cached before crashes were counted carry no "crashed"
                    crashed_episodes=sum(cached_result(e, cache).get("crashed", 0) for e in evals),
                    paper_policy_success=ref.get((task, method, "policy_success"), np.nan),
                    paper_generation_success=ref.get((task, method, "generation_success"), np.nan),
-                   policy_diff_pts=np.nan, p_policy=np.nan, generation_diff_pts=np.nan, p_generation=np.nan)
-        if method == "weighted" and (task, "random") in outcomes:
-            diff, p = bootstrap_difference_p(outcomes[(task, "random")], episodes)
-            (ka, na), (kb, nb) = generated[(task, "random")], generated[(task, "weighted")]
+                   policy_diff_pts=np.nan, p_policy=np.nan, generation_diff_pts=np.nan, p_generation=np.nan,
+                   smoothness_diff=np.nan, p_smoothness=np.nan)
+        if method == "autotrialgen" and (task, "mimicgen") in outcomes:
+            diff, p = bootstrap_difference_p(outcomes[(task, "mimicgen")], episodes)
+            (ka, na), (kb, nb) = generated[(task, "mimicgen")], generated[(task, "autotrialgen")]
             row.update(policy_diff_pts=100 * diff, p_policy=p, generation_diff_pts=100 * (kb / nb - ka / na),
-                       p_generation=fisher_p(kb, nb, ka, na))
+                       p_generation=fisher_p(kb, nb, ka, na),
+                       smoothness_diff=s_mean - float(np.mean(smooth[(task, "mimicgen")] or [np.nan])),
+                       p_smoothness=welch_p(smooth[(task, "mimicgen")], smooth[(task, method)]))
         rows.append(row)
     return with_averaged_row(pd.DataFrame(rows), PER_TASK_ONLY)

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from atg_maniskill.harness.jobs import (HarnessConfig, generation_job, policy_jobs, run_jobs,
+from atg_maniskill.harness.jobs import (HarnessConfig, policy_jobs, run_jobs,
                                         success_percent, with_averaged_row, write_tables)
-from atg_maniskill.harness.table1 import METHODS, REFERENCE
+from atg_maniskill.harness.table1 import METHODS, REFERENCE, method_job
 
 TABLE2_TASKS = ["button_pressing", "mouse_placement", "cup_hanging", "beverage_placement", "storage_box_t0", "tea_pouring"]
 
@@ -32,7 +32,7 @@ class Table2Config(HarnessConfig):
 
 def table2_jobs(cfg: Table2Config) -> dict:
     preset, seeds, episodes = cfg.settings()
-    return {(task, method): policy_jobs(generation_job(task, method, preset.demos), preset, seeds, episodes,
+    return {(task, method): policy_jobs(method_job(task, method, preset.demos), preset, seeds, episodes,
                                         obs_noise_m=cfg.obs_noise_m, obs_noise_deg=cfg.obs_noise_deg,
                                         dynamics="held_out")
             for task in cfg.tasks for method in METHODS}

@@ -14,11 +14,11 @@ def test_job_keys_follow_their_inputs_and_everything_upstream():
     a = table1_jobs(Table1Config(tasks=["button_pressing"]))
     b = table1_jobs(Table1Config(tasks=["button_pressing"]))
     c = table1_jobs(Table1Config(tasks=["button_pressing"], seeds=[1]))
-    gen, evals = a[("button_pressing", "weighted")]
-    assert gen.key == b[("button_pressing", "weighted")][0].key
-    assert gen.key != a[("button_pressing", "random")][0].key
-    assert gen.key == c[("button_pressing", "weighted")][0].key  # policy seeds do not touch generation
-    assert evals[0].key != c[("button_pressing", "weighted")][1][0].key
+    gen, evals = a[("button_pressing", "autotrialgen")]
+    assert gen.key == b[("button_pressing", "autotrialgen")][0].key
+    assert gen.key != a[("button_pressing", "mimicgen")][0].key
+    assert gen.key == c[("button_pressing", "autotrialgen")][0].key  # policy seeds do not touch generation
+    assert evals[0].key != c[("button_pressing", "autotrialgen")][1][0].key
     changed = Job("generate", dict(gen.params, num=11), gen.needs)
     assert Job("train", evals[0].needs[0].params, (changed,)).key != evals[0].needs[0].key
 

@@ -1,0 +1,161 @@
+"""`atg ablation`: the table the paper does not have -- selection {random, weighted} x pipeline
+{MimicGen's, ours}, to tell which part of a gain comes from choosing skills and which from the way
+they are bridged and executed.
+
+Selection is MimicGen's (random, one source demo for every subtask) or ours (weighted, eq. 1-5, per
+subtask); the pipeline is everything else (segments, transitions, executor, noise, checks) as the
+``mimicgen`` or ``autotrialgen`` method has it (``generate/methods.py``). Random x MimicGen's is the
+``mimicgen`` method and weighted x ours the ``autotrialgen`` method, so two cells are Table I's methods.
+
+Per task and cell: generation success with its 95 % Wilson interval, smoothness per successful episode
+(mean and 95 % t-interval; ``generate/store.smoothness`` says what is measured and on which time base),
+failures by reason, and, without ``--attempts``, policy success pooled over seeds and episodes. Each
+weighted row carries the selection effect (weighted - random, same pipeline) and each row of our
+pipeline the pipeline effect (ours - MimicGen's, same selection), with two-sided p-values: Fisher's
+exact test for generation, Welch's t-test for smoothness, the hierarchical bootstrap for policy success.
+A PNG holds one smoothness histogram per task and cell.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from atg_maniskill.generate.methods import METHODS, SELECTION_SETTINGS
+from atg_maniskill.harness.jobs import (HarnessConfig, Job, cached_result, episode_outcomes, episode_smoothness,
+                                        generation_job,
+                                        policy_jobs, run_jobs, save_figure, write_tables)
+from atg_maniskill.stats import bootstrap_difference_p, fisher_p, mean_interval, welch_p, wilson_interval
+
+SELECTIONS = {"random": "mimicgen", "weighted": "autotrialgen"}
+"""Selection -> the method whose selection settings it is."""
+PIPELINES = {"MimicGen's": "mimicgen", "ours": "autotrialgen"}
+"""Pipeline -> the method whose other settings it is."""
+
+
+@dataclass
+class AblationConfig(HarnessConfig):
+    """Selection {random, weighted} x pipeline {MimicGen's, ours} on every task."""
+
+    attempts: int | None = None
+    """Generation side only: every cell runs exactly this many attempts (seed 0), and no policy is trained."""
+
+
+def ablation_job(task: str, selection: str, pipeline: str, num: int, max_attempts: int | None = None) -> Job:
+    """The generation job of one cell: ``pipeline``'s method with ``selection``'s selection settings
+    (the two methods share their eq. 4 weights, so strategy and select_per_subtask are what differ)."""
+    base, chooser = METHODS[PIPELINES[pipeline]], METHODS[SELECTIONS[selection]]
+    settings = {name: getattr(chooser, name) for name in SELECTION_SETTINGS
+                if name not in ("strategy", "weights") and getattr(chooser, name) != getattr(base, name)}
+    return generation_job(task, chooser.strategy, num, max_attempts=max_attempts, method=PIPELINES[pipeline],
+                          settings=settings)
+
+
+def ablation_jobs(cfg: AblationConfig) -> dict[tuple[str, str, str], tuple[Job, list[Job]]]:
+    """(task, selection, pipeline) -> (generation job, evaluation jobs; none with ``attempts``)."""
+    preset, seeds, episodes = cfg.settings()
+    if cfg.attempts is not None and cfg.attempts < 1:
+        raise ValueError(f"--attempts must be at least 1, got {cfg.attempts}")
+    plan = {}
+    for task in cfg.tasks:
+        for pipeline in PIPELINES:
+            for selection in SELECTIONS:
+                gen = ablation_job(task, selection, pipeline, cfg.attempts or preset.demos, cfg.attempts)
+                plan[(task, selection, pipeline)] = (gen, [] if cfg.attempts else policy_jobs(gen, preset, seeds, episodes))
+    return plan
+
+
+def run_ablation(cfg: AblationConfig) -> pd.DataFrame:
+    plan = ablation_jobs(cfg)
+    run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg, "ablation jobs")
+    table, per_episode = ablation_frame(plan, cfg.cache)
+    scale = f"{cfg.attempts} attempts per cell" if cfg.attempts else f"preset {cfg.preset}"
+    write_tables(table, Path(cfg.out), "ablation", f"Selection x pipeline ({scale}, seed 0)")
+    plot_smoothness(per_episode, Path(cfg.out) / "ablation_smoothness.png")
+    return table
+
+
+def _name(selection: str, pipeline: str) -> str:
+    for label, method in (("MimicGen", "mimicgen"), ("AutoTrialGen", "autotrialgen")):
+        if SELECTIONS[selection] == method and PIPELINES[pipeline] == method:
+            return label
+    return ""
+
+
+def ablation_frame(plan, cache: Path) -> tuple[pd.DataFrame, dict[tuple[str, str, str], list[float]]]:
+    """The table (one row per task and cell) and each cell's per-episode smoothness."""
+    cells, smooth, policy = {}, {}, {}
+    for key, (gen, evals) in plan.items():
+        cells[key] = cached_result(gen, cache)
+        smooth[key] = episode_smoothness(gen, cache)
+        policy[key] = episode_outcomes(evals, cache) if evals else None
+    rows = []
+    for (task, selection, pipeline), r in cells.items():
+        k, n = r["successes"], r["attempts"]
+        low, high = wilson_interval(k, n)
+        s_mean, s_low, s_high = mean_interval(smooth[(task, selection, pipeline)])
+        row = dict(task=task, selection=selection, pipeline=pipeline, method=_name(selection, pipeline),
+                   attempts=n, generation_success=100 * k / n, generation_ci95_low=100 * low,
+                   generation_ci95_high=100 * high, smoothness_deg_s=s_mean, smoothness_ci95_low=s_low,
+                   smoothness_ci95_high=s_high,
+                   failures=", ".join(f"{reason} {count}" for reason, count in r["failures"].items()) or "none")
+        other_selection = (task, "random", pipeline) if selection == "weighted" else None
+        other_pipeline = (task, selection, "MimicGen's") if pipeline == "ours" else None
+        for effect, other in (("selection", other_selection), ("pipeline", other_pipeline)):
+            row.update(_effects(effect, cells, smooth, policy, other, (task, selection, pipeline)))
+        if policy[(task, selection, pipeline)] is not None:
+            episodes = policy[(task, selection, pipeline)]
+            pk, pn = sum(map(sum, episodes)), sum(map(len, episodes))
+            p_low, p_high = wilson_interval(pk, pn)
+            row.update(policy_success=100 * pk / pn, policy_ci95_low=100 * p_low, policy_ci95_high=100 * p_high,
+                       policy_episodes=pn)
+        rows.append(row)
+    return pd.DataFrame(rows), smooth
+
+
+def _effects(effect: str, cells, smooth, policy, base_key, key) -> dict[str, float]:
+    """``key``'s cell minus ``base_key``'s: generation (points, Fisher's p), smoothness (deg/s, Welch's
+    p) and policy success (points, bootstrap p) when trained; nan where there is no base cell."""
+    out = {f"{effect}_effect_pts": np.nan, f"p_{effect}": np.nan, f"{effect}_effect_smoothness": np.nan,
+           f"p_{effect}_smoothness": np.nan}
+    if policy[key] is not None:
+        out.update({f"{effect}_effect_policy_pts": np.nan, f"p_{effect}_policy": np.nan})
+    if base_key is None:
+        return out
+    (ka, na), (kb, nb) = [(cells[c]["successes"], cells[c]["attempts"]) for c in (base_key, key)]
+    out[f"{effect}_effect_pts"] = 100 * (kb / nb - ka / na)
+    out[f"p_{effect}"] = fisher_p(kb, nb, ka, na)
+    if smooth[key] and smooth[base_key]:
+        out[f"{effect}_effect_smoothness"] = float(np.mean(smooth[key]) - np.mean(smooth[base_key]))
+        out[f"p_{effect}_smoothness"] = welch_p(smooth[key], smooth[base_key])
+    if policy[key] is not None:
+        diff, p = bootstrap_difference_p(policy[base_key], policy[key])
+        out.update({f"{effect}_effect_policy_pts": 100 * diff, f"p_{effect}_policy": p})
+    return out
+
+
+def plot_smoothness(per_episode: dict[tuple[str, str, str], list[float]], path: Path) -> None:
+    """One histogram of per-episode smoothness per task (row) and cell (column)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = list(dict.fromkeys(t for t, _, _ in per_episode))
+    columns = list(dict.fromkeys((s, p) for _, s, p in per_episode))
+    fig, axes = plt.subplots(len(tasks), len(columns), figsize=(3.2 * len(columns), 2.4 * len(tasks)),
+                             squeeze=False, sharex="row")
+    for i, task in enumerate(tasks):
+        for j, (selection, pipeline) in enumerate(columns):
+            ax, values = axes[i, j], per_episode.get((task, selection, pipeline), [])
+            if values:
+                ax.hist(values, bins=20, color="tab:blue" if pipeline == "ours" else "tab:orange")
+            name = _name(selection, pipeline)
+            ax.set_title(f"{task}\n{selection} x {pipeline}" + (f" ({name})" if name else "") + f", n = {len(values)}",
+                         fontsize=8)
+            ax.set_xlabel("smoothness (deg/s), per episode", fontsize=8)
+    fig.tight_layout()
+    save_figure(fig, path)
