@@ -290,6 +290,13 @@ LIBRARY_CASES = {
                                                    .__setitem__((0, 0, 0), np.nan)), "holds NaN or inf"),
     "library.npz missing an array": (lambda d: _resave_npz(d / "library.npz", lambda a: a.pop(next(k for k in a if k.endswith("gripper")))),
                                      "_gripper is missing"),
+    "source_demos.npz truncated": (lambda d: truncate(d / "source_demos.npz", 0.5), "not a readable NPZ file"),
+    "source_demos.npz NaN pose": (lambda d: _resave_npz(d / "source_demos.npz", lambda a: a["demo0_tcp_cmd"]
+                                                        .__setitem__((0, 0, 0), np.nan)), "holds NaN or inf"),
+    "source_demos.npz end beyond the demo": (lambda d: _resave_npz(d / "source_demos.npz", lambda a: a.__setitem__(
+        "demo0_ends", a["demo0_ends"] + 10**6)), "do not increase within its"),
+    "source_demos.npz missing a demo's array": (lambda d: _resave_npz(d / "source_demos.npz", lambda a: a.pop("demo1_gripper")),
+                                                "demo 1 lacks gripper"),
 }
 
 

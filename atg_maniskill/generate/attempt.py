@@ -103,13 +103,18 @@ class Outcome:
     """|qdot_{t+1} - qdot_t| of the arm joints per step (deg/s), for the smoothness metric."""
 
 
+def check_library(spec: TaskSpec, library: SkillLibrary, options: AttemptOptions) -> None:
+    """Raises ``LibraryError`` when the library lacks what the options need."""
+    if options.segments == "contiguous" and not library.sources:
+        raise LibraryError(f"{library.folder}: contiguous segments need the whole source demos "
+                           f"(source_demos.npz); run `atg decompose {spec.name}` again")
+
+
 class Attempter:
     """Owns one env and one discriminator sandbox; runs attempts one after another."""
 
     def __init__(self, spec: TaskSpec, library: SkillLibrary, options: AttemptOptions):
-        if options.segments == "contiguous" and not library.sources:
-            raise LibraryError(f"{library.folder}: contiguous segments need the whole source demos "
-                               f"(source_demos.npz); run `atg decompose {spec.name}` again")
+        check_library(spec, library, options)
         self.spec, self.library, self.options = spec, library, options
         # Generation records the simulator's state and never reads an observation or a reward, so
         # the env builds neither: that is a third of a button step. Neither mode touches the

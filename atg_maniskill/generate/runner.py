@@ -12,7 +12,7 @@ from tqdm import tqdm
 
 from atg_maniskill.demos.collect import demo_env_kwargs
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.generate.attempt import AttemptOptions
+from atg_maniskill.generate.attempt import AttemptOptions, check_library
 from atg_maniskill.generate.methods import method_options
 from atg_maniskill.generate.selection import DEFAULT_MANIP_PENALTY, Weights
 from atg_maniskill.generate.skills import load_library
@@ -122,6 +122,7 @@ def generate(cfg: GenerateConfig) -> dict:
         raise ValueError("--interpolation-steps, --fixed-steps and --action-noise must not be negative")
     library = load_library(cfg.skills or Path(f"runs/{cfg.task}/skills"), spec)
     options = generation_options(cfg)
+    check_library(spec, library, options)
     out = cfg.out or Path(f"runs/{cfg.task}/{options.strategy if cfg.method == 'autotrialgen' else cfg.method}")
     max_attempts = cfg.max_attempts or 10 * cfg.num + 20
     store = RunStore(out, dict(task=cfg.task, env_id=spec.env_id, seed=cfg.seed, library=library.digest,

@@ -174,3 +174,22 @@ def test_methods_are_named_bundles_whose_parts_mix():
                                                                                         "clipped_delta")
     with pytest.raises(ValueError, match="unknown method"):
         method_options("no_such_method")
+
+
+def test_a_library_without_the_whole_source_demos_is_one_line_for_contiguous_segments(skills, tmp_path):
+    import shutil
+    import subprocess
+    import sys
+
+    folder = tmp_path / "old_skills"
+    shutil.copytree(skills["button_pressing"], folder)
+    (folder / "source_demos.npz").unlink()
+    out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "generate", "button_pressing", "--method", "mimicgen",
+                          "--num", "1", "--skills", str(folder), "--out", str(tmp_path / "run")], capture_output=True, text=True)
+    assert out.returncode == 2, out.stderr[-2000:]
+    line = out.stderr.strip().splitlines()[-1]
+    assert line.startswith(f"error: {folder}: contiguous segments need the whole source demos") and "atg decompose" in line
+    # our own method does not need them
+    stats = generate(GenerateConfig("button_pressing", num=1, max_attempts=1, skills=folder, out=tmp_path / "ours",
+                                    progress=False))
+    assert stats["attempts"] == 1
