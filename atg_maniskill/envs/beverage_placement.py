@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import torch
 from mani_skill.utils.registration import register_env
+from mani_skill.utils.structs.pose import Pose
 
 from atg_maniskill.envs.objects import meta
 from atg_maniskill.envs.spec import load_spec
@@ -31,6 +32,14 @@ class BeveragePlacementEnv(TableTopEnv):
         self.objects = {"can": self.can, "rack": self.rack}
         rack = meta("rack")
         self._slots = torch.tensor(rack["slots"], dtype=torch.float32, device=self.device)
+
+    def stage_goal(self, k: int) -> torch.Tensor:
+        """The place goes to the rack's slot nearest the can, on the rack's floor."""
+        rack = meta("rack")
+        slots = torch.cat([self._slots, torch.full((len(self._slots), 1), rack["base_height"], device=self.device)], 1)
+        local = (self.rack.pose.inv() * self.can.pose).p
+        nearest = slots[torch.linalg.norm(local[:, None] - slots[None], dim=2).argmin(dim=1)]
+        return (self.rack.pose * Pose.create_from_pq(p=nearest)).p
 
     def _evaluate(self) -> dict[str, torch.Tensor]:
         rack, can = meta("rack"), meta("can")

@@ -34,6 +34,10 @@ D435I_FOVY = 2 * np.arctan(np.tan(np.deg2rad(69.0) / 2) * 480 / 640)
 """Vertical field of view giving a RealSense D435i's ~69 deg horizontal view at 640x480."""
 
 MAX_LAYOUT_TRIES = 200
+REWARD_DISTANCE_SCALE = 5.0
+"""1/m in the reward's tanh distance terms (ManiSkill's PickCube uses 5): half credit at 11 cm."""
+STAGE_SHAPING_MAX = 0.9
+"""The most a stage's shaped progress adds, so that finishing the stage is always worth more."""
 
 
 def yaw_quat(yaw_rad: torch.Tensor) -> torch.Tensor:
@@ -168,6 +172,9 @@ class TableTopEnv(BaseEnv):
             if self.task_spec is not None:
                 self._place_objects(env_idx, options.get("object_poses") or {})
                 self._set_dynamics(env_idx, options.get("dynamics"))
+            if not hasattr(self, "_stages_reached") or len(self._stages_reached) != self.num_envs:
+                self._stages_reached = torch.zeros(self.num_envs, dtype=torch.long)
+            self._stages_reached[env_idx] = 0
 
     def _sample_layout(self, b: int, fixed: dict[str, list[float]]) -> dict[str, torch.Tensor]:
         """(x, y, yaw_rad) per object, (b, 3) each, uniform in the spec's ranges, no two footprints
@@ -284,16 +291,53 @@ class TableTopEnv(BaseEnv):
         """``success`` and one ``subtask_<k>_<name>`` flag per subtask, from physics state only."""
         return dict(success=torch.zeros(self.num_envs, dtype=torch.bool, device=self.device))
 
+    def subtask_flags(self, info: dict) -> torch.Tensor:
+        """The ``subtask_<k>_<name>`` flags in the spec's order (not their names' order): (B, K) bool."""
+        return torch.stack([info[f"subtask_{k}_{sub.name}"] for k, sub in enumerate(self.task_spec.subtasks)], dim=1)
+
+    def stage_goal(self, k: int) -> torch.Tensor:
+        """Where subtask ``k`` (a place, hang or pour) takes the carried object: (B, 3). Default: its
+        reference object's origin; a task whose goal sits elsewhere overrides this."""
+        return self.objects[self.task_spec.subtasks[k].object].pose.p
+
+    def stage_progress(self, k: int, info: dict) -> torch.Tensor:
+        """Shaped progress in [0, 1] towards subtask ``k`` while it is the current stage: (B,).
+
+        grasp and press: the tcp's approach to the object, ``1 - tanh(REWARD_DISTANCE_SCALE d)``;
+        place, hang and pour: the approach of the object carried (that of the latest grasp before
+        ``k``) to ``stage_goal(k)``."""
+        subtasks = self.task_spec.subtasks
+        sub = subtasks[k]
+        if sub.kind in ("grasp", "press"):
+            d = torch.linalg.norm(self.agent.tcp_pose.p - self.objects[sub.object].pose.p, dim=1)
+        else:
+            carried = next((subtasks[j].object for j in range(k - 1, -1, -1) if subtasks[j].kind == "grasp"), None)
+            moving = self.objects[carried].pose.p if carried else self.agent.tcp_pose.p
+            d = torch.linalg.norm(moving - self.stage_goal(k), dim=1)
+        return 1 - torch.tanh(REWARD_DISTANCE_SCALE * d)
+
     def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict) -> torch.Tensor:
-        """Stage reward: the number of completed subtasks in order, plus 1 on success."""
-        done = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
-        reward = torch.zeros(self.num_envs, device=self.device)
-        for key in sorted(k for k in info if k.startswith("subtask_")):
-            done = done & info[key]
-            reward += done.float()
-        return reward + info["success"].float()
+        """Staged, in ManiSkill's style: each stage done counts 1, the current stage its shaped
+        progress (``stage_progress``, scaled to at most ``STAGE_SHAPING_MAX``), success 1 more; the
+        maximum, K + 1, is reached at success and only there.
+
+        Stages done = 1 + the index of the last subtask whose flag has held in this episode: once
+        reached, a stage stays reached (a grasp flag ends when the object is let go at its place,
+        before the place's flag fires). The count lives in the env, reset with each episode; it is
+        not part of ``get_state``."""
+        if not self.task_spec or not self.task_spec.subtasks:
+            return torch.zeros(self.num_envs, device=self.device)
+        flags = self.subtask_flags(info)
+        K = flags.shape[1]
+        done = (flags * torch.arange(1, K + 1, device=self.device)).max(dim=1).values
+        done = self._stages_reached = torch.maximum(self._stages_reached, done)
+        progress = torch.stack([self.stage_progress(k, info) for k in range(K)], dim=1)
+        current = progress.gather(1, done.clamp(max=K - 1)[:, None])[:, 0] * (done < K)
+        reward = done.float() + STAGE_SHAPING_MAX * current
+        return torch.where(info["success"], torch.full_like(reward, K + 1.0), reward)
 
     def compute_normalized_dense_reward(self, obs: Any, action: torch.Tensor, info: dict) -> torch.Tensor:
+        """``compute_dense_reward`` / (K + 1): in [0, 1], and 1 exactly at success."""
         stages = len(self.task_spec.subtasks) + 1 if self.task_spec else 1
         return self.compute_dense_reward(obs, action, info) / stages
 

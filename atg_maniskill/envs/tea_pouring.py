@@ -82,6 +82,15 @@ class TeaPouringEnv(TableTopEnv):
             inside += ((radial <= cup["radius"] - cup["wall"]) & (local[:, 2] >= 0) & (local[:, 2] <= cup["height"])).float()
         return inside / len(self.particles)
 
+    def stage_progress(self, k: int, info: dict) -> torch.Tensor:
+        """The pour: half for bringing the teapot to the cup, half for the fraction poured (of the
+        threshold)."""
+        progress = super().stage_progress(k, info)
+        sub = self.task_spec.subtasks[k]
+        if sub.kind != "pour":
+            return progress
+        return 0.5 * progress + 0.5 * (info["poured_fraction"] / sub.threshold).clamp(max=1.0)
+
     def _evaluate(self) -> dict[str, torch.Tensor]:
         coaster = meta("coaster")
         poured = self.particles_in_cup()
