@@ -147,6 +147,14 @@ class TrainConfig:
     """Override the preset's iteration count."""
     device: Literal["auto", "cpu", "cuda"] = "auto"
     progress: bool = True
+    checkpoint_every: int = 500
+    """Save the training state (``train_state.*``: weights, optimizer, EMA, schedule, random
+    generators) every this many iterations, for --resume; 0: never."""
+    resume: bool = False
+    """Go on from OUT's training state (same dataset and settings); the result equals an
+    uninterrupted run's, bit for bit on the same device."""
+    log: bool = True
+    """Write TensorBoard event files (loss, learning rate) into OUT: ``tensorboard --logdir OUT``."""
 
 
 def _device(name: str) -> torch.device:
@@ -165,7 +173,11 @@ def train(cfg: TrainConfig) -> dict:
     demos = load_demos(cfg.dataset, list(spec.objects), cfg.demos)
     pcfg = PRESETS[cfg.preset] if cfg.iters is None else replace(PRESETS[cfg.preset], iters=cfg.iters)
     started = time.perf_counter()
-    policy, losses, samples = fit(demos, pcfg, cfg.seed, _device(cfg.device), cfg.progress)
+    if cfg.checkpoint_every < 0:
+        raise ValueError(f"--checkpoint-every must not be negative, got {cfg.checkpoint_every}")
+    run = TrainingRun(Path(cfg.out), dict(dataset_hash=demos.digest, policy=asdict(pcfg), seed=cfg.seed),
+                      cfg.checkpoint_every, cfg.resume, cfg.log)
+    policy, losses, samples = fit(demos, pcfg, cfg.seed, _device(cfg.device), cfg.progress, run)
     wall = time.perf_counter() - started
     device = next(policy.parameters()).device
     summary = dict(task=task, env_id=env_id, dataset=str(cfg.dataset), dataset_hash=demos.digest,
@@ -174,12 +186,92 @@ def train(cfg: TrainConfig) -> dict:
                    device=str(device), train_s=round(wall, 2), samples_per_s=pcfg.iters * pcfg.batch_size / wall,
                    loss_first=float(np.mean(losses[:10])), loss_last=float(np.mean(losses[-10:])))
     save_checkpoint(cfg.out, policy.cpu(), summary)
+    run.finish()
     return summary
 
 
+class TrainingRun:
+    """The training state of a run in its checkpoint folder, for resuming, and its TensorBoard log.
+
+    ``train_state.safetensors`` holds every tensor (weights with the normalizers, optimizer moments,
+    EMA shadow weights, torch's generator state) and ``train_state.json`` the rest (iteration, losses
+    so far, schedule and EMA counters, numpy's generator state, the run's identity), written in that
+    order, each atomically; the json names the iteration of the tensors beside it. Neither is a pickle."""
+
+    STATE, TENSORS = "train_state.json", "train_state.safetensors"
+
+    def __init__(self, out: Path, identity: dict, every: int, resume: bool, log: bool):
+        self.out, self.identity, self.every, self.log = Path(out), json.loads(json.dumps(identity)), every, log
+        self.resumed = None
+        if resume:
+            if not (self.out / self.STATE).is_file():
+                raise CheckpointError(f"--resume: no training state in {self.out} ({self.STATE}); train without --resume")
+            state = read_json(self.out / self.STATE, CheckpointError, 64 * MAX_CONFIG_BYTES)
+            require(state, self.out / self.STATE, dict(identity=dict, iteration=int, losses=list, rest=dict), CheckpointError)
+            if state["identity"] != self.identity:
+                changed = sorted(k for k in self.identity if state["identity"].get(k) != self.identity[k])
+                raise CheckpointError(f"{self.out / self.STATE}: a training run with other settings "
+                                      f"({', '.join(changed)} differ); train without --resume or into another folder")
+            self.resumed = state
+        self.writer = None
+
+    def start(self, iteration: int):
+        if self.log:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.writer = SummaryWriter(log_dir=str(self.out), purge_step=iteration)
+
+    def record(self, iteration: int, loss: float, lr: float) -> None:
+        if self.writer is not None:
+            self.writer.add_scalar("train/loss", loss, iteration)
+            self.writer.add_scalar("train/lr", lr, iteration)
+
+    def save(self, iteration: int, losses: list[float], tensors: dict[str, torch.Tensor], rest: dict) -> None:
+        from safetensors.torch import save_file
+
+        self.out.mkdir(parents=True, exist_ok=True)
+        tmp = self.out / f".{self.TENSORS}.tmp"
+        save_file({k: v.detach().cpu().contiguous() for k, v in tensors.items()}, str(tmp))
+        os.replace(tmp, self.out / self.TENSORS)
+        tmp = self.out / f".{self.STATE}.tmp"
+        tmp.write_text(json.dumps(dict(identity=self.identity, iteration=iteration, losses=losses, rest=rest)))
+        os.replace(tmp, self.out / self.STATE)
+        if self.writer is not None:
+            self.writer.flush()
+
+    def load_tensors(self) -> dict[str, torch.Tensor]:
+        from safetensors import SafetensorError
+        from safetensors.torch import load_file
+
+        try:
+            return load_file(str(self.out / self.TENSORS))
+        except (SafetensorError, OSError, ValueError) as e:
+            raise CheckpointError(f"{self.out / self.TENSORS}: not a readable safetensors file "
+                                  f"({str(e).splitlines()[0]})") from None
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+    def finish(self) -> None:
+        """The run is done and its checkpoint written: its training state is no longer needed."""
+        for name in (self.STATE, self.TENSORS):
+            (self.out / name).unlink(missing_ok=True)
+
+
+def _training_tensors(policy, optimizer, ema) -> dict[str, torch.Tensor]:
+    tensors = {f"policy.{k}": v for k, v in policy.state_dict().items()}
+    for i, moments in optimizer.state_dict()["state"].items():
+        tensors.update({f"optimizer.{i}.{k}": torch.as_tensor(v) for k, v in moments.items()})
+    tensors.update({f"ema.{i}": t for i, t in enumerate(ema.shadow_params)})
+    tensors["torch_rng"] = torch.get_rng_state()
+    return tensors
+
+
 def fit(demos: Demos, pcfg: PolicyConfig, seed: int = 0, device: torch.device = torch.device("cpu"),
-        progress: bool = False) -> tuple[DiffusionPolicy, list[float], int]:
-    """Train from scratch: (the policy with its EMA weights, the loss per iteration, the window count)."""
+        progress: bool = False, run: TrainingRun | None = None) -> tuple[DiffusionPolicy, list[float], int]:
+    """Train from scratch, or on from ``run``'s saved state: (the policy with its EMA weights, the
+    loss per iteration, the window count)."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     obs_w, act_w = windows(demos, pcfg.obs_horizon, pcfg.pred_horizon)  # (N, T_obs, O), (N, T_pred, A)
@@ -192,18 +284,57 @@ def fit(demos: Demos, pcfg: PolicyConfig, seed: int = 0, device: torch.device = 
     schedule = get_cosine_schedule_with_warmup(optimizer, pcfg.warmup_steps, pcfg.iters)
     ema = EMAModel(policy.net.parameters(), decay=0.9999, use_ema_warmup=True, power=pcfg.ema_power)
     scheduler = ddpm(pcfg)
-    losses = []
-    for _ in tqdm(range(pcfg.iters), desc="train", unit="it", disable=not progress):
-        idx = torch.as_tensor(rng.integers(0, len(obs_t), pcfg.batch_size), device=device)
-        loss = policy.loss(obs_t[idx], act_t[idx], scheduler)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        schedule.step()
-        ema.step(policy.net.parameters())
-        losses.append(loss.item())
+    losses, start = [], 0
+    if run is not None and run.resumed is not None:
+        start, losses = _restore(run, policy, optimizer, schedule, ema, rng, device)
+    if run is not None:
+        run.start(start)
+    try:
+        for it in tqdm(range(start, pcfg.iters), initial=start, total=pcfg.iters, desc="train", unit="it",
+                       disable=not progress):
+            idx = torch.as_tensor(rng.integers(0, len(obs_t), pcfg.batch_size), device=device)
+            loss = policy.loss(obs_t[idx], act_t[idx], scheduler)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            schedule.step()
+            ema.step(policy.net.parameters())
+            losses.append(loss.item())
+            if run is not None:
+                run.record(it, losses[-1], schedule.get_last_lr()[0])
+                if run.every and (it + 1) % run.every == 0 and it + 1 < pcfg.iters:
+                    run.save(it + 1, losses, _training_tensors(policy, optimizer, ema),
+                             dict(schedule=schedule.state_dict(), ema_step=ema.optimization_step,
+                                  param_groups=optimizer.state_dict()["param_groups"],
+                                  numpy_rng=rng.bit_generator.state))
+    finally:
+        if run is not None:
+            run.close()
     ema.copy_to(policy.net.parameters())
     return policy, losses, len(obs_w)
+
+
+def _restore(run: TrainingRun, policy, optimizer, schedule, ema, rng, device) -> tuple[int, list[float]]:
+    """Put the saved training state back in place; returns (its iteration, its losses)."""
+    state, tensors = run.resumed, run.load_tensors()
+    where = run.out / run.TENSORS
+    try:
+        policy.load_state_dict({k[len("policy."):]: v for k, v in tensors.items() if k.startswith("policy.")})
+        opt = optimizer.state_dict()
+        opt["param_groups"] = state["rest"]["param_groups"]
+        for i in opt["param_groups"][0]["params"]:
+            opt["state"][i] = {k.split(".", 2)[2]: v.to(device) for k, v in tensors.items()
+                               if k.startswith(f"optimizer.{i}.")}
+        optimizer.load_state_dict(opt)
+        ema.shadow_params = [tensors[f"ema.{i}"].to(device) for i in range(len(ema.shadow_params))]
+        ema.optimization_step = int(state["rest"]["ema_step"])
+        schedule.load_state_dict(state["rest"]["schedule"])
+        torch.set_rng_state(tensors["torch_rng"])
+        rng.bit_generator.state = state["rest"]["numpy_rng"]
+    except (KeyError, RuntimeError, ValueError, TypeError) as e:
+        raise CheckpointError(f"{where}: does not hold this run's training state ({str(e).splitlines()[0][:120]})") from None
+    policy.to(device)
+    return state["iteration"], [float(x) for x in state["losses"]]
 
 
 def _task_of(env_id: str) -> str:

@@ -1,0 +1,62 @@
+"""Training resumes from its periodic state to the very weights of an uninterrupted run, and logs
+to TensorBoard."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from safetensors.torch import load_file
+
+from atg_maniskill.policy.train import CheckpointError, TrainConfig, train
+
+ITERS, EVERY = 120, 20
+
+
+def weights(folder):
+    return load_file(str(folder / "policy.safetensors"))
+
+
+def test_a_killed_run_resumes_to_the_weights_of_an_uninterrupted_one(source, tmp_path):
+    dataset = source["button_pressing"]
+    whole = tmp_path / "whole"
+    train(TrainConfig(dataset, whole, preset="smoke", iters=ITERS, checkpoint_every=EVERY, progress=False))
+    assert not (whole / "train_state.json").exists()  # a finished run keeps only its checkpoint
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(whole))
+    events.Reload()
+    assert [e.step for e in events.Scalars("train/loss")] == list(range(ITERS))
+    assert len(events.Scalars("train/lr")) == ITERS
+
+    killed = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "atg_maniskill.cli", "train", str(dataset), "--out", str(killed), "--preset", "smoke",
+           "--iters", str(ITERS), "--checkpoint-every", str(EVERY), "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while not (killed / "train_state.json").exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    state = json.loads((killed / "train_state.json").read_text())
+    assert 0 < state["iteration"] < ITERS and state["iteration"] % EVERY == 0
+    assert not (killed / "policy.safetensors").exists()
+    out = subprocess.run(cmd + ["--resume"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    a, b = weights(whole), weights(killed)
+    assert a.keys() == b.keys() and all((a[k] == b[k]).all() for k in a)
+    loss_a = json.loads((whole / "config.json").read_text())["loss_last"]
+    assert json.loads((killed / "config.json").read_text())["loss_last"] == loss_a
+
+
+def test_resume_refuses_another_runs_state_or_none(source, tmp_path):
+    dataset = source["button_pressing"]
+    with pytest.raises(CheckpointError, match="no training state"):
+        train(TrainConfig(dataset, tmp_path / "none", preset="smoke", iters=10, resume=True, progress=False))
+    out = tmp_path / "other"
+    out.mkdir()
+    (out / "train_state.json").write_text(json.dumps(dict(identity=dict(seed=5), iteration=3, losses=[], rest={})))
+    with pytest.raises(CheckpointError, match="a training run with other settings"):
+        train(TrainConfig(dataset, out, preset="smoke", iters=10, resume=True, progress=False))
