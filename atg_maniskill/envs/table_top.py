@@ -83,10 +83,17 @@ class TableTopEnv(BaseEnv):
     agent: UR10Robotiq
 
     def __init__(self, *args, robot_uids: str = "ur10_robotiq", robot_init_qpos_noise: float = 0.0,
-                 randomize_dynamics: bool = False, task_spec: str | None = None, **kwargs):
+                 randomize_dynamics: bool = False, task_spec: str | None = None, object_poses_in_obs: bool = False,
+                 **kwargs):
         """``task_spec``: path of a spec file to use instead of ``tasks/<TASK>.yaml`` (same objects,
-        e.g. with a scanned mesh swapped in)."""
+        e.g. with a scanned mesh swapped in). ``object_poses_in_obs``: put the objects' poses in the
+        observation's ``extra`` in every obs mode (the paper feeds estimated poses to its policy);
+        by default, as in ManiSkill's tasks, only in the state modes. Without CUDA the renderer
+        defaults to the CPU one (ManiSkill would ask for sapien_cuda and warn on falling back)."""
         self.robot_init_qpos_noise = robot_init_qpos_noise
+        self.object_poses_in_obs = object_poses_in_obs
+        if "render_backend" not in kwargs and not torch.cuda.is_available():
+            kwargs["render_backend"] = "cpu"
         self.randomize_dynamics = randomize_dynamics
         self.task_spec: TaskSpec | None = (
             load_spec_file(Path(task_spec)) if task_spec else load_spec(self.TASK) if self.TASK else None
@@ -263,8 +270,9 @@ class TableTopEnv(BaseEnv):
             tcp_pose=self.agent.tcp_pose.raw_pose,
             gripper_opening=self.agent.gripper_opening[:, None],
         )
-        for name, obj in self.task_objects.items():
-            obs[f"{name}_pose"] = obj.pose.raw_pose
+        if self.object_poses_in_obs or self.obs_mode_struct.use_state:
+            for name, obj in self.task_objects.items():
+                obs[f"{name}_pose"] = obj.pose.raw_pose
         return obs
 
     def contact_force(self, a, b) -> torch.Tensor:

@@ -34,8 +34,21 @@ def test_obs_modes(make_env, task, obs_mode):
         cam = obs["sensor_data"]["global_camera"]
         assert cam["rgb"].shape == (1, 480, 640, 3) and cam["depth"].shape == (1, 480, 640, 1)
         assert cam["rgb"].float().std() > 5  # a real picture, not a blank frame
+        assert not any(k.endswith("_pose") and k != "tcp_pose" for k in obs["extra"])  # as in ManiSkill's tasks
     else:
         assert obs["pointcloud"]["xyzw"].shape[-1] == 4
+
+
+def test_object_poses_enter_visual_observations_only_when_asked_and_no_render_warning(make_env):
+    import subprocess
+    import sys
+
+    spec = load_spec("mouse_placement")
+    obs, _ = make_env(spec.env_id, obs_mode="rgb", object_poses_in_obs=True).reset(seed=0)
+    assert {f"{n}_pose" for n in spec.objects} <= set(obs["extra"])
+    out = subprocess.run([sys.executable, "-c", "import gymnasium as gym, atg_maniskill; "
+                          f"gym.make('{spec.env_id}', obs_mode='rgb').reset(seed=0)"], capture_output=True, text=True)
+    assert out.returncode == 0 and "sapien_cuda" not in out.stderr + out.stdout
 
 
 def _object_poses(env):
