@@ -85,9 +85,9 @@ class UR10Robotiq(BaseAgent):
             force_limit=self.gripper_force_limit,
             mimic={"right_finger_joint": {"joint": "left_finger_joint"}},
         )
-        configs = dict(
-            pd_joint_pos=dict(arm=arm_pd_joint_pos, gripper=gripper),
+        configs = dict(  # the first is the default: a delta mode, as in ManiSkill's agents
             pd_joint_delta_pos=dict(arm=arm_pd_joint_delta_pos, gripper=gripper),
+            pd_joint_pos=dict(arm=arm_pd_joint_pos, gripper=gripper),
             pd_ee_pose=dict(arm=arm_pd_ee_pose, gripper=gripper),
             pd_ee_delta_pose=dict(arm=arm_pd_ee_delta_pose, gripper=gripper),
         )

@@ -86,6 +86,10 @@ def test_layouts_stay_inside_the_spec_ranges_without_overlap(make_env, task):
                 assert gap >= spec.objects[a].footprint + spec.objects[b].footprint - 1e-6
 
 
+def test_the_default_control_mode_is_a_delta_mode_as_in_maniskills_agents(make_env):
+    assert make_env(load_spec("button_pressing").env_id).unwrapped.control_mode == "pd_joint_delta_pos"
+
+
 @pytest.mark.parametrize("task", TASKS)
 def test_random_actions_never_succeed(make_env, task):
     spec = load_spec(task)
