@@ -30,7 +30,7 @@ from atg_maniskill.demos.dataset import Episode, reset_for_recording
 from atg_maniskill.demos.expert import ExecutionFailure
 from atg_maniskill.demos.sim_state import joint_velocities
 from atg_maniskill.envs.spec import TaskSpec
-from atg_maniskill.generate.executors import EXECUTORS, IkExecutor
+from atg_maniskill.generate.executors import EXECUTORS, Executor
 from atg_maniskill.generate.segments import contiguous_skill, draw_ends
 from atg_maniskill.generate.selection import Weights, adapt, rotation_angle, select
 from atg_maniskill.generate.skills import LibraryError, SkillLibrary
@@ -151,7 +151,7 @@ class Attempter:
                           extra=dict(attempt=index, skills=outcome.skills, strategy=self.options.strategy))
         return outcome, episode
 
-    def _execute(self, driver: IkExecutor, outcome: Outcome, seed: int) -> None:
+    def _execute(self, driver: Executor, outcome: Outcome, seed: int) -> None:
         opts, dt = self.options, 1.0 / self.env.unwrapped.control_freq
         # One random stream per purpose, so that adding one (noise, offsets) leaves the others' draws alone.
         select_rng = np.random.default_rng([seed, 1])
@@ -205,7 +205,7 @@ class Attempter:
             raise ExecutionFailure(f"subtask:{unmet}", "its discriminator never fired in the episode")
         raise ExecutionFailure("timeout", f"no task success within {SUCCESS_BUDGET_STEPS} steps of the last subtask")
 
-    def _fired(self, driver: IkExecutor, k: int, start: int, T_hold: np.ndarray, gripper: float) -> bool:
+    def _fired(self, driver: Executor, k: int, start: int, T_hold: np.ndarray, gripper: float) -> bool:
         """Subtask ``k``'s discriminator fires on a state of its segment, or while holding the last pose."""
         rec = driver.rec
         if self.sandbox.evaluate(recording_states(rec, self.objects, start, len(rec.actions)))[:, k].any():
@@ -217,7 +217,7 @@ class Attempter:
                 return True
         return False
 
-    def _first_unmet(self, driver: IkExecutor) -> str | None:
+    def _first_unmet(self, driver: Executor) -> str | None:
         """Without checks: the first subtask whose discriminator never fired (in order) in the episode."""
         rec = driver.rec
         flags = self.sandbox.evaluate(recording_states(rec, self.objects, 0, len(rec.actions)))
@@ -235,7 +235,7 @@ def lean_env_kwargs(randomize_dynamics: bool) -> dict:
     return dict(demo_env_kwargs(randomize_dynamics), obs_mode="none", reward_mode="none")
 
 
-def _velocity_changes(driver: IkExecutor, env) -> np.ndarray:
+def _velocity_changes(driver: Executor, env) -> np.ndarray:
     """|qdot_{t+1} - qdot_t| over the arm joints, per step (deg/s), from the simulator's joint
     velocities."""
     name = env.agent.robot.name

@@ -93,4 +93,5 @@ def damped_least_squares(q: np.ndarray, T_goal_base: np.ndarray) -> np.ndarray:
     return q
 
 
-EXECUTORS = {"ik": IkExecutor, "clipped_delta": ClippedDeltaExecutor}
+Executor = IkExecutor | ClippedDeltaExecutor
+EXECUTORS: dict[str, type[Executor]] = {"ik": IkExecutor, "clipped_delta": ClippedDeltaExecutor}

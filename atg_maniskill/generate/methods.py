@@ -46,8 +46,7 @@ METHODS: dict[str, AttemptOptions] = {
                                executor="clipped_delta", checks=False),
 }
 SELECTION_SETTINGS = ("strategy", "select_per_subtask", "weights")
-"""What ``atg ablation`` calls selection; every other setting but the scene's is the pipeline."""
-SCENE_SETTINGS = ("randomize_dynamics",)
+"""What ``atg ablation`` calls selection; every other setting is the pipeline."""
 
 
 def method_options(method: str, **overrides: Any) -> AttemptOptions:

@@ -18,13 +18,13 @@ A PNG holds one smoothness histogram per task and cell.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from atg_maniskill.generate.methods import METHODS, SELECTION_SETTINGS
+from atg_maniskill.generate.methods import METHODS, mixed
 from atg_maniskill.harness.jobs import (HarnessConfig, Job, cached_result, episode_outcomes, episode_smoothness,
                                         generation_job,
                                         policy_jobs, run_jobs, save_figure, write_tables)
@@ -47,10 +47,12 @@ class AblationConfig(HarnessConfig):
 def ablation_job(task: str, selection: str, pipeline: str, num: int, max_attempts: int | None = None) -> Job:
     """The generation job of one cell: ``pipeline``'s method with ``selection``'s selection settings
     (the two methods share their eq. 4 weights, so strategy and select_per_subtask are what differ)."""
-    base, chooser = METHODS[PIPELINES[pipeline]], METHODS[SELECTIONS[selection]]
-    settings = {name: getattr(chooser, name) for name in SELECTION_SETTINGS
-                if name not in ("strategy", "weights") and getattr(chooser, name) != getattr(base, name)}
-    return generation_job(task, chooser.strategy, num, max_attempts=max_attempts, method=PIPELINES[pipeline],
+    base, cell = METHODS[PIPELINES[pipeline]], mixed(SELECTIONS[selection], PIPELINES[pipeline])
+    settings = {f.name: getattr(cell, f.name) for f in fields(cell)
+                if f.name not in ("strategy", "weights") and getattr(cell, f.name) != getattr(base, f.name)}
+    if cell.weights != base.weights:
+        raise ValueError("the methods' eq. 4 weights differ; generation_job would not carry them")
+    return generation_job(task, cell.strategy, num, max_attempts=max_attempts, method=PIPELINES[pipeline],
                           settings=settings)
 
 
