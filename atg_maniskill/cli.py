@@ -45,7 +45,7 @@ def _demos(args: argparse.Namespace) -> int:
 
     if args.num is None:
         out = Path(args.out or f"runs/{args.task}/source")
-        episodes = collect_source(args.task, out)
+        episodes = collect_source(args.task, out, args.style, args.seed)
         print(f"wrote {len(episodes)} source demos to {out}")
         return 0
     out = Path(args.out or f"runs/{args.task}/expert-n{args.num}-s{args.seed}")
@@ -207,7 +207,10 @@ def build_parser() -> argparse.ArgumentParser:
     demos.add_argument("task", help="task name (a file stem in tasks/)")
     demos.add_argument("--out", help="output folder (default runs/<task>/source, or runs/<task>/expert-n<N>-s<S>)")
     demos.add_argument("--num", type=int, help="re-target the expert to N random layouts instead")
-    demos.add_argument("--seed", type=int, default=0, help="first seed of the random layouts")
+    demos.add_argument("--seed", type=int, default=0, help="first seed of the random layouts, or of the teleop style's draws")
+    demos.add_argument("--style", choices=["scripted", "teleop"], default="scripted",
+                       help="source demos: scripted (min-jerk moves), or teleop (uneven speed, hesitations, 1 mm "
+                            "tremor, approaches from different sides; docs/architecture.md)")
     demos.add_argument("--dynamics", action="store_true", help="randomize friction and mass per episode")
     demos.set_defaults(func=_demos)
     imp = sub.add_parser("import-demos", help=_import_demos.__doc__)

@@ -12,7 +12,7 @@ from tqdm import tqdm
 
 import atg_maniskill  # noqa: F401  (registers the envs)
 from atg_maniskill.demos.dataset import Episode, reset_for_recording, write_dataset
-from atg_maniskill.demos.expert import ExecutionFailure, run_expert
+from atg_maniskill.demos.expert import ExecutionFailure, TeleopStyle, run_expert
 from atg_maniskill.envs.spec import TaskSpec, load_spec
 
 RETARGET_SEED_OFFSET = 1_000_000
@@ -28,11 +28,16 @@ def demo_env_kwargs(randomize_dynamics: bool = False) -> dict:
     return dict(control_mode="pd_joint_pos", obs_mode="state", randomize_dynamics=randomize_dynamics)
 
 
-def attempt(env, spec: TaskSpec, variant: str, seed: int, options: dict) -> Episode:
+STYLE_TRIES = 10
+"""Draws of the operator's style a teleop-style source demo may take to succeed."""
+
+
+def attempt(env, spec: TaskSpec, variant: str, seed: int, options: dict, style: TeleopStyle | None = None,
+            rng: np.random.Generator | None = None) -> Episode:
     """Reset with ``seed``/``options`` (and a scene rebuild) and run the expert; raises ``ExecutionFailure``."""
     options = reset_for_recording(env, seed, options)
     dynamics = {k: dict(v) for k, v in env.unwrapped.dynamics.items()}
-    return Episode(seed, options, variant, run_expert(env, spec, variant), dynamics)
+    return Episode(seed, options, variant, run_expert(env, spec, variant, style, rng), dynamics)
 
 
 def save_scene_image(env, path: Path) -> None:
@@ -45,18 +50,28 @@ def save_scene_image(env, path: Path) -> None:
     Image.fromarray(rgb[0].cpu().numpy().astype(np.uint8)).save(path)
 
 
-def collect_source(task: str, out: Path) -> list[Episode]:
-    """The spec's source demonstrations (fixed layouts); every one must succeed."""
+def collect_source(task: str, out: Path, style: str = "scripted", seed: int = 0) -> list[Episode]:
+    """The spec's source demonstrations (fixed layouts); every one must succeed. ``style`` teleop
+    runs them as an operator would (``expert.TeleopStyle``, drawn from ``seed``), redrawing the
+    operator's choices up to ``STYLE_TRIES`` times per demo until it succeeds."""
+    if style not in ("scripted", "teleop"):
+        raise ValueError(f"unknown demo style {style!r}; use scripted or teleop")
     spec = load_spec(task)
     kwargs = demo_env_kwargs()
     env = gym.make(spec.env_id, **kwargs)
     episodes = []
     for i, demo in enumerate(tqdm(spec.source_demos, desc=f"{task} source demos", unit="demo")):
         options = {"object_poses": {n: list(p) for n, p in demo.object_poses.items()}}
-        try:
-            episodes.append(attempt(env, spec, demo.variant, seed=i, options=options))
-        except ExecutionFailure as e:
-            raise DemoError(f"{task}: source demo {i} ({demo.variant}) failed: {e}") from None
+        for trial in range(1 if style == "scripted" else STYLE_TRIES):
+            teleop = (TeleopStyle(), np.random.default_rng([seed, i, trial])) if style == "teleop" else (None, None)
+            try:
+                episodes.append(attempt(env, spec, demo.variant, i, options, *teleop))
+                break
+            except ExecutionFailure as e:
+                failure = e
+        else:
+            raise DemoError(f"{task}: source demo {i} ({demo.variant}) failed"
+                            + (f" in all {STYLE_TRIES} teleop draws" if style == "teleop" else "") + f": {failure}")
         if i == 0:
             out.mkdir(parents=True, exist_ok=True)
             env.reset(seed=i, options=options)

@@ -157,23 +157,69 @@ class TcpDriver:
         self.follow(path, gripper)
 
 
-def run_expert(env, spec: TaskSpec, variant: str) -> Recording:
+@dataclass(frozen=True)
+class TeleopStyle:
+    """How a person with a haptic device differs from a script (``atg demos --style teleop``): uneven
+    speed, hesitations, a millimetre tremor, and approaches that come from a different side each time."""
+
+    speed_range: tuple[float, float] = (0.6, 1.3)
+    """Each move's speed limits scaled by a uniform draw from this range."""
+    hesitation_probability: float = 0.3
+    """Chance that the operator pauses before a move ..."""
+    hesitation_steps: tuple[int, int] = (3, 12)
+    """... for this many control steps (uniform, inclusive)."""
+    tremor_m: float = 0.001
+    """Std (m) of the tremor on every commanded position: AR(1) noise with ``tremor_memory``."""
+    tremor_memory: float = 0.9
+    approach_shift_m: float = 0.03
+    """The first waypoint of each segment (the approach) moves by up to this much sideways (x, y)."""
+
+
+class TeleopDriver(TcpDriver):
+    """``TcpDriver`` with the operator's tremor added to every commanded position."""
+
+    def __init__(self, env, flag_keys: list[str], style: TeleopStyle, rng: np.random.Generator):
+        super().__init__(env, flag_keys)
+        self.style, self.rng = style, rng
+        self._tremor = np.zeros(3)
+
+    def follow(self, T_world_cmds: np.ndarray, gripper: float | np.ndarray) -> None:
+        a, sigma = self.style.tremor_memory, self.style.tremor_m
+        T = T_world_cmds.copy()
+        for t in range(len(T)):
+            self._tremor = a * self._tremor + np.sqrt(1 - a * a) * sigma * self.rng.normal(size=3)
+            T[t, :3, 3] += self._tremor
+        super().follow(T, gripper)
+
+
+def run_expert(env, spec: TaskSpec, variant: str, style: TeleopStyle | None = None,
+               rng: np.random.Generator | None = None) -> Recording:
     """Execute one expert variant from the env's current state; returns the recording of a success
-    or raises ``ExecutionFailure``."""
+    or raises ``ExecutionFailure``. With a ``style`` (and its ``rng``), as an operator would."""
     flag_keys = [f"subtask_{k}_{s.name}" for k, s in enumerate(spec.subtasks)]
-    driver = TcpDriver(env, flag_keys)
+    driver = TcpDriver(env, flag_keys) if style is None else TeleopDriver(env, flag_keys, style, rng)
     for k, (subtask, segment) in enumerate(zip(spec.subtasks, spec.expert[variant])):
         T_world_ref = driver.object_world(subtask.object)  # observed before the skill starts (A3)
         T_carried_tcp = np.eye(4)
         if segment.carry:
             T_carried_tcp = np.linalg.inv(driver.object_world(segment.carry)) @ driver.tcp_world()
-        for wp in segment.waypoints:
+        for i, wp in enumerate(segment.waypoints):
             if wp.relative:
                 goal = driver.T_cmd.copy()
                 goal[:3, 3] += wp.xyz
             else:
                 goal = T_world_ref @ waypoint_matrix(wp) @ T_carried_tcp
-            driver.move(goal, wp.gripper, wp.speed, np.deg2rad(wp.rot_speed), wp.hold)
+            speed = 1.0
+            if style is not None:
+                if i == 0 and not wp.relative:
+                    goal = goal.copy()
+                    goal[:2, 3] += rng.uniform(-style.approach_shift_m, style.approach_shift_m, 2)
+                if rng.random() < style.hesitation_probability:
+                    driver.follow(np.repeat(driver.T_cmd[None], rng.integers(style.hesitation_steps[0],
+                                                                             style.hesitation_steps[1] + 1), axis=0),
+                                  driver.rec.gripper_cmd[-1] if driver.rec.gripper_cmd else wp.gripper)
+                speed = rng.uniform(*style.speed_range)
+            driver.move(goal, wp.gripper, wp.speed * speed, np.deg2rad(wp.rot_speed) * speed, wp.hold)
             if driver.done:
                 return driver.rec
         if not driver.rec.flags or not driver.rec.flags[-1][k]:

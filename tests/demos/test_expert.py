@@ -121,3 +121,24 @@ def test_recorded_joint_positions_and_object_poses_are_the_simulators(task):
     for name, obj in u.objects.items():
         assert np.array_equal(rec.object_poses[name][-1], obj.pose.raw_pose[0].numpy()), name
     env.close()
+
+
+def test_teleop_style_source_demos_vary_like_an_operators_and_still_decompose(source, tmp_path):
+    from atg_maniskill.decompose.pipeline import decompose
+    from atg_maniskill.demos.collect import collect_source
+
+    spec = load_spec("button_pressing")
+    scripted = read_dataset(source["button_pressing"])[1]
+    teleop = collect_source("button_pressing", tmp_path / "a", style="teleop", seed=0)
+    again = collect_source("button_pressing", tmp_path / "b", style="teleop", seed=0)
+    assert [len(e.recording.actions) for e in teleop] == [len(e.recording.actions) for e in again]  # seeded
+    assert [len(e.recording.actions) for e in teleop] != [len(a["actions"]) for a in scripted]
+    for ep, ref in zip(teleop, scripted):
+        cmd, ref_cmd = np.array(ep.recording.tcp_cmd), ref["tcp_cmd"]
+        # the tremor: third differences of the commanded positions, about 2 mm for a 1 mm tremor,
+        # where a min-jerk script's stay below 0.1 mm
+        jerk = lambda c: np.median(np.linalg.norm(np.diff(c[:, :3], n=3, axis=0), axis=1))
+        assert 1e-3 < jerk(cmd) < 4e-3 and jerk(ref_cmd) < 1e-4
+        assert ep.recording.success[-1]
+    result = decompose(spec, tmp_path / "a", tmp_path / "skills")
+    assert result["skills"] == len(spec.source_demos)
