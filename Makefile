@@ -39,17 +39,21 @@ docs: install
 runs/%/source/trajectory.h5: tasks/%.yaml $(STAMP)
 	$(VENV)/bin/atg demos $* --out runs/$*/source
 
-runs/%/skills/library.json: runs/%/source/trajectory.h5
+runs/%/skills/library.json runs/%/skills/source_demos.npz &: runs/%/source/trajectory.h5
 	$(VENV)/bin/atg decompose $* --source runs/$*/source --out runs/$*/skills
 
 NUM ?= 500
-STRATEGY ?= weighted
+METHOD ?= autotrialgen
+STRATEGY ?=
 SEED ?= 0
 WORKERS ?= 2
 
 # generation resumes by itself (and does nothing when the run is complete), so it always runs.
-generate: install runs/$(TASK)/skills/library.json
-	$(VENV)/bin/atg generate $(TASK) --num $(NUM) --strategy $(STRATEGY) --seed $(SEED) --workers $(WORKERS)
+# MimicGen's contiguous segments need the whole source demos, which libraries decomposed before
+# they were kept lack: only then is such a library decomposed again.
+generate: install runs/$(TASK)/skills/library.json $(if $(filter-out autotrialgen,$(METHOD)),runs/$(TASK)/skills/source_demos.npz)
+	$(VENV)/bin/atg generate $(TASK) --num $(NUM) --method $(METHOD) $(if $(STRATEGY),--strategy $(STRATEGY)) \
+		--seed $(SEED) --workers $(WORKERS)
 
 clean:
 	rm -rf build dist *.egg-info .pytest_cache
