@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -150,7 +151,7 @@ def generate(cfg: GenerateConfig) -> dict:
                  **run_stats([outcomes[i] for i in range(counted)]),
                  wall_s=round(store.wall_time(), 2), workers=cfg.workers,
                  backend="ray" if cfg.ray_address else "local", skills_used=dict(sorted(used.items())),
-                 options=asdict(options))
+                 options=json.loads(json.dumps(asdict(options))))  # as stats.json holds them (tuples as lists)
     store.write_stats(stats)
     if cfg.videos:
         from atg_maniskill.generate.video import render_videos
