@@ -42,7 +42,9 @@ def test_the_checkpoint_is_safetensors_and_json_and_round_trips(smoke_checkpoint
     from safetensors.torch import load_file
 
     folder, summary = smoke_checkpoint
-    assert sorted(p.name for p in folder.iterdir()) == [CONFIG_FILE, WEIGHTS_FILE]
+    names = sorted(p.name for p in folder.iterdir())
+    # the checkpoint, and the run's TensorBoard log beside it; no pickle, no training state left over
+    assert [n for n in names if not n.startswith("events.out.tfevents.")] == [CONFIG_FILE, WEIGHTS_FILE]
     state = load_file(str(folder / WEIGHTS_FILE))
     assert {"obs_norm.low", "obs_norm.high", "action_norm.low", "action_norm.high"} <= set(state)
     policy, stored = load_checkpoint(folder)
