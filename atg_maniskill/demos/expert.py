@@ -82,12 +82,16 @@ class TcpDriver:
         self.unwrapped = env.unwrapped
         self.flag_keys = flag_keys
         self.T_base_world = np.linalg.inv(pose_to_matrix(self.unwrapped.agent.robot.pose.raw_pose[0]))
-        self.q = self.unwrapped.agent.robot.get_qpos()[0, :6].cpu().numpy().astype(np.float64)
+        self.q = self.measured_joints()
         self.T_cmd = self.tcp_world()
         self.rec = Recording()
         self.done = False
         self._reader = StateReader(env)
         self._snapshot()
+
+    def measured_joints(self) -> np.ndarray:
+        """The arm's six joint positions as the simulator has them now."""
+        return self.unwrapped.agent.robot.get_qpos()[0, :6].cpu().numpy().astype(np.float64)
 
     def tcp_world(self) -> np.ndarray:
         return pose_to_matrix(self.unwrapped.agent.tcp_pose.raw_pose[0])

@@ -62,9 +62,6 @@ class ClippedDeltaExecutor(TcpDriver):
             if self.done:
                 return
 
-    def measured_joints(self) -> np.ndarray:
-        return self.unwrapped.agent.robot.get_qpos()[0, :6].cpu().numpy().astype(np.float64)
-
 
 def clipped_command(T_now: np.ndarray, T_target: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
     """The pose MimicGen commands from ``T_now`` towards ``T_target``: the normalized delta (position

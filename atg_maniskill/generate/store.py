@@ -208,6 +208,12 @@ def smoothness(vel_change_deg_s: np.ndarray) -> float:
     return float(top.mean())
 
 
+def episode_smoothness(outcomes: list[dict]) -> list[float]:
+    """``smoothness`` of each successful outcome, in order."""
+    return [smoothness(np.asarray(o["vel_change_deg_s"], dtype=float)) for o in outcomes
+            if o["success"] and len(o["vel_change_deg_s"])]
+
+
 def run_stats(outcomes: list[dict]) -> dict[str, Any]:
     """attempts, successes, success_rate with its 95 % Wilson interval, failures by reason,
     smoothness_deg_s (pooled over every successful step), smoothness per successful episode with
@@ -218,8 +224,7 @@ def run_stats(outcomes: list[dict]) -> dict[str, Any]:
             failures[o["reason"]] = failures.get(o["reason"], 0) + 1
     changes = np.concatenate([np.asarray(o["vel_change_deg_s"], dtype=float) for o in outcomes if o["success"]]
                              or [np.zeros(0)])
-    per_episode = [round(smoothness(np.asarray(o["vel_change_deg_s"], dtype=float)), 3) for o in outcomes
-                   if o["success"] and len(o["vel_change_deg_s"])]
+    per_episode = [round(v, 3) for v in episode_smoothness(outcomes)]
     mean, low, high = mean_interval(per_episode)
     successes = sum(o["success"] for o in outcomes)
     return dict(attempts=len(outcomes), successes=successes,

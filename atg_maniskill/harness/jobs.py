@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
@@ -197,11 +196,11 @@ def with_averaged_row(table: pd.DataFrame, per_task_only: tuple[str, ...] = ()) 
 
 
 def episode_smoothness(gen: Job, cache: Path) -> list[float]:
-    """Smoothness (``generate/store.smoothness``) of each successful episode of a finished generation job."""
-    from atg_maniskill.generate.store import committed_outcomes, smoothness
+    """Smoothness (``generate/store.smoothness``) of each successful episode of a finished generation job,
+    from its attempts (stats.json written before per-episode smoothness existed lacks it)."""
+    from atg_maniskill.generate import store
 
-    outcomes = committed_outcomes(gen.folder(cache))[:cached_result(gen, cache)["attempts"]]
-    return [smoothness(np.asarray(o["vel_change_deg_s"], float)) for o in outcomes if o["success"] and o["vel_change_deg_s"]]
+    return store.episode_smoothness(store.committed_outcomes(gen.folder(cache))[:cached_result(gen, cache)["attempts"]])
 
 
 def episode_outcomes(evals: list[Job], cache: Path) -> list[list[bool]]:
