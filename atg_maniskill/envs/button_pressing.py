@@ -8,7 +8,7 @@ from mani_skill.utils.registration import register_env
 
 from atg_maniskill.envs.objects import add_body, meta
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.envs.table_top import TableTopEnv
+from atg_maniskill.envs.table_top import TableTopEnv, finger_contact
 
 _X_TO_Z = sapien.Pose(q=[0.7071068, 0.0, -0.7071068, 0.0])  # SAPIEN prismatic joints slide along x
 
@@ -21,7 +21,8 @@ class ButtonPressingEnv(TableTopEnv):
     **Randomizations:** the button's position within a 25 x 30 cm region and its yaw over +-180 deg
     (``tasks/button_pressing.yaml``).
 
-    **Success Conditions:** the cap's prismatic joint is depressed by at least 6 mm.
+    **Success Conditions:** the cap's prismatic joint is depressed by at least 6 mm while a finger
+    touches the cap (an arm link swung into the button does not count).
     """
 
     TASK = "button_pressing"
@@ -49,5 +50,6 @@ class ButtonPressingEnv(TableTopEnv):
 
     def _evaluate(self) -> dict[str, torch.Tensor]:
         depression = -self.button.qpos[:, 0]
-        pressed = depression >= meta("button")["pressed_depth"]
-        return dict(success=pressed, subtask_0_press=pressed, cap_depression=depression)
+        by_finger = finger_contact(self, self.button.links_map["cap"])
+        pressed = (depression >= meta("button")["pressed_depth"]) & by_finger
+        return dict(success=pressed, subtask_0_press=pressed, cap_depression=depression, cap_touched_by_finger=by_finger)

@@ -53,13 +53,18 @@ def upright(actor, max_tilt_deg: float) -> torch.Tensor:
     return z_axis[:, 2] >= np.cos(np.deg2rad(max_tilt_deg))
 
 
-def released(env: "TableTopEnv", actor, max_force: float = 1e-3) -> torch.Tensor:
-    """Neither finger touches the actor: (B,) bool."""
+def finger_contact(env: "TableTopEnv", body, min_force: float = 1e-3) -> torch.Tensor:
+    """A finger touches ``body`` (an actor or an articulation's link): (B,) bool."""
     agent = env.agent
     touch = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
     for finger in (agent.finger1_link, agent.finger2_link):
-        touch |= torch.linalg.norm(env.contact_force(finger, actor), dim=1) > max_force
-    return ~touch
+        touch |= torch.linalg.norm(env.contact_force(finger, body), dim=1) > min_force
+    return touch
+
+
+def released(env: "TableTopEnv", actor) -> torch.Tensor:
+    """Neither finger touches the actor: (B,) bool."""
+    return ~finger_contact(env, actor)
 
 
 def grasped(env: "TableTopEnv", actor) -> torch.Tensor:

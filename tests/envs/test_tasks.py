@@ -90,18 +90,57 @@ def test_the_default_control_mode_is_a_delta_mode_as_in_maniskills_agents(make_e
     assert make_env(load_spec("button_pressing").env_id).unwrapped.control_mode == "pd_joint_delta_pos"
 
 
-@pytest.mark.parametrize("task", TASKS)
-def test_random_actions_never_succeed(make_env, task):
-    spec = load_spec(task)
-    env = make_env(spec.env_id, control_mode="pd_joint_delta_pos")
-    env.action_space.seed(0)
+CONTROL_MODES = ["pd_joint_delta_pos", "pd_joint_pos", "pd_ee_pose", "pd_ee_delta_pose"]
+
+
+def _random_action_successes(env, episodes: int, steps: int) -> int:
+    """Episodes of uniformly random actions in which ``success`` (or a goal subtask) ever held."""
+    spec = load_spec(env.unwrapped.TASK)
     goal_flags = [f"subtask_{k}_{s.name}" for k, s in enumerate(spec.subtasks) if s.kind != "grasp"]
-    for episode in range(5):
+    env.action_space.seed(0)
+    wins = 0
+    for episode in range(episodes):
         env.reset(seed=episode)
-        for _ in range(40):
+        for _ in range(steps):
             *_, info = env.step(env.action_space.sample())
-            assert not bool(info["success"][0])
-            assert not any(bool(info[k][0]) for k in goal_flags)
+            if bool(info["success"][0]) or any(bool(info[k][0]) for k in goal_flags):
+                wins += 1
+                break
+    return wins
+
+
+@pytest.mark.parametrize("control_mode", CONTROL_MODES)
+@pytest.mark.parametrize("task", TASKS)
+def test_random_actions_rarely_succeed_in_any_control_mode(make_env, task, control_mode):
+    """Success needs the task done as its docstring says: swinging the arm into the button (which
+    "pressed" it in 3 of 20 episodes of absolute joint targets before the fingers had to touch the
+    cap) does not count. The full check, 20 episodes of 120 steps, is the slow test below."""
+    env = make_env(load_spec(task).env_id, control_mode=control_mode, obs_mode="none", reward_mode="none")
+    assert _random_action_successes(env, episodes=10, steps=30) <= 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("control_mode", CONTROL_MODES)
+@pytest.mark.parametrize("task", TASKS)
+def test_random_actions_succeed_in_at_most_1_of_20_episodes(make_env, task, control_mode):
+    env = make_env(load_spec(task).env_id, control_mode=control_mode, obs_mode="none", reward_mode="none")
+    assert _random_action_successes(env, episodes=20, steps=120) <= 1
+
+
+def test_an_arm_link_pressing_the_button_is_not_success(make_env):
+    """With absolute joint targets the arm swings into the cap and depresses it (3 of these 20
+    episodes, the forearm each time, measured before fingers were required): never success."""
+    env = make_env(load_spec("button_pressing").env_id, control_mode="pd_joint_pos", obs_mode="none", reward_mode="none")
+    env.action_space.seed(0)
+    pressed_by_arm = 0
+    for episode in range(20):
+        env.reset(seed=episode)
+        for _ in range(120):
+            *_, info = env.step(env.action_space.sample())
+            if info["cap_depression"][0] >= 0.006 and not bool(info["cap_touched_by_finger"][0]):
+                pressed_by_arm += 1
+                assert not bool(info["success"][0]) and not bool(info["subtask_0_press"][0])
+    assert pressed_by_arm > 0  # the arm did press the cap down
 
 
 @pytest.mark.parametrize("task", TASKS)
