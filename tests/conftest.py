@@ -41,6 +41,17 @@ def move_tcp(env, T_base_goal: np.ndarray, steps: int, gripper: float) -> None:
         env.step(np.r_[q, gripper].astype(np.float32))
 
 
+@pytest.fixture(scope="session", autouse=True)
+def keep_renderer():
+    """One render system held for the whole session. SAPIEN tears its renderer down whenever the last
+    render system goes, i.e. after each test's env, and building it again (lavapipe compiling every
+    shader) costs ~6 s per env with cameras; held, it costs that once."""
+    import sapien
+    import torch
+
+    yield sapien.render.RenderSystem(sapien.Device("cpu")) if not torch.cuda.is_available() else sapien.render.RenderSystem()
+
+
 @pytest.fixture
 def make_env():
     envs = []
@@ -80,6 +91,21 @@ def skills(source, tmp_path_factory):
         def __missing__(self, task):
             out = tmp_path_factory.mktemp(f"skills_{task}")
             decompose(load_spec(task), source[task], out)
+            self[task] = out
+            return out
+
+    return Lazy()
+
+
+@pytest.fixture(scope="session")
+def generated(skills, tmp_path_factory):
+    """Two generated (autotrialgen) demos per task, from the session's skill libraries: task -> folder."""
+    from atg_maniskill.generate.runner import GenerateConfig, generate
+
+    class Lazy(dict):
+        def __missing__(self, task):
+            out = tmp_path_factory.mktemp(f"generated_{task}")
+            generate(GenerateConfig(task, num=2, seed=0, skills=skills[task], out=out, progress=False))
             self[task] = out
             return out
 
