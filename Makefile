@@ -10,12 +10,18 @@ TASK ?= button_pressing
 
 install: $(STAMP)
 
+# robomimic, for `atg export --to robomimic` and its test, without its declared dependencies: egl_probe
+# (an EGL renderer probe built with cmake) and torchvision (whose wheels here need CUDA torch) are
+# used by its training and rendering code, not by its dataset class, which needs only termcolor.
+ROBOMIMIC := robomimic==0.3.0 termcolor
+
 # torch==2.13.0 first: it is the CPU build on local disk; the package's torch range then needs nothing more.
-$(STAMP): pyproject.toml scripts/ensure_vulkan.sh
+$(STAMP): pyproject.toml scripts/ensure_vulkan.sh Makefile
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q torch==2.13.0
 	$(PY) -m pip install -q -e ".[dev,cluster]"
+	$(PY) -m pip install -q --no-deps $(ROBOMIMIC)
 	bash scripts/ensure_vulkan.sh $(PY)
 	@touch $(STAMP)
 

@@ -90,6 +90,15 @@ def _decompose(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    """Export a dataset for another library's loaders (robomimic's HDF5 layout)."""
+    from atg_maniskill.demos.export import export_dataset
+
+    path = export_dataset(Path(args.dataset), args.to, Path(args.out))
+    print(f"wrote {path}")
+    return 0
+
+
 def _convert_checkpoint(args: argparse.Namespace) -> int:
     """Convert an earlier version's pickle checkpoint (policy.pt) to safetensors + JSON."""
     from atg_maniskill.policy.train import convert_legacy_checkpoint
@@ -199,6 +208,8 @@ TYPED_COMMANDS = {"generate": _generate, "train": _train, "evaluate": _evaluate,
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from atg_maniskill.demos.export import EXPORT_FORMATS
+
     parser = argparse.ArgumentParser(prog="atg", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sub.add_parser("envs", help=_envs.__doc__).set_defaults(func=_envs)
@@ -229,6 +240,12 @@ def build_parser() -> argparse.ArgumentParser:
     dec.add_argument("--vlm-timeout", type=float, default=120.0, help="seconds to wait for the reply")
     dec.add_argument("--no-fallback", action="store_true", help="fail instead of falling back to synth")
     dec.set_defaults(func=_decompose)
+    exp = sub.add_parser("export", help=_export.__doc__)
+    exp.add_argument("dataset", help="dataset folder (trajectory.h5 + trajectory.json from atg demos, generate or import-demos)")
+    exp.add_argument("--to", choices=EXPORT_FORMATS, required=True,
+                     help="robomimic: data/demo_<i> with obs, next_obs, actions, rewards, dones (docs/datasets.md)")
+    exp.add_argument("--out", required=True, help="output folder (gets dataset.hdf5)")
+    exp.set_defaults(func=_export)
     conv = sub.add_parser("convert-checkpoint", help=_convert_checkpoint.__doc__)
     conv.add_argument("checkpoint", help="checkpoint folder holding policy.pt")
     conv.add_argument("--trust", action="store_true",
