@@ -59,12 +59,13 @@ class TeaPouringEnv(TableTopEnv):
         g = (np.arange(5) - 2) * 0.012
         grid = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)[:NUM_PARTICLES]
         floor = meta("teapot")["inside"]["z"][0] + PARTICLE_RADIUS + 0.001
-        self._particle_slots = torch.tensor(np.c_[grid, np.full(len(grid), floor)], dtype=torch.float32)
+        self._particle_slots = torch.tensor(np.c_[grid, np.full(len(grid), floor)], dtype=torch.float32,
+                                            device=self.device)
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         super()._initialize_episode(env_idx, options)
         with torch.device(self.device):
-            pot = self.teapot.pose
+            pot = self.teapot.pose[env_idx]  # a partial reset places only the envs in env_idx
             for particle, slot in zip(self.particles, self._particle_slots):
                 p = pot * Pose.create_from_pq(p=slot.repeat(len(env_idx), 1))
                 particle.set_pose(Pose.create_from_pq(p=p.p))

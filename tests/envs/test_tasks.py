@@ -171,3 +171,21 @@ def test_dynamics_randomization_changes_friction_and_mass(make_env, task):
     assert (body.mass, body.get_collision_shapes()[0].physical_material.static_friction) == pytest.approx(first)
     env.reset(seed=2, options={"dynamics": {name: {"friction": 0.123, "mass_scale": 1.0}}})
     assert env.unwrapped.dynamics[name]["friction"] == 0.123
+
+
+def test_the_gpu_per_env_dynamics_draw_sets_each_body_from_the_batched_rng(make_env):
+    """The draw the GPU simulation makes while building the scene (``_draw_dynamics_per_env``), run
+    on the CPU's one sub-scene: in range, set on the body, and repeated by the same episode seed."""
+    spec = load_spec("mouse_placement")
+    env = make_env(spec.env_id, randomize_dynamics=True)
+    env.reset(seed=4)
+    unwrapped = env.unwrapped
+    unwrapped._draw_dynamics_per_env()
+    drawn = unwrapped.dynamics["mouse"]
+    body = unwrapped.objects["mouse"]._bodies[0]
+    lo, hi = spec.objects["mouse"].friction
+    assert len(drawn["friction"]) == 1 and lo <= drawn["friction"][0] <= hi
+    assert body.get_collision_shapes()[0].physical_material.static_friction == pytest.approx(drawn["friction"][0])
+    env.reset(seed=4)
+    unwrapped._draw_dynamics_per_env()
+    assert unwrapped.dynamics["mouse"] == drawn
