@@ -15,7 +15,9 @@ from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
 import atg_maniskill  # noqa: F401
 
-ENV_IDS = sorted(e for e in REGISTERED_ENVS if e.startswith("ATG-"))
+ENV_IDS = sorted(e for e, spec in REGISTERED_ENVS.items()
+                 if e.startswith("ATG-") and spec.cls.__module__.startswith("atg_maniskill."))
+"""The package's envs (a test module may register helper envs of its own)."""
 OBS_MODES = ["none", "state", "state_dict", "sensor_data", "rgb", "depth", "segmentation", "rgbd", "pointcloud"]
 SMALL_CAMERAS = dict(width=64, height=48)
 """Conformance does not need 640 x 480 pictures (test_tasks checks those); small ones keep it fast."""
