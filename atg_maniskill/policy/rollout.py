@@ -25,6 +25,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 import tyro
+from mani_skill.utils.visualization.misc import images_to_video, put_info_on_image
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
@@ -63,7 +64,19 @@ class EvaluateConfig:
     """Episodes run at once, each worker process with its own env (and its share of torch threads)."""
     out: Path | None = None
     """Result JSON path (default CKPT_DIR/eval-s<SEED>.json)."""
+    videos: int = 0
+    """Save the first K episodes as MP4s beside the report (<report name>-videos/episode_<i>_<success|failure>.mp4),
+    each frame labelled with the step and whether the task has succeeded."""
     progress: bool = True
+
+
+def report_path(cfg: EvaluateConfig) -> Path:
+    return Path(cfg.out) if cfg.out else Path(cfg.checkpoint) / f"eval-s{cfg.seed}.json"
+
+
+def video_folder(cfg: EvaluateConfig) -> Path:
+    out = report_path(cfg)
+    return out.with_name(f"{out.stem}-videos")
 
 
 def _noisy(pose: np.ndarray, rng: np.random.Generator, pos_m: float, rot_deg: float) -> np.ndarray:
@@ -107,7 +120,8 @@ class Rollout:
         self.policy, self.summary = load_checkpoint(cfg.checkpoint)
         self.spec = load_spec(self.summary["task"])
         self.env = gym.make(self.summary["env_id"], control_mode="pd_ee_pose", obs_mode="state",
-                            randomize_dynamics=cfg.dynamics == "training")
+                            randomize_dynamics=cfg.dynamics == "training",
+                            render_mode="rgb_array" if cfg.videos else None)
         self.T_base_world = np.linalg.inv(pose_to_matrix(self.env.unwrapped.agent.robot.pose.raw_pose[0]))
         self.max_steps = episode_limit(self.summary)
 
@@ -129,6 +143,7 @@ class Rollout:
         # history: (obs_horizon, obs_dim), the newest last
         history = deque([observe()] * self.policy.cfg.obs_horizon, maxlen=self.policy.cfg.obs_horizon)
         success_once, success, steps, subtasks = False, False, 0, {}
+        frames = [self._frame(0, False)] if index < cfg.videos else None
         while steps < self.max_steps:
             obs = torch.as_tensor(np.stack(history), dtype=torch.float32)[None]  # (1, obs_horizon, obs_dim)
             for a in self.policy.act(obs, generator)[0].numpy():  # action_horizon actions of (10,)
@@ -141,10 +156,31 @@ class Rollout:
                 for key in (k for k in info if k.startswith("subtask_")):
                     subtasks[key] = subtasks.get(key, False) or bool(info[key][0])
                 history.append(observe())
+                if frames is not None:
+                    frames.append(self._frame(steps, success_once))
                 if steps >= self.max_steps:
                     break
-        return dict(episode=index, seed=seed, success_once=success_once, success_at_end=success, steps=steps,
-                    subtask_once=subtasks, dynamics=dynamics)
+        record = dict(episode=index, seed=seed, success_once=success_once, success_at_end=success, steps=steps,
+                      subtask_once=subtasks, dynamics=dynamics)
+        if frames is not None:
+            record["video"] = self._write_video(frames, index, success_once)
+        return record
+
+    def _frame(self, step: int, succeeded: bool) -> np.ndarray:
+        image = np.ascontiguousarray(self.env.render()[0].cpu().numpy(), dtype=np.uint8)
+        return put_info_on_image(image, {"step": step, "success": succeeded})
+
+    def _write_video(self, frames: list[np.ndarray], index: int, success: bool) -> str:
+        """``episode_<i>_<outcome>.mp4`` (an earlier one of episode i replaced), written under a
+        temporary name and renamed; returns its file name."""
+        folder = video_folder(self.cfg)
+        folder.mkdir(parents=True, exist_ok=True)
+        name = f"episode_{index:03d}_{'success' if success else 'failure'}"
+        images_to_video(frames, str(folder), f".{name}.tmp", fps=20, verbose=False)
+        for old in folder.glob(f"episode_{index:03d}_*.mp4"):
+            old.unlink()
+        os.replace(folder / f".{name}.tmp.mp4", folder / f"{name}.mp4")
+        return f"{name}.mp4"
 
     def close(self) -> None:
         self.env.close()
@@ -209,7 +245,8 @@ class EpisodeLog:
 
 def episode_log_header(cfg: EvaluateConfig) -> dict:
     """What an episode log's records depend on: the weights and every setting but the episode count."""
-    settings = {k: v for k, v in asdict(cfg).items() if k not in ("checkpoint", "episodes", "workers", "out", "progress")}
+    settings = {k: v for k, v in asdict(cfg).items()
+                if k not in ("checkpoint", "episodes", "workers", "out", "videos", "progress")}
     weights = hashlib.sha256((Path(cfg.checkpoint) / WEIGHTS_FILE).read_bytes()).hexdigest()
     return dict(policy_sha256=weights, **settings)
 
@@ -219,10 +256,13 @@ def evaluate(cfg: EvaluateConfig) -> dict:
         raise ValueError(f"--episodes must be at least 1, got {cfg.episodes}")
     if cfg.workers < 1:
         raise ValueError(f"--workers must be at least 1, got {cfg.workers}")
+    if cfg.videos < 0:
+        raise ValueError(f"--videos must be at least 0, got {cfg.videos}")
     _, summary = load_checkpoint(cfg.checkpoint)
-    out = cfg.out or Path(cfg.checkpoint) / f"eval-s{cfg.seed}.json"
+    out = report_path(cfg)
     log = EpisodeLog(out.with_name(out.name + ".episodes.jsonl"), episode_log_header(cfg))
-    todo = [i for i in range(cfg.episodes) if i not in log.done]
+    # an episode finished before its video was asked for runs again to film it (it plays out the same)
+    todo = [i for i in range(cfg.episodes) if i not in log.done or (i < cfg.videos and "video" not in log.done[i])]
     if todo:
         threads = max(1, torch.get_num_threads() // cfg.workers)
         pool = LocalPool(min(cfg.workers, len(todo)), partial(Rollout, cfg, threads), preload=__name__,

@@ -97,3 +97,21 @@ def test_a_corrupted_episode_log_line_is_dropped_and_its_episode_run_again(smoke
     report = evaluate(EvaluateConfig(out, episodes=3, seed=2, out=result, progress=False))
     assert "dropped 1 damaged line(s); their episodes run again" in caplog.text
     assert report["per_episode"] == clean["per_episode"]
+
+
+def test_videos_film_the_first_episodes_labelled_by_outcome(smoke_checkpoint, tmp_path):
+    import imageio.v2 as imageio
+
+    out, _ = smoke_checkpoint
+    report = evaluate(EvaluateConfig(out, episodes=3, seed=2, videos=2, out=tmp_path / "eval.json", progress=False))
+    folder = tmp_path / "eval-videos"
+    for episode in report["per_episode"][:2]:
+        outcome = "success" if episode["success_once"] else "failure"
+        assert episode["video"] == f"episode_{episode['episode']:03d}_{outcome}.mp4"
+        frames = imageio.mimread(folder / episode["video"], format="ffmpeg", memtest=False)
+        assert len(frames) == episode["steps"] + 1 and frames[0].shape[-1] == 3 and frames[-1].std() > 5
+    assert "video" not in report["per_episode"][2]
+    assert sorted(p.name for p in folder.iterdir()) == sorted(e["video"] for e in report["per_episode"][:2])
+    plain = evaluate(EvaluateConfig(out, episodes=3, seed=2, out=tmp_path / "plain.json", progress=False))
+    strip = [{k: v for k, v in e.items() if k != "video"} for e in report["per_episode"]]
+    assert strip == plain["per_episode"]  # filming changes no outcome
