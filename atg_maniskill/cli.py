@@ -165,6 +165,21 @@ def _evaluate(argv: list[str]) -> int:
     return 0
 
 
+def _open_loop(argv: list[str]) -> int:
+    """Compare a policy's predicted action chunks with a dataset's, no simulation (see `atg open-loop --help`)."""
+    import tyro
+
+    from atg_maniskill.policy.diagnose import OpenLoopConfig, open_loop_error
+
+    r = open_loop_error(tyro.cli(OpenLoopConfig, args=argv, prog="atg open-loop"))
+    print(f"{r['windows']} windows of {r['episodes']} episodes: first action off by "
+          f"{100 * r['first_action']['position_m']['mean']:.2f} cm / {r['first_action']['rotation_deg']['mean']:.1f} deg "
+          f"(mean), whole chunk {100 * r['chunk']['position_m']['mean']:.2f} cm; the draws' mean "
+          f"{100 * r['mean_of_draws_chunk']['position_m']['mean']:.2f} cm, spread between draws "
+          f"{100 * r['draw_spread_m']['mean']:.2f} cm")
+    return 0
+
+
 def _selection_report(argv: list[str]) -> int:
     """Recompute a weighted run's choices offline at every Table III ratio, both readings of eq. 1."""
     import tyro
@@ -202,7 +217,7 @@ HARNESS_COMMANDS = {
 }
 
 
-TYPED_COMMANDS = {"generate": _generate, "train": _train, "evaluate": _evaluate,
+TYPED_COMMANDS = {"generate": _generate, "train": _train, "evaluate": _evaluate, "open-loop": _open_loop,
                   "selection-report": _selection_report}
 """Subcommands with typed dataclass configs: tyro parses their flags."""
 
