@@ -1,9 +1,10 @@
 """Policy inputs and outputs from a dataset (ours: source, expert or generated demos), the min-max
 normalizer, and the training windows.
 
-Observation per step (O = 8 + 9 + 1 + 9 * objects): joint positions (8: arm + fingers), tcp pose
-(position + 6-D rotation), gripper opening, and per task object (spec order) its pose (position +
-6-D rotation). Action per step (A = 10): the commanded absolute tcp pose (position + 6-D rotation)
+Observation per step (O = 8 + 9 + 1 + 9 * objects, + 9 * objects with ``tcp_in_object_frames``):
+joint positions (8: arm + fingers), tcp pose (position + 6-D rotation), gripper opening, per task
+object (spec order) its pose (position + 6-D rotation), and optionally the tcp pose in each object's
+frame (MimicGen's object-centric view of the same state). Action per step (A = 10): the commanded absolute tcp pose (position + 6-D rotation)
 and the gripper command. The 6-D rotation is the matrix's first two columns (Zhou et al.): continuous,
 unlike quaternions or Euler angles.
 """
@@ -48,10 +49,27 @@ def features_to_matrix(f: np.ndarray) -> np.ndarray:
     return T
 
 
-def observation(qpos: np.ndarray, tcp_pose: np.ndarray, objects: list[np.ndarray]) -> np.ndarray:
-    """One step's observation vector (O,) from raw state: qpos (8,), tcp pose (7,), object poses (7,) each."""
+def _pose_matrix(pose: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat(np.asarray(pose[3:], dtype=np.float64), scalar_first=True).as_matrix()
+    T[:3, 3] = pose[:3]
+    return T
+
+
+def tcp_in_frame(tcp_pose: np.ndarray, object_pose: np.ndarray) -> np.ndarray:
+    """(9,) the tcp pose in the object's frame: position + 6-D rotation."""
+    T = np.linalg.inv(_pose_matrix(object_pose)) @ _pose_matrix(tcp_pose)
+    return np.concatenate([T[:3, 3], T[:3, 0], T[:3, 1]])
+
+
+def observation(qpos: np.ndarray, tcp_pose: np.ndarray, objects: list[np.ndarray],
+                tcp_in_object_frames: bool = False) -> np.ndarray:
+    """One step's observation vector (O,) from raw state: qpos (8,), tcp pose (7,), object poses (7,)
+    each; with ``tcp_in_object_frames``, also the tcp pose in each object's frame (9 per object)."""
     qpos = np.asarray(qpos, dtype=np.float64)
-    return np.concatenate([qpos, pose_features(tcp_pose), [qpos[-2:].sum()], *[pose_features(p) for p in objects]])
+    relative = [tcp_in_frame(tcp_pose, p) for p in objects] if tcp_in_object_frames else []
+    return np.concatenate([qpos, pose_features(tcp_pose), [qpos[-2:].sum()], *[pose_features(p) for p in objects],
+                           *relative])
 
 
 @dataclass
@@ -69,8 +87,9 @@ class Demos:
         return float(np.mean([len(a) for a in self.actions]))
 
 
-def load_demos(folder: Path, objects: list[str], limit: int | None = None) -> Demos:
-    """The first ``limit`` episodes of ``folder``'s dataset as policy arrays; raises ``PolicyDataError``."""
+def load_demos(folder: Path, objects: list[str], limit: int | None = None, tcp_in_object_frames: bool = False) -> Demos:
+    """The first ``limit`` episodes of ``folder``'s dataset as policy arrays (``observation``'s
+    features); raises ``PolicyDataError``."""
     info, episodes = read_dataset(Path(folder))
     episodes = episodes[:limit] if limit else episodes
     if not episodes:
@@ -81,8 +100,8 @@ def load_demos(folder: Path, objects: list[str], limit: int | None = None) -> De
         if missing:
             raise PolicyDataError(f"{folder}: episodes lack the poses of {', '.join(missing)}")
         T = len(ep["tcp_cmd"])
-        obs.append(np.stack([observation(ep["qpos"][t], ep["tcp_pose"][t], [ep["object_poses"][n][t] for n in objects])
-                             for t in range(T)]).astype(np.float32))
+        obs.append(np.stack([observation(ep["qpos"][t], ep["tcp_pose"][t], [ep["object_poses"][n][t] for n in objects],
+                                         tcp_in_object_frames) for t in range(T)]).astype(np.float32))
         actions.append(np.concatenate([pose_features(ep["tcp_cmd"]), ep["gripper_cmd"][:, None]], axis=1).astype(np.float32))
     digest = hashlib.sha256((Path(folder) / "trajectory.h5").read_bytes()).hexdigest()[:16]
     return Demos(obs, actions, objects, info["env_info"]["env_id"], digest)

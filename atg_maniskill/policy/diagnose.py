@@ -81,7 +81,7 @@ def open_loop_error(cfg: OpenLoopConfig) -> dict:
     stride = cfg.stride or pcfg.action_horizon
     if stride < 1:
         raise ValueError(f"--stride must be at least 1, got {stride}")
-    demos = load_demos(cfg.dataset, summary["objects"], cfg.episodes)
+    demos = load_demos(cfg.dataset, summary["objects"], cfg.episodes, pcfg.tcp_in_object_frames)
     if demos.obs[0].shape[1] != policy.obs_dim:
         raise PolicyDataError(f"{cfg.dataset}: observations of size {demos.obs[0].shape[1]}; the policy in "
                               f"{cfg.checkpoint} takes {policy.obs_dim} (another task?)")

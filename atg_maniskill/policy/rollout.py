@@ -138,7 +138,8 @@ class Rollout:
         def observe() -> np.ndarray:
             poses = [_noisy(u.objects[n].pose.raw_pose[0].numpy(), rng, cfg.obs_noise_m, cfg.obs_noise_deg)
                      for n in objects]
-            return observation(u.agent.robot.get_qpos()[0].numpy(), u.agent.tcp_pose.raw_pose[0].numpy(), poses)
+            return observation(u.agent.robot.get_qpos()[0].numpy(), u.agent.tcp_pose.raw_pose[0].numpy(), poses,
+                               self.policy.cfg.tcp_in_object_frames)
 
         # history: (obs_horizon, obs_dim), the newest last
         history = deque([observe()] * self.policy.cfg.obs_horizon, maxlen=self.policy.cfg.obs_horizon)

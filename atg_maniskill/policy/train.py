@@ -48,6 +48,8 @@ class PolicyConfig:
     weight_decay: float = 1e-6
     warmup_steps: int = 500
     ema_power: float = 0.75
+    tcp_in_object_frames: bool = False
+    """Add the tcp pose in each object's frame to the observation (data.observation)."""
 
 
 PRESETS = {
@@ -155,6 +157,8 @@ class TrainConfig:
     uninterrupted run's, bit for bit on the same device."""
     log: bool = True
     """Write TensorBoard event files (loss, learning rate) into OUT: ``tensorboard --logdir OUT``."""
+    tcp_in_object_frames: bool | None = None
+    """Add the tcp pose in each object's frame to the observation (default: the preset's, off)."""
 
 
 def _device(name: str) -> torch.device:
@@ -170,8 +174,10 @@ def train(cfg: TrainConfig) -> dict:
     env_id = read_dataset_info(cfg.dataset)["env_info"]["env_id"]
     task = _task_of(env_id)
     spec = load_spec(task)
-    demos = load_demos(cfg.dataset, list(spec.objects), cfg.demos)
     pcfg = PRESETS[cfg.preset] if cfg.iters is None else replace(PRESETS[cfg.preset], iters=cfg.iters)
+    if cfg.tcp_in_object_frames is not None:
+        pcfg = replace(pcfg, tcp_in_object_frames=cfg.tcp_in_object_frames)
+    demos = load_demos(cfg.dataset, list(spec.objects), cfg.demos, pcfg.tcp_in_object_frames)
     started = time.perf_counter()
     if cfg.checkpoint_every < 0:
         raise ValueError(f"--checkpoint-every must not be negative, got {cfg.checkpoint_every}")

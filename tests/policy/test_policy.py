@@ -95,3 +95,22 @@ def test_on_one_demo_the_loss_falls_tenfold_in_a_few_hundred_iterations(source):
     cfg = PolicyConfig(network="cpu", iters=400, batch_size=64, lr=1e-3, warmup_steps=20)
     _, losses, _ = fit(demos, cfg, seed=0)
     assert np.mean(losses[:10]) > 10 * np.mean(losses[-20:])
+
+
+def test_the_tcp_in_an_objects_frame_is_the_hand_computed_pose():
+    from atg_maniskill.policy.data import tcp_in_frame
+
+    yaw90 = Rotation.from_euler("z", 90, degrees=True).as_quat(scalar_first=True)
+    obj = np.r_[1.0, 2.0, 0.0, yaw90]
+    tcp = np.r_[1.0, 3.0, 0.5, yaw90]  # 1 m along the world's y = the object's x, same orientation
+    np.testing.assert_allclose(tcp_in_frame(tcp, obj), [1, 0, 0.5, 1, 0, 0, 0, 1, 0], atol=1e-12)
+
+
+def test_a_policy_with_object_frame_features_trains_and_acts(source, tmp_path):
+    from atg_maniskill.policy.rollout import EvaluateConfig, evaluate
+
+    summary = train(TrainConfig(source["button_pressing"], tmp_path, preset="smoke", iters=10, progress=False,
+                                tcp_in_object_frames=True))
+    assert summary["policy"]["tcp_in_object_frames"] and summary["obs_dim"] == 8 + 9 + 1 + 9 + 9
+    report = evaluate(EvaluateConfig(tmp_path, episodes=1, progress=False))
+    assert report["per_episode"][0]["steps"] == report["max_steps"]
