@@ -157,8 +157,8 @@ class TrainConfig:
     uninterrupted run's, bit for bit on the same device."""
     log: bool = True
     """Write TensorBoard event files (loss, learning rate) into OUT: ``tensorboard --logdir OUT``."""
-    tcp_in_object_frames: bool | None = None
-    """Add the tcp pose in each object's frame to the observation (default: the preset's, off)."""
+    tcp_in_object_frames: bool = False
+    """Add the tcp pose in each object's frame to the observation (every preset leaves it off)."""
 
 
 def _device(name: str) -> torch.device:
@@ -175,8 +175,8 @@ def train(cfg: TrainConfig) -> dict:
     task = _task_of(env_id)
     spec = load_spec(task)
     pcfg = PRESETS[cfg.preset] if cfg.iters is None else replace(PRESETS[cfg.preset], iters=cfg.iters)
-    if cfg.tcp_in_object_frames is not None:
-        pcfg = replace(pcfg, tcp_in_object_frames=cfg.tcp_in_object_frames)
+    if cfg.tcp_in_object_frames:
+        pcfg = replace(pcfg, tcp_in_object_frames=True)
     demos = load_demos(cfg.dataset, list(spec.objects), cfg.demos, pcfg.tcp_in_object_frames)
     started = time.perf_counter()
     if cfg.checkpoint_every < 0:
