@@ -20,6 +20,7 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from atg_maniskill.demos.dataset import read_dataset
+from atg_maniskill.demos.expert import pose_to_matrix
 from atg_maniskill.inputs import InputError
 
 ACTION_DIM = 10
@@ -49,16 +50,9 @@ def features_to_matrix(f: np.ndarray) -> np.ndarray:
     return T
 
 
-def _pose_matrix(pose: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat(np.asarray(pose[3:], dtype=np.float64), scalar_first=True).as_matrix()
-    T[:3, 3] = pose[:3]
-    return T
-
-
 def tcp_in_frame(tcp_pose: np.ndarray, object_pose: np.ndarray) -> np.ndarray:
     """(9,) the tcp pose in the object's frame: position + 6-D rotation."""
-    T = np.linalg.inv(_pose_matrix(object_pose)) @ _pose_matrix(tcp_pose)
+    T = np.linalg.inv(pose_to_matrix(object_pose)) @ pose_to_matrix(tcp_pose)
     return np.concatenate([T[:3, 3], T[:3, 0], T[:3, 1]])
 
 
