@@ -38,14 +38,19 @@ def pose_features(pose: np.ndarray) -> np.ndarray:
     return np.concatenate([pose[..., :3], six], axis=-1)
 
 
+def rotation_from_6d(six: np.ndarray) -> np.ndarray:
+    """(..., 6) first two rotation columns -> (..., 3, 3), Gram-Schmidt on the two columns."""
+    a, b = six[..., :3], six[..., 3:]
+    x = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    y = b - x * np.sum(x * b, axis=-1, keepdims=True)
+    y /= np.linalg.norm(y, axis=-1, keepdims=True)
+    return np.stack([x, y, np.cross(x, y)], axis=-1)
+
+
 def features_to_matrix(f: np.ndarray) -> np.ndarray:
-    """(9,) position + 6-D rotation -> (4, 4), Gram-Schmidt on the two columns."""
-    a, b = f[3:6], f[6:9]
-    x = a / np.linalg.norm(a)
-    y = b - x * np.dot(x, b)
-    y /= np.linalg.norm(y)
+    """(9,) position + 6-D rotation -> (4, 4)."""
     T = np.eye(4)
-    T[:3, :3] = np.stack([x, y, np.cross(x, y)], axis=1)
+    T[:3, :3] = rotation_from_6d(np.asarray(f[3:9], dtype=np.float64))
     T[:3, 3] = f[:3]
     return T
 

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 import tyro
 
-from atg_maniskill.policy.data import PolicyDataError, load_demos
+from atg_maniskill.policy.data import PolicyDataError, load_demos, rotation_from_6d
 from atg_maniskill.policy.train import load_checkpoint
 
 BATCH = 512
@@ -47,19 +47,10 @@ class OpenLoopConfig:
     """Report path (default CKPT_DIR/open-loop-<dataset folder name>.json)."""
 
 
-def rotation_matrices(six: np.ndarray) -> np.ndarray:
-    """(..., 6) first two rotation columns -> (..., 3, 3), Gram-Schmidt."""
-    a, b = six[..., :3], six[..., 3:]
-    x = a / np.linalg.norm(a, axis=-1, keepdims=True)
-    y = b - x * np.sum(x * b, axis=-1, keepdims=True)
-    y /= np.linalg.norm(y, axis=-1, keepdims=True)
-    return np.stack([x, y, np.cross(x, y)], axis=-1)
-
-
 def chunk_errors(predicted: np.ndarray, recorded: np.ndarray) -> dict[str, np.ndarray]:
     """Per window and chunk step: position error (m), rotation error (deg), gripper error.
     ``predicted``, ``recorded``: (N, T, 10) actions (position, 6-D rotation, gripper)."""
-    R_p, R_r = rotation_matrices(predicted[..., 3:9]), rotation_matrices(recorded[..., 3:9])
+    R_p, R_r = rotation_from_6d(predicted[..., 3:9]), rotation_from_6d(recorded[..., 3:9])
     cos = (np.einsum("...ij,...ij->...", R_p, R_r) - 1) / 2  # trace(R_pᵀ R_r) = 1 + 2 cos θ
     return dict(position_m=np.linalg.norm(predicted[..., :3] - recorded[..., :3], axis=-1),
                 rotation_deg=np.rad2deg(np.arccos(np.clip(cos, -1.0, 1.0))),

@@ -1,7 +1,13 @@
-"""The noise-prediction network of Diffusion Policy (Chi et al., low-dim variant): a 1-D temporal
-U-Net over the action sequence, FiLM-conditioned on the diffusion step and the observation window.
+"""The noise-prediction networks of Diffusion Policy, both FiLM-conditioned on the diffusion step and
+the observation window:
+
+- ``ConditionalUnet1D`` (Chi et al., low-dim variant): a 1-D temporal U-Net over the action sequence;
+- ``ConditionalResidualMLP``: a residual MLP over the flattened action sequence. On a CPU it trains
+  some 20 times more samples per second than the U-Net of the same parameter count, because its
+  work is a few large matrix products instead of ~200 small convolutions (docs/policy.md).
 
 Shapes: actions ``x: (B, T_pred, A)``, timesteps ``k: (B,)``, condition ``cond: (B, T_obs * O)``.
+``build_network`` makes either from a preset name.
 """
 
 from __future__ import annotations
@@ -14,7 +20,7 @@ from torch import nn
 
 
 @dataclass(frozen=True)
-class NetworkSize:
+class UNetSize:
     down_dims: tuple[int, ...]
     """Channels of the U-Net's levels (the prediction horizon halves at each but the last)."""
     step_embed_dim: int
@@ -23,11 +29,33 @@ class NetworkSize:
     n_groups: int = 8
 
 
-NETWORK_PRESETS = {
-    "smoke": NetworkSize((32, 64), 32),
-    "cpu": NetworkSize((64, 128, 256), 64),  # ManiSkill's baseline size: 1/4 of the widths, ~1/15 of the parameters
-    "paper": NetworkSize((256, 512, 1024), 256),  # Chi et al.'s published low-dim sizes
+@dataclass(frozen=True)
+class MLPSize:
+    width: int
+    """Width of the residual stream."""
+    depth: int
+    """Residual blocks (each: LayerNorm, FiLM, a 4x-wide hidden layer)."""
+    step_embed_dim: int
+
+
+NETWORK_PRESETS: dict[str, UNetSize | MLPSize] = {
+    "smoke": UNetSize((32, 64), 32),
+    "cpu": UNetSize((64, 128, 256), 64),  # ManiSkill's baseline size: 1/4 of the widths, ~1/15 of the parameters
+    "paper": UNetSize((256, 512, 1024), 256),  # Chi et al.'s published low-dim sizes
+    "mlp": MLPSize(256, 3, 64),
 }
+
+
+def build_network(name: str, action_dim: int, pred_horizon: int, cond_dim: int) -> nn.Module:
+    """The noise network of preset ``name`` (a key of ``NETWORK_PRESETS``)."""
+    size = NETWORK_PRESETS[name]
+    if isinstance(size, MLPSize):
+        return ConditionalResidualMLP(action_dim, pred_horizon, cond_dim, size)
+    return ConditionalUnet1D(action_dim, cond_dim, size)
+
+
+def _step_encoder(dim: int) -> nn.Sequential:
+    return nn.Sequential(SinusoidalStepEmbedding(dim), nn.Linear(dim, 4 * dim), nn.Mish(), nn.Linear(4 * dim, dim))
 
 
 class SinusoidalStepEmbedding(nn.Module):
@@ -63,10 +91,10 @@ class FiLMResidualBlock(nn.Module):
 
 
 class ConditionalUnet1D(nn.Module):
-    def __init__(self, action_dim: int, cond_dim: int, size: NetworkSize):
+    def __init__(self, action_dim: int, cond_dim: int, size: UNetSize):
         super().__init__()
         e = size.step_embed_dim
-        self.step_encoder = nn.Sequential(SinusoidalStepEmbedding(e), nn.Linear(e, 4 * e), nn.Mish(), nn.Linear(4 * e, e))
+        self.step_encoder = _step_encoder(e)
         cond = e + cond_dim
         dims = (action_dim, *size.down_dims)
         block = lambda a, b: FiLMResidualBlock(a, b, cond, size.kernel_size, size.n_groups)  # noqa: E731
@@ -99,3 +127,38 @@ class ConditionalUnet1D(nn.Module):
             h = second(first(torch.cat([h, skips.pop()], dim=1), c), c)
             h = up(h)
         return self.head(h).transpose(1, 2)
+
+
+class FiLMResidualLayer(nn.Module):
+    """h + MLP(FiLM(LayerNorm(h))): the condition sets a per-feature scale and bias."""
+
+    def __init__(self, width: int, cond_dim: int):
+        super().__init__()
+        self.norm = nn.LayerNorm(width)
+        self.film = nn.Sequential(nn.Mish(), nn.Linear(cond_dim, 2 * width))
+        self.mlp = nn.Sequential(nn.Linear(width, 4 * width), nn.Mish(), nn.Linear(4 * width, width))
+
+    def forward(self, h: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        scale, bias = self.film(cond).chunk(2, dim=-1)
+        return h + self.mlp(self.norm(h) * (1 + scale) + bias)
+
+
+class ConditionalResidualMLP(nn.Module):
+    """The noise network as a residual MLP over the whole flattened action sequence."""
+
+    def __init__(self, action_dim: int, pred_horizon: int, cond_dim: int, size: MLPSize):
+        super().__init__()
+        self.step_encoder = _step_encoder(size.step_embed_dim)
+        cond = size.step_embed_dim + cond_dim
+        flat = action_dim * pred_horizon
+        self.inp = nn.Linear(flat + cond, size.width)
+        self.layers = nn.ModuleList([FiLMResidualLayer(size.width, cond) for _ in range(size.depth)])
+        self.out = nn.Sequential(nn.LayerNorm(size.width), nn.Linear(size.width, flat))
+
+    def forward(self, x: torch.Tensor, k: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """x: (B, T_pred, A) noisy actions, k: (B,) steps, cond: (B, T_obs * O) -> noise (B, T_pred, A)."""
+        c = torch.cat([self.step_encoder(k), cond], dim=-1)
+        h = self.inp(torch.cat([x.flatten(1), c], dim=-1))
+        for layer in self.layers:
+            h = layer(h, c)
+        return self.out(h).view_as(x)

@@ -28,7 +28,7 @@ from atg_maniskill.demos.dataset import read_dataset_info
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.inputs import read_json, require
 from atg_maniskill.policy.data import ACTION_DIM, Demos, Normalizer, PolicyDataError, load_demos, windows
-from atg_maniskill.policy.network import NETWORK_PRESETS, ConditionalUnet1D
+from atg_maniskill.policy.network import NETWORK_PRESETS, build_network
 
 
 @dataclass(frozen=True)
@@ -77,7 +77,7 @@ class DiffusionPolicy(torch.nn.Module):
         super().__init__()
         self.cfg, self.obs_dim = cfg, obs_dim
         self.obs_norm, self.action_norm = Normalizer(obs_dim), Normalizer(ACTION_DIM)
-        self.net = ConditionalUnet1D(ACTION_DIM, cfg.obs_horizon * obs_dim, NETWORK_PRESETS[cfg.network])
+        self.net = build_network(cfg.network, ACTION_DIM, cfg.pred_horizon, cfg.obs_horizon * obs_dim)
         self.sampler = ddim(cfg)
         self._traced: dict[tuple, torch.jit.ScriptModule] = {}
 

@@ -2,6 +2,7 @@
 
 import json
 import shutil
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,15 +11,15 @@ from scipy.spatial.transform import Rotation
 
 from atg_maniskill.demos.dataset import DatasetError
 from atg_maniskill.policy.data import ACTION_DIM, PolicyDataError, features_to_matrix, pose_features
-from atg_maniskill.policy.network import NETWORK_PRESETS, ConditionalUnet1D
+from atg_maniskill.policy.network import NETWORK_PRESETS, build_network
 from atg_maniskill.policy.train import PRESETS, DiffusionPolicy, TrainConfig, load_checkpoint, train
 
 
-@pytest.mark.parametrize("preset", sorted(NETWORK_PRESETS))
-def test_network_output_matches_the_action_sequence_shape(preset):
-    cfg = PRESETS[preset]
+@pytest.mark.parametrize("network", sorted(NETWORK_PRESETS))
+def test_network_output_matches_the_action_sequence_shape(network):
+    cfg = replace(PRESETS["cpu"], network=network)
     obs_dim = 35
-    net = ConditionalUnet1D(ACTION_DIM, cfg.obs_horizon * obs_dim, NETWORK_PRESETS[preset])
+    net = build_network(network, ACTION_DIM, cfg.pred_horizon, cfg.obs_horizon * obs_dim)
     x = torch.randn(3, cfg.pred_horizon, ACTION_DIM)
     out = net(x, torch.randint(0, cfg.train_timesteps, (3,)), torch.randn(3, cfg.obs_horizon * obs_dim))
     assert out.shape == (3, cfg.pred_horizon, ACTION_DIM)
@@ -27,7 +28,7 @@ def test_network_output_matches_the_action_sequence_shape(preset):
 
 
 def test_network_sizes_grow_from_smoke_to_paper():
-    count = {p: sum(t.numel() for t in ConditionalUnet1D(10, 70, s).parameters()) for p, s in NETWORK_PRESETS.items()}
+    count = {p: sum(t.numel() for t in build_network(p, 10, 16, 70).parameters()) for p in ("smoke", "cpu", "paper")}
     assert count["smoke"] < count["cpu"] < count["paper"]
     assert 3e6 < count["cpu"] < 6e6 and count["paper"] > 50e6
 
