@@ -159,6 +159,9 @@ class TrainConfig:
     """Write TensorBoard event files (loss, learning rate) into OUT: ``tensorboard --logdir OUT``."""
     tcp_in_object_frames: bool = False
     """Add the tcp pose in each object's frame to the observation (every preset leaves it off)."""
+    snapshot_every: int = 0
+    """Also save the EMA policy every this many iterations as OUT/snapshots/<iteration>/, a
+    checkpoint `atg evaluate` takes (for learning curves); 0: never."""
 
 
 def _device(name: str) -> torch.device:
@@ -178,18 +181,19 @@ def train(cfg: TrainConfig) -> dict:
     if cfg.tcp_in_object_frames:
         pcfg = replace(pcfg, tcp_in_object_frames=True)
     demos = load_demos(cfg.dataset, list(spec.objects), cfg.demos, pcfg.tcp_in_object_frames)
-    started = time.perf_counter()
-    if cfg.checkpoint_every < 0:
-        raise ValueError(f"--checkpoint-every must not be negative, got {cfg.checkpoint_every}")
+    for name, value in (("--checkpoint-every", cfg.checkpoint_every), ("--snapshot-every", cfg.snapshot_every)):
+        if value < 0:
+            raise ValueError(f"{name} must not be negative, got {value}")
+    device = _device(cfg.device)
+    described = dict(task=task, env_id=env_id, dataset=str(cfg.dataset), dataset_hash=demos.digest,
+                     episodes=len(demos.obs), samples=sum(len(a) for a in demos.actions),
+                     mean_episode_length=demos.mean_length, objects=demos.objects, obs_dim=int(demos.obs[0].shape[1]),
+                     policy=asdict(pcfg), seed=cfg.seed, device=str(device))
     run = TrainingRun(Path(cfg.out), dict(dataset_hash=demos.digest, policy=asdict(pcfg), seed=cfg.seed),
-                      cfg.checkpoint_every, cfg.resume, cfg.log)
-    policy, losses, samples = fit(demos, pcfg, cfg.seed, _device(cfg.device), cfg.progress, run)
-    wall = time.perf_counter() - started
-    device = next(policy.parameters()).device
-    summary = dict(task=task, env_id=env_id, dataset=str(cfg.dataset), dataset_hash=demos.digest,
-                   episodes=len(demos.obs), samples=samples, mean_episode_length=demos.mean_length,
-                   objects=demos.objects, obs_dim=policy.obs_dim, policy=asdict(pcfg), seed=cfg.seed,
-                   device=str(device), train_s=round(wall, 2), samples_per_s=pcfg.iters * pcfg.batch_size / wall,
+                      cfg.checkpoint_every, cfg.resume, cfg.log, cfg.snapshot_every, described)
+    policy, losses, _ = fit(demos, pcfg, cfg.seed, device, cfg.progress, run)
+    wall = run.train_s()
+    summary = dict(described, train_s=round(wall, 2), samples_per_s=pcfg.iters * pcfg.batch_size / wall,
                    loss_first=float(np.mean(losses[:10])), loss_last=float(np.mean(losses[-10:])))
     save_checkpoint(cfg.out, policy.cpu(), summary)
     run.finish()
@@ -206,9 +210,12 @@ class TrainingRun:
 
     STATE, TENSORS = "train_state.json", "train_state.safetensors"
 
-    def __init__(self, out: Path, identity: dict, every: int, resume: bool, log: bool):
+    def __init__(self, out: Path, identity: dict, every: int, resume: bool, log: bool,
+                 snapshot_every: int = 0, described: dict | None = None):
         self.out, self.identity, self.every, self.log = Path(out), json.loads(json.dumps(identity)), every, log
-        self.resumed = None
+        self.snapshot_every, self.described = snapshot_every, described or {}
+        self.resumed, self.earlier_s = None, 0.0
+        self.started = time.perf_counter()
         if resume:
             if not (self.out / self.STATE).is_file():
                 raise CheckpointError(f"--resume: no training state in {self.out} ({self.STATE}); train without --resume")
@@ -219,7 +226,17 @@ class TrainingRun:
                 raise CheckpointError(f"{self.out / self.STATE}: a training run with other settings "
                                       f"({', '.join(changed)} differ); train without --resume or into another folder")
             self.resumed = state
+            self.earlier_s = float(state["rest"].get("train_s", 0.0))
         self.writer = None
+
+    def train_s(self) -> float:
+        """Training time so far, over every process of the run (resumed ones included)."""
+        return self.earlier_s + time.perf_counter() - self.started
+
+    def snapshot(self, iteration: int, policy: "DiffusionPolicy") -> None:
+        """Save ``policy`` (holding the EMA weights) as a checkpoint in snapshots/<iteration>/."""
+        save_checkpoint(self.out / "snapshots" / f"{iteration:07d}", policy,
+                        dict(self.described, iteration=iteration, train_s=round(self.train_s(), 2)))
 
     def start(self, iteration: int):
         if self.log:
@@ -312,7 +329,12 @@ def fit(demos: Demos, pcfg: PolicyConfig, seed: int = 0, device: torch.device = 
                     run.save(it + 1, losses, _training_tensors(policy, optimizer, ema),
                              dict(schedule=schedule.state_dict(), ema_step=ema.optimization_step,
                                   param_groups=optimizer.state_dict()["param_groups"],
-                                  numpy_rng=rng.bit_generator.state))
+                                  numpy_rng=rng.bit_generator.state, train_s=run.train_s()))
+                if run.snapshot_every and (it + 1) % run.snapshot_every == 0 and it + 1 < pcfg.iters:
+                    ema.store(policy.net.parameters())
+                    ema.copy_to(policy.net.parameters())
+                    run.snapshot(it + 1, policy)
+                    ema.restore(policy.net.parameters())
     finally:
         if run is not None:
             run.close()

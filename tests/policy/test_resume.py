@@ -10,7 +10,7 @@ import time
 import pytest
 from safetensors.torch import load_file
 
-from atg_maniskill.policy.train import CheckpointError, TrainConfig, train
+from atg_maniskill.policy.train import CheckpointError, TrainConfig, load_checkpoint, train
 
 ITERS, EVERY = 120, 20
 
@@ -20,10 +20,18 @@ def weights(folder):
 
 
 def test_a_killed_run_resumes_to_the_weights_of_an_uninterrupted_one(source, tmp_path):
+    """The uninterrupted run also saves snapshots; the resumed one doesn't, so their equality also
+    shows that taking a snapshot leaves training untouched."""
     dataset = source["button_pressing"]
     whole = tmp_path / "whole"
-    train(TrainConfig(dataset, whole, preset="smoke", iters=ITERS, checkpoint_every=EVERY, progress=False))
+    train(TrainConfig(dataset, whole, preset="smoke", iters=ITERS, checkpoint_every=EVERY, progress=False,
+                      snapshot_every=2 * EVERY))
     assert not (whole / "train_state.json").exists()  # a finished run keeps only its checkpoint
+    snapshots = sorted((whole / "snapshots").iterdir())
+    assert [int(f.name) for f in snapshots] == [2 * EVERY, 4 * EVERY]  # the last iteration is the checkpoint itself
+    earlier, summary = load_checkpoint(snapshots[0])
+    assert summary["iteration"] == 2 * EVERY and 0 < summary["train_s"]
+    assert any((earlier.state_dict()[k] != v).any() for k, v in weights(whole).items())
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     events = EventAccumulator(str(whole))
