@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 TASK ?= button_pressing
 
-.PHONY: install test test-slow bench assets docs generate clean
+.PHONY: install test test-slow bench bench-learning assets docs generate clean
 .SECONDARY:
 
 install: $(STAMP)
@@ -33,6 +33,10 @@ test-slow: install
 
 bench: install
 	$(PY) bench/run.py --out bench/results.json
+
+# hours on 2 cores: generation, a training run and its evaluations per task (bench/learning.py --help)
+bench-learning: install
+	$(PY) bench/learning.py
 
 assets: install
 	$(PY) scripts/build_robot.py

@@ -106,6 +106,21 @@ def load_demos(folder: Path, objects: list[str], limit: int | None = None, tcp_i
     return Demos(obs, actions, objects, info["env_info"]["env_id"], digest)
 
 
+MAX_GRIPPER_LEVELS = 16
+
+
+def gripper_levels(demos: Demos) -> list[float] | None:
+    """The distinct gripper commands of the demos (ours use a few: open, closed, a task's partial
+    openings), or None where there are more than MAX_GRIPPER_LEVELS (a continuous gripper signal).
+
+    The policy snaps its predicted command to the nearest of them (``DiffusionPolicy.act``): a
+    prediction of 0.8 where the demos only ever say 1 (open) closes the fingers a little, the policy
+    has never seen fingers closing while still approaching, and takes it as a grasp begun; on mouse
+    placement that loop closed the gripper 20 cm above the mouse in every episode."""
+    levels = np.unique(np.round(np.concatenate([a[:, -1] for a in demos.actions]).astype(np.float64), 4))
+    return [float(v) for v in levels] if len(levels) <= MAX_GRIPPER_LEVELS else None
+
+
 class Normalizer(torch.nn.Module):
     """Min-max to [-1, 1] per dimension, fitted on the data; constant dimensions map to 0."""
 

@@ -27,7 +27,8 @@ from tqdm import tqdm
 from atg_maniskill.demos.dataset import read_dataset_info
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.inputs import read_json, require
-from atg_maniskill.policy.data import ACTION_DIM, Demos, Normalizer, PolicyDataError, load_demos, windows
+from atg_maniskill.policy.data import (ACTION_DIM, Demos, Normalizer, PolicyDataError, gripper_levels, load_demos,
+                                       windows)
 from atg_maniskill.policy.network import NETWORK_PRESETS, build_network
 
 
@@ -80,6 +81,8 @@ class DiffusionPolicy(torch.nn.Module):
         self.net = build_network(cfg.network, ACTION_DIM, cfg.pred_horizon, cfg.obs_horizon * obs_dim)
         self.sampler = ddim(cfg)
         self._traced: dict[tuple, torch.jit.ScriptModule] = {}
+        self.gripper_levels: list[float] | None = None
+        """The demos' gripper commands (``data.gripper_levels``): ``act`` snaps its prediction to the nearest."""
 
     def train(self, mode: bool = True) -> "DiffusionPolicy":
         self._traced = {}  # weights may change from here on
@@ -129,7 +132,11 @@ class DiffusionPolicy(torch.nn.Module):
             eps = net(x, k.expand(len(x)).to(obs.device), cond)
             x = self.sampler.step(eps, k, x).prev_sample
         start = self.cfg.obs_horizon - 1
-        return self.action_norm.unnormalize(x[:, start:start + self.cfg.action_horizon])
+        actions = self.action_norm.unnormalize(x[:, start:start + self.cfg.action_horizon])
+        if self.gripper_levels is not None:
+            levels = torch.tensor(self.gripper_levels, dtype=actions.dtype, device=actions.device)
+            actions[..., -1] = levels[(actions[..., -1:] - levels).abs().argmin(dim=-1)]
+        return actions
 
 
 @dataclass
@@ -162,6 +169,11 @@ class TrainConfig:
     snapshot_every: int = 0
     """Also save the EMA policy every this many iterations as OUT/snapshots/<iteration>/, a
     checkpoint `atg evaluate` takes (for learning curves); 0: never."""
+    eval_episodes: int = 0
+    """Evaluate each snapshot on this many episodes (`atg evaluate`, seed 0) and log its success to
+    TensorBoard (``eval/success_once``); the time it takes is not counted as training time."""
+    eval_workers: int = 1
+    """Worker processes of those evaluations."""
 
 
 def _device(name: str) -> torch.device:
@@ -181,16 +193,20 @@ def train(cfg: TrainConfig) -> dict:
     if cfg.tcp_in_object_frames:
         pcfg = replace(pcfg, tcp_in_object_frames=True)
     demos = load_demos(cfg.dataset, list(spec.objects), cfg.demos, pcfg.tcp_in_object_frames)
-    for name, value in (("--checkpoint-every", cfg.checkpoint_every), ("--snapshot-every", cfg.snapshot_every)):
+    for name, value in (("--checkpoint-every", cfg.checkpoint_every), ("--snapshot-every", cfg.snapshot_every),
+                        ("--eval-episodes", cfg.eval_episodes)):
         if value < 0:
             raise ValueError(f"{name} must not be negative, got {value}")
+    if cfg.eval_episodes and not cfg.snapshot_every:
+        raise ValueError("--eval-episodes evaluates the snapshots: set --snapshot-every too")
     device = _device(cfg.device)
     described = dict(task=task, env_id=env_id, dataset=str(cfg.dataset), dataset_hash=demos.digest,
                      episodes=len(demos.obs), samples=sum(len(a) for a in demos.actions),
                      mean_episode_length=demos.mean_length, objects=demos.objects, obs_dim=int(demos.obs[0].shape[1]),
-                     policy=asdict(pcfg), seed=cfg.seed, device=str(device))
+                     policy=asdict(pcfg), seed=cfg.seed, device=str(device), gripper_levels=gripper_levels(demos))
     run = TrainingRun(Path(cfg.out), dict(dataset_hash=demos.digest, policy=asdict(pcfg), seed=cfg.seed),
-                      cfg.checkpoint_every, cfg.resume, cfg.log, cfg.snapshot_every, described)
+                      cfg.checkpoint_every, cfg.resume, cfg.log, cfg.snapshot_every, described,
+                      (cfg.eval_episodes, cfg.eval_workers))
     policy, losses, _ = fit(demos, pcfg, cfg.seed, device, cfg.progress, run)
     wall = run.train_s()
     summary = dict(described, train_s=round(wall, 2), samples_per_s=pcfg.iters * pcfg.batch_size / wall,
@@ -211,10 +227,10 @@ class TrainingRun:
     STATE, TENSORS = "train_state.json", "train_state.safetensors"
 
     def __init__(self, out: Path, identity: dict, every: int, resume: bool, log: bool,
-                 snapshot_every: int = 0, described: dict | None = None):
+                 snapshot_every: int = 0, described: dict | None = None, evaluation: tuple[int, int] = (0, 1)):
         self.out, self.identity, self.every, self.log = Path(out), json.loads(json.dumps(identity)), every, log
-        self.snapshot_every, self.described = snapshot_every, described or {}
-        self.resumed, self.earlier_s = None, 0.0
+        self.snapshot_every, self.described, (self.eval_episodes, self.eval_workers) = snapshot_every, described or {}, evaluation
+        self.resumed, self.earlier_s, self.paused_s = None, 0.0, 0.0
         self.started = time.perf_counter()
         if resume:
             if not (self.out / self.STATE).is_file():
@@ -230,13 +246,24 @@ class TrainingRun:
         self.writer = None
 
     def train_s(self) -> float:
-        """Training time so far, over every process of the run (resumed ones included)."""
-        return self.earlier_s + time.perf_counter() - self.started
+        """Training time so far, over every process of the run (resumed ones included), evaluations excluded."""
+        return self.earlier_s + time.perf_counter() - self.started - self.paused_s
 
     def snapshot(self, iteration: int, policy: "DiffusionPolicy") -> None:
-        """Save ``policy`` (holding the EMA weights) as a checkpoint in snapshots/<iteration>/."""
-        save_checkpoint(self.out / "snapshots" / f"{iteration:07d}", policy,
-                        dict(self.described, iteration=iteration, train_s=round(self.train_s(), 2)))
+        """Save ``policy`` (holding the EMA weights) as a checkpoint in snapshots/<iteration>/, and
+        evaluate and log it if asked to."""
+        folder = self.out / "snapshots" / f"{iteration:07d}"
+        save_checkpoint(folder, policy, dict(self.described, iteration=iteration, train_s=round(self.train_s(), 2)))
+        if not self.eval_episodes:
+            return
+        from atg_maniskill.policy.rollout import EvaluateConfig, evaluate
+
+        paused = time.perf_counter()
+        report = evaluate(EvaluateConfig(folder, episodes=self.eval_episodes, workers=self.eval_workers, progress=False))
+        if self.writer is not None:
+            self.writer.add_scalar("eval/success_once", report["success_once"], iteration)
+            self.writer.add_scalar("eval/success_at_end", report["success_at_end"], iteration)
+        self.paused_s += time.perf_counter() - paused
 
     def start(self, iteration: int):
         if self.log:
@@ -299,6 +326,7 @@ def fit(demos: Demos, pcfg: PolicyConfig, seed: int = 0, device: torch.device = 
     rng = np.random.default_rng(seed)
     obs_w, act_w = windows(demos, pcfg.obs_horizon, pcfg.pred_horizon)  # (N, T_obs, O), (N, T_pred, A)
     policy = DiffusionPolicy(pcfg, obs_w.shape[-1])
+    policy.gripper_levels = gripper_levels(demos)
     policy.obs_norm.fit(obs_w.reshape(-1, obs_w.shape[-1]))
     policy.action_norm.fit(act_w.reshape(-1, ACTION_DIM))
     policy.to(device)
@@ -405,6 +433,10 @@ def _policy_from(summary: dict, state: dict[str, torch.Tensor], where: Path) -> 
         if pcfg.network not in NETWORK_PRESETS:
             raise TypeError(f"unknown network {pcfg.network!r}")
         policy = DiffusionPolicy(pcfg, int(summary["obs_dim"]))
+        levels = summary.get("gripper_levels")  # absent in checkpoints from before it existed: no snapping
+        if levels is not None and not (isinstance(levels, list) and levels and all(isinstance(v, (int, float)) for v in levels)):
+            raise TypeError(f"gripper_levels must be a list of numbers, got {levels!r}")
+        policy.gripper_levels = None if levels is None else [float(v) for v in levels]
     except (TypeError, ValueError) as e:
         raise CheckpointError(f"{where / CONFIG_FILE}: not a policy config ({e})") from None
     try:

@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 from atg_maniskill.demos.dataset import DatasetError
 from atg_maniskill.policy.data import ACTION_DIM, PolicyDataError, features_to_matrix, pose_features
 from atg_maniskill.policy.network import NETWORK_PRESETS, build_network
-from atg_maniskill.policy.train import PRESETS, DiffusionPolicy, TrainConfig, load_checkpoint, train
+from atg_maniskill.policy.train import PRESETS, CheckpointError, DiffusionPolicy, TrainConfig, load_checkpoint, train
 
 
 @pytest.mark.parametrize("network", sorted(NETWORK_PRESETS))
@@ -68,6 +68,36 @@ def test_a_checkpoint_round_trip_gives_identical_actions(smoke_checkpoint):
     actions = [p.act(obs, torch.Generator().manual_seed(5)) for p in (a, b)]
     torch.testing.assert_close(actions[0], actions[1], rtol=0, atol=0)
     assert torch.all(a.action_norm.high > a.action_norm.low)  # the normalizer travels in the checkpoint
+    assert a.gripper_levels == stored["gripper_levels"] == [-1.0]  # button is pressed with the gripper closed
+
+
+def test_the_demos_gripper_levels_are_found_and_the_prediction_snaps_to_the_nearest():
+    from atg_maniskill.policy.data import Demos, gripper_levels
+
+    def demos(grip):
+        return Demos([np.zeros((len(grip), 27), np.float32)],
+                     [np.c_[np.zeros((len(grip), 9)), grip].astype(np.float32)], ["button"], "ATG-ButtonPressing-v1", "x")
+
+    assert gripper_levels(demos([1, 1, -0.15, -0.15, -1, 1])) == [-1.0, -0.15, 1.0]
+    assert gripper_levels(demos(np.linspace(-1, 1, 50))) is None  # a continuous signal is not snapped
+    torch.manual_seed(0)
+    policy = DiffusionPolicy(PRESETS["smoke"], 27).eval()
+    obs = torch.randn(64, 2, 27)
+    raw = policy.act(obs, torch.Generator().manual_seed(1))[..., -1]
+    policy.gripper_levels = [-1.0, -0.15, 1.0]
+    snapped = policy.act(obs, torch.Generator().manual_seed(1))[..., -1]
+    levels = torch.tensor(policy.gripper_levels)
+    assert torch.isin(snapped, levels).all() and len(torch.unique(raw)) > 3
+    torch.testing.assert_close(snapped, levels[(raw[..., None] - levels).abs().argmin(-1)])
+
+
+def test_a_checkpoint_with_bad_gripper_levels_is_one_clear_error(smoke_checkpoint, tmp_path):
+    out = tmp_path / "ckpt"
+    shutil.copytree(smoke_checkpoint[0], out)
+    config = json.loads((out / "config.json").read_text())
+    (out / "config.json").write_text(json.dumps(dict(config, gripper_levels="open")))
+    with pytest.raises(CheckpointError, match="gripper_levels must be a list of numbers"):
+        load_checkpoint(out)
 
 
 def test_bad_inputs_are_clear_errors(source, smoke_checkpoint, tmp_path):

@@ -68,3 +68,25 @@ def test_resume_refuses_another_runs_state_or_none(source, tmp_path):
     (out / "train_state.json").write_text(json.dumps(dict(identity=dict(seed=5), iteration=3, losses=[], rest={})))
     with pytest.raises(CheckpointError, match="a training run with other settings"):
         train(TrainConfig(dataset, out, preset="smoke", iters=10, resume=True, progress=False))
+
+
+def test_snapshots_are_evaluated_and_their_success_logged_outside_the_training_time(source, tmp_path):
+    out = tmp_path / "ckpt"
+    started = time.perf_counter()
+    summary = train(TrainConfig(source["button_pressing"], out, preset="smoke", iters=20, snapshot_every=10,
+                                eval_episodes=1, progress=False))
+    wall = time.perf_counter() - started
+    report = json.loads((out / "snapshots" / "0000010" / "eval-s0.json").read_text())
+    assert report["episodes"] == 1 and report["success_once"] in (0.0, 1.0)
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(out))
+    events.Reload()
+    assert [(e.step, e.value) for e in events.Scalars("eval/success_once")] == [(10, report["success_once"])]
+    # the evaluation (a worker process with its own simulator: seconds) is not training time
+    assert summary["train_s"] < wall - 1.0
+
+
+def test_evaluating_snapshots_needs_snapshots(source, tmp_path):
+    with pytest.raises(ValueError, match="--snapshot-every"):
+        train(TrainConfig(source["button_pressing"], tmp_path / "x", preset="smoke", iters=5, eval_episodes=2))
