@@ -94,6 +94,18 @@ def test_source_demos_replay_with_maniskills_tool(source, task, tmp_path):
     converted = json.loads(next(source[task].glob("trajectory.state.pd_ee_pose.*.json")).read_text())
     assert len(converted["episodes"]) == len(load_spec(task).source_demos)
     assert all(ep["success"] for ep in converted["episodes"])
+    # atg train refuses the converted trajectory (it lacks our per-step extras) in one line, as file or folder
+    h5 = next(source[task].glob("trajectory.state.pd_ee_pose.*.h5"))
+    folder = tmp_path / "converted"
+    folder.mkdir()
+    (folder / "trajectory.h5").write_bytes(h5.read_bytes())
+    (folder / "trajectory.json").write_text(json.dumps(converted))
+    for dataset, message in ((h5, "no dataset in"), (folder, "not a dataset of ours")):
+        out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "train", str(dataset), "--out",
+                              str(tmp_path / "ckpt"), "--preset", "smoke"], capture_output=True, text=True)
+        assert out.returncode == 2 and "Traceback" not in out.stderr
+        assert message in out.stderr.strip().splitlines()[-1]
+    assert not (tmp_path / "ckpt").exists()
 
 
 def test_unknown_task_is_one_clear_error():
