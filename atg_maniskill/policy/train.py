@@ -55,8 +55,9 @@ class PolicyConfig:
 
 PRESETS = {
     "smoke": PolicyConfig(network="smoke", iters=300, batch_size=64, lr=1e-3, warmup_steps=20),
-    # batch 64 and lr 1e-3: a CPU affords ~1/100 of the paper's sample budget (see docs/policy.md)
-    "cpu": PolicyConfig(network="cpu", iters=4000, batch_size=64, lr=1e-3, warmup_steps=50),
+    # batch 64 and lr 1e-3: a CPU affords ~1/50 of the paper's sample budget; 8000 iterations are
+    # ~24 minutes on 2 cores, and mouse placement still gained from 6000 to 8000 (docs/policy.md)
+    "cpu": PolicyConfig(network="cpu", iters=8000, batch_size=64, lr=1e-3, warmup_steps=50),
     "paper": PolicyConfig(network="paper", iters=100_000, batch_size=256, warmup_steps=500),
 }
 

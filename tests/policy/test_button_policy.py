@@ -15,6 +15,6 @@ MIN_SUCCESS = 0.8
 @pytest.mark.slow
 def test_cpu_preset_policy_presses_the_button(tmp_path):
     collect_retargeted("button_pressing", DEMOS, seed=0, out=tmp_path / "demos", progress=False)
-    train(TrainConfig(tmp_path / "demos", tmp_path / "policy", preset="cpu", progress=False))
+    train(TrainConfig(tmp_path / "demos", tmp_path / "policy", preset="cpu", iters=4000, progress=False))
     report = evaluate(EvaluateConfig(tmp_path / "policy", episodes=EPISODES, progress=False))
     assert report["success_once"] >= MIN_SUCCESS, report
