@@ -204,13 +204,13 @@ def train(cfg: TrainConfig) -> dict:
     described = dict(task=task, env_id=env_id, dataset=str(cfg.dataset), dataset_hash=demos.digest,
                      episodes=len(demos.obs), samples=sum(len(a) for a in demos.actions),
                      mean_episode_length=demos.mean_length, objects=demos.objects, obs_dim=int(demos.obs[0].shape[1]),
-                     policy=asdict(pcfg), seed=cfg.seed, device=str(device), gripper_levels=gripper_levels(demos))
+                     policy=asdict(pcfg), seed=cfg.seed, device=str(device))
     run = TrainingRun(Path(cfg.out), dict(dataset_hash=demos.digest, policy=asdict(pcfg), seed=cfg.seed),
                       cfg.checkpoint_every, cfg.resume, cfg.log, cfg.snapshot_every, described,
                       (cfg.eval_episodes, cfg.eval_workers))
     policy, losses, _ = fit(demos, pcfg, cfg.seed, device, cfg.progress, run)
     wall = run.train_s()
-    summary = dict(described, train_s=round(wall, 2), samples_per_s=pcfg.iters * pcfg.batch_size / wall,
+    summary = dict(described, gripper_levels=policy.gripper_levels, train_s=round(wall, 2), samples_per_s=pcfg.iters * pcfg.batch_size / wall,
                    loss_first=float(np.mean(losses[:10])), loss_last=float(np.mean(losses[-10:])))
     save_checkpoint(cfg.out, policy.cpu(), summary)
     run.finish()
@@ -254,7 +254,8 @@ class TrainingRun:
         """Save ``policy`` (holding the EMA weights) as a checkpoint in snapshots/<iteration>/, and
         evaluate and log it if asked to."""
         folder = self.out / "snapshots" / f"{iteration:07d}"
-        save_checkpoint(folder, policy, dict(self.described, iteration=iteration, train_s=round(self.train_s(), 2)))
+        save_checkpoint(folder, policy, dict(self.described, gripper_levels=policy.gripper_levels, iteration=iteration,
+                                             train_s=round(self.train_s(), 2)))
         if not self.eval_episodes:
             return
         from atg_maniskill.policy.rollout import EvaluateConfig, evaluate
