@@ -116,7 +116,7 @@ def gripper_levels(demos: Demos) -> list[float] | None:
     The policy snaps its predicted command to the nearest of them (``DiffusionPolicy.act``): a
     prediction of 0.8 where the demos only ever say 1 (open) closes the fingers a little, the policy
     has never seen fingers closing while still approaching, and takes it as a grasp begun; on mouse
-    placement that loop closed the gripper 20 cm above the mouse in every episode."""
+    placement that loop kept the policy from grasping in any of 50 episodes (docs/policy.md)."""
     levels = np.unique(np.round(np.concatenate([a[:, -1] for a in demos.actions]).astype(np.float64), 4))
     return [float(v) for v in levels] if len(levels) <= MAX_GRIPPER_LEVELS else None
 

@@ -2,9 +2,9 @@
 the observation window:
 
 - ``ConditionalUnet1D`` (Chi et al., low-dim variant): a 1-D temporal U-Net over the action sequence;
-- ``ConditionalResidualMLP``: a residual MLP over the flattened action sequence. On a CPU it trains
-  some 20 times more samples per second than the U-Net of the same parameter count, because its
-  work is a few large matrix products instead of ~200 small convolutions (docs/policy.md).
+- ``ConditionalResidualMLP``: a residual MLP over the flattened action sequence. On this project's
+  2-core CPU it trained about 16 times more samples per second than the ``cpu`` U-Net (docs/policy.md):
+  its work is a few large matrix products instead of many small convolutions.
 
 Shapes: actions ``x: (B, T_pred, A)``, timesteps ``k: (B,)``, condition ``cond: (B, T_obs * O)``.
 ``build_network`` makes either from a preset name.
