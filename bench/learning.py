@@ -2,11 +2,13 @@
 generated ``autotrialgen`` demos, evaluate it at fixed seeds, and write ``bench/learning.json`` and
 ``bench/learning.png`` (success against training time, and the loss).
 
-Per task: the harness's cached generation job (``results/cache``), a training run with snapshots
-(``--curve-points`` of them, each evaluated on ``--curve-episodes`` episodes), the final policy on
-``--episodes`` episodes, and the open-loop action error on the training demos. Every step resumes:
-a rerun skips what is done. Run it on an idle machine; the file records what ran beside it only if
-you say so (``--note``).
+Per task: the harness's generation and training jobs (cached in ``results/cache``), the training
+taking snapshots (``--curve-points`` of them, each evaluated on ``--curve-episodes`` episodes), the
+final policy on ``--episodes`` episodes, and the open-loop action error on the training demos. The
+snapshots leave the final weights as they are, so the training is the very policy that ``atg table1``
+(policy seed 0) evaluates, and neither trains it twice. Every step resumes: a rerun skips what is
+done. Run it on an idle machine; each task's entry records what ran beside it only if you say so
+(``--note``).
 """
 
 from __future__ import annotations
@@ -20,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from atg_maniskill.harness.jobs import HarnessConfig, generation_job, run_jobs, save_figure
+from atg_maniskill.harness.jobs import (TRAIN_RESULT, HarnessConfig, cached_result, commit_result, generation_job,
+                                        run_jobs, save_figure, train_job)
 from atg_maniskill.policy.diagnose import OpenLoopConfig, open_loop_error
 from atg_maniskill.policy.rollout import EvaluateConfig, evaluate, report_path
 from atg_maniskill.policy.train import PRESETS, TrainConfig, load_checkpoint, train
@@ -51,12 +54,14 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
     gen = generation_job(task, "weighted", args.demos)
     run_jobs([gen], HarnessConfig(tasks=[task], workers=args.workers, cache=args.cache), f"{task}: generate")
     dataset = gen.folder(args.cache)
-    ckpt = args.work / task / args.preset
+    training = train_job(gen, args.preset, args.demos, seed=0, iters=args.iters)
+    ckpt = training.folder(args.cache)
     iters = args.iters or PRESETS[args.preset].iters
-    if not (ckpt / "config.json").is_file():
-        train(TrainConfig(dataset, ckpt, preset=args.preset, iters=args.iters, seed=0, demos=args.demos,
-                          snapshot_every=iters // args.curve_points, eval_episodes=args.curve_episodes,
-                          resume=(ckpt / "train_state.json").is_file()))
+    if cached_result(training, args.cache) is None:
+        summary = train(TrainConfig(dataset, ckpt, preset=args.preset, iters=args.iters, seed=0, demos=args.demos,
+                                    snapshot_every=iters // args.curve_points, eval_episodes=args.curve_episodes,
+                                    eval_workers=args.workers, resume=(ckpt / "train_state.json").is_file()))
+        commit_result(training, args.cache, {k: summary[k] for k in TRAIN_RESULT})
     _, summary = load_checkpoint(ckpt)
     curve = []
     for snap in sorted((ckpt / "snapshots").iterdir()) if (ckpt / "snapshots").is_dir() else []:
@@ -68,7 +73,7 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
     fit = open_loop_error(OpenLoopConfig(ckpt, dataset, episodes=args.open_loop_episodes))
     losses = loss_curve(ckpt)
     target = TARGETS.get(task)
-    return dict(task=task, dataset=str(dataset), demos=args.demos, preset=args.preset, policy=summary["policy"],
+    return dict(task=task, dataset=str(dataset), checkpoint=str(ckpt), note=args.note, demos=args.demos, preset=args.preset, policy=summary["policy"],
                 train_s=summary["train_s"], loss_first=summary["loss_first"], loss_last=summary["loss_last"],
                 final=final, target=target, target_met=None if target is None else final["success_once"] >= target,
                 curve=curve, loss_curve=dict(every=LOSS_EVERY, mean=losses), open_loop_training_demos=dict(
@@ -128,9 +133,8 @@ def main() -> None:
     parser.add_argument("--videos", type=int, default=4, help="episodes of the final evaluation filmed")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--cache", type=Path, default=Path("results/cache"))
-    parser.add_argument("--work", type=Path, default=Path("results/bench-learning"))
     parser.add_argument("--out", type=Path, default=Path("bench/learning.json"))
-    parser.add_argument("--note", default="", help="what else ran on the machine, recorded beside the numbers")
+    parser.add_argument("--note", default="", help="what else ran on the machine, recorded beside these tasks' numbers")
     args = parser.parse_args()
     previous = json.loads(args.out.read_text()) if args.out.is_file() else {}
     results = dict(previous.get("tasks", {}))
@@ -138,7 +142,7 @@ def main() -> None:
         started = time.perf_counter()
         results[task] = bench_task(task, args) | dict(bench_wall_s=round(time.perf_counter() - started, 1))
         out = dict(machine=dict(cpus=os.cpu_count(), platform=platform.platform(), python=platform.python_version()),
-                   note=args.note, tasks=results)
+                   tasks=results)
         tmp = args.out.with_name(f".{args.out.name}.tmp")
         tmp.write_text(json.dumps(out, indent=1) + "\n")
         os.replace(tmp, args.out)

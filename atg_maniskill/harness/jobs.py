@@ -116,8 +116,8 @@ def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
         from atg_maniskill.policy.train import TrainConfig, train
 
         summary = train(TrainConfig(job.needs[0].folder(cache), out, preset=p["preset"], demos=p["demos"],
-                                    seed=p["seed"], progress=False))
-        result = {k: summary[k] for k in ("episodes", "loss_last", "train_s")}
+                                    seed=p["seed"], iters=p.get("iters"), progress=False))
+        result = {k: summary[k] for k in TRAIN_RESULT}
     elif job.kind == "evaluate":
         from atg_maniskill.policy.rollout import EvaluateConfig, evaluate
 
@@ -128,10 +128,30 @@ def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
         result = {k: report[k] for k in ("success_once", "success_at_end", "episodes", "crashed")}
     else:
         raise ValueError(f"unknown job kind {job.kind!r}")
-    tmp = out / ".job.json.tmp"
-    tmp.write_text(json.dumps(dict(kind=job.kind, params=p, result=result), indent=1) + "\n")
-    os.replace(tmp, out / "job.json")
+    commit_result(job, cache, result)
     return result
+
+
+def commit_result(job: Job, cache: Path, result: dict) -> None:
+    """Mark the job's folder as its result (``job.json``, written atomically and last)."""
+    out = job.folder(cache)
+    tmp = out / ".job.json.tmp"
+    tmp.write_text(json.dumps(dict(kind=job.kind, params=job.params, result=result), indent=1) + "\n")
+    os.replace(tmp, out / "job.json")
+
+
+def train_job(dataset: Job, preset: str, demos: int, seed: int, iters: int | None = None) -> Job:
+    """Training the ``preset`` policy on the first ``demos`` episodes of ``dataset``; ``iters``
+    overrides the preset's iteration count and is in the params only when set, so the harness's
+    trainings keep their keys."""
+    params = dict(preset=preset, demos=demos, seed=seed)
+    if iters is not None:
+        params["iters"] = iters
+    return Job("train", params, (dataset,))
+
+
+TRAIN_RESULT = ("episodes", "loss_last", "train_s")
+"""The training summary's fields a train job's result keeps."""
 
 
 @dataclass(frozen=True)
@@ -253,8 +273,8 @@ def policy_jobs(dataset: Job, preset: HarnessPreset, seeds: list[int], episodes:
     policy seed; ``conditions`` (obs_noise_m, obs_noise_deg, dynamics) evaluate in another twin."""
     evals = []
     for seed in seeds:
-        train = Job("train", dict(preset=preset.policy, demos=demos or preset.demos, seed=seed), (dataset,))
-        evals.append(Job("evaluate", dict(episodes=episodes, seed=seed, **conditions), (train,)))
+        training = train_job(dataset, preset.policy, demos or preset.demos, seed)
+        evals.append(Job("evaluate", dict(episodes=episodes, seed=seed, **conditions), (training,)))
     return evals
 
 

@@ -17,7 +17,7 @@ def test_the_learning_bench_writes_its_curve_and_resumes(tmp_path):
     cmd = [sys.executable, str(BENCH), "--tasks", "button_pressing", "--preset", "smoke", "--iters", "20",
            "--demos", "4", "--episodes", "2", "--curve-points", "2", "--curve-episodes", "1",
            "--open-loop-episodes", "2", "--videos", "1", "--workers", "1", "--cache", str(tmp_path / "cache"),
-           "--work", str(tmp_path / "work"), "--out", str(out)]
+           "--out", str(out)]
     done = subprocess.run(cmd, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-3000:]
     result = json.loads(out.read_text())["tasks"]["button_pressing"]
@@ -27,11 +27,13 @@ def test_the_learning_bench_writes_its_curve_and_resumes(tmp_path):
     assert result["loss_curve"]["every"] == 100 and len(result["loss_curve"]["mean"]) == 1
     assert result["open_loop_training_demos"]["episodes"] == 2
     assert out.with_suffix(".png").is_file()
-    videos = list((tmp_path / "work" / "button_pressing" / "smoke").glob("eval-s0-videos/*.mp4"))
+    ckpt = Path(result["checkpoint"])
+    assert ckpt.parent == tmp_path / "cache" / "train" and (ckpt / "job.json").is_file()
+    videos = list(ckpt.glob("eval-s0-videos/*.mp4"))
     assert len(videos) == 1
     # a rerun finds everything done: it trains and evaluates nothing again
-    stamp = (tmp_path / "work" / "button_pressing" / "smoke" / "policy.safetensors").stat().st_mtime_ns
+    stamp = (ckpt / "policy.safetensors").stat().st_mtime_ns
     again = subprocess.run(cmd, capture_output=True, text=True)
     assert again.returncode == 0, again.stderr[-3000:]
-    assert (tmp_path / "work" / "button_pressing" / "smoke" / "policy.safetensors").stat().st_mtime_ns == stamp
+    assert (ckpt / "policy.safetensors").stat().st_mtime_ns == stamp
     assert json.loads(out.read_text())["tasks"]["button_pressing"]["final"] == result["final"]

@@ -6,6 +6,7 @@ import sys
 import pandas as pd
 import pytest
 
+from atg_maniskill.harness import jobs
 from atg_maniskill.harness.jobs import Job
 from atg_maniskill.harness.table1 import Table1Config, table1_jobs
 
@@ -55,3 +56,12 @@ def test_an_unknown_task_is_one_clear_error(tmp_path):
     out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "table1", "--tasks", "no_such_task", "--cache",
                           str(tmp_path)], capture_output=True, text=True)
     assert out.returncode == 2 and out.stderr.strip().splitlines()[-1].startswith("error: unknown task(s) no_such_task")
+
+
+def test_the_learning_bench_trains_the_policy_table1_evaluates():
+    """bench/learning.py trains through train_job; at the preset's iterations its job is Table I's seed-0 training."""
+    gen = jobs.generation_job("cup_hanging", "weighted", 100)
+    table1_training = jobs.policy_jobs(gen, jobs.PRESETS["cpu"], [0], 20)[0].needs[0]
+    assert jobs.train_job(gen, "cpu", 100, seed=0) == table1_training
+    assert "iters" not in table1_training.params
+    assert jobs.train_job(gen, "cpu", 100, seed=0, iters=50).key != table1_training.key
