@@ -61,6 +61,9 @@ OUTPUTS = {"skills": ("skills/library.json", "skills/source_demos.npz", "source/
            "train": ("policy.safetensors", "config.json"), "evaluate": ("eval.json",)}
 """The files each kind of job leaves: a cache entry without them is not a result."""
 
+TRAIN_RESULT = ("episodes", "loss_last", "train_s")
+"""The training summary's fields a train job's result keeps."""
+
 
 def cached_result(job: Job, cache: Path) -> dict | None:
     """The job's committed result, or None. An entry that is damaged (unreadable ``job.json``, another
@@ -148,10 +151,6 @@ def train_job(dataset: Job, preset: str, demos: int, seed: int, iters: int | Non
     if iters is not None:
         params["iters"] = iters
     return Job("train", params, (dataset,))
-
-
-TRAIN_RESULT = ("episodes", "loss_last", "train_s")
-"""The training summary's fields a train job's result keeps."""
 
 
 @dataclass(frozen=True)
