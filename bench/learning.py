@@ -62,6 +62,9 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
                                     snapshot_every=iters // args.curve_points, eval_episodes=args.curve_episodes,
                                     eval_workers=args.workers, resume=(ckpt / "train_state.json").is_file()))
         commit_result(training, args.cache, {k: summary[k] for k in TRAIN_RESULT})
+    elif not (ckpt / "snapshots").is_dir():
+        print(f"{task}: its training was cached without snapshots (by another harness run): the curve has "
+              f"its final point only; remove {ckpt} to train again with them")
     _, summary = load_checkpoint(ckpt)
     curve = []
     for snap in sorted((ckpt / "snapshots").iterdir()) if (ckpt / "snapshots").is_dir() else []:
@@ -73,7 +76,8 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
     fit = open_loop_error(OpenLoopConfig(ckpt, dataset, episodes=args.open_loop_episodes))
     losses = loss_curve(ckpt)
     target = TARGETS.get(task)
-    return dict(task=task, dataset=str(dataset), checkpoint=str(ckpt), note=args.note, demos=args.demos, preset=args.preset, policy=summary["policy"],
+    return dict(task=task, dataset=str(dataset), checkpoint=str(ckpt), note=args.note, demos=args.demos,
+                preset=args.preset, policy=summary["policy"],
                 train_s=summary["train_s"], loss_first=summary["loss_first"], loss_last=summary["loss_last"],
                 final=final, target=target, target_met=None if target is None else final["success_once"] >= target,
                 curve=curve, loss_curve=dict(every=LOSS_EVERY, mean=losses), open_loop_training_demos=dict(

@@ -210,7 +210,8 @@ def train(cfg: TrainConfig) -> dict:
                       (cfg.eval_episodes, cfg.eval_workers))
     policy, losses, _ = fit(demos, pcfg, cfg.seed, device, cfg.progress, run)
     wall = run.train_s()
-    summary = dict(described, gripper_levels=policy.gripper_levels, train_s=round(wall, 2), samples_per_s=pcfg.iters * pcfg.batch_size / wall,
+    summary = dict(described, gripper_levels=policy.gripper_levels, train_s=round(wall, 2),
+                   samples_per_s=pcfg.iters * pcfg.batch_size / wall,
                    loss_first=float(np.mean(losses[:10])), loss_last=float(np.mean(losses[-10:])))
     save_checkpoint(cfg.out, policy.cpu(), summary)
     run.finish()
