@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import torch
+from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
 from mani_skill.utils.registration import register_env
 
 from atg_maniskill.envs.objects import meta
@@ -33,24 +34,24 @@ class StorageBoxEnv(TableTopEnv):
 
     def _evaluate(self) -> dict[str, torch.Tensor]:
         box, m = self.objects[BOX], meta(BOX)
-        info, all_placed = {}, torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
-        k = 0
-        for name in self.items:
-            item = self.objects[name]
-            local = (box.pose.inv() * item.pose).p
-            inside = ((local[:, 0].abs() <= m["inner"][0] / 2) & (local[:, 1].abs() <= m["inner"][1] / 2)
-                      & (local[:, 2] <= m["wall_height"]) & (local[:, 2] >= m["floor"] - 0.01))
-            held = grasped(self, item)
-            # let go = no longer held between the pads (a finger may still graze it among its neighbours)
-            settled = (torch.linalg.norm(item.linear_velocity, dim=1) < 0.05) & (
-                torch.linalg.norm(item.angular_velocity, dim=1) < 0.5)
-            placed = inside & ~held & settled
-            info[f"subtask_{k}_grasp_{name}"] = held & (item.pose.p[:, 2] > 0.01)
-            info[f"subtask_{k + 1}_place_{name}"] = placed
-            all_placed &= placed
-            k += 2
-        return dict(success=all_placed, **info)
-
+        items = [self.objects[name] for name in self.items]
+        # All items in the box's frame at once: per-item Pose products made this evaluation, run at
+        # every step, cost ten times T1's physics on the CPU.
+        box_inv = box.pose.inv()
+        p = torch.stack([item.pose.p for item in items], dim=1)  # (B, N, 3)
+        local = box_inv.p[:, None] + quaternion_apply(box_inv.q[:, None], p)
+        inside = ((local[..., 0].abs() <= m["inner"][0] / 2) & (local[..., 1].abs() <= m["inner"][1] / 2)
+                  & (local[..., 2] <= m["wall_height"]) & (local[..., 2] >= m["floor"] - 0.01))
+        # let go = no longer held between the pads (a finger may still graze it among its neighbours)
+        held = torch.stack([grasped(self, item) for item in items], dim=1)
+        speed = torch.linalg.norm(torch.stack([item.linear_velocity for item in items], dim=1), dim=-1)
+        spin = torch.linalg.norm(torch.stack([item.angular_velocity for item in items], dim=1), dim=-1)
+        placed = inside & ~held & (speed < 0.05) & (spin < 0.5)
+        info = {}
+        for i, name in enumerate(self.items):
+            info[f"subtask_{2 * i}_grasp_{name}"] = held[:, i] & (p[:, i, 2] > 0.01)
+            info[f"subtask_{2 * i + 1}_place_{name}"] = placed[:, i]
+        return dict(success=placed.all(dim=1), **info)
 
 @register_env("ATG-StorageBoxT0-v1", max_episode_steps=load_spec("storage_box_t0").max_episode_steps)
 class StorageBoxT0Env(StorageBoxEnv):

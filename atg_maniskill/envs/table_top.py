@@ -69,7 +69,10 @@ def released(env: "TableTopEnv", actor) -> torch.Tensor:
 
 def grasped(env: "TableTopEnv", actor) -> torch.Tensor:
     """The gripper holds the actor between both pads: (B,) bool."""
-    return env.agent.is_grasping(actor, contact_force=env.contact_force)
+    agent = env.agent
+    if not all(env.may_touch(finger, actor) for finger in (agent.finger1_link, agent.finger2_link)):
+        return torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)  # the common case, cheap
+    return agent.is_grasping(actor, contact_force=env.contact_force)
 
 
 class TableTopEnv(BaseEnv):
@@ -310,23 +313,42 @@ class TableTopEnv(BaseEnv):
         return obs
 
     def contact_force(self, a, b) -> torch.Tensor:
-        """Net contact force on ``a`` from ``b`` (N): (B, 3). On the CPU all of a step's contacts are
-        read once into a table, so the many pair checks of ``evaluate`` cost one pass."""
+        """Net contact force on ``a`` from ``b`` (N): (B, 3). On the CPU a step's contacts are indexed
+        once by body pair and a pair's force is summed only when asked: tea's particles alone make
+        hundreds of contacts a step, and ``evaluate`` asks about a few pairs."""
         if self.gpu_sim_enabled:
             return self.scene.get_pairwise_contact_forces(a, b)
-        if self._contact_table is None:
-            table: dict[tuple, np.ndarray] = {}
-            for contact in self.scene.px.get_contacts():
-                e0, e1 = contact.bodies[0].entity, contact.bodies[1].entity
-                impulse = np.sum([p.impulse for p in contact.points], axis=0) if contact.points else np.zeros(3)
-                table[(e0, e1)] = table.get((e0, e1), 0.0) + impulse
-                table[(e1, e0)] = table.get((e1, e0), 0.0) - impulse
-            self._contact_table = table
-        impulse = self._contact_table.get((a._bodies[0].entity, b._bodies[0].entity), np.zeros(3))
+        impulse = 0.0
+        for contact, sign in self._contacts().get((a._bodies[0], b._bodies[0]), ()):
+            if points := contact.points:
+                impulse = impulse + sign * np.sum([p.impulse for p in points], axis=0)
+        if isinstance(impulse, float):
+            return torch.zeros(1, 3, device=self.device)
         return torch.as_tensor(impulse / self.scene.px.timestep, dtype=torch.float32, device=self.device)[None]
 
+    def may_touch(self, a, b) -> bool:
+        """False only when ``a`` and ``b`` are surely apart in every sub-scene (on the CPU: no contact
+        between them this step), so that callers can skip the force maths."""
+        return self.gpu_sim_enabled or (a._bodies[0], b._bodies[0]) in self._contacts()
+
+    def _contacts(self) -> dict[tuple, list]:
+        """CPU: this step's contacts by (body, body) pair, with the sign of the impulse on the first.
+        The contacts live in the simulator until its next step, so the index is dropped after every
+        step and at every evaluation (which a reset runs after rebuilding the scene)."""
+        if self._contact_table is None:
+            table: dict[tuple, list] = {}
+            for contact in self.scene.px.get_contacts():
+                b0, b1 = contact.bodies
+                table.setdefault((b0, b1), []).append((contact, 1.0))
+                table.setdefault((b1, b0), []).append((contact, -1.0))
+            self._contact_table = table
+        return self._contact_table
+
+    def _after_simulation_step(self):
+        self._contact_table = None
+
     def evaluate(self) -> dict[str, torch.Tensor]:
-        self._contact_table = None  # contacts changed since the last evaluation
+        self._contact_table = None
         return self._evaluate()
 
     def _evaluate(self) -> dict[str, torch.Tensor]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import sapien
 import torch
+from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs.pose import Pose
 
@@ -76,12 +77,11 @@ class TeaPouringEnv(TableTopEnv):
         """Fraction of the particles inside the cup: (B,)."""
         cup = meta("tea_cup")
         inv = self.tea_cup.pose.inv()
-        inside = torch.zeros(self.num_envs, device=self.device)
-        for particle in self.particles:
-            local = (inv * particle.pose).p
-            radial = torch.linalg.norm(local[:, :2], dim=1)
-            inside += ((radial <= cup["radius"] - cup["wall"]) & (local[:, 2] >= 0) & (local[:, 2] <= cup["height"])).float()
-        return inside / len(self.particles)
+        p = torch.stack([particle.pose.p for particle in self.particles], dim=1)  # (B, N, 3)
+        local = inv.p[:, None] + quaternion_apply(inv.q[:, None], p)  # all at once: evaluate runs every step
+        radial = torch.linalg.norm(local[..., :2], dim=-1)
+        inside = (radial <= cup["radius"] - cup["wall"]) & (local[..., 2] >= 0) & (local[..., 2] <= cup["height"])
+        return inside.float().mean(dim=1)
 
     def stage_progress(self, k: int, info: dict) -> torch.Tensor:
         """The pour: half for bringing the teapot to the cup, half for the fraction poured (of the
