@@ -189,3 +189,32 @@ def test_the_gpu_per_env_dynamics_draw_sets_each_body_from_the_batched_rng(make_
     env.reset(seed=4)
     unwrapped._draw_dynamics_per_env()
     assert unwrapped.dynamics["mouse"] == drawn
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_the_cpu_contact_index_gives_maniskills_pairwise_forces(make_env, task):
+    """``contact_force`` (indexed once per step, summed on demand) against ManiSkill's own pairwise
+    query on the bodies ``evaluate`` asks about, while random actions knock things about."""
+    from mani_skill.utils.structs import Actor
+
+    env = make_env(load_spec(task).env_id)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    u = env.unwrapped
+    bodies = [u.agent.finger1_link, u.agent.finger2_link, u.table]
+    for obj in u.objects.values():
+        bodies += [obj] if isinstance(obj, Actor) else obj.links
+    touching = 0
+    for _ in range(15):
+        env.step(env.action_space.sample())
+        for a in bodies:
+            for b in bodies:
+                if a is b:
+                    continue
+                ours, theirs = u.contact_force(a, b), u.scene.get_pairwise_contact_forces(a, b)
+                np.testing.assert_allclose(ours.numpy(), theirs.numpy(), rtol=1e-5, atol=1e-5)
+                if not u.may_touch(a, b):
+                    assert not ours.any()
+                touching += bool(ours.any())
+    loose = [o for o in u.objects.values() if isinstance(o, Actor) and o.px_body_type == "dynamic"]
+    assert touching > 0 or not loose  # loose objects stand on the table (the button is fixed to it)
