@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import torch
-from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
 from mani_skill.utils.registration import register_env
 
 from atg_maniskill.envs.objects import meta
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.envs.table_top import TableTopEnv, grasped
+from atg_maniskill.envs.table_top import TableTopEnv, grasped, positions_in_frame
 
 BOX = "storage_box"
 
@@ -35,11 +34,8 @@ class StorageBoxEnv(TableTopEnv):
     def _evaluate(self) -> dict[str, torch.Tensor]:
         box, m = self.objects[BOX], meta(BOX)
         items = [self.objects[name] for name in self.items]
-        # All items in the box's frame at once: per-item Pose products made this evaluation, run at
-        # every step, cost ten times T1's physics on the CPU.
-        box_inv = box.pose.inv()
         p = torch.stack([item.pose.p for item in items], dim=1)  # (B, N, 3)
-        local = box_inv.p[:, None] + quaternion_apply(box_inv.q[:, None], p)
+        local = positions_in_frame(box.pose, p)
         inside = ((local[..., 0].abs() <= m["inner"][0] / 2) & (local[..., 1].abs() <= m["inner"][1] / 2)
                   & (local[..., 2] <= m["wall_height"]) & (local[..., 2] >= m["floor"] - 0.01))
         # let go = no longer held between the pads (a finger may still graze it among its neighbours)
@@ -52,6 +48,7 @@ class StorageBoxEnv(TableTopEnv):
             info[f"subtask_{2 * i}_grasp_{name}"] = held[:, i] & (p[:, i, 2] > 0.01)
             info[f"subtask_{2 * i + 1}_place_{name}"] = placed[:, i]
         return dict(success=placed.all(dim=1), **info)
+
 
 @register_env("ATG-StorageBoxT0-v1", max_episode_steps=load_spec("storage_box_t0").max_episode_steps)
 class StorageBoxT0Env(StorageBoxEnv):

@@ -12,6 +12,7 @@ import torch
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
+from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs.articulation import Articulation
 from mani_skill.utils.structs.pose import Pose
@@ -51,6 +52,13 @@ def upright(actor, max_tilt_deg: float) -> torch.Tensor:
     """The actor's z axis is within ``max_tilt_deg`` of the world's: (B,) bool."""
     z_axis = actor.pose.to_transformation_matrix()[:, :3, 2]
     return z_axis[:, 2] >= np.cos(np.deg2rad(max_tilt_deg))
+
+
+def positions_in_frame(frame, points: torch.Tensor) -> torch.Tensor:
+    """World points (B, N, 3) in the frame of the batched pose ``frame``, all in one product.
+    Per-actor ``Pose`` products cost about 0.5 ms each on the CPU, and ``evaluate`` runs every step."""
+    inv = frame.inv()
+    return inv.p[:, None] + quaternion_apply(inv.q[:, None], points)
 
 
 def finger_contact(env: "TableTopEnv", body, min_force: float = 1e-3) -> torch.Tensor:
@@ -318,13 +326,12 @@ class TableTopEnv(BaseEnv):
         hundreds of contacts a step, and ``evaluate`` asks about a few pairs."""
         if self.gpu_sim_enabled:
             return self.scene.get_pairwise_contact_forces(a, b)
-        impulse = 0.0
-        for contact, sign in self._contacts().get((a._bodies[0], b._bodies[0]), ()):
-            if points := contact.points:
-                impulse = impulse + sign * np.sum([p.impulse for p in points], axis=0)
-        if isinstance(impulse, float):
+        impulses = [sign * np.sum([p.impulse for p in points], axis=0)
+                    for contact, sign in self._contacts().get((a._bodies[0], b._bodies[0]), ())
+                    if (points := contact.points)]
+        if not impulses:
             return torch.zeros(1, 3, device=self.device)
-        return torch.as_tensor(impulse / self.scene.px.timestep, dtype=torch.float32, device=self.device)[None]
+        return torch.as_tensor(sum(impulses) / self.scene.px.timestep, dtype=torch.float32, device=self.device)[None]
 
     def may_touch(self, a, b) -> bool:
         """False only when ``a`` and ``b`` are surely apart in every sub-scene (on the CPU: no contact

@@ -5,13 +5,12 @@ from __future__ import annotations
 import numpy as np
 import sapien
 import torch
-from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs.pose import Pose
 
 from atg_maniskill.envs.objects import meta
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.envs.table_top import TableTopEnv, grasped, released, upright
+from atg_maniskill.envs.table_top import TableTopEnv, grasped, positions_in_frame, released, upright
 
 NUM_PARTICLES = 25
 """Rigid spheres standing in for tea; kept low for the CPU simulator (see `make bench`)."""
@@ -76,9 +75,8 @@ class TeaPouringEnv(TableTopEnv):
     def particles_in_cup(self) -> torch.Tensor:
         """Fraction of the particles inside the cup: (B,)."""
         cup = meta("tea_cup")
-        inv = self.tea_cup.pose.inv()
-        p = torch.stack([particle.pose.p for particle in self.particles], dim=1)  # (B, N, 3)
-        local = inv.p[:, None] + quaternion_apply(inv.q[:, None], p)  # all at once: evaluate runs every step
+        particles = torch.stack([particle.pose.p for particle in self.particles], dim=1)  # (B, N, 3)
+        local = positions_in_frame(self.tea_cup.pose, particles)
         radial = torch.linalg.norm(local[..., :2], dim=-1)
         inside = (radial <= cup["radius"] - cup["wall"]) & (local[..., 2] >= 0) & (local[..., 2] <= cup["height"])
         return inside.float().mean(dim=1)
