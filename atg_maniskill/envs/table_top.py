@@ -35,6 +35,10 @@ D435I_FOVY = 2 * np.arctan(np.tan(np.deg2rad(69.0) / 2) * 480 / 640)
 """Vertical field of view giving a RealSense D435i's ~69 deg horizontal view at 640x480."""
 
 MAX_LAYOUT_TRIES = 200
+"""Redraws of one object, in the envs where it overlaps an object already placed."""
+MAX_LAYOUT_RESTARTS = 20
+"""Fresh layouts for the envs where the objects placed first left an object no room (about 1 in
+1000 storage box T2 layouts)."""
 REWARD_DISTANCE_SCALE = 5.0
 """1/m in the reward's tanh distance terms (ManiSkill's PickCube uses 5): half credit at 11 cm."""
 STAGE_SHAPING_MAX = 0.9
@@ -218,25 +222,42 @@ class TableTopEnv(BaseEnv):
             return lo + (hi - lo) * torch.rand((n, 3))
 
         # Objects are placed one after another; each is redrawn (in the envs where it clashes with
-        # an object already placed) until it fits, so dense clutter stays cheap to sample.
-        layout: dict[str, torch.Tensor] = {}
-        for name, o in specs.items():
-            xyyaw = draw(o, b)
-            for _ in range(MAX_LAYOUT_TRIES):
-                clash = torch.zeros(b, dtype=torch.bool)
-                for other, placed in layout.items():
-                    gap = torch.linalg.norm(xyyaw[:, :2] - placed[:, :2], dim=1)
-                    clash |= gap < o.footprint + specs[other].footprint
-                if not clash.any():
-                    break
-                if name in fixed:
-                    raise ValueError(f"object_poses puts {name!r} on top of another object")
-                xyyaw[clash] = draw(o, int(clash.sum()))
-            else:
-                raise RuntimeError(f"{self.task_spec.name}: no room for {name!r} after {MAX_LAYOUT_TRIES} "
-                                   "tries; widen its randomization range or shrink footprints")
-            layout[name] = xyyaw
-        return layout
+        # an object already placed) until it fits, so dense clutter stays cheap to sample. Where the
+        # objects placed first leave a later one no room at all, that env's whole layout is redrawn.
+        def draw_layout(n: int) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+            """A layout for n envs, and which of them found room for every object."""
+            layout: dict[str, torch.Tensor] = {}
+            boxed_in = torch.zeros(n, dtype=torch.bool)
+            for name, o in specs.items():
+                xyyaw = draw(o, n)
+                for _ in range(MAX_LAYOUT_TRIES):
+                    clash = torch.zeros(n, dtype=torch.bool)
+                    for other, placed in layout.items():
+                        gap = torch.linalg.norm(xyyaw[:, :2] - placed[:, :2], dim=1)
+                        clash |= gap < o.footprint + specs[other].footprint
+                    clash &= ~boxed_in
+                    if not clash.any():
+                        break
+                    if name in fixed:
+                        raise ValueError(f"object_poses puts {name!r} on top of another object")
+                    xyyaw[clash] = draw(o, int(clash.sum()))
+                else:
+                    boxed_in |= clash
+                layout[name] = xyyaw
+            return layout, ~boxed_in
+
+        layout, placed = draw_layout(b)
+        for _ in range(MAX_LAYOUT_RESTARTS):
+            if placed.all():
+                return layout
+            redo = (~placed).nonzero().squeeze(1)
+            fresh, placed[redo] = draw_layout(len(redo))
+            for name in layout:
+                layout[name][redo] = fresh[name]
+        if placed.all():
+            return layout
+        raise RuntimeError(f"{self.task_spec.name}: no room for every object after {MAX_LAYOUT_RESTARTS} "
+                           "fresh layouts; widen the randomization ranges or shrink footprints")
 
     def _place_objects(self, env_idx: torch.Tensor, fixed: dict[str, list[float]]) -> None:
         layout = self._sample_layout(len(env_idx), fixed)

@@ -86,6 +86,29 @@ def test_layouts_stay_inside_the_spec_ranges_without_overlap(make_env, task):
                 assert gap >= spec.objects[a].footprint + spec.objects[b].footprint - 1e-6
 
 
+@pytest.mark.parametrize("task", TASKS)
+def test_thousands_of_layouts_all_fit_even_where_the_first_objects_box_one_in(make_env, task):
+    """Sequential placement can leave a later object no room (storage box T2's eraser, about 1 in
+    1000 layouts, e.g. torch seed 694): that env's layout is drawn afresh instead of raising."""
+    import torch
+
+    spec = load_spec(task)
+    env = make_env(spec.env_id, obs_mode="none").unwrapped
+    torch.manual_seed(694)
+    layout = env._sample_layout(3000, {})
+    names = list(spec.objects)
+    for name, o in spec.objects.items():
+        x, y = layout[name][:, 0], layout[name][:, 1]
+        assert ((x - o.xy[0]).abs() <= o.xy_half_range[0] + 1e-6).all()
+        assert ((y - o.xy[1]).abs() <= o.xy_half_range[1] + 1e-6).all()
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            gap = torch.linalg.norm(layout[a][:, :2] - layout[b][:, :2], dim=1)
+            assert (gap >= spec.objects[a].footprint + spec.objects[b].footprint - 1e-6).all()
+    torch.manual_seed(694)
+    env._sample_layout(1, {})
+
+
 def test_the_default_control_mode_is_a_delta_mode_as_in_maniskills_agents(make_env):
     assert make_env(load_spec("button_pressing").env_id).unwrapped.control_mode == "pd_joint_delta_pos"
 
