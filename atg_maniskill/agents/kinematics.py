@@ -117,6 +117,11 @@ def fk(q: np.ndarray) -> np.ndarray:
 
 def jacobian(q: np.ndarray) -> np.ndarray:
     """Geometric Jacobian of the tcp in the base frame, rows (v, w): (..., 6) -> (..., 6, 6)."""
+    return fk_and_jacobian(q)[1]
+
+
+def fk_and_jacobian(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``fk(q)`` and ``jacobian(q)`` from one pass over the joint frames (a Newton step needs both)."""
     frames = joint_frames(q)
     z = frames[..., :6, :3, 2]  # joint i turns about z of frame i-1: (..., 6, 3)
     p = frames[..., :6, :3, 3]
@@ -124,7 +129,7 @@ def jacobian(q: np.ndarray) -> np.ndarray:
     J = np.empty(frames.shape[:-3] + (6, 6))
     J[..., :3, :] = np.swapaxes(np.cross(z, p_tcp - p), -1, -2)
     J[..., 3:, :] = np.swapaxes(z, -1, -2)
-    return J
+    return frames[..., -1, :, :], J
 
 
 def manipulability(q: np.ndarray) -> np.ndarray:

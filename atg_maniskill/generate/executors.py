@@ -82,9 +82,8 @@ def damped_least_squares(q: np.ndarray, T_goal_base: np.ndarray) -> np.ndarray:
     Newton steps, within the joint limits. Never fails: out of reach, it gets as close as it can."""
     q = q.copy()
     for _ in range(DLS_ITERATIONS):
-        T = kin.fk(q)
+        T, J = kin.fk_and_jacobian(q)
         error = np.r_[T_goal_base[:3, 3] - T[:3, 3], Rotation.from_matrix(T_goal_base[:3, :3] @ T[:3, :3].T).as_rotvec()]
-        J = kin.jacobian(q)
         q = q + J.T @ np.linalg.solve(J @ J.T + DLS_DAMPING**2 * np.eye(6), error)
         q = np.clip(q, kin.JOINT_LOWER, kin.JOINT_UPPER)
     return q
