@@ -249,15 +249,15 @@ class TableTopEnv(BaseEnv):
         layout, placed = draw_layout(b)
         for _ in range(MAX_LAYOUT_RESTARTS):
             if placed.all():
-                return layout
+                break
             redo = (~placed).nonzero().squeeze(1)
             fresh, placed[redo] = draw_layout(len(redo))
             for name in layout:
                 layout[name][redo] = fresh[name]
-        if placed.all():
-            return layout
-        raise RuntimeError(f"{self.task_spec.name}: no room for every object after {MAX_LAYOUT_RESTARTS} "
-                           "fresh layouts; widen the randomization ranges or shrink footprints")
+        if not placed.all():
+            raise RuntimeError(f"{self.task_spec.name}: no room for every object after {MAX_LAYOUT_RESTARTS} "
+                               "fresh layouts; widen the randomization ranges or shrink footprints")
+        return layout
 
     def _place_objects(self, env_idx: torch.Tensor, fixed: dict[str, list[float]]) -> None:
         layout = self._sample_layout(len(env_idx), fixed)

@@ -69,21 +69,26 @@ def test_same_seed_gives_same_initial_poses(make_env, task):
     assert any(not np.allclose(first[n], other[n]) for n in first)
 
 
+def _assert_layouts_fit(spec, xy: dict[str, np.ndarray]) -> None:
+    """Every env's layout (name -> (B, 2) positions) lies inside the spec's ranges, no two footprints
+    overlapping."""
+    for name, o in spec.objects.items():
+        assert (np.abs(xy[name][:, 0] - o.xy[0]) <= o.xy_half_range[0] + 1e-6).all()
+        assert (np.abs(xy[name][:, 1] - o.xy[1]) <= o.xy_half_range[1] + 1e-6).all()
+    names = list(spec.objects)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            gap = np.linalg.norm(xy[a] - xy[b], axis=1)
+            assert (gap >= spec.objects[a].footprint + spec.objects[b].footprint - 1e-6).all()
+
+
 @pytest.mark.parametrize("task", TASKS)
 def test_layouts_stay_inside_the_spec_ranges_without_overlap(make_env, task):
     spec = load_spec(task)
     env = make_env(spec.env_id)
     for seed in range(10):
         env.reset(seed=seed)
-        poses = _object_poses(env)
-        for name, o in spec.objects.items():
-            x, y = poses[name][0, :2]
-            assert abs(x - o.xy[0]) <= o.xy_half_range[0] + 1e-6 and abs(y - o.xy[1]) <= o.xy_half_range[1] + 1e-6
-        names = list(spec.objects)
-        for i, a in enumerate(names):
-            for b in names[i + 1:]:
-                gap = np.linalg.norm(poses[a][0, :2] - poses[b][0, :2])
-                assert gap >= spec.objects[a].footprint + spec.objects[b].footprint - 1e-6
+        _assert_layouts_fit(spec, {name: pose[:, :2] for name, pose in _object_poses(env).items()})
 
 
 @pytest.mark.parametrize("task", TASKS)
@@ -96,17 +101,9 @@ def test_thousands_of_layouts_all_fit_even_where_the_first_objects_box_one_in(ma
     env = make_env(spec.env_id, obs_mode="none").unwrapped
     torch.manual_seed(694)
     layout = env._sample_layout(3000, {})
-    names = list(spec.objects)
-    for name, o in spec.objects.items():
-        x, y = layout[name][:, 0], layout[name][:, 1]
-        assert ((x - o.xy[0]).abs() <= o.xy_half_range[0] + 1e-6).all()
-        assert ((y - o.xy[1]).abs() <= o.xy_half_range[1] + 1e-6).all()
-    for i, a in enumerate(names):
-        for b in names[i + 1:]:
-            gap = torch.linalg.norm(layout[a][:, :2] - layout[b][:, :2], dim=1)
-            assert (gap >= spec.objects[a].footprint + spec.objects[b].footprint - 1e-6).all()
+    _assert_layouts_fit(spec, {name: xyyaw[:, :2].numpy() for name, xyyaw in layout.items()})
     torch.manual_seed(694)
-    env._sample_layout(1, {})
+    _assert_layouts_fit(spec, {name: xyyaw[:, :2].numpy() for name, xyyaw in env._sample_layout(1, {}).items()})
 
 
 def test_the_default_control_mode_is_a_delta_mode_as_in_maniskills_agents(make_env):
