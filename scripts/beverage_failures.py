@@ -1,0 +1,131 @@
+"""Where a beverage-placement policy fails: the can against the rack's slots, step by step (docs/policy.md).
+
+The slots leave 3 mm of clearance around the can, so a place succeeds only if the policy brings the
+can down within millimetres of a slot's centre. This plays the evaluation's episodes (same seeds as
+``atg evaluate CKPT --seed 0``, so the same outcomes) and records, per episode:
+
+- ``descent_off_mm``: the can's xy offset from the nearest slot centre (rack frame) when the held
+  can first comes down to ``DESCENT_MM`` above the rack floor, after having been carried higher;
+- the outcome class: success, no grasp, held to the end above the rack (the arm hovers),
+  dropped or knocked off (can tilted over or off the table), other.
+
+    python scripts/beverage_failures.py CKPT --episodes 30 --out results/beverage_failures.json
+
+``--inference-steps`` and ``--action-horizon`` replay the same checkpoint with other sampler
+settings (evaluation-time levers).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from atg_maniskill.envs.objects import meta
+from atg_maniskill.policy.rollout import EvaluateConfig, Rollout
+
+DESCENT_MM = 75.0
+"""Can bottom above the rack floor at which the descent's offset is read (the walls stand 60 mm above it)."""
+
+
+def tilt_deg(raw_pose: np.ndarray) -> float:
+    """Angle between the can's axis and the vertical; raw_pose is [x, y, z, qw, qx, qy, qz]."""
+    w, x, y, z = raw_pose[3:7]
+    return float(np.degrees(np.arccos(np.clip(Rotation.from_quat([x, y, z, w]).apply([0, 0, 1])[2], -1, 1))))
+
+
+def classify(row: dict) -> str:
+    if row["success"]:
+        return "success"
+    if not row["grasp"]:
+        return "no grasp"
+    if row["final_z_mm"] < -100 or row["final_tilt_deg"] > 45:
+        return "dropped or knocked off"
+    if row["final_z_mm"] > 50 and row["held_at_end"]:
+        return "held to the end above the rack"
+    return "other"
+
+
+def episode(ro: Rollout, index: int, seed: int) -> dict:
+    """Play evaluation episode ``index`` and read the can against the slots at every step."""
+    u = ro.env.unwrapped
+    rack = meta("rack")
+    slots, floor = np.asarray(rack["slots"]), rack["base_height"]
+    log = []
+    step = ro.env.step
+
+    def logged_step(action):
+        out = step(action)
+        can, rk = u.can.pose.raw_pose[0].numpy(), u.rack.pose.raw_pose[0].numpy()
+        local = Rotation.from_quat(np.r_[rk[4:7], rk[3]]).inv().apply(can[:3] - rk[:3])
+        nearest = slots[np.argmin(np.linalg.norm(slots - local[:2], axis=1))]
+        log.append(dict(held=bool(out[-1]["subtask_0_grasp"][0]), off=(local[:2] - nearest) * 1000,
+                        z=(local[2] - floor) * 1000, tilt=tilt_deg(can)))
+        return out
+
+    ro.env.step = logged_step
+    try:
+        record = ro.run(index, seed)
+    finally:
+        ro.env.step = step
+    held = [t for t, s in enumerate(log) if s["held"]]
+    row = dict(episode=index, seed=seed, success=record["success_once"], grasp=bool(held),
+               held_at_end=log[-1]["held"], final_off_mm=np.round(log[-1]["off"], 1).tolist(),
+               final_z_mm=round(log[-1]["z"], 1), final_tilt_deg=round(log[-1]["tilt"], 1))
+    if held:
+        row["max_tilt_held_deg"] = round(max(log[t]["tilt"] for t in held), 1)
+        peak = -np.inf
+        for t in held:
+            peak = max(peak, log[t]["z"])
+            if log[t]["z"] < DESCENT_MM < peak:
+                row.update(descent_step=t, descent_off_mm=np.round(log[t]["off"], 1).tolist(),
+                           descent_tilt_deg=round(log[t]["tilt"], 1))
+                break
+    row["outcome"] = classify(row)
+    return row
+
+
+def summary(rows: list[dict]) -> dict:
+    descents = sorted(float(np.abs(r["descent_off_mm"]).max()) for r in rows if "descent_off_mm" in r)
+    return dict(episodes=len(rows), outcomes={k: sum(r["outcome"] == k for r in rows) for k in
+                                               ("success", "no grasp", "held to the end above the rack",
+                                                "dropped or knocked off", "other")},
+                descended=len(descents), descent_max_axis_off_mm=[round(d, 1) for d in descents],
+                descent_median_mm=round(float(np.median(descents)), 1) if descents else None,
+                descent_within_3mm=sum(d <= 3.0 for d in descents))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoint", type=Path)
+    parser.add_argument("--episodes", type=int, default=30)
+    parser.add_argument("--seed", type=int, default=0, help="evaluation seed, as atg evaluate's")
+    parser.add_argument("--inference-steps", type=int, help="DDIM steps (default: the checkpoint's)")
+    parser.add_argument("--action-horizon", type=int, help="actions executed per chunk (default: the checkpoint's)")
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    ro = Rollout(EvaluateConfig(args.checkpoint, episodes=args.episodes, seed=args.seed, workers=1), threads=1)
+    if ro.summary["task"] != "beverage_placement":
+        parser.error(f"{args.checkpoint}: a {ro.summary['task']} policy; this script reads beverage placement's rack")
+    overrides = dict(inference_steps=args.inference_steps, action_horizon=args.action_horizon)
+    ro.policy.cfg = dataclasses.replace(ro.policy.cfg, **{k: v for k, v in overrides.items() if v})
+    rows = []
+    for i in range(args.episodes):
+        rows.append(episode(ro, i, 2_000_000 + 10_000 * args.seed + i))
+        print(json.dumps(rows[-1]), flush=True)
+    ro.close()
+    result = dict(checkpoint=str(args.checkpoint), policy=dataclasses.asdict(ro.policy.cfg), summary=summary(rows),
+                  episodes=rows)
+    tmp = args.out.with_name(f".{args.out.name}.tmp")
+    tmp.write_text(json.dumps(result, indent=1) + "\n")
+    os.replace(tmp, args.out)
+    print(json.dumps(result["summary"]))
+
+
+if __name__ == "__main__":
+    main()
