@@ -29,7 +29,7 @@ def main() -> None:
     if len(labels) != len(args.results):
         parser.error(f"{len(labels)} labels for {len(args.results)} results")
     results = [json.loads(p.read_text()) for p in args.results]
-    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.6))
     for i, r in enumerate(results):
         offsets = r["summary"]["descent_max_axis_off_mm"]
         left.scatter(offsets, [i] * len(offsets), alpha=0.6)
@@ -49,7 +49,7 @@ def main() -> None:
         bottom = [b + c for b, c in zip(bottom, counts)]
     right.set_yticks(range(len(results)), labels)
     right.set_xlabel("episodes")
-    right.legend(fontsize=8, loc="lower right")
+    right.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=3)
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=110)
