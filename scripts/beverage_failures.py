@@ -21,12 +21,14 @@ import argparse
 import dataclasses
 import json
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from atg_maniskill.envs.objects import meta
+from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
 from atg_maniskill.policy.rollout import EvaluateConfig, Rollout
 
 DESCENT_MM = 75.0
@@ -109,7 +111,11 @@ def main() -> None:
     parser.add_argument("--action-horizon", type=int, help="actions executed per chunk (default: the checkpoint's)")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
-    ro = Rollout(EvaluateConfig(args.checkpoint, episodes=args.episodes, seed=args.seed, workers=1), threads=1)
+    try:
+        ro = Rollout(EvaluateConfig(args.checkpoint, episodes=args.episodes, seed=args.seed, workers=1), threads=1)
+    except InputError as e:  # a missing, damaged or foreign checkpoint: one line, no traceback
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
     if ro.summary["task"] != "beverage_placement":
         parser.error(f"{args.checkpoint}: a {ro.summary['task']} policy; this script reads beverage placement's rack")
     overrides = dict(inference_steps=args.inference_steps, action_horizon=args.action_horizon)

@@ -28,7 +28,15 @@ def main() -> None:
     labels = args.labels or [p.stem for p in args.results]
     if len(labels) != len(args.results):
         parser.error(f"{len(labels)} labels for {len(args.results)} results")
-    results = [json.loads(p.read_text()) for p in args.results]
+    results = []
+    for path in args.results:
+        try:
+            result = json.loads(path.read_text())
+            if "descent_max_axis_off_mm" not in result["summary"]:
+                raise KeyError("summary.descent_max_axis_off_mm")
+            results.append(result)
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            parser.error(f"{path}: not a scripts/beverage_failures.py result ({type(e).__name__}: {e})")
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.6))
     for i, r in enumerate(results):
         offsets = r["summary"]["descent_max_axis_off_mm"]
