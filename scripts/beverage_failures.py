@@ -29,7 +29,7 @@ from scipy.spatial.transform import Rotation
 
 from atg_maniskill.envs.objects import meta
 from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
-from atg_maniskill.policy.rollout import EvaluateConfig, Rollout
+from atg_maniskill.policy.rollout import EvaluateConfig, Rollout, episode_seed
 
 DESCENT_MM = 75.0
 """Can bottom above the rack floor at which the descent's offset is read (the walls stand 60 mm above it)."""
@@ -122,7 +122,7 @@ def main() -> None:
     ro.policy.cfg = dataclasses.replace(ro.policy.cfg, **{k: v for k, v in overrides.items() if v})
     rows = []
     for i in range(args.episodes):
-        rows.append(episode(ro, i, 2_000_000 + 10_000 * args.seed + i))
+        rows.append(episode(ro, i, episode_seed(args.seed, i)))
         print(json.dumps(rows[-1]), flush=True)
     ro.close()
     result = dict(checkpoint=str(args.checkpoint), policy=dataclasses.asdict(ro.policy.cfg), summary=summary(rows),

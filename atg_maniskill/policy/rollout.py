@@ -39,6 +39,13 @@ from atg_maniskill.stats import wilson_interval
 logger = logging.getLogger(__name__)
 
 EVAL_SEED_OFFSET = 2_000_000
+
+
+def episode_seed(seed: int, index: int) -> int:
+    """The reset seed of evaluation episode ``index`` of seed set ``seed`` (the module docstring's rule)."""
+    return EVAL_SEED_OFFSET + 10_000 * seed + index
+
+
 HELD_OUT_MARGIN = 0.3
 """Held-out dynamics lie up to this fraction of a range's end beyond it (below the min or above the max)."""
 
@@ -270,7 +277,7 @@ def evaluate(cfg: EvaluateConfig) -> dict:
                          on_crash=crashed_episode)
         try:
             for i in todo:
-                pool.submit(i, EVAL_SEED_OFFSET + 10_000 * cfg.seed + i)
+                pool.submit(i, episode_seed(cfg.seed, i))
             for _ in tqdm(todo, desc="evaluate", unit="episode", disable=not cfg.progress):
                 log.add(pool.next_result())
         finally:
