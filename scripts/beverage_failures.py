@@ -25,32 +25,30 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from atg_maniskill.demos.expert import pose_to_matrix
 from atg_maniskill.envs.objects import meta
 from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
 from atg_maniskill.policy.rollout import EvaluateConfig, Rollout, episode_seed
 
 DESCENT_MM = 75.0
 """Can bottom above the rack floor at which the descent's offset is read (the walls stand 60 mm above it)."""
-
-
-def tilt_deg(raw_pose: np.ndarray) -> float:
-    """Angle between the can's axis and the vertical; raw_pose is [x, y, z, qw, qx, qy, qz]."""
-    w, x, y, z = raw_pose[3:7]
-    return float(np.degrees(np.arccos(np.clip(Rotation.from_quat([x, y, z, w]).apply([0, 0, 1])[2], -1, 1))))
+SLOT_CLEARANCE_MM = (meta("rack")["slot_inner"] / 2 - meta("can")["radius"]) * 1000
+"""Gap between the can and a slot's wall when the can is centred (3 mm)."""
+OUTCOMES = ("success", "no grasp", "held to the end above the rack", "dropped or knocked off", "other")
 
 
 def classify(row: dict) -> str:
+    """One of OUTCOMES."""
     if row["success"]:
-        return "success"
+        return OUTCOMES[0]
     if not row["grasp"]:
-        return "no grasp"
+        return OUTCOMES[1]
     if row["final_z_mm"] < -100 or row["final_tilt_deg"] > 45:
-        return "dropped or knocked off"
+        return OUTCOMES[3]
     if row["final_z_mm"] > 50 and row["held_at_end"]:
-        return "held to the end above the rack"
-    return "other"
+        return OUTCOMES[2]
+    return OUTCOMES[4]
 
 
 def episode(ro: Rollout, index: int, seed: int) -> dict:
@@ -63,11 +61,12 @@ def episode(ro: Rollout, index: int, seed: int) -> dict:
 
     def logged_step(action):
         out = step(action)
-        can, rk = u.can.pose.raw_pose[0].numpy(), u.rack.pose.raw_pose[0].numpy()
-        local = Rotation.from_quat(np.r_[rk[4:7], rk[3]]).inv().apply(can[:3] - rk[:3])
+        can, rack_pose = pose_to_matrix(u.can.pose.raw_pose[0]), pose_to_matrix(u.rack.pose.raw_pose[0])
+        local = (np.linalg.inv(rack_pose) @ can)[:3, 3]  # the can's origin in the rack frame
         nearest = slots[np.argmin(np.linalg.norm(slots - local[:2], axis=1))]
+        tilt = np.degrees(np.arccos(np.clip(can[2, 2], -1, 1)))  # the can's axis against the vertical
         log.append(dict(held=bool(out[-1]["subtask_0_grasp"][0]), off=(local[:2] - nearest) * 1000,
-                        z=(local[2] - floor) * 1000, tilt=tilt_deg(can)))
+                        z=(local[2] - floor) * 1000, tilt=float(tilt)))
         return out
 
     ro.env.step = logged_step
@@ -94,12 +93,10 @@ def episode(ro: Rollout, index: int, seed: int) -> dict:
 
 def summary(rows: list[dict]) -> dict:
     descents = sorted(float(np.abs(r["descent_off_mm"]).max()) for r in rows if "descent_off_mm" in r)
-    return dict(episodes=len(rows), outcomes={k: sum(r["outcome"] == k for r in rows) for k in
-                                               ("success", "no grasp", "held to the end above the rack",
-                                                "dropped or knocked off", "other")},
+    return dict(episodes=len(rows), outcomes={k: sum(r["outcome"] == k for r in rows) for k in OUTCOMES},
                 descended=len(descents), descent_max_axis_off_mm=[round(d, 1) for d in descents],
                 descent_median_mm=round(float(np.median(descents)), 1) if descents else None,
-                descent_within_3mm=sum(d <= 3.0 for d in descents))
+                descent_within_3mm=sum(d <= SLOT_CLEARANCE_MM for d in descents))
 
 
 def main() -> None:

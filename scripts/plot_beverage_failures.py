@@ -14,9 +14,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-
-CLEARANCE_MM = 3.0
-"""Gap between the can and a slot's wall when centred (scripts/build_objects.py's rack)."""
+from beverage_failures import SLOT_CLEARANCE_MM  # noqa: E402
 
 
 def main() -> None:
@@ -43,7 +41,7 @@ def main() -> None:
         left.scatter(offsets, [i] * len(offsets), alpha=0.6)
         if offsets:
             left.plot([r["summary"]["descent_median_mm"]] * 2, [i - 0.3, i + 0.3], color="k")
-    left.axvline(CLEARANCE_MM, color="tab:red", ls="--", label=f"clearance {CLEARANCE_MM:g} mm")
+    left.axvline(SLOT_CLEARANCE_MM, color="tab:red", ls="--", label=f"clearance {SLOT_CLEARANCE_MM:.0f} mm")
     left.set_yticks(range(len(results)), [f"{lab}\n({r['summary']['descended']} of {r['summary']['episodes']} descended)"
                                           for lab, r in zip(labels, results)])
     left.set_xscale("log")
