@@ -297,7 +297,17 @@ LIBRARY_CASES = {
         "demo0_ends", a["demo0_ends"] + 10**6)), "do not increase within its"),
     "source_demos.npz missing a demo's array": (lambda d: _resave_npz(d / "source_demos.npz", lambda a: a.pop("demo1_gripper")),
                                                 "demo 1 lacks gripper"),
+    "discriminators.py hostile": (lambda d: (d / "discriminators.py").write_text(HOSTILE_DISCRIMINATOR.format(d / "pwned")),
+                                  "discriminators.py: refused by the sandbox: line 1: no default arguments"),
+    "discriminators.py missing a subtask": (lambda d: (d / "discriminators.py").write_text("def subtask_9_x(state):\n    return True\n"),
+                                            "defines no subtask_0_press"),
+    "discriminators.py binary": (lambda d: (d / "discriminators.py").write_bytes(b"\xff\xfe" * 10), "not UTF-8"),
+    "discriminators.py oversized": (lambda d: (d / "discriminators.py").write_text("x = 1\n" * 20_000), "more than discriminator code can be"),
 }
+HOSTILE_DISCRIMINATOR = (
+    'def subtask_0_press(state, pwn=np.ma.core.builtins.getattr(np.ma.core.builtins, "_" + "_import_" + "_")'
+    '("o" + "s").system("id > {}")):\n    return True\n')
+"""The escape of issue 34, verbatim: a default argument reaching the real builtins through numpy."""
 
 
 @pytest.mark.parametrize("case", LIBRARY_CASES)
@@ -316,6 +326,16 @@ def test_generate_with_a_torn_library_is_one_line_and_writes_nothing(skills, tmp
     assert atg(["generate", TASK, "--num", "1", "--skills", str(folder), "--out", str(tmp_path / "run")]) == 2
     [line] = capsys.readouterr().err.strip().splitlines()
     assert line.startswith(f"error: {folder / 'library.json'}: torn") and not (tmp_path / "run").exists()
+
+
+def test_generate_with_the_issue_34_escape_is_refused_and_runs_nothing(skills, tmp_path, capsys):
+    folder = tmp_path / "skills"
+    shutil.copytree(skills[TASK], folder)
+    (folder / "discriminators.py").write_text(HOSTILE_DISCRIMINATOR.format(tmp_path / "F"))
+    assert atg(["generate", TASK, "--num", "2", "--skills", str(folder), "--out", str(tmp_path / "run")]) == 2
+    [line] = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith(f"error: {folder / 'discriminators.py'}: refused by the sandbox: line 1:")
+    assert not (tmp_path / "F").exists() and not (tmp_path / "run").exists()
 
 
 # --- task specs (gym.make(..., task_spec=...), every command) ---------------------------------------

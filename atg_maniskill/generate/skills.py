@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from atg_maniskill.decompose.allow_list import MAX_SOURCE_CHARS, SandboxError, function_names
+from atg_maniskill.decompose.pipeline import discriminator_names
 from atg_maniskill.envs.spec import TaskSpec
 from atg_maniskill.inputs import InputError, read_json, read_npz, require
 
@@ -99,7 +101,25 @@ def load_library(folder: Path, spec: TaskSpec) -> SkillLibrary:
         if not any(s.subtask == k for s in skills):
             raise LibraryError(f"{folder}: no skill for subtask {k} ({sub.name})")
     sources = _load_sources(source_file, spec, 1 + max(s.demo for s in skills)) if source_file.is_file() else ()
-    return SkillLibrary(folder, tuple(skills), files[2].read_text(), digest, sources)
+    return SkillLibrary(folder, tuple(skills), _read_discriminators(files[2], spec), digest, sources)
+
+
+def _read_discriminators(path: Path, spec: TaskSpec) -> str:
+    """The library's discriminator code, once it has passed the sandbox's allow-list (wall 1) and
+    defines every subtask's function: hostile or broken code is refused here, before any worker."""
+    if path.stat().st_size > 4 * MAX_SOURCE_CHARS:
+        raise LibraryError(f"{path}: {path.stat().st_size} bytes, more than discriminator code can be")
+    try:
+        code = path.read_bytes().decode("utf-8")
+        defined = function_names(code)
+    except UnicodeDecodeError:
+        raise LibraryError(f"{path}: not a text file (not UTF-8)") from None
+    except SandboxError as e:
+        raise LibraryError(f"{path}: refused by the sandbox: {e}") from None
+    missing = [n for n in discriminator_names(spec) if n not in defined]
+    if missing:
+        raise LibraryError(f"{path}: defines no {', '.join(missing)}")
+    return code
 
 
 def _load_sources(path: Path, spec: TaskSpec, demos: int) -> tuple[SourceDemo, ...]:

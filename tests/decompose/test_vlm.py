@@ -70,6 +70,7 @@ def test_good_reply_is_accepted_end_to_end(server, source, tmp_path, monkeypatch
 
 @pytest.mark.parametrize("case, reason", [
     ("hostile", "no imports"),
+    ("escape", "line 1: no default arguments"),
     ("never_fires", "never fires"),
     ("malformed", "no ```python code block"),
     ("timeout", "no reply"),
