@@ -349,7 +349,40 @@ SPEC_CASES = {
     "spec with an unknown key": (lambda p: p.write_text(yaml.safe_dump(dict(yaml.safe_load(SPEC.path.read_text()), colour="red"))),
                                  "unknown key"),
     "spec 2 MB": (lambda p: sparse(p, 2 * 2**20), "more than a task spec can be"),
+    "spec NaN xy": (lambda p: edit_spec(p, lambda d: d["objects"]["button"].update(xy=[float("nan"), 0.0])),
+                    "objects.button.xy\\[0\\]: expected a finite number, got nan"),
+    "spec xy off the table": (lambda p: edit_spec(p, lambda d: d["objects"]["button"].update(xy=[50.0, 0.0])),
+                              "objects.button.xy x \\(m, on the table\\): 50 is outside"),
+    "spec negative footprint": (lambda p: edit_spec(p, lambda d: d["objects"]["button"].update(footprint=-0.05)),
+                                "objects.button.footprint: -0.05 is outside \\(0, 0.6\\]"),
+    "spec negative friction range": (lambda p: edit_spec(p, lambda d: d["objects"]["button"].update(friction=[-1.0, 0.5])),
+                                     "objects.button.friction\\[0\\]: -1 is outside \\[0, 5\\]"),
+    "spec backwards mass range": (lambda p: edit_spec(p, lambda d: d["objects"]["button"].update(mass_scale=[2.0, 0.5])),
+                                  "objects.button.mass_scale: \\[2.0, 0.5\\] runs backwards"),
+    "spec duplicated object": (lambda p: p.write_text(SPEC.path.read_text().replace("objects:\n", "objects:\n  button:\n    description: x\n    xy: [0, 0]\n", 1)),
+                               "the key 'button' is given twice"),
+    "spec negative max_episode_steps": (lambda p: edit_spec(p, lambda d: d.update(max_episode_steps=-5)),
+                                        "max_episode_steps: -5 is outside \\[1, 100000\\]"),
+    "spec string max_episode_steps": (lambda p: edit_spec(p, lambda d: d.update(max_episode_steps="many")),
+                                      "max_episode_steps: expected int, got 'many'"),
+    "spec objects as a list": (lambda p: edit_spec(p, lambda d: d.update(objects=[1, 2])), "objects: expected a mapping, got list"),
+    "spec subtask naming a missing object": (lambda p: edit_spec(p, lambda d: d["subtasks"][0].update(object="mouse")),
+                                             "names unknown object 'mouse'"),
+    "spec expert segment not a mapping": (lambda p: edit_spec(p, lambda d: d["expert"].update({v: [3] for v in d["expert"]})),
+                                          "expected a mapping, got int"),
+    "spec typo key": (lambda p: edit_spec(p, lambda d: d["objects"]["button"].update(frction=[0.5, 1.0])),
+                      "unknown key 'frction' \\(did you mean 'friction'\\?\\)"),
+    "spec waypoint speed zero": (lambda p: edit_spec(p, lambda d: next(iter(d["expert"].values()))[0]["waypoints"][0].update(speed=0)),
+                                 "speed: 0 is outside \\(0, 2\\]"),
+    "spec source demo pose a string": (lambda p: edit_spec(p, lambda d: d["source_demos"][0].update(object_poses={"button": "here"})),
+                                       "object_poses.button: expected a list, got str"),
 }
+
+
+def edit_spec(path: Path, change) -> None:
+    data = yaml.safe_load(SPEC.path.read_text())
+    change(data)
+    path.write_text(yaml.safe_dump(data))
 
 
 @pytest.mark.parametrize("case", SPEC_CASES)
@@ -370,6 +403,46 @@ def test_gym_make_with_a_bad_task_spec_raises_the_spec_error(tmp_path):
     path.write_text("objects: [unclosed")
     with pytest.raises(SpecError, match=f"{path}: not valid YAML"):
         gym.make(SPEC.env_id, task_spec=str(path))
+
+
+# --- reset options (env.reset(options=...), in users' own ManiSkill code) ---------------------------
+
+RESET_CASES = {
+    "NaN pose": ({"object_poses": {"mouse": [float("nan"), 0.0, 0.0]}}, "object_poses.mouse x .*: nan is not finite"),
+    "inf yaw": ({"object_poses": {"mouse": [0.0, 0.0, float("inf")]}}, "object_poses.mouse yaw \\(deg\\): inf is not finite"),
+    "50 m away": ({"object_poses": {"mouse": [50.0, 0.0, 0.0]}}, "object_poses.mouse x \\(m, on the table\\): 50 is outside"),
+    "two numbers": ({"object_poses": {"mouse": [0.0, 0.0]}}, "object_poses.mouse: expected \\[x, y, yaw_deg\\]"),
+    "negative friction": ({"dynamics": {"mouse": {"friction": -3.04}}}, "dynamics.mouse.friction: -3.04 is outside \\[0, 5\\]"),
+    "negative mass": ({"dynamics": {"mouse": {"mass_scale": -1.0}}}, "dynamics.mouse.mass_scale: -1 is outside \\(0, 100\\]"),
+    "NaN mass": ({"dynamics": {"mouse": {"mass_scale": float("nan")}}}, "dynamics.mouse.mass_scale: nan is not finite"),
+    "typo key": ({"dynamics": {"mouse": {"frction": 0.5}}}, "unknown key 'frction' \\(did you mean 'friction'\\?\\)"),
+    "unknown object": ({"dynamics": {"cat": {"friction": 0.5}}}, "dynamics: unknown movable object 'cat'"),
+    "static object": ({"dynamics": {"mousepad": {"friction": 0.5}}}, "unknown movable object 'mousepad'"),
+    "typo option": ({"object_pose": {}}, "reset options: unknown key 'object_pose' \\(did you mean 'object_poses'\\?\\)"),
+    "string friction": ({"dynamics": {"mouse": {"friction": "high"}}}, "friction: 'high' is not a number"),
+}
+
+
+@pytest.fixture(scope="module")
+def mouse_env():
+    import gymnasium as gym
+
+    env = gym.make("ATG-MousePlacement-v1")
+    yield env
+    env.close()
+
+
+@pytest.mark.parametrize("case", RESET_CASES)
+def test_non_physical_reset_options_are_one_error_before_any_step(mouse_env, case):
+    from atg_maniskill.envs.limits import LimitError
+
+    options, message = RESET_CASES[case]
+    mouse_env.reset(seed=0)
+    before = mouse_env.unwrapped.mouse.pose.raw_pose.clone()
+    with pytest.raises(LimitError, match=message) as caught:
+        mouse_env.reset(seed=1, options=options)
+    assert "\n" not in str(caught.value)
+    assert (mouse_env.unwrapped.mouse.pose.raw_pose == before).all()  # nothing was placed or simulated
 
 
 # --- run folders (atg generate resume, atg selection-report) ----------------------------------------

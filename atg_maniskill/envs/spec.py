@@ -7,6 +7,9 @@ raises ``SpecError`` naming the file and the key.
 
 from __future__ import annotations
 
+import math
+import types
+import typing
 from dataclasses import MISSING, dataclass, field, fields
 from functools import lru_cache
 from pathlib import Path
@@ -14,6 +17,7 @@ from typing import Any
 
 import yaml
 
+from atg_maniskill.envs import limits
 from atg_maniskill.inputs import InputError
 
 SPEC_DIR = Path(__file__).resolve().parents[1] / "task_specs"
@@ -22,6 +26,9 @@ MAX_SPEC_BYTES = 2**20
 
 class SpecError(InputError):
     """A task spec is malformed."""
+
+
+SUBTASK_KINDS = ("press", "grasp", "place", "hang", "pour")
 
 
 @dataclass(frozen=True)
@@ -117,19 +124,108 @@ class TaskSpec:
     path: Path = field(default=Path(), compare=False)
 
 
+def _typed(value: Any, hint: Any, where: str) -> Any:
+    """``value`` checked against a field's type (tuples from lists); ``SpecError`` naming ``where``."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _typed(value, inner, where)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise SpecError(f"{where}: expected a list, got {type(value).__name__}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(value)  # the items are built and checked by the caller
+        if len(value) != len(args):
+            raise SpecError(f"{where}: expected {len(args)} values, got {len(value)}")
+        return tuple(_typed(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+    if origin is dict or hint is dict:
+        if not isinstance(value, dict):
+            raise SpecError(f"{where}: expected a mapping, got {type(value).__name__}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise SpecError(f"{where}: expected a finite number, got {value!r}")
+        return float(value)
+    if hint in (int, str, bool):
+        if not isinstance(value, hint) or hint is int and isinstance(value, bool):
+            raise SpecError(f"{where}: expected {hint.__name__}, got {value!r}")
+        return value
+    return value
+
+
 def _build(cls, data: Any, where: str, **extra):
     if not isinstance(data, dict):
         raise SpecError(f"{where}: expected a mapping, got {type(data).__name__}")
     names = {f.name for f in fields(cls)} - set(extra)
-    unknown = set(data) - names
-    if unknown:
-        raise SpecError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(names)}")
+    for key in data:
+        if key not in names:
+            raise SpecError(f"{where}: unknown key {key!r}{limits.nearest(str(key), names)}")
     required = {f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING}
     missing = required - set(data) - set(extra)
     if missing:
         raise SpecError(f"{where}: missing key(s) {sorted(missing)}")
-    values = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
-    return cls(**values, **extra)
+    hints = typing.get_type_hints(cls)
+    values = {k: _typed(v, hints[k], f"{where}.{k}") for k, v in data.items()}
+    built = cls(**values, **extra)
+    try:
+        _check_ranges(built)
+    except limits.LimitError as e:
+        raise SpecError(f"{where}.{e}") from None
+    return built
+
+
+def _check_ranges(item: Any) -> None:
+    """The physical ranges of one spec item (``limits``); ``LimitError('field: problem')``."""
+    if isinstance(item, ObjectSpec):
+        limits.on_table("xy", *item.xy)
+        for i, half in enumerate(item.xy_half_range):
+            limits.in_range(f"xy_half_range[{i}]", half, 0.0, limits.TABLE_SIZE[i] / 2 - abs(item.xy[i]))
+        for i, yaw in enumerate(item.yaw_range):
+            limits.in_range(f"yaw_range[{i}]", yaw, -180.0, 180.0)
+        if item.yaw_range[0] > item.yaw_range[1]:
+            raise limits.LimitError(f"yaw_range: {list(item.yaw_range)} runs backwards")
+        limits.in_range("footprint", item.footprint, 0.0, limits.FOOTPRINT_MAX, lo_open=True)
+        for key, bounds, lo, hi, lo_open in (("friction", item.friction, 0.0, limits.FRICTION_MAX, False),
+                                             ("mass_scale", item.mass_scale, 0.0, limits.MASS_SCALE_MAX, True)):
+            if bounds is not None:
+                for i, v in enumerate(bounds):
+                    limits.in_range(f"{key}[{i}]", v, lo, hi, lo_open=lo_open)
+                if bounds[0] > bounds[1]:
+                    raise limits.LimitError(f"{key}: {list(bounds)} runs backwards")
+    elif isinstance(item, Waypoint):
+        limits.in_range("gripper", item.gripper, -1.0, 1.0)
+        limits.in_range("hold", item.hold, 0, 10_000)
+        limits.in_range("speed", item.speed, 0.0, 2.0, lo_open=True)
+        limits.in_range("rot_speed", item.rot_speed, 0.0, 720.0, lo_open=True)
+        for i, v in enumerate(item.xyz):
+            limits.in_range(f"xyz[{i}]", v, -2.0, 2.0)
+    elif isinstance(item, SubtaskSpec):
+        if item.kind not in SUBTASK_KINDS:
+            raise limits.LimitError(f"kind: unknown kind {item.kind!r}{limits.nearest(item.kind, SUBTASK_KINDS)}")
+        if item.threshold is not None:
+            limits.in_range("threshold", item.threshold, 0.0, 1.0, lo_open=True)
+    elif isinstance(item, TaskSpec):
+        limits.in_range("max_episode_steps", item.max_episode_steps, 1, limits.MAX_EPISODE_STEPS)
+        if item.horizon not in ("short", "long"):
+            raise limits.LimitError(f"horizon: {item.horizon!r} is not short or long")
+
+
+def _mapping(value: Any, where: str) -> dict:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise SpecError(f"{where}: expected a mapping, got {type(value).__name__}")
+    return value
+
+
+def _sequence(value: Any, where: str) -> list:
+    if value is None:
+        return []
+    if not isinstance(value, list):
+        raise SpecError(f"{where}: expected a list, got {type(value).__name__}")
+    return value
 
 
 def parse_spec(data: dict, path: Path) -> TaskSpec:
@@ -137,27 +233,44 @@ def parse_spec(data: dict, path: Path) -> TaskSpec:
     if not isinstance(data, dict):
         raise SpecError(f"{where}: top level must be a mapping")
     data = dict(data)
-    objects = {name: _build(ObjectSpec, o, f"{where}: objects.{name}", name=name)
-               for name, o in (data.pop("objects", None) or {}).items()}
+    objects = {name: _build(ObjectSpec, o, f"{where}: objects.{name}", name=str(name))
+               for name, o in _mapping(data.pop("objects", None), f"{where}: objects").items()}
     subtasks = tuple(_build(SubtaskSpec, s, f"{where}: subtasks[{i}]")
-                     for i, s in enumerate(data.pop("subtasks", None) or []))
+                     for i, s in enumerate(_sequence(data.pop("subtasks", None), f"{where}: subtasks")))
     expert = {}
-    for variant, segments in (data.pop("expert", None) or {}).items():
+    for variant, segments in _mapping(data.pop("expert", None), f"{where}: expert").items():
         segs = []
-        for j, seg in enumerate(segments):
+        for j, seg in enumerate(_sequence(segments, f"{where}: expert.{variant}")):
             loc = f"{where}: expert.{variant}[{j}]"
-            wps = tuple(_build(Waypoint, w, f"{loc}.waypoints[{k}]") for k, w in enumerate(seg.get("waypoints", [])))
+            seg = _mapping(seg, loc)
+            wps = tuple(_build(Waypoint, w, f"{loc}.waypoints[{k}]")
+                        for k, w in enumerate(_sequence(seg.get("waypoints"), f"{loc}.waypoints")))
             segs.append(_build(ExpertSegment, {**seg, "waypoints": wps}, loc))
         expert[variant] = tuple(segs)
     demos = []
-    for i, d in enumerate(data.pop("source_demos", None) or []):
-        d = dict(d)
-        d["object_poses"] = {k: tuple(v) for k, v in (d.get("object_poses") or {}).items()}
-        demos.append(_build(SourceDemo, d, f"{where}: source_demos[{i}]"))
+    for i, d in enumerate(_sequence(data.pop("source_demos", None), f"{where}: source_demos")):
+        loc = f"{where}: source_demos[{i}]"
+        d = dict(_mapping(d, loc))
+        poses = _mapping(d.get("object_poses"), f"{loc}.object_poses")
+        d["object_poses"] = {k: _typed(v, tuple[float, float, float], f"{loc}.object_poses.{k}") for k, v in poses.items()}
+        demos.append(_build(SourceDemo, d, loc))
     spec = _build(TaskSpec, data, where, objects=objects, subtasks=subtasks, expert=expert,
                   source_demos=tuple(demos), path=path)
     _check_references(spec)
     return spec
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """YAML's safe loader, refusing a key given twice in one mapping (YAML would keep the last)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise SpecError(f"line {key_node.start_mark.line + 1}: the key {key!r} is given twice")
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
 
 
 def _check_references(spec: TaskSpec) -> None:
@@ -192,8 +305,10 @@ def load_spec_file(path: Path) -> TaskSpec:
         raise SpecError(f"{path}: {path.stat().st_size / 2**20:.0f} MiB, more than a task spec can be")
     with open(path, encoding="utf-8") as f:
         try:
-            data = yaml.safe_load(f)  # safe: plain data only, no tags that build objects
-        except (yaml.YAMLError, UnicodeDecodeError) as e:
+            data = yaml.load(f, Loader=_UniqueKeyLoader)  # safe: plain data only, no tags that build objects
+        except SpecError as e:
+            raise SpecError(f"{path}: {e}") from None
+        except (yaml.YAMLError, UnicodeDecodeError, TypeError) as e:
             raise SpecError(f"{path}: not valid YAML ({' '.join(str(e).split())[:160]})") from None
     return parse_spec(data, path)
 

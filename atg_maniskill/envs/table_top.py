@@ -19,11 +19,11 @@ from mani_skill.utils.structs.pose import Pose
 from mani_skill.utils.structs.types import SimConfig
 
 from atg_maniskill.agents import UR10Robotiq
+from atg_maniskill.envs.limits import TABLE_SIZE, check_reset_options
 from atg_maniskill.envs.mesh_assets import add_mesh_body, load_mesh_asset
 from atg_maniskill.envs.objects import build_actor
 from atg_maniskill.envs.spec import ObjectSpec, TaskSpec, load_spec, load_spec_file
 
-TABLE_SIZE = (1.8, 1.2, 0.05)  # x, y, thickness (m); the top is the plane z = 0
 TABLE_HEIGHT = 0.75
 ROBOT_MOUNT = sapien.Pose(p=[-0.75, 0.0, 0.0])
 """Robot base on the table top, 15 cm from its back edge, facing +x. Task objects sit around the world
@@ -123,6 +123,22 @@ class TableTopEnv(BaseEnv):
         self._nominal_mass: dict[str, tuple[float, np.ndarray]] = {}
         self._contact_table: dict | None = None
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
+
+    def reset(self, seed=None, options=None):
+        """ManiSkill's reset, once the options are checked (``limits.check_reset_options``): a pose
+        off the table, a negative friction or a typo in a key is an error here, before any step."""
+        if self.task_spec is not None:
+            movable = list(self._movable_objects()) if self.objects else list(self.task_spec.objects)
+            check_reset_options(options, self.task_spec.objects, movable)
+        return super().reset(seed=seed, options=options)
+
+    def _movable_objects(self):
+        """Names of the dynamic rigid objects, the ones whose friction and mass a reset may set, in
+        the spec's order (the order of the dynamics draws)."""
+        for name in self.task_spec.objects:
+            obj = self.objects[name]
+            if not isinstance(obj, Articulation) and obj.px_body_type == "dynamic":
+                yield name
 
     @property
     def _default_sim_config(self) -> SimConfig:
@@ -319,16 +335,14 @@ class TableTopEnv(BaseEnv):
             return
         given = given or {}
         self.dynamics = {}
-        for name, o in self.task_spec.objects.items():
-            obj = self.objects[name]
-            if isinstance(obj, Articulation) or obj.px_body_type != "dynamic":
-                continue
+        for name in self._movable_objects():
+            o = self.task_spec.objects[name]
             values = dict(given.get(name, {}))
             if self.randomize_dynamics:  # torch's generator: reset(seed) makes it reproducible
                 for key, bounds in (("friction", o.friction), ("mass_scale", o.mass_scale)):
                     if bounds and key not in values:
                         values[key] = float(bounds[0] + (bounds[1] - bounds[0]) * torch.rand(()))
-            self._apply_dynamics(name, obj._bodies[0], values)  # CPU simulation: one sub-scene
+            self._apply_dynamics(name, self.objects[name]._bodies[0], values)  # CPU simulation: one sub-scene
             self.dynamics[name] = values
 
     def _get_obs_extra(self, info: dict):

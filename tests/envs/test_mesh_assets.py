@@ -46,7 +46,7 @@ def test_scanned_mouse_replaces_the_builtin_and_the_task_runs(tmp_path, caplog):
     recording = run_expert(env, spec, demo.variant)
     assert recording.success[-1]
     env.close()
-    assert len(list(tmp_path.glob(".mouse_scan.collision-*/part_*.ply"))) >= 1  # cached next to the mesh
+    assert len(list(tmp_path.glob(".atg-collision/mouse_scan-*/part_*.ply"))) >= 1  # cached in the spec's folder
 
 
 @pytest.mark.parametrize(
@@ -55,10 +55,35 @@ def test_scanned_mouse_replaces_the_builtin_and_the_task_runs(tmp_path, caplog):
         (dict(file="mouse_scan.obj", mass=0.1), "wrong units"),
         (dict(file="missing.obj", scale=0.001, mass=0.1), "not found"),
         (dict(file="mouse_scan.obj", scale=0.001, mass=0.1, density=500), "exactly one of mass"),
-        (dict(file="mouse_scan.obj", scale=0.001, colour="red", mass=0.1), "takes scale, origin"),
+        (dict(file="mouse_scan.obj", scale=0.001, colour="red", mass=0.1), "unknown key .colour."),
+        (dict(file="mouse_scan.obj", scale=0.001, mass=float("nan")), "mesh mass \\(kg\\): nan is not finite"),
+        (dict(file="mouse_scan.obj", scale=0.001, mass=-1), "mesh mass \\(kg\\): -1 is outside \\(0, 100\\]"),
+        (dict(file="mouse_scan.obj", scale=0.001, mass=0), "mesh mass \\(kg\\): 0 is outside"),
+        (dict(file="mouse_scan.obj", scale=0.001, density=-5), "mesh density"),
+        (dict(file="mouse_scan.obj", scale=[0.001, 0.001], mass=0.1), "scale must be one or three"),
+        (dict(file="mouse_scan.obj", scale=0.001, origin=[0, 0, float("inf")], mass=0.1), "origin \\(m\\): inf is not finite"),
     ],
 )
 def test_bad_mesh_entries_are_clear_errors(tmp_path, mesh, message):
     scanned_mouse(tmp_path)
     with pytest.raises(MeshAssetError, match=message):
         load_mesh_asset(mesh, tmp_path, "objects.mouse")
+
+
+def test_an_oversized_mesh_is_refused_before_it_is_read(tmp_path):
+    big = tmp_path / "huge.obj"
+    with open(big, "wb") as f:  # sparse: 3 GB on paper, nothing on disk
+        f.truncate(3 * 2**30)
+    with pytest.raises(MeshAssetError, match="huge.obj is 3072 MiB, more than the 256 MiB"):
+        load_mesh_asset(dict(file="huge.obj", mass=0.1), tmp_path, "objects.mouse")
+
+
+def test_the_collision_cache_stays_in_the_spec_folder_for_a_mesh_outside_it(tmp_path):
+    outside, spec_dir = tmp_path / "scans", tmp_path / "spec"
+    outside.mkdir()
+    spec_dir.mkdir()
+    mesh_file, bottom, _ = scanned_mouse(outside)
+    before = sorted(p.name for p in outside.iterdir())
+    load_mesh_asset(dict(file=f"../scans/{mesh_file.name}", scale=0.001, mass=0.1), spec_dir, "objects.mouse")
+    assert sorted(p.name for p in outside.iterdir()) == before
+    assert list(spec_dir.glob(".atg-collision/mouse_scan-*/part_*.ply"))
