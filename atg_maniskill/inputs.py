@@ -7,8 +7,10 @@ executable: JSON and safetensors only, never a pickle.
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +23,13 @@ MAX_JSON_BYTES = 64 * 2**20
 
 class InputError(ValueError):
     """A file we were given cannot be used; the message names it and says what is wrong."""
+
+
+def nearest(key: str, valid: Iterable[str]) -> str:
+    """`` (did you mean 'friction'?)`` for a typo of a valid key, else `` (valid: ...)``."""
+    valid = sorted(valid)
+    close = difflib.get_close_matches(key, valid, n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else f" (valid: {', '.join(valid)})"
 
 
 def _reject_constant(name: str) -> Any:

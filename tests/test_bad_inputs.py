@@ -172,6 +172,20 @@ CHECKPOINT_CASES = {
                                         "unknown network 'huge'"),
     "config obs_dim not a number": (lambda f: edit_json(f / "config.json", lambda c: c.update(obs_dim="27")),
                                     "'obs_dim' is str, expected int"),
+    "config obs_dim 1e8": (lambda f: edit_json(f / "config.json", lambda c: c.update(obs_dim=10**8)),
+                           "config.json: obs_dim is 100000000, outside \\[1, 4096\\]"),
+    "config pred_horizon 1e7": (lambda f: edit_json(f / "config.json", lambda c: c["policy"].update(pred_horizon=10**7)),
+                                "config.json: pred_horizon is 10000000, outside \\[1, 256\\]"),
+    "config train_timesteps 1e10": (lambda f: edit_json(f / "config.json", lambda c: c["policy"].update(train_timesteps=10**10)),
+                                    "config.json: train_timesteps is 10000000000, outside"),
+    "config horizons that do not fit": (lambda f: edit_json(f / "config.json", lambda c: c["policy"].update(action_horizon=40)),
+                                        "config.json: obs_horizon 2 - 1 \\+ action_horizon 40 is more than pred_horizon"),
+    "config zero inference steps": (lambda f: edit_json(f / "config.json", lambda c: c["policy"].update(inference_steps=0)),
+                                    "config.json: inference_steps is 0, outside \\[1, 10000\\]"),
+    "config a horizon as a float": (lambda f: edit_json(f / "config.json", lambda c: c["policy"].update(obs_horizon=2.5)),
+                                    "config.json: policy.obs_horizon is 2.5, expected int"),
+    "config a typo field": (lambda f: edit_json(f / "config.json", lambda c: c["policy"].update(pred_horizn=16)),
+                            "unknown field 'pred_horizn' \\(did you mean 'pred_horizon'\\?\\)"),
 }
 
 

@@ -8,10 +8,11 @@ nearest valid one.
 
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Iterable
 from typing import Any
+
+from atg_maniskill.inputs import nearest
 
 TABLE_SIZE = (1.8, 1.2, 0.05)
 """x, y, thickness of the table (m); its top is the plane z = 0, centred on the world origin."""
@@ -27,13 +28,6 @@ MASS_MAX_KG = 100.0
 
 class LimitError(ValueError):
     """An input outside its physical range, or with an unknown key; one line."""
-
-
-def nearest(key: str, valid: Iterable[str]) -> str:
-    """`` (did you mean 'friction'?)`` for a typo, else the list of valid keys."""
-    valid = sorted(valid)
-    close = difflib.get_close_matches(key, valid, n=1, cutoff=0.6)
-    return f" (did you mean {close[0]!r}?)" if close else f" (valid: {', '.join(valid)})"
 
 
 def check_keys(where: str, given: Iterable[str], valid: Iterable[str], what: str = "key") -> None:

@@ -18,7 +18,7 @@ from typing import Any
 import yaml
 
 from atg_maniskill.envs import limits
-from atg_maniskill.inputs import InputError
+from atg_maniskill.inputs import InputError, nearest
 
 SPEC_DIR = Path(__file__).resolve().parents[1] / "task_specs"
 MAX_SPEC_BYTES = 2**20
@@ -161,7 +161,7 @@ def _build(cls, data: Any, where: str, **extra):
     names = {f.name for f in fields(cls)} - set(extra)
     for key in data:
         if key not in names:
-            raise SpecError(f"{where}: unknown key {key!r}{limits.nearest(str(key), names)}")
+            raise SpecError(f"{where}: unknown key {key!r}{nearest(str(key), names)}")
     required = {f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING}
     missing = required - set(data) - set(extra)
     if missing:
@@ -203,7 +203,7 @@ def _check_ranges(item: Any) -> None:
             limits.in_range(f"xyz[{i}]", v, -2.0, 2.0)
     elif isinstance(item, SubtaskSpec):
         if item.kind not in SUBTASK_KINDS:
-            raise limits.LimitError(f"kind: unknown kind {item.kind!r}{limits.nearest(item.kind, SUBTASK_KINDS)}")
+            raise limits.LimitError(f"kind: unknown kind {item.kind!r}{nearest(item.kind, SUBTASK_KINDS)}")
         if item.threshold is not None:
             limits.in_range("threshold", item.threshold, 0.0, 1.0, lo_open=True)
     elif isinstance(item, TaskSpec):

@@ -8,7 +8,9 @@ only, so a checkpoint cannot run code. Checkpoints from before (``policy.pt``, a
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import os
 import time
 import warnings
@@ -26,7 +28,7 @@ from tqdm import tqdm
 
 from atg_maniskill.demos.dataset import read_dataset_info
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.inputs import read_json, require
+from atg_maniskill.inputs import nearest, read_json, require
 from atg_maniskill.policy.data import (ACTION_DIM, Demos, Normalizer, PolicyDataError, gripper_levels, load_demos,
                                        windows)
 from atg_maniskill.policy.network import NETWORK_PRESETS, build_network
@@ -430,11 +432,44 @@ def save_checkpoint(out: Path, policy: DiffusionPolicy, summary: dict) -> None:
     os.replace(out / f".{CONFIG_FILE}.tmp", out / CONFIG_FILE)
 
 
+CONFIG_LIMITS = dict(obs_dim=(1, 4096), obs_horizon=(1, 16), action_horizon=(1, 256), pred_horizon=(1, 256),
+                     train_timesteps=(1, 10_000), inference_steps=(1, 10_000), iters=(0, 10_000_000),
+                     batch_size=(1, 65_536), warmup_steps=(0, 10_000_000))
+"""Sizes a checkpoint's config may give, checked before the network is built (a 1e8 ``obs_dim``
+would allocate 51 GB)."""
+
+
+def check_policy_config(summary: dict, where: Path) -> PolicyConfig:
+    """The checkpoint's ``PolicyConfig``, once every field has its type and a size within
+    ``CONFIG_LIMITS`` and the horizons fit together; ``CheckpointError`` naming ``where``."""
+    given = summary["policy"]
+    valid = {f.name: f.type for f in dataclasses.fields(PolicyConfig)}
+    for key, value in given.items():
+        if key not in valid:
+            raise CheckpointError(f"{where}: policy has an unknown field {key!r}{nearest(key, valid)}")
+        kinds = {"int": (int,), "float": (int, float), "str": (str,), "bool": (bool,)}[valid[key]]
+        wrong = not isinstance(value, kinds) or isinstance(value, bool) and bool not in kinds
+        if wrong or isinstance(value, float) and not math.isfinite(value):
+            raise CheckpointError(f"{where}: policy.{key} is {value!r}, expected {valid[key]}")
+    sizes = {"obs_dim": summary["obs_dim"], **given}
+    for key, (lo, hi) in CONFIG_LIMITS.items():
+        if key in sizes and not lo <= sizes[key] <= hi:
+            raise CheckpointError(f"{where}: {key} is {sizes[key]}, outside [{lo}, {hi}]")
+    cfg = PolicyConfig(**given)
+    if cfg.network not in NETWORK_PRESETS:
+        raise CheckpointError(f"{where}: unknown network {cfg.network!r}{nearest(cfg.network, NETWORK_PRESETS)}")
+    if cfg.obs_horizon - 1 + cfg.action_horizon > cfg.pred_horizon:
+        raise CheckpointError(f"{where}: obs_horizon {cfg.obs_horizon} - 1 + action_horizon {cfg.action_horizon} "
+                              f"is more than pred_horizon {cfg.pred_horizon}")
+    if cfg.inference_steps > cfg.train_timesteps:
+        raise CheckpointError(f"{where}: inference_steps {cfg.inference_steps} is more than train_timesteps "
+                              f"{cfg.train_timesteps}")
+    return cfg
+
+
 def _policy_from(summary: dict, state: dict[str, torch.Tensor], where: Path) -> DiffusionPolicy:
+    pcfg = check_policy_config(summary, where / CONFIG_FILE)
     try:
-        pcfg = PolicyConfig(**summary["policy"])
-        if pcfg.network not in NETWORK_PRESETS:
-            raise TypeError(f"unknown network {pcfg.network!r}")
         policy = DiffusionPolicy(pcfg, int(summary["obs_dim"]))
         levels = summary.get("gripper_levels")  # absent in checkpoints from before it existed: no snapping
         if levels is not None and not (isinstance(levels, list) and levels and all(isinstance(v, (int, float)) for v in levels)):
