@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import struct
 import zipfile
@@ -112,6 +113,32 @@ DATASET_CASES = {
         '"episode_seed": 0', '"episode_seed": NaN', 1)), "holds NaN"),
     "json 100 MB": (lambda d: sparse(d / "trajectory.json", 100 * 2**20), "100 MiB, more than"),
 }
+# what `atg export`, `atg train` and `atg replay` all refuse alike (issue 34)
+FOREIGN_CASES = {
+    "another env's id": (lambda d: edit_json(d / "trajectory.json", lambda j: j["env_info"].update(env_id="ATG-MousePlacement-v1")),
+                         "holds the poses of button, but its env's objects are mouse, mousepad"),
+    "an env that is not ours": (lambda d: edit_json(d / "trajectory.json", lambda j: j["env_info"].update(env_id="PickCube-v1")),
+                                "env_id 'PickCube-v1' is not one of ours"),
+    "an unknown control mode": (lambda d: edit_json(d / "trajectory.json", lambda j: j["env_info"]["env_kwargs"].update(control_mode="pd_magic")),
+                                "control mode pd_magic; datasets of ours record pd_joint_pos"),
+    "(T, 3) actions": (lambda d: edit_h5(d / "trajectory.h5", lambda f: _replace(f, "traj_0/actions", lambda a: a[:, :3])),
+                       r"actions have shape \(\d+, 3\), expected \(T, 7\)"),
+    "1e30 actions": (lambda d: edit_h5(d / "trajectory.h5", lambda f: f["traj_0/actions"].__setitem__((0, 0), 1e30)),
+                     "an arm joint target of 1e\\+30 rad"),
+    "a gripper action of 5": (lambda d: edit_h5(d / "trajectory.h5", lambda f: f["traj_0/actions"].__setitem__((0, 6), 5.0)),
+                              "a gripper action of 5, outside \\[-1, 1\\]"),
+    "string actions": (lambda d: edit_h5(d / "trajectory.h5", lambda f: _replace(f, "traj_0/actions", lambda a: a.astype("S8"))),
+                       "actions holds \\|S8 values, not numbers"),
+    "a duplicated episode_id": (lambda d: edit_json(d / "trajectory.json", lambda j: j["episodes"].append(dict(j["episodes"][0]))),
+                                "episode_id 0 is listed twice"),
+}
+DATASET_CASES.update(FOREIGN_CASES)
+
+
+def _replace(f, name: str, change) -> None:
+    data = change(f[name][()])
+    del f[name]
+    f[name] = data
 
 
 @pytest.fixture
@@ -137,6 +164,22 @@ def test_train_and_decompose_on_a_truncated_dataset_are_one_line_and_write_nothi
     assert [line.split(":")[0] for line in lines[-2:]] == ["error", "error"]
     assert all("trajectory.h5: not a readable HDF5 file" in line for line in lines[-2:])
     assert not (tmp_path / "ckpt").exists() and not (tmp_path / "skills").exists() and snapshot(dataset) == before
+
+
+@pytest.mark.parametrize("case", FOREIGN_CASES)
+def test_export_train_and_replay_refuse_a_foreign_dataset_alike(dataset, tmp_path, capsys, case):
+    damage, message = FOREIGN_CASES[case]
+    damage(dataset)
+    before = snapshot(dataset)
+    commands = [["export", str(dataset), "--to", "robomimic", "--out", str(tmp_path / "export")],
+                ["train", str(dataset), "--out", str(tmp_path / "ckpt"), "--preset", "smoke", "--iters", "1"],
+                ["replay", "--traj-path", str(dataset / "trajectory.h5")]]
+    for command in commands:
+        assert atg(command) == EXIT_BAD_INPUT, command
+        [line] = capsys.readouterr().err.strip().splitlines()
+        assert line.startswith(f"error: {dataset}") and re.search(message, line), line
+    assert snapshot(dataset) == before
+    assert not (tmp_path / "export" / "dataset.hdf5").exists() and not (tmp_path / "ckpt").exists()
 
 
 def test_replay_of_a_missing_or_torn_dataset_is_one_line(dataset, capsys):

@@ -27,6 +27,7 @@ import h5py
 import numpy as np
 
 from atg_maniskill.demos.expert import Recording, subtask_ends
+from atg_maniskill.envs.spec import spec_for_env, task_names
 from atg_maniskill.inputs import InputError, read_json, require
 
 log = logging.getLogger(__name__)
@@ -38,6 +39,13 @@ class DatasetError(InputError):
 EPISODE_FIELDS = {"episode_id": int, "episode_seed": int, "reset_kwargs": dict}
 STEP_ARRAYS = ("tcp_pose", "tcp_cmd", "gripper_cmd", "qpos", "subtask_flags")
 """Our per-step extras under ``atg/`` (with ``object_poses/<name>``)."""
+
+RECORDED_CONTROL_MODE = "pd_joint_pos"
+"""Every dataset of ours records the env actions in this mode (``atg replay`` converts to others)."""
+ACTION_DIM = 7
+"""Six arm joint targets and the gripper, in every control mode of the agent."""
+JOINT_TARGET_MAX = 2 * np.pi + 0.1
+"""rad: the UR10's joints turn +-2 pi; a recorded target beyond that is not a joint angle."""
 
 DATASET_FORMAT = 2
 """``atg_format`` of ``trajectory.json``. 2: every episode's ``reset_kwargs`` rebuild the scene, as its
@@ -186,10 +194,47 @@ def read_trajectory_json(json_path: Path) -> dict[str, Any]:
             raise DatasetError(f"{e} (episode {i})") from None
     if not isinstance(info.get("atg_format", 1), int):
         raise DatasetError(f"{json_path}: atg_format {info['atg_format']!r} is not a format number")
+    env_id = info["env_info"]["env_id"]
+    if spec_for_env(env_id) is None:
+        raise DatasetError(f"{json_path}: env_id {env_id!r} is not one of ours (the envs of "
+                           f"{', '.join(task_names())})")
+    seen: set[int] = set()
+    for ep in info["episodes"]:
+        if ep["episode_id"] in seen:
+            raise DatasetError(f"{json_path}: episode_id {ep['episode_id']} is listed twice")
+        seen.add(ep["episode_id"])
     return info
 
 
-def _episode_arrays(g: h5py.Group, where: str, body_states: bool) -> dict[str, Any]:
+def check_recorded_by_us(info: dict[str, Any], json_path: Path) -> None:
+    """The control mode every dataset of ours records (``RECORDED_CONTROL_MODE``), in the env's
+    kwargs and in each episode."""
+    modes = {info["env_info"]["env_kwargs"].get("control_mode", RECORDED_CONTROL_MODE)}
+    modes |= {ep.get("control_mode", RECORDED_CONTROL_MODE) for ep in info["episodes"]}
+    if modes != {RECORDED_CONTROL_MODE}:
+        wrong = sorted(str(m) for m in modes - {RECORDED_CONTROL_MODE})
+        raise DatasetError(f"{json_path}: control mode {', '.join(wrong)}; datasets of ours record "
+                           f"{RECORDED_CONTROL_MODE} (atg replay converts them to other modes)")
+
+
+def check_actions(actions: np.ndarray, where: str, joint_targets: bool) -> None:
+    """(T, ACTION_DIM) finite numbers; with ``joint_targets``, arm targets within the joints' turn
+    and the gripper command in [-1, 1]."""
+    if actions.dtype.kind not in "fiu":
+        raise DatasetError(f"{where}: actions hold {actions.dtype} values, not numbers")
+    if actions.ndim != 2 or actions.shape[1] != ACTION_DIM or len(actions) == 0:
+        raise DatasetError(f"{where}: actions have shape {actions.shape}, expected (T, {ACTION_DIM}) with T > 0")
+    if not np.isfinite(actions).all():
+        raise DatasetError(f"{where}: actions holds NaN or inf")
+    if joint_targets:
+        if np.abs(actions[:, :6]).max() > JOINT_TARGET_MAX:
+            raise DatasetError(f"{where}: an arm joint target of {np.abs(actions[:, :6]).max():.3g} rad, beyond the "
+                               f"joints' +-{JOINT_TARGET_MAX:.2f}")
+        if np.abs(actions[:, 6]).max() > 1.0 + 1e-6:
+            raise DatasetError(f"{where}: a gripper action of {np.abs(actions[:, 6]).max():.3g}, outside [-1, 1]")
+
+
+def _episode_arrays(g: h5py.Group, where: str, body_states: bool, objects: list[str]) -> dict[str, Any]:
     if "atg" not in g:
         raise DatasetError(f"{where}: no atg/ group, so not a dataset of ours (a plain ManiSkill trajectory, such "
                            "as one converted by atg replay?); train on the dataset atg demos, atg generate or "
@@ -201,6 +246,13 @@ def _episode_arrays(g: h5py.Group, where: str, body_states: bool) -> dict[str, A
     arrays = {"actions": g["actions"][()], "success": g["success"][()]}
     for key, item in g["atg"].items():
         arrays[key] = {n: d[()] for n, d in item.items()} if isinstance(item, h5py.Group) else item[()]
+    for key, values in [(k, v) for k, v in arrays.items() if k != "object_poses"] + list(arrays["object_poses"].items()):
+        if np.asarray(values).dtype.kind not in "fiub":
+            raise DatasetError(f"{where}: {key} holds {np.asarray(values).dtype} values, not numbers")
+    check_actions(arrays["actions"], where, joint_targets=True)
+    if set(arrays["object_poses"]) != set(objects):
+        raise DatasetError(f"{where}: holds the poses of {', '.join(sorted(arrays['object_poses']))}, but its env's "
+                           f"objects are {', '.join(sorted(objects))} (a dataset of another task?)")
     T = len(arrays["actions"])
     expected = dict(tcp_pose=(T + 1, 7), tcp_cmd=(T, 7), gripper_cmd=(T,), qpos=(T + 1, 8))
     for key, shape in expected.items():
@@ -209,7 +261,7 @@ def _episode_arrays(g: h5py.Group, where: str, body_states: bool) -> dict[str, A
     for name, poses in arrays["object_poses"].items():
         if poses.shape != (T + 1, 7):
             raise DatasetError(f"{where}: atg/object_poses/{name} has shape {poses.shape}, expected {(T + 1, 7)}")
-    for key in ("actions", *expected):
+    for key in expected:
         if not np.isfinite(arrays[key]).all():
             raise DatasetError(f"{where}: {'atg/' if key != 'actions' else ''}{key} holds NaN or inf")
     if body_states:
@@ -226,6 +278,8 @@ def read_dataset(folder: Path, body_states: bool = False) -> tuple[dict, list[di
     ``DatasetError`` (one line naming the file) for a missing, damaged or foreign dataset."""
     info = read_dataset_info(folder)
     h5_path, json_path = Path(folder) / "trajectory.h5", Path(folder) / "trajectory.json"
+    check_recorded_by_us(info, json_path)
+    objects = list(spec_for_env(info["env_info"]["env_id"]).objects)
     episodes = []
     try:
         with h5py.File(h5_path, "r") as f:
@@ -233,10 +287,39 @@ def read_dataset(folder: Path, body_states: bool = False) -> tuple[dict, list[di
                 name = f"traj_{ep['episode_id']}"
                 if name not in f:
                     raise DatasetError(f"{h5_path}: no group {name}, which {json_path.name} lists")
-                episodes.append(_episode_arrays(f[name], f"{h5_path}: {name}", body_states))
+                episodes.append(_episode_arrays(f[name], f"{h5_path}: {name}", body_states, objects))
     except DatasetError:
         raise
     except (OSError, KeyError, TypeError, ValueError, RuntimeError) as e:  # h5py on a truncated or damaged file
         raise DatasetError(f"{h5_path}: not a readable HDF5 file, truncated or damaged "
                            f"({str(e).splitlines()[0][:100]})") from None
     return info, episodes
+
+
+def check_trajectory_file(h5_path: Path) -> dict[str, Any]:
+    """A ManiSkill trajectory of one of our envs (ours, or converted by ``atg replay``) checked before
+    ManiSkill's replay tool gets it: its json, then every episode's actions (and our extras, where it
+    has them). Returns the json; ``DatasetError`` naming the file otherwise."""
+    h5_path = Path(h5_path)
+    json_path = h5_path.with_suffix(".json")
+    info = read_trajectory_json(json_path)
+    objects = list(spec_for_env(info["env_info"]["env_id"]).objects)
+    mode = info["env_info"]["env_kwargs"].get("control_mode", RECORDED_CONTROL_MODE)
+    try:
+        with h5py.File(h5_path, "r") as f:
+            for ep in info["episodes"]:
+                name = f"traj_{ep['episode_id']}"
+                where = f"{h5_path}: {name}"
+                if name not in f or "actions" not in f[name]:
+                    raise DatasetError(f"{h5_path}: no group {name} with actions, which {json_path.name} lists")
+                if "atg" in f[name]:
+                    check_recorded_by_us(info, json_path)
+                    _episode_arrays(f[name], where, False, objects)
+                else:
+                    check_actions(f[name]["actions"][()], where, joint_targets=mode == RECORDED_CONTROL_MODE)
+    except DatasetError:
+        raise
+    except (OSError, KeyError, TypeError, ValueError, RuntimeError) as e:
+        raise DatasetError(f"{h5_path}: not a readable HDF5 file, truncated or damaged "
+                           f"({str(e).splitlines()[0][:100]})") from None
+    return info

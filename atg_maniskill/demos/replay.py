@@ -30,7 +30,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from atg_maniskill.demos.dataset import read_trajectory_json, upgrade_dataset_json
+from atg_maniskill.demos.dataset import check_trajectory_file, read_trajectory_json, upgrade_dataset_json
 from atg_maniskill.inputs import InputError
 
 log = logging.getLogger(__name__)
@@ -183,6 +183,7 @@ def replay(argv: list[str]) -> dict[str, Any] | None:
     # reads and checks the json first: a damaged one is one line, not the tool's traceback
     if note := upgrade_dataset_json(source_h5.with_suffix(".json")):
         log.warning("note: %s", note)
+    check_trajectory_file(source_h5)  # shapes, ranges, env and ids: one line here, not the tool's AssertionError
     replay_trajectory.main(args)
     if not args.save_traj:
         return None

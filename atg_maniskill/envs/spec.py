@@ -296,6 +296,11 @@ def task_names() -> list[str]:
     return sorted(p.stem for p in SPEC_DIR.glob("*.yaml"))
 
 
+def spec_for_env(env_id: str) -> TaskSpec | None:
+    """The spec of the task whose env is ``env_id``; None for an env that is not one of ours."""
+    return next((s for s in map(load_spec, task_names()) if s.env_id == env_id), None)
+
+
 def load_spec_file(path: Path) -> TaskSpec:
     """A spec from any YAML file (e.g. a copy of a task's spec with a scanned mesh swapped in)."""
     path = Path(path)
