@@ -125,7 +125,7 @@ def _generate(argv: list[str]) -> int:
     """Generate demonstrations by trial and error from the skill library (see `atg generate --help`)."""
     import tyro
 
-    from atg_maniskill.generate.runner import GenerateConfig, generate
+    from atg_maniskill.generate.runner import GenerateConfig, default_out, generate, generation_options
     from atg_maniskill.stats import rate_text
 
     cfg = tyro.cli(GenerateConfig, args=argv, prog="atg generate")
@@ -134,7 +134,7 @@ def _generate(argv: list[str]) -> int:
     smooth = "n/a" if stats["smoothness_deg_s"] is None else f"{stats['smoothness_deg_s']:.1f} deg/s"
     print(f"{cfg.task} {stats['method']} ({stats['strategy']}): {stats['successes']}/{stats['attempts']} attempts succeeded "
           f"({rate_text(stats['successes'], stats['attempts'])}); failures: {failures}; smoothness {smooth}; "
-          f"written to {cfg.out or f'runs/{cfg.task}/{cfg.strategy}'}")
+          f"written to {cfg.out or default_out(cfg, generation_options(cfg))}")
     return 0 if stats["successes"] >= cfg.num else 1
 
 
@@ -258,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
     exp = sub.add_parser("export", help=_export.__doc__)
     exp.add_argument("dataset", help="dataset folder (trajectory.h5 + trajectory.json from atg demos, generate or import-demos)")
     exp.add_argument("--to", choices=EXPORT_FORMATS, required=True,
-                     help="robomimic: data/demo_<i> with obs, next_obs, actions, rewards, dones (docs/datasets.md)")
+                     help="robomimic: data/demo_<i> with obs, next_obs, actions, rewards, dones (docs/envs.md)")
     exp.add_argument("--out", required=True, help="output folder (gets dataset.hdf5)")
     exp.set_defaults(func=_export)
     conv = sub.add_parser("convert-checkpoint", help=_convert_checkpoint.__doc__)
@@ -274,6 +274,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+EXIT_INTERRUPTED = 130
+"""Exit status after Ctrl-C (128 + SIGINT, as shells report it)."""
+RESUME_HINTS = {
+    "generate": "every attempt committed so far is kept: run the same command again to resume",
+    "train": "run the same command again with --resume to go on from the last training state",
+    "evaluate": "episodes finished so far are kept: run the same command again to resume",
+}
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one subcommand. A bad input file is one line on stderr and exit status 2
     (``inputs.EXIT_BAD_INPUT``); any other known failure is one line and status 1."""
@@ -285,6 +294,7 @@ def main(argv: list[str] | None = None) -> int:
     from atg_maniskill.process_pool import WorkerStartError
 
     argv = sys.argv[1:] if argv is None else argv
+    command = argv[0] if argv else ""
     try:
         if argv[:1] == ["replay"]:  # ManiSkill's own parser takes every flag after it
             return _replay(argv[1:])
@@ -300,6 +310,9 @@ def main(argv: list[str] | None = None) -> int:
     except (DemoError, DecompositionError, WorkerStartError, JobError, ReplayMismatchError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; {RESUME_HINTS.get(command, 'nothing was left half-written')}", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

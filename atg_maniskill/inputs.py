@@ -25,6 +25,55 @@ class InputError(ValueError):
     """A file we were given cannot be used; the message names it and says what is wrong."""
 
 
+class UsageError(InputError):
+    """A command-line option outside what the command can use; the message names the option."""
+
+
+MAX_SEED = 2**31 - 1
+"""Seeds are reset seeds of the simulator's numpy generators: non-negative, below 2**31."""
+
+
+def check_seed_range(option: str, first: int, count: int) -> None:
+    """Seeds ``first .. first + count - 1`` are all valid reset seeds; ``UsageError`` naming ``option``."""
+    if first < 0 or first + count - 1 > MAX_SEED:
+        raise UsageError(f"{option} {first}: seeds must lie in [0, {MAX_SEED}] (this run uses {first} .. {first + count - 1})")
+
+
+def cap_workers(option: str, workers: int) -> int:
+    """``workers`` local processes, at least 1 and at most the machine's cores (with a note)."""
+    import os
+    import sys
+
+    if workers < 1:
+        raise UsageError(f"{option} must be at least 1, got {workers}")
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if workers > cores:
+        print(f"note: {option} {workers} is more than this machine's {cores} cores; using {cores}", file=sys.stderr)
+        return cores
+    return workers
+
+
+def output_folder(path: Path, option: str, markers: tuple[str, ...]) -> Path:
+    """``path`` as a folder this command may write: created if missing; ``UsageError`` if it is a
+    file, cannot be created or written, or is a non-empty folder that holds none of ``markers``
+    (the files this command leaves there), so another command's data is never overwritten."""
+    path = Path(path)
+    try:
+        if path.exists() and not path.is_dir():
+            raise UsageError(f"{option} {path}: is a file, not a folder")
+        if path.is_dir() and any(path.iterdir()) and not any((path / m).exists() for m in markers):
+            held = sorted(p.name for p in path.iterdir())[:4]
+            raise UsageError(f"{option} {path}: already holds other data ({', '.join(held)}); choose an empty or new folder")
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".atg-write-probe"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise UsageError(f"{option} {str(path)[:120]}{'...' if len(str(path)) > 120 else ''}: cannot be written "
+                         f"({e.strerror})") from None
+    return path
+
+
 def nearest(key: str, valid: Iterable[str]) -> str:
     """`` (did you mean 'friction'?)`` for a typo of a valid key, else `` (valid: ...)``."""
     valid = sorted(valid)

@@ -37,6 +37,9 @@ def run_or_crash(runner: Runner, index: int, seed: int, crash_at: set[int]) -> A
 
 
 def _worker_main(conn: Connection, make_runner: Callable[[], Runner], crash_at: set[int]) -> None:
+    # Ctrl-C reaches the whole process group; the parent answers it (closing its workers and saying
+    # how to resume), so a worker ignores it instead of printing a traceback of its own.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         runner = make_runner()
     except Exception as e:  # reported to the parent, which stops the run with this message

@@ -539,3 +539,100 @@ def test_random_truncations_and_byte_flips_of_a_dataset_never_escape_as_another_
         read_dataset(folder)  # a flip may land in padding: then the dataset still reads
     except DatasetError as e:
         assert "\n" not in str(e) and str(folder) in str(e)
+
+
+# --- the command line (atg generate, train, export) ------------------------------------------------
+
+def test_a_negative_seed_is_one_error_before_any_attempt(skills, tmp_path, capsys):
+    out = tmp_path / "run"
+    skills[TASK], capsys.readouterr()
+    assert atg(["generate", TASK, "--num", "2", "--seed", "-5", "--skills", str(skills[TASK]), "--out", str(out)]) == 2
+    [line] = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith("error: --seed -5: seeds must lie in [0, 2147483647]") and not out.exists()
+
+
+def test_generate_never_writes_into_a_folder_of_other_data(source, skills, tmp_path, capsys):
+    demos = tmp_path / "source"
+    shutil.copytree(source[TASK], demos)
+    before = snapshot(demos)
+    skills[TASK], capsys.readouterr()
+    assert atg(["generate", TASK, "--num", "1", "--skills", str(skills[TASK]), "--out", str(demos)]) == 2
+    [line] = capsys.readouterr().err.strip().splitlines()
+    assert line == f"error: --out {demos}: already holds other data (scene.png, trajectory.h5, trajectory.json); choose an empty or new folder"
+    assert snapshot(demos) == before
+
+
+@pytest.mark.parametrize("case", ["a file", "a 300-character name"])
+def test_an_output_that_cannot_be_a_folder_is_one_error(skills, tmp_path, capsys, case):
+    if case == "a file":
+        out, message = tmp_path / "file.txt", "is a file, not a folder"
+        out.write_text("keep me")
+    else:
+        out, message = tmp_path / ("x" * 300), "cannot be written (File name too long)"
+    skills[TASK], capsys.readouterr()  # the library is made (and its log read) before the command
+    assert atg(["generate", TASK, "--num", "1", "--skills", str(skills[TASK]), "--out", str(out)]) == 2
+    [line] = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith("error: --out ") and message in line, line
+    assert case != "a file" or out.read_text() == "keep me"
+
+
+@pytest.mark.skipif(os.geteuid() != 0 or shutil.which("unshare") is None, reason="needs root and unshare for a read-only mount")
+def test_a_read_only_output_folder_is_one_error(skills, tmp_path):
+    import subprocess
+    import sys
+
+    folder = tmp_path / "readonly"
+    folder.mkdir()
+    command = (f"mount --bind -o ro {folder} {folder} && {sys.executable} -m atg_maniskill.cli generate {TASK} "
+               f"--num 1 --skills {skills[TASK]} --out {folder}/run")
+    out = subprocess.run(["unshare", "--mount", "sh", "-c", command], capture_output=True, text=True)
+    assert out.returncode == 2, out.stderr[-2000:]
+    assert out.stderr.strip().splitlines()[-1] == f"error: --out {folder}/run: cannot be written (Read-only file system)"
+
+
+def test_workers_are_capped_at_the_cores_with_a_note(capsys):
+    from atg_maniskill.inputs import UsageError, cap_workers
+
+    cores = len(os.sched_getaffinity(0))
+    assert cap_workers("--workers", 64) == min(64, cores)
+    assert (f"note: --workers 64 is more than this machine's {cores} cores; using {cores}" in capsys.readouterr().err) == (cores < 64)
+    with pytest.raises(UsageError, match="--workers must be at least 1, got 0"):
+        cap_workers("--workers", 0)
+
+
+def test_export_and_train_refuse_a_folder_of_other_data(dataset, tmp_path, capsys):
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    assert atg(["export", str(dataset), "--to", "robomimic", "--out", str(other)]) == 2
+    assert atg(["train", str(dataset), "--out", str(other), "--preset", "smoke", "--iters", "1"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines == [f"error: --out {other}: already holds other data (notes.txt); choose an empty or new folder"] * 2
+    assert sorted(p.name for p in other.iterdir()) == ["notes.txt"]
+
+
+@pytest.mark.parametrize("command, hint", [
+    ("generate", "every attempt committed so far is kept: run the same command again to resume"),
+    ("train", "run the same command again with --resume"),
+])
+def test_ctrl_c_is_one_line_saying_how_to_resume(skills, dataset, tmp_path, command, hint):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "out"
+    args = (["generate", TASK, "--num", "50", "--skills", str(skills[TASK])] if command == "generate"
+            else ["train", str(dataset), "--preset", "smoke", "--iters", "100000", "--checkpoint-every", "50"])
+    proc = subprocess.Popen([sys.executable, "-m", "atg_maniskill.cli", *args, "--out", str(out)], stderr=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL, text=True, start_new_session=True)
+    started = out / ("attempts" if command == "generate" else "train_state.json")
+    deadline = time.monotonic() + 240
+    while not (started.exists() and (command == "train" or any(started.glob("*.json")))) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert proc.poll() is None, proc.stderr.read()[-2000:]
+    os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C does: the whole process group
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-2000:]
+    assert "Traceback" not in err, err[-3000:]
+    assert err.strip().splitlines()[-1].startswith(f"interrupted; {hint}")

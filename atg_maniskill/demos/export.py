@@ -7,7 +7,7 @@ that replay the episode exactly); ``actions_tcp`` beside them is the paper's act
 world-frame tcp pose (p, wxyz) and the gripper command, for policies trained on that instead. Each
 demo's ``episode_seed`` and ``reset_kwargs`` (JSON) say how to reset our env to its first state.
 
-LeRobot's writer is not used here: see docs/datasets.md for why it cannot be installed beside this
+LeRobot's writer is not used here: docs/envs.md says why it cannot be installed beside this
 project's torch.
 """
 
@@ -22,6 +22,7 @@ import h5py
 import numpy as np
 
 from atg_maniskill.demos.dataset import read_dataset
+from atg_maniskill.inputs import output_folder
 
 ExportFormat = Literal["robomimic"]
 EXPORT_FORMATS: tuple[str, ...] = ("robomimic",)
@@ -40,8 +41,7 @@ def export_robomimic(dataset: Path, out: Path) -> Path:
     """Write ``out/dataset.hdf5`` from the dataset folder ``dataset`` (atomically); returns its path.
     A bad dataset is a ``DatasetError`` naming the file."""
     info, episodes = read_dataset(Path(dataset))
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(Path(out), "--out", ("dataset.hdf5",))
     path = out / "dataset.hdf5"
     tmp = out / f".{path.name}.tmp"
     env_info = info["env_info"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -19,6 +19,7 @@ from atg_maniskill.generate.selection import DEFAULT_MANIP_PENALTY, Weights
 from atg_maniskill.generate.skills import load_library
 from atg_maniskill.generate.store import RunStore, run_stats, settle
 from atg_maniskill.generate.workers import Backend, RayPool, local_pool
+from atg_maniskill.inputs import UsageError, cap_workers, check_seed_range, output_folder
 
 
 @dataclass
@@ -108,24 +109,34 @@ def generation_options(cfg: GenerateConfig) -> AttemptOptions:
                           speed_scale=cfg.speed_scale, randomize_dynamics=cfg.dynamics)
 
 
+def default_out(cfg: GenerateConfig, options: AttemptOptions) -> Path:
+    """runs/<task>/<strategy> for autotrialgen, runs/<task>/<method> for the others."""
+    return Path(f"runs/{cfg.task}/{options.strategy if cfg.method == 'autotrialgen' else cfg.method}")
+
+
 def generate(cfg: GenerateConfig) -> dict:
     """Run (or resume, or extend) a generation run; returns its stats (also in ``stats.json``)."""
     spec = load_spec(cfg.task)
     if cfg.num < 1:
-        raise ValueError(f"--num must be at least 1, got {cfg.num}")
-    if cfg.workers < 1:
-        raise ValueError(f"--workers must be at least 1, got {cfg.workers}")
+        raise UsageError(f"--num must be at least 1, got {cfg.num}")
+    if cfg.max_attempts is not None and cfg.max_attempts < 1:
+        raise UsageError(f"--max-attempts must be at least 1, got {cfg.max_attempts}")
+    max_attempts = cfg.max_attempts or 10 * cfg.num + 20
+    check_seed_range("--seed", cfg.seed, max_attempts)
+    workers = cfg.workers if cfg.ray_address else cap_workers("--workers", cfg.workers)
+    if workers < 1:
+        raise UsageError(f"--workers must be at least 1, got {workers}")
     if min(cfg.lambda_manip, cfg.lambda_prox, cfg.alpha, cfg.beta) < 0:
-        raise ValueError("--lambda-manip, --lambda-prox, --alpha and --beta must not be negative")
+        raise UsageError("--lambda-manip, --lambda-prox, --alpha and --beta must not be negative")
     if cfg.term_offset is not None and not 0 <= cfg.term_offset[0] <= cfg.term_offset[1]:
-        raise ValueError(f"--term-offset needs 0 <= low <= high, got {cfg.term_offset[0]} {cfg.term_offset[1]}")
+        raise UsageError(f"--term-offset needs 0 <= low <= high, got {cfg.term_offset[0]} {cfg.term_offset[1]}")
     if min(cfg.interpolation_steps or 0, cfg.fixed_steps or 0, cfg.action_noise or 0) < 0:
-        raise ValueError("--interpolation-steps, --fixed-steps and --action-noise must not be negative")
+        raise UsageError("--interpolation-steps, --fixed-steps and --action-noise must not be negative")
     library = load_library(cfg.skills or Path(f"runs/{cfg.task}/skills"), spec)
     options = generation_options(cfg)
     check_library(spec, library, options)
-    out = cfg.out or Path(f"runs/{cfg.task}/{options.strategy if cfg.method == 'autotrialgen' else cfg.method}")
-    max_attempts = cfg.max_attempts or 10 * cfg.num + 20
+    cfg = replace(cfg, workers=workers, out=output_folder(cfg.out or default_out(cfg, options), "--out", ("run.json",)))
+    out = cfg.out
     store = RunStore(out, dict(task=cfg.task, env_id=spec.env_id, seed=cfg.seed, library=library.digest,
                                **asdict(options)))
     env_kwargs = demo_env_kwargs(cfg.dynamics)

@@ -16,7 +16,7 @@ import json
 import logging
 import os
 from collections import deque
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import partial
 from pathlib import Path
 from typing import Annotated, Literal
@@ -31,6 +31,7 @@ from tqdm import tqdm
 
 import atg_maniskill  # noqa: F401  (registers the envs)
 from atg_maniskill.demos.expert import pose_to_matrix
+from atg_maniskill.inputs import cap_workers
 from atg_maniskill.policy.data import features_to_matrix, observation
 from atg_maniskill.policy.train import WEIGHTS_FILE, load_checkpoint
 from atg_maniskill.process_pool import LocalPool
@@ -262,8 +263,7 @@ def episode_log_header(cfg: EvaluateConfig) -> dict:
 def evaluate(cfg: EvaluateConfig) -> dict:
     if cfg.episodes < 1:
         raise ValueError(f"--episodes must be at least 1, got {cfg.episodes}")
-    if cfg.workers < 1:
-        raise ValueError(f"--workers must be at least 1, got {cfg.workers}")
+    cfg = replace(cfg, workers=cap_workers("--workers", cfg.workers))
     if cfg.videos < 0:
         raise ValueError(f"--videos must be at least 0, got {cfg.videos}")
     _, summary = load_checkpoint(cfg.checkpoint)

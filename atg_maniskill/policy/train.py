@@ -28,7 +28,7 @@ from tqdm import tqdm
 
 from atg_maniskill.demos.dataset import read_dataset_info
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.inputs import nearest, read_json, require
+from atg_maniskill.inputs import UsageError, nearest, output_folder, read_json, require
 from atg_maniskill.policy.data import (ACTION_DIM, Demos, Normalizer, PolicyDataError, gripper_levels, load_demos,
                                        windows)
 from atg_maniskill.policy.network import NETWORK_PRESETS, build_network
@@ -199,9 +199,10 @@ def train(cfg: TrainConfig) -> dict:
     for name, value in (("--checkpoint-every", cfg.checkpoint_every), ("--snapshot-every", cfg.snapshot_every),
                         ("--eval-episodes", cfg.eval_episodes)):
         if value < 0:
-            raise ValueError(f"{name} must not be negative, got {value}")
+            raise UsageError(f"{name} must not be negative, got {value}")
     if cfg.eval_episodes and not cfg.snapshot_every:
-        raise ValueError("--eval-episodes evaluates the snapshots: set --snapshot-every too")
+        raise UsageError("--eval-episodes evaluates the snapshots: set --snapshot-every too")
+    output_folder(cfg.out, "--out", (CONFIG_FILE, TrainingRun.STATE))
     device = _device(cfg.device)
     described = dict(task=task, env_id=env_id, dataset=str(cfg.dataset), dataset_hash=demos.digest,
                      episodes=len(demos.obs), samples=sum(len(a) for a in demos.actions),

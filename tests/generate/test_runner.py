@@ -132,7 +132,7 @@ def test_generated_episodes_replay_with_maniskills_tool_and_succeed(reference, t
 
 
 @pytest.mark.parametrize("args, code, message", [
-    (["--num", "0"], 1, "error: --num must be at least 1, got 0"),
+    (["--num", "0"], 2, "error: --num must be at least 1, got 0"),
     (["--skills", "/nonexistent"], 2, "error: no skill library in /nonexistent"),
 ])
 def test_bad_input_is_one_clear_error(args, code, message, tmp_path):
