@@ -252,7 +252,7 @@ def build_parser() -> argparse.ArgumentParser:
     dec.add_argument("--out", help="output folder (default runs/<task>/skills)")
     dec.add_argument("--vlm-url", help="OpenAI-compatible base URL (…/v1); the key is read from ATG_VLM_API_KEY")
     dec.add_argument("--vlm-model", help="model name sent to the endpoint")
-    dec.add_argument("--vlm-timeout", type=float, default=120.0, help="seconds to wait for the reply")
+    dec.add_argument("--vlm-timeout", type=float, default=120.0, help="seconds the whole exchange with the endpoint may take (one deadline)")
     dec.add_argument("--no-fallback", action="store_true", help="fail instead of falling back to synth")
     dec.set_defaults(func=_decompose)
     exp = sub.add_parser("export", help=_export.__doc__)

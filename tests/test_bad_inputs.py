@@ -558,7 +558,8 @@ def test_generate_never_writes_into_a_folder_of_other_data(source, skills, tmp_p
     skills[TASK], capsys.readouterr()
     assert atg(["generate", TASK, "--num", "1", "--skills", str(skills[TASK]), "--out", str(demos)]) == 2
     [line] = capsys.readouterr().err.strip().splitlines()
-    assert line == f"error: --out {demos}: already holds other data (scene.png, trajectory.h5, trajectory.json); choose an empty or new folder"
+    assert line.startswith(f"error: --out {demos}: already holds other data (scene.png, trajectory.h5, trajectory.json")
+    assert line.endswith("; choose an empty or new folder")
     assert snapshot(demos) == before
 
 

@@ -278,7 +278,6 @@ def read_dataset(folder: Path, body_states: bool = False) -> tuple[dict, list[di
     ``DatasetError`` (one line naming the file) for a missing, damaged or foreign dataset."""
     info = read_dataset_info(folder)
     h5_path, json_path = Path(folder) / "trajectory.h5", Path(folder) / "trajectory.json"
-    check_recorded_by_us(info, json_path)
     objects = list(spec_for_env(info["env_info"]["env_id"]).objects)
     episodes = []
     try:
@@ -288,6 +287,7 @@ def read_dataset(folder: Path, body_states: bool = False) -> tuple[dict, list[di
                 if name not in f:
                     raise DatasetError(f"{h5_path}: no group {name}, which {json_path.name} lists")
                 episodes.append(_episode_arrays(f[name], f"{h5_path}: {name}", body_states, objects))
+        check_recorded_by_us(info, json_path)  # after the atg/ checks, whose message says more
     except DatasetError:
         raise
     except (OSError, KeyError, TypeError, ValueError, RuntimeError) as e:  # h5py on a truncated or damaged file
