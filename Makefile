@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 TASK ?= button_pressing
 
-.PHONY: install test test-slow bench bench-learning assets docs generate clean
+.PHONY: install lint test test-slow bench bench-learning assets docs generate clean
 .SECONDARY:
 
 install: $(STAMP)
@@ -26,7 +26,13 @@ $(STAMP): pyproject.toml scripts/ensure_vulkan.sh scripts/ensure_bubblewrap.sh M
 	bash scripts/ensure_bubblewrap.sh
 	@touch $(STAMP)
 
-test: install
+# ruff's lint and format check (settings in pyproject.toml), seconds; `make test` runs it first.
+LINTED := atg_maniskill tests bench scripts
+lint: install
+	$(VENV)/bin/ruff check $(LINTED)
+	$(VENV)/bin/ruff format --check $(LINTED)
+
+test: install lint
 	$(PY) -m pytest -q
 
 test-slow: install

@@ -62,8 +62,10 @@ def _import_demos(args: argparse.Namespace) -> int:
 
     out = Path(args.out or f"runs/{args.task}/imported")
     for report in import_logs([Path(f) for f in args.files], load_spec(args.task), out):
-        print(f"{report['file']}: {report['steps']} steps, success={report['success']}, drift from the log "
-              f"max {report['max_mm']:.1f} mm / {report['max_deg']:.1f} deg, mean {report['mean_mm']:.1f} mm")
+        print(
+            f"{report['file']}: {report['steps']} steps, success={report['success']}, drift from the log "
+            f"max {report['max_mm']:.1f} mm / {report['max_deg']:.1f} deg, mean {report['mean_mm']:.1f} mm"
+        )
     print(f"wrote {len(args.files)} imported demos to {out}")
     return 0
 
@@ -85,8 +87,10 @@ def _decompose(args: argparse.Namespace) -> int:
     if result["note"]:
         print(f"note: {result['note']}", file=sys.stderr)
     ends = "; ".join(str(s["subtask_ends"]) for s in result["segmentation"])
-    print(f"{args.task}: {result['backend']} discriminators segment {result['demos']} demos (ends {ends}); "
-          f"{result['skills']} skills written to {out}")
+    print(
+        f"{args.task}: {result['backend']} discriminators segment {result['demos']} demos (ends {ends}); "
+        f"{result['skills']} skills written to {out}"
+    )
     return 0
 
 
@@ -115,9 +119,11 @@ def _replay(argv: list[str]) -> int:
     report = replay(argv)
     if report is not None:
         failed = [e["episode_id"] for e in report["episodes"] if not e["success"]]
-        print(f"{report['output']}: {report['saved']}/{report['replayed']} episodes replayed to success and saved, "
-              f"each checked against its source; not replayed: {failed or 'none'}; per episode in "
-              f"{Path(report['output']).with_suffix('.replay.json')}")
+        print(
+            f"{report['output']}: {report['saved']}/{report['replayed']} episodes replayed to success and saved, "
+            f"each checked against its source; not replayed: {failed or 'none'}; per episode in "
+            f"{Path(report['output']).with_suffix('.replay.json')}"
+        )
     return 0
 
 
@@ -132,9 +138,12 @@ def _generate(argv: list[str]) -> int:
     stats = generate(cfg)
     failures = ", ".join(f"{k} {v}" for k, v in stats["failures"].items()) or "none"
     smooth = "n/a" if stats["smoothness_deg_s"] is None else f"{stats['smoothness_deg_s']:.1f} deg/s"
-    print(f"{cfg.task} {stats['method']} ({stats['strategy']}): {stats['successes']}/{stats['attempts']} attempts succeeded "
-          f"({rate_text(stats['successes'], stats['attempts'])}); failures: {failures}; smoothness {smooth}; "
-          f"written to {cfg.out or default_out(cfg, generation_options(cfg))}")
+    print(
+        f"{cfg.task} {stats['method']} ({stats['strategy']}): "
+        f"{stats['successes']}/{stats['attempts']} attempts succeeded "
+        f"({rate_text(stats['successes'], stats['attempts'])}); failures: {failures}; smoothness {smooth}; "
+        f"written to {cfg.out or default_out(cfg, generation_options(cfg))}"
+    )
     return 0 if stats["successes"] >= cfg.num else 1
 
 
@@ -145,8 +154,10 @@ def _train(argv: list[str]) -> int:
     from atg_maniskill.policy.train import TrainConfig, train
 
     summary = train(tyro.cli(TrainConfig, args=argv, prog="atg train"))
-    print(f"trained on {summary['episodes']} demos ({summary['samples']} windows) in {summary['train_s']:.0f} s; "
-          f"loss {summary['loss_first']:.3f} -> {summary['loss_last']:.4f}")
+    print(
+        f"trained on {summary['episodes']} demos ({summary['samples']} windows) in {summary['train_s']:.0f} s; "
+        f"loss {summary['loss_first']:.3f} -> {summary['loss_last']:.4f}"
+    )
     return 0
 
 
@@ -159,9 +170,11 @@ def _evaluate(argv: list[str]) -> int:
 
     report = evaluate(tyro.cli(EvaluateConfig, args=argv, prog="atg evaluate"))
     n = report["episodes"]
-    print(f"{report['task']}: success_once {rate_text(round(report['success_once'] * n), n)}, success_at_end "
-          f"{rate_text(round(report['success_at_end'] * n), n)} (95 % Wilson intervals)"
-          + (f" ({report['crashed']} crashed the simulator, counted as failures)" if report["crashed"] else ""))
+    print(
+        f"{report['task']}: success_once {rate_text(round(report['success_once'] * n), n)}, success_at_end "
+        f"{rate_text(round(report['success_at_end'] * n), n)} (95 % Wilson intervals)"
+        + (f" ({report['crashed']} crashed the simulator, counted as failures)" if report["crashed"] else "")
+    )
     return 0
 
 
@@ -172,11 +185,13 @@ def _open_loop(argv: list[str]) -> int:
     from atg_maniskill.policy.diagnose import OpenLoopConfig, open_loop_error
 
     r = open_loop_error(tyro.cli(OpenLoopConfig, args=argv, prog="atg open-loop"))
-    print(f"{r['windows']} windows of {r['episodes']} episodes: first action off by "
-          f"{100 * r['first_action']['position_m']['mean']:.2f} cm / {r['first_action']['rotation_deg']['mean']:.1f} deg "
-          f"(mean), whole chunk {100 * r['chunk']['position_m']['mean']:.2f} cm; the draws' mean "
-          f"{100 * r['mean_of_draws_chunk']['position_m']['mean']:.2f} cm, spread between draws "
-          f"{100 * r['draw_spread_m']['mean']:.2f} cm")
+    print(
+        f"{r['windows']} windows of {r['episodes']} episodes: first action off by "
+        f"{100 * r['first_action']['position_m']['mean']:.2f} cm / {r['first_action']['rotation_deg']['mean']:.1f} deg "
+        f"(mean), whole chunk {100 * r['chunk']['position_m']['mean']:.2f} cm; the draws' mean "
+        f"{100 * r['mean_of_draws_chunk']['position_m']['mean']:.2f} cm, spread between draws "
+        f"{100 * r['draw_spread_m']['mean']:.2f} cm"
+    )
     return 0
 
 
@@ -217,8 +232,13 @@ HARNESS_COMMANDS = {
 }
 
 
-TYPED_COMMANDS = {"generate": _generate, "train": _train, "evaluate": _evaluate, "open-loop": _open_loop,
-                  "selection-report": _selection_report}
+TYPED_COMMANDS = {
+    "generate": _generate,
+    "train": _train,
+    "evaluate": _evaluate,
+    "open-loop": _open_loop,
+    "selection-report": _selection_report,
+}
 """Subcommands with typed dataclass configs: tyro parses their flags."""
 
 
@@ -233,10 +253,16 @@ def build_parser() -> argparse.ArgumentParser:
     demos.add_argument("task", help="task name (a file stem in tasks/)")
     demos.add_argument("--out", help="output folder (default runs/<task>/source, or runs/<task>/expert-n<N>-s<S>)")
     demos.add_argument("--num", type=int, help="re-target the expert to N random layouts instead")
-    demos.add_argument("--seed", type=int, default=0, help="first seed of the random layouts, or of the teleop style's draws")
-    demos.add_argument("--style", choices=["scripted", "teleop"], default="scripted",
-                       help="source demos: scripted (min-jerk moves), or teleop (uneven speed, hesitations, 1 mm "
-                            "tremor, approaches from different sides; docs/architecture.md)")
+    demos.add_argument(
+        "--seed", type=int, default=0, help="first seed of the random layouts, or of the teleop style's draws"
+    )
+    demos.add_argument(
+        "--style",
+        choices=["scripted", "teleop"],
+        default="scripted",
+        help="source demos: scripted (min-jerk moves), or teleop (uneven speed, hesitations, 1 mm "
+        "tremor, approaches from different sides; docs/architecture.md)",
+    )
     demos.add_argument("--dynamics", action="store_true", help="randomize friction and mass per episode")
     demos.set_defaults(func=_demos)
     imp = sub.add_parser("import-demos", help=_import_demos.__doc__)
@@ -246,25 +272,43 @@ def build_parser() -> argparse.ArgumentParser:
     imp.set_defaults(func=_import_demos)
     dec = sub.add_parser("decompose", help=_decompose.__doc__)
     dec.add_argument("task", help="task name (a file stem in tasks/)")
-    dec.add_argument("--backend", choices=["synth", "vlm"], default="synth",
-                     help="synth: write discriminators from the demos offline; vlm: ask a VLM endpoint")
+    dec.add_argument(
+        "--backend",
+        choices=["synth", "vlm"],
+        default="synth",
+        help="synth: write discriminators from the demos offline; vlm: ask a VLM endpoint",
+    )
     dec.add_argument("--source", help="source demos folder (default runs/<task>/source)")
     dec.add_argument("--out", help="output folder (default runs/<task>/skills)")
     dec.add_argument("--vlm-url", help="OpenAI-compatible base URL (…/v1); the key is read from ATG_VLM_API_KEY")
     dec.add_argument("--vlm-model", help="model name sent to the endpoint")
-    dec.add_argument("--vlm-timeout", type=float, default=120.0, help="seconds the whole exchange with the endpoint may take (one deadline)")
+    dec.add_argument(
+        "--vlm-timeout",
+        type=float,
+        default=120.0,
+        help="seconds the whole exchange with the endpoint may take (one deadline)",
+    )
     dec.add_argument("--no-fallback", action="store_true", help="fail instead of falling back to synth")
     dec.set_defaults(func=_decompose)
     exp = sub.add_parser("export", help=_export.__doc__)
-    exp.add_argument("dataset", help="dataset folder (trajectory.h5 + trajectory.json from atg demos, generate or import-demos)")
-    exp.add_argument("--to", choices=EXPORT_FORMATS, required=True,
-                     help="robomimic: data/demo_<i> with obs, next_obs, actions, rewards, dones (docs/envs.md)")
+    exp.add_argument(
+        "dataset", help="dataset folder (trajectory.h5 + trajectory.json from atg demos, generate or import-demos)"
+    )
+    exp.add_argument(
+        "--to",
+        choices=EXPORT_FORMATS,
+        required=True,
+        help="robomimic: data/demo_<i> with obs, next_obs, actions, rewards, dones (docs/envs.md)",
+    )
     exp.add_argument("--out", required=True, help="output folder (gets dataset.hdf5)")
     exp.set_defaults(func=_export)
     conv = sub.add_parser("convert-checkpoint", help=_convert_checkpoint.__doc__)
     conv.add_argument("checkpoint", help="checkpoint folder holding policy.pt")
-    conv.add_argument("--trust", action="store_true",
-                      help="you trust where the file came from (it is read with torch's restricted unpickler even so)")
+    conv.add_argument(
+        "--trust",
+        action="store_true",
+        help="you trust where the file came from (it is read with torch's restricted unpickler even so)",
+    )
     conv.set_defaults(func=_convert_checkpoint)
     sub.add_parser("replay", help=_replay.__doc__ + " (see `atg replay --help`)", add_help=False)
     for name, run in TYPED_COMMANDS.items():

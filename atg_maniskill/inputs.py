@@ -36,7 +36,9 @@ MAX_SEED = 2**31 - 1
 def check_seed_range(option: str, first: int, count: int) -> None:
     """Seeds ``first .. first + count - 1`` are all valid reset seeds; ``UsageError`` naming ``option``."""
     if first < 0 or first + count - 1 > MAX_SEED:
-        raise UsageError(f"{option} {first}: seeds must lie in [0, {MAX_SEED}] (this run uses {first} .. {first + count - 1})")
+        raise UsageError(
+            f"{option} {first}: seeds must lie in [0, {MAX_SEED}] (this run uses {first} .. {first + count - 1})"
+        )
 
 
 def cap_workers(option: str, workers: int) -> int:
@@ -63,14 +65,17 @@ def output_folder(path: Path, option: str, markers: tuple[str, ...]) -> Path:
             raise UsageError(f"{option} {path}: is a file, not a folder")
         if path.is_dir() and any(path.iterdir()) and not any((path / m).exists() for m in markers):
             held = sorted(p.name for p in path.iterdir())[:4]
-            raise UsageError(f"{option} {path}: already holds other data ({', '.join(held)}); choose an empty or new folder")
+            raise UsageError(
+                f"{option} {path}: already holds other data ({', '.join(held)}); choose an empty or new folder"
+            )
         path.mkdir(parents=True, exist_ok=True)
         probe = path / ".atg-write-probe"
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as e:
-        raise UsageError(f"{option} {str(path)[:120]}{'...' if len(str(path)) > 120 else ''}: cannot be written "
-                         f"({e.strerror})") from None
+        raise UsageError(
+            f"{option} {str(path)[:120]}{'...' if len(str(path)) > 120 else ''}: cannot be written ({e.strerror})"
+        ) from None
     return path
 
 
@@ -105,7 +110,9 @@ def read_json(path: Path, error: type[InputError] = InputError, max_bytes: int =
         raise error(f"{path}: not a text file (not UTF-8)") from None
     except json.JSONDecodeError as e:
         torn = e.pos >= len(e.doc.rstrip()) - 1 or e.msg.startswith("Unterminated")
-        raise error(f"{path}: {'torn (it ends mid-value)' if torn else 'not valid JSON'}: {e.msg} at line {e.lineno}") from None
+        raise error(
+            f"{path}: {'torn (it ends mid-value)' if torn else 'not valid JSON'}: {e.msg} at line {e.lineno}"
+        ) from None
     except ValueError as e:
         raise error(f"{path}: {e}") from None
 
@@ -132,15 +139,21 @@ def read_npz(path: Path, error: type[InputError] = InputError, max_bytes: int = 
         with zipfile.ZipFile(path) as z:
             declared = sum(i.file_size for i in z.infolist())
         if declared > max_bytes:
-            raise error(f"{path}: unpacks to {declared / 2**20:.0f} MiB, more than the {max_bytes / 2**20:.0f} MiB "
-                        "such a file can be")
+            raise error(
+                f"{path}: unpacks to {declared / 2**20:.0f} MiB, more than the {max_bytes / 2**20:.0f} MiB "
+                "such a file can be"
+            )
         with np.load(path, allow_pickle=False) as data:
             return {k: np.asarray(data[k], dtype=np.float64) for k in data.files}
     except (OSError, ValueError, TypeError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as e:
-        raise error(f"{path}: not a readable NPZ file ({str(e).splitlines()[0][:100] if str(e) else type(e).__name__})") from None
+        raise error(
+            f"{path}: not a readable NPZ file ({str(e).splitlines()[0][:100] if str(e) else type(e).__name__})"
+        ) from None
 
 
-def require(data: Any, path: Path, fields: dict[str, type | tuple[type, ...]], error: type[InputError] = InputError) -> None:
+def require(
+    data: Any, path: Path, fields: dict[str, type | tuple[type, ...]], error: type[InputError] = InputError
+) -> None:
     """``data`` is a JSON object holding each of ``fields`` with the given type (finite if a number)."""
     if not isinstance(data, dict):
         raise error(f"{path}: expected a JSON object, found {type(data).__name__}")
@@ -148,8 +161,14 @@ def require(data: Any, path: Path, fields: dict[str, type | tuple[type, ...]], e
         if name not in data:
             raise error(f"{path}: missing the field {name!r}")
         value = data[name]
-        if not isinstance(value, kind) or isinstance(value, bool) and bool not in (kind if isinstance(kind, tuple) else (kind,)):
-            raise error(f"{path}: the field {name!r} is {type(value).__name__}, expected "
-                        f"{' or '.join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))}")
+        if (
+            not isinstance(value, kind)
+            or isinstance(value, bool)
+            and bool not in (kind if isinstance(kind, tuple) else (kind,))
+        ):
+            raise error(
+                f"{path}: the field {name!r} is {type(value).__name__}, expected "
+                f"{' or '.join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))}"
+            )
         if isinstance(value, float) and not math.isfinite(value):
             raise error(f"{path}: the field {name!r} is {value}")

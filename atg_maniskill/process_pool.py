@@ -12,8 +12,9 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import signal
+from collections.abc import Callable
 from multiprocessing.connection import Connection, wait
-from typing import Any, Callable, Protocol
+from typing import Any, Protocol
 
 
 class Runner(Protocol):
@@ -72,8 +73,9 @@ class LocalPool:
     ``make_runner`` is pickled to each worker; ``on_crash(index, seed, detail)`` makes the result of
     a job whose worker died."""
 
-    def __init__(self, workers: int, make_runner: Callable[[], Runner], preload: str,
-                 on_crash: Callable[[int, int, str], Any]):
+    def __init__(
+        self, workers: int, make_runner: Callable[[], Runner], preload: str, on_crash: Callable[[int, int, str], Any]
+    ):
         self.capacity = workers
         self._ctx = mp.get_context("forkserver")
         self._ctx.set_forkserver_preload([preload])  # has effect when the server starts (once per process)

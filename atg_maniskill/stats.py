@@ -31,8 +31,9 @@ def rate_text(successes: int, n: int) -> str:
     return f"{100 * successes / n:.0f} % [{100 * low:.0f}, {100 * high:.0f}], n = {n}"
 
 
-def bootstrap_difference_p(a: list[list[bool]], b: list[list[bool]], resamples: int = 10_000,
-                           seed: int = 0) -> tuple[float, float]:
+def bootstrap_difference_p(
+    a: list[list[bool]], b: list[list[bool]], resamples: int = 10_000, seed: int = 0
+) -> tuple[float, float]:
     """(mean(b) - mean(a), two-sided p) for success outcomes grouped by policy seed: ``a[s][e]`` is
     episode ``e`` of seed ``s``. A hierarchical bootstrap resamples seeds, then episodes within each
     resampled seed, for both methods; p is twice the smaller tail of the resampled differences
@@ -50,8 +51,10 @@ def bootstrap_difference_p(a: list[list[bool]], b: list[list[bool]], resamples: 
                     means[rows] += arr[rng.integers(0, len(arr), (int(rows.sum()), len(arr)))].mean(axis=1)
         return means / len(arrays)
 
-    observed = float(np.mean(np.concatenate([np.asarray(g, float) for g in b])) -
-                     np.mean(np.concatenate([np.asarray(g, float) for g in a])))
+    observed = float(
+        np.mean(np.concatenate([np.asarray(g, float) for g in b]))
+        - np.mean(np.concatenate([np.asarray(g, float) for g in a]))
+    )
     diffs = resample(b) - resample(a)
     if np.all(diffs == 0):
         return observed, 1.0

@@ -30,8 +30,9 @@ NUM_ENVS = (1, 64, 256, 1024)
 
 def env_steps_per_s(task: str, num_envs: int, backend: str, steps: int) -> float:
     """Env steps/s (env steps, not batches: ``num_envs`` per call) over ``steps`` random-action calls."""
-    env = gym.make(load_spec(task).env_id, num_envs=num_envs, sim_backend=backend, obs_mode="state",
-                   reward_mode="normalized_dense")
+    env = gym.make(
+        load_spec(task).env_id, num_envs=num_envs, sim_backend=backend, obs_mode="state", reward_mode="normalized_dense"
+    )
     env.reset(seed=0)
     env.step(env.action_space.sample())  # warm-up
     start = time.perf_counter()
@@ -62,9 +63,13 @@ def _synthetic_demos(obs_dim: int = 27):
     from atg_maniskill.policy.data import ACTION_DIM, Demos
 
     rng = np.random.default_rng(0)
-    return Demos([rng.normal(size=(200, obs_dim)).astype(np.float32) for _ in range(4)],
-                 [rng.normal(size=(200, ACTION_DIM)).astype(np.float32) for _ in range(4)],
-                 ["button"] * 4, "ATG-ButtonPressing-v1", "synthetic")
+    return Demos(
+        [rng.normal(size=(200, obs_dim)).astype(np.float32) for _ in range(4)],
+        [rng.normal(size=(200, ACTION_DIM)).astype(np.float32) for _ in range(4)],
+        ["button"] * 4,
+        "ATG-ButtonPressing-v1",
+        "synthetic",
+    )
 
 
 def policy_benchmarks(iters: int, write) -> dict:
@@ -111,9 +116,14 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=50, help="random-action calls per env measurement")
     parser.add_argument("--iters", type=int, default=2000, help="cpu-preset training iterations, on each device")
     args = parser.parse_args()
-    results: dict[str, object] = {"machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
-                                              "gpu": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
-                                              "torch": torch.__version__}}
+    results: dict[str, object] = {
+        "machine": {
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "gpu": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+            "torch": torch.__version__,
+        }
+    }
 
     def part(name):
         def write(value):
@@ -122,6 +132,7 @@ def main() -> None:
             tmp = args.out.with_suffix(".tmp")
             tmp.write_text(json.dumps(results, indent=2))
             os.replace(tmp, args.out)
+
         return write
 
     if not torch.cuda.is_available():

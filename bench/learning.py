@@ -22,22 +22,41 @@ from pathlib import Path
 
 import numpy as np
 
-from atg_maniskill.harness.jobs import (TRAIN_RESULT, HarnessConfig, cached_result, commit_result, generation_job,
-                                        run_jobs, save_figure, train_job)
+from atg_maniskill.harness.jobs import (
+    TRAIN_RESULT,
+    HarnessConfig,
+    cached_result,
+    commit_result,
+    generation_job,
+    run_jobs,
+    save_figure,
+    train_job,
+)
 from atg_maniskill.policy.diagnose import OpenLoopConfig, open_loop_error
 from atg_maniskill.policy.rollout import EvaluateConfig, evaluate, report_path
 from atg_maniskill.policy.train import PRESETS, TrainConfig, load_checkpoint, train
 from atg_maniskill.stats import wilson_interval
 
-TARGETS = {"button_pressing": 0.95, "mouse_placement": 0.70, "beverage_placement": 0.50, "cup_hanging": 0.50,
-           "storage_box_t0": 0.40}
+TARGETS = {
+    "button_pressing": 0.95,
+    "mouse_placement": 0.70,
+    "beverage_placement": 0.50,
+    "cup_hanging": 0.50,
+    "storage_box_t0": 0.40,
+}
 """success_once targets of #16 (2-core machine, idle, <= 30 minutes of training per policy)."""
 
 
 def rate(report: dict) -> dict:
     k, n = round(report["success_once"] * report["episodes"]), report["episodes"]
-    return dict(successes=k, episodes=n, success_once=k / n, ci95=list(wilson_interval(k, n)),
-                subtask_once=report["subtask_once"], crashed=report["crashed"])
+    return dict(
+        successes=k,
+        episodes=n,
+        success_once=k / n,
+        ci95=list(wilson_interval(k, n)),
+        subtask_once=report["subtask_once"],
+        crashed=report["crashed"],
+    )
 
 
 def evaluated(cfg: EvaluateConfig) -> dict:
@@ -58,30 +77,56 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
     ckpt = training.folder(args.cache)
     iters = args.iters or PRESETS[args.preset].iters
     if cached_result(training, args.cache) is None:
-        summary = train(TrainConfig(dataset, ckpt, preset=args.preset, iters=args.iters, seed=0, demos=args.demos,
-                                    snapshot_every=iters // args.curve_points, eval_episodes=args.curve_episodes,
-                                    eval_workers=args.workers, resume=(ckpt / "train_state.json").is_file()))
+        summary = train(
+            TrainConfig(
+                dataset,
+                ckpt,
+                preset=args.preset,
+                iters=args.iters,
+                seed=0,
+                demos=args.demos,
+                snapshot_every=iters // args.curve_points,
+                eval_episodes=args.curve_episodes,
+                eval_workers=args.workers,
+                resume=(ckpt / "train_state.json").is_file(),
+            )
+        )
         commit_result(training, args.cache, {k: summary[k] for k in TRAIN_RESULT})
     elif not (ckpt / "snapshots").is_dir():
-        print(f"{task}: its training was cached without snapshots (by another harness run): the curve has "
-              f"its final point only; remove {ckpt} to train again with them")
+        print(
+            f"{task}: its training was cached without snapshots (by another harness run): the curve has "
+            f"its final point only; remove {ckpt} to train again with them"
+        )
     _, summary = load_checkpoint(ckpt)
     curve = []
     for snap in sorted((ckpt / "snapshots").iterdir()) if (ckpt / "snapshots").is_dir() else []:
         report = evaluated(EvaluateConfig(snap, episodes=args.curve_episodes, seed=0, workers=args.workers))
         curve.append(dict(iteration=int(snap.name), train_s=load_checkpoint(snap)[1]["train_s"], **rate(report)))
-    final = rate(evaluated(EvaluateConfig(ckpt, episodes=args.episodes, seed=0, workers=args.workers,
-                                          videos=args.videos)))
+    final = rate(
+        evaluated(EvaluateConfig(ckpt, episodes=args.episodes, seed=0, workers=args.workers, videos=args.videos))
+    )
     curve.append(dict(iteration=iters, train_s=summary["train_s"], **final))
     fit = open_loop_error(OpenLoopConfig(ckpt, dataset, episodes=args.open_loop_episodes))
     losses = loss_curve(ckpt)
     target = TARGETS.get(task)
-    return dict(task=task, dataset=str(dataset), checkpoint=str(ckpt), note=args.note, demos=args.demos,
-                preset=args.preset, policy=summary["policy"],
-                train_s=summary["train_s"], loss_first=summary["loss_first"], loss_last=summary["loss_last"],
-                final=final, target=target, target_met=None if target is None else final["success_once"] >= target,
-                curve=curve, loss_curve=dict(every=LOSS_EVERY, mean=losses), open_loop_training_demos=dict(
-                    episodes=fit["episodes"], first_action=fit["first_action"], chunk=fit["chunk"]))
+    return dict(
+        task=task,
+        dataset=str(dataset),
+        checkpoint=str(ckpt),
+        note=args.note,
+        demos=args.demos,
+        preset=args.preset,
+        policy=summary["policy"],
+        train_s=summary["train_s"],
+        loss_first=summary["loss_first"],
+        loss_last=summary["loss_last"],
+        final=final,
+        target=target,
+        target_met=None if target is None else final["success_once"] >= target,
+        curve=curve,
+        loss_curve=dict(every=LOSS_EVERY, mean=losses),
+        open_loop_training_demos=dict(episodes=fit["episodes"], first_action=fit["first_action"], chunk=fit["chunk"]),
+    )
 
 
 LOSS_EVERY = 100
@@ -95,7 +140,7 @@ def loss_curve(ckpt: Path) -> list[float]:
     events.Reload()
     loss = {e.step: e.value for e in events.Scalars("train/loss")}
     values = np.array([loss[k] for k in sorted(loss)])
-    return [float(values[i:i + LOSS_EVERY].mean()) for i in range(0, len(values), LOSS_EVERY)]
+    return [float(values[i : i + LOSS_EVERY].mean()) for i in range(0, len(values), LOSS_EVERY)]
 
 
 def plot(results: dict, path: Path) -> None:
@@ -109,9 +154,16 @@ def plot(results: dict, path: Path) -> None:
     for i, task in enumerate(tasks):
         r = results[task]
         t = [p["train_s"] / 60 for p in r["curve"]]
-        axes[0, i].errorbar(t, [100 * p["success_once"] for p in r["curve"]], fmt="o-",
-                            yerr=np.abs(np.array([[100 * p["ci95"][0], 100 * p["ci95"][1]] for p in r["curve"]]).T
-                                        - [100 * p["success_once"] for p in r["curve"]]), capsize=3)
+        axes[0, i].errorbar(
+            t,
+            [100 * p["success_once"] for p in r["curve"]],
+            fmt="o-",
+            yerr=np.abs(
+                np.array([[100 * p["ci95"][0], 100 * p["ci95"][1]] for p in r["curve"]]).T
+                - [100 * p["success_once"] for p in r["curve"]]
+            ),
+            capsize=3,
+        )
         if r["target"] is not None:
             axes[0, i].axhline(100 * r["target"], ls="--", c="gray", lw=1)
         axes[0, i].set(title=task, xlabel="training time (min)", ylim=(-3, 103))
@@ -131,7 +183,9 @@ def main() -> None:
     parser.add_argument("--iters", type=int, help="override the preset's iteration count")
     parser.add_argument("--demos", type=int, default=100, help="generated demos to train on")
     parser.add_argument("--episodes", type=int, default=50, help="evaluation episodes of the final policy (seed 0)")
-    parser.add_argument("--curve-points", type=int, default=4, help="evaluations along training (the last is the final one)")
+    parser.add_argument(
+        "--curve-points", type=int, default=4, help="evaluations along training (the last is the final one)"
+    )
     parser.add_argument("--curve-episodes", type=int, default=20, help="episodes per earlier evaluation")
     parser.add_argument("--open-loop-episodes", type=int, default=20, help="training demos for the open-loop error")
     parser.add_argument("--videos", type=int, default=4, help="episodes of the final evaluation filmed")
@@ -145,15 +199,19 @@ def main() -> None:
     for task in args.tasks:
         started = time.perf_counter()
         results[task] = bench_task(task, args) | dict(bench_wall_s=round(time.perf_counter() - started, 1))
-        out = dict(machine=dict(cpus=os.cpu_count(), platform=platform.platform(), python=platform.python_version()),
-                   tasks=results)
+        out = dict(
+            machine=dict(cpus=os.cpu_count(), platform=platform.platform(), python=platform.python_version()),
+            tasks=results,
+        )
         tmp = args.out.with_name(f".{args.out.name}.tmp")
         tmp.write_text(json.dumps(out, indent=1) + "\n")
         os.replace(tmp, args.out)
         plot(results, args.out.with_suffix(".png"))
         r = results[task]["final"]
-        print(f"{task}: success_once {r['successes']}/{r['episodes']} ({100 * r['success_once']:.0f} % "
-              f"[{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]); target {results[task]['target']}")
+        print(
+            f"{task}: success_once {r['successes']}/{r['episodes']} ({100 * r['success_once']:.0f} % "
+            f"[{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]); target {results[task]['target']}"
+        )
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ import os
 import platform
 import time
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 
 import gymnasium as gym
@@ -99,15 +100,39 @@ def generation_throughput(task: str, skills: Path, attempts: int, workers: int, 
 
     out = folder / f"{task}-w{workers}"
     # --num equal to --max-attempts: exactly that many attempts (the exit status says whether all succeeded)
-    run = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "generate", task, "--num", str(attempts),
-                          "--max-attempts", str(attempts), "--workers", str(workers), "--skills", str(skills),
-                          "--out", str(out), "--no-progress"], capture_output=True, text=True)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "atg_maniskill.cli",
+            "generate",
+            task,
+            "--num",
+            str(attempts),
+            "--max-attempts",
+            str(attempts),
+            "--workers",
+            str(workers),
+            "--skills",
+            str(skills),
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+    )
     if not (out / "stats.json").is_file():
         raise RuntimeError(f"atg generate {task} failed: {run.stderr[-2000:]}")
     stats = json.loads((out / "stats.json").read_text())
     minutes = stats["wall_s"] / 60
-    return {"attempts": stats["attempts"], "successes": stats["successes"], "wall_s": stats["wall_s"],
-            "attempts_per_min": stats["attempts"] / minutes, "demos_per_min": stats["successes"] / minutes}
+    return {
+        "attempts": stats["attempts"],
+        "successes": stats["successes"],
+        "wall_s": stats["wall_s"],
+        "attempts_per_min": stats["attempts"] / minutes,
+        "demos_per_min": stats["successes"] / minutes,
+    }
 
 
 def generator_vs_ceiling(task: str, skills: Path, attempts: int) -> dict[str, float]:
@@ -169,20 +194,29 @@ def policy_benchmarks() -> dict[str, dict[str, float]]:
     from atg_maniskill.policy.train import PRESETS, DiffusionPolicy, fit
 
     rng = np.random.default_rng(0)
-    demos = Demos([rng.normal(size=(100, 27)).astype(np.float32)], [rng.normal(size=(100, ACTION_DIM)).astype(np.float32)],
-                  ["button"], "ATG-ButtonPressing-v1", "synthetic")
+    demos = Demos(
+        [rng.normal(size=(100, 27)).astype(np.float32)],
+        [rng.normal(size=(100, ACTION_DIM)).astype(np.float32)],
+        ["button"],
+        "ATG-ButtonPressing-v1",
+        "synthetic",
+    )
     results = {}
     for name in ("smoke", "cpu"):
         cfg = PRESETS[name]
         policy = DiffusionPolicy(cfg, 27).eval()
         obs = torch.randn(1, cfg.obs_horizon, 27)
-        ms = _us_per_call(lambda: policy.act(obs), 20) / 1000
+        ms = _us_per_call(partial(policy.act, obs), 20) / 1000
         iters = 20
         start = time.perf_counter()
         fit(demos, replace(cfg, iters=iters, warmup_steps=1))
         samples_per_s = iters * cfg.batch_size / (time.perf_counter() - start)
-        results[name] = {"inference_ms_per_chunk": ms, "ddim_steps": cfg.inference_steps,
-                         "train_samples_per_s": samples_per_s, "batch_size": cfg.batch_size}
+        results[name] = {
+            "inference_ms_per_chunk": ms,
+            "ddim_steps": cfg.inference_steps,
+            "train_samples_per_s": samples_per_s,
+            "batch_size": cfg.batch_size,
+        }
     return results
 
 

@@ -65,8 +65,14 @@ def episode(ro: Rollout, index: int, seed: int) -> dict:
         local = (np.linalg.inv(rack_pose) @ can)[:3, 3]  # the can's origin in the rack frame
         nearest = slots[np.argmin(np.linalg.norm(slots - local[:2], axis=1))]
         tilt = np.degrees(np.arccos(np.clip(can[2, 2], -1, 1)))  # the can's axis against the vertical
-        log.append(dict(held=bool(out[-1]["subtask_0_grasp"][0]), off=(local[:2] - nearest) * 1000,
-                        z=(local[2] - floor) * 1000, tilt=float(tilt)))
+        log.append(
+            dict(
+                held=bool(out[-1]["subtask_0_grasp"][0]),
+                off=(local[:2] - nearest) * 1000,
+                z=(local[2] - floor) * 1000,
+                tilt=float(tilt),
+            )
+        )
         return out
 
     ro.env.step = logged_step
@@ -75,17 +81,27 @@ def episode(ro: Rollout, index: int, seed: int) -> dict:
     finally:
         ro.env.step = step
     held = [t for t, s in enumerate(log) if s["held"]]
-    row = dict(episode=index, seed=seed, success=record["success_once"], grasp=bool(held),
-               held_at_end=log[-1]["held"], final_off_mm=np.round(log[-1]["off"], 1).tolist(),
-               final_z_mm=round(log[-1]["z"], 1), final_tilt_deg=round(log[-1]["tilt"], 1))
+    row = dict(
+        episode=index,
+        seed=seed,
+        success=record["success_once"],
+        grasp=bool(held),
+        held_at_end=log[-1]["held"],
+        final_off_mm=np.round(log[-1]["off"], 1).tolist(),
+        final_z_mm=round(log[-1]["z"], 1),
+        final_tilt_deg=round(log[-1]["tilt"], 1),
+    )
     if held:
         row["max_tilt_held_deg"] = round(max(log[t]["tilt"] for t in held), 1)
         peak = -np.inf
         for t in held:
             peak = max(peak, log[t]["z"])
             if log[t]["z"] < DESCENT_MM < peak:
-                row.update(descent_step=t, descent_off_mm=np.round(log[t]["off"], 1).tolist(),
-                           descent_tilt_deg=round(log[t]["tilt"], 1))
+                row.update(
+                    descent_step=t,
+                    descent_off_mm=np.round(log[t]["off"], 1).tolist(),
+                    descent_tilt_deg=round(log[t]["tilt"], 1),
+                )
                 break
     row["outcome"] = classify(row)
     return row
@@ -93,10 +109,14 @@ def episode(ro: Rollout, index: int, seed: int) -> dict:
 
 def summary(rows: list[dict]) -> dict:
     descents = sorted(float(np.abs(r["descent_off_mm"]).max()) for r in rows if "descent_off_mm" in r)
-    return dict(episodes=len(rows), outcomes={k: sum(r["outcome"] == k for r in rows) for k in OUTCOMES},
-                descended=len(descents), descent_max_axis_off_mm=[round(d, 1) for d in descents],
-                descent_median_mm=round(float(np.median(descents)), 1) if descents else None,
-                descent_within_3mm=sum(d <= SLOT_CLEARANCE_MM for d in descents))
+    return dict(
+        episodes=len(rows),
+        outcomes={k: sum(r["outcome"] == k for r in rows) for k in OUTCOMES},
+        descended=len(descents),
+        descent_max_axis_off_mm=[round(d, 1) for d in descents],
+        descent_median_mm=round(float(np.median(descents)), 1) if descents else None,
+        descent_within_3mm=sum(d <= SLOT_CLEARANCE_MM for d in descents),
+    )
 
 
 def main() -> None:
@@ -122,8 +142,9 @@ def main() -> None:
         rows.append(episode(ro, i, episode_seed(args.seed, i)))
         print(json.dumps(rows[-1]), flush=True)
     ro.close()
-    result = dict(checkpoint=str(args.checkpoint), policy=dataclasses.asdict(ro.policy.cfg), summary=summary(rows),
-                  episodes=rows)
+    result = dict(
+        checkpoint=str(args.checkpoint), policy=dataclasses.asdict(ro.policy.cfg), summary=summary(rows), episodes=rows
+    )
     tmp = args.out.with_name(f".{args.out.name}.tmp")
     tmp.write_text(json.dumps(result, indent=1) + "\n")
     os.replace(tmp, args.out)

@@ -12,14 +12,18 @@ import json
 from pathlib import Path
 
 import numpy as np
-
-from geometry import BLACK, Shape, box, box_at, cyl, export_visual, rot_z
+from geometry import Shape, box, box_at, cyl, export_visual, rot_z
 
 OUT = Path(__file__).resolve().parents[1] / "assets" / "objects"
 
 RED, WHITE, NAVY, CREAM, STEEL, GREEN, WOOD = (
-    (200, 40, 40, 255), (235, 235, 230, 255), (30, 40, 80, 255), (240, 230, 210, 255),
-    (150, 155, 165, 255), (40, 150, 70, 255), (150, 110, 70, 255),
+    (200, 40, 40, 255),
+    (235, 235, 230, 255),
+    (30, 40, 80, 255),
+    (240, 230, 210, 255),
+    (150, 155, 165, 255),
+    (40, 150, 70, 255),
+    (150, 110, 70, 255),
 )
 
 
@@ -27,15 +31,18 @@ def button() -> dict:
     """Push button: a fixed housing and a cap on a sprung prismatic joint (12 mm travel)."""
     housing = [box([-0.04, -0.04, 0.0], [0.04, 0.04, 0.03], (60, 60, 65, 255))]
     cap = [cyl([0, 0, 0], [0, 0, 0.02], 0.02, RED)]
-    meta = dict(cap_rest_z=0.025, cap_height=0.02, travel=0.012, pressed_depth=0.006,
-                spring_stiffness=400.0, spring_damping=8.0)
+    meta = dict(
+        cap_rest_z=0.025, cap_height=0.02, travel=0.012, pressed_depth=0.006, spring_stiffness=400.0, spring_damping=8.0
+    )
     return dict(bodies=dict(housing=dict(shapes=housing, mass=0.5), cap=dict(shapes=cap, mass=0.02)), meta=meta)
 
 
 def mouse() -> dict:
     """Computer mouse, 110 x 62 x 34 mm; 62 mm across fits the 85 mm gripper stroke."""
-    shapes = [box([-0.055, -0.031, 0.0], [0.055, 0.031, 0.022], WHITE),
-              box([-0.042, -0.025, 0.022], [0.038, 0.025, 0.034], WHITE)]
+    shapes = [
+        box([-0.055, -0.031, 0.0], [0.055, 0.031, 0.022], WHITE),
+        box([-0.042, -0.025, 0.022], [0.038, 0.025, 0.034], WHITE),
+    ]
     return dict(bodies=dict(mouse=dict(shapes=shapes, mass=0.1)), meta=dict(height=0.034))
 
 
@@ -59,11 +66,12 @@ def cup() -> dict:
     hw = 0.006  # handle half width along y
     x0, x1, t = r_out - 0.002, 0.065, 0.008  # handle from the wall out to x1, bar thickness t
     z0, z1 = 0.020, 0.078
-    shapes += [box([x0, -hw, z1 - t], [x1, hw, z1], CREAM),      # top bar
-               box([x1 - t, -hw, z0], [x1, hw, z1], CREAM),      # outer bar
-               box([x0, -hw, z0], [x1, hw, z0 + t], CREAM)]      # bottom bar
-    meta = dict(radius=r_out, wall=wall, height=height,
-                handle_hole=dict(x=[r_out, x1 - t], z=[z0 + t, z1 - t]))
+    shapes += [
+        box([x0, -hw, z1 - t], [x1, hw, z1], CREAM),  # top bar
+        box([x1 - t, -hw, z0], [x1, hw, z1], CREAM),  # outer bar
+        box([x0, -hw, z0], [x1, hw, z0 + t], CREAM),
+    ]  # bottom bar
+    meta = dict(radius=r_out, wall=wall, height=height, handle_hole=dict(x=[r_out, x1 - t], z=[z0 + t, z1 - t]))
     return dict(bodies=dict(cup=dict(shapes=shapes, mass=0.2)), meta=meta)
 
 
@@ -87,8 +95,9 @@ def holder() -> dict:
 
 def can() -> dict:
     r, h = 0.033, 0.12
-    return dict(bodies=dict(can=dict(shapes=[cyl([0, 0, 0], [0, 0, h], r, GREEN)], mass=0.15)),
-                meta=dict(radius=r, height=h))
+    return dict(
+        bodies=dict(can=dict(shapes=[cyl([0, 0, 0], [0, 0, h], r, GREEN)], mass=0.15)), meta=dict(radius=r, height=h)
+    )
 
 
 def rack() -> dict:
@@ -103,13 +112,18 @@ def rack() -> dict:
     for j in range(rows + 1):
         y = -sy / 2 + j * pitch
         shapes.append(box([-sx / 2, y, base], [sx / 2, y + wall, base + wall_h], WOOD))
-    slots = [[-sx / 2 + wall + inner / 2 + i * pitch, -sy / 2 + wall + inner / 2 + j * pitch]
-             for j in range(rows) for i in range(cols)]
+    slots = [
+        [-sx / 2 + wall + inner / 2 + i * pitch, -sy / 2 + wall + inner / 2 + j * pitch]
+        for j in range(rows)
+        for i in range(cols)
+    ]
     meta = dict(slot_inner=inner, base_height=base, wall_height=wall_h, slots=slots, size=[sx, sy])
     return dict(bodies=dict(rack=dict(shapes=shapes, mass=1.5)), meta=meta)
 
 
-def _ring(radius: float, wall: float, z0: float, z1: float, n: int, color, skip=(), start_deg: float = 0.0) -> list[Shape]:
+def _ring(
+    radius: float, wall: float, z0: float, z1: float, n: int, color, skip=(), start_deg: float = 0.0
+) -> list[Shape]:
     """A cylindrical wall of ``n`` boxes, the first centred at ``start_deg`` (those in ``skip`` left out)."""
     half_width = np.pi * radius / n + 0.001
     out = []
@@ -139,17 +153,27 @@ def teapot() -> dict:
     R = np.stack([[1.0, 0, 0], d, up], axis=1)  # local x: sideways, y: along, z: across
     base = np.array([0.0, r - 0.004, 0.006 + inner / 2])
     mid = base + d * length / 2
-    shapes += [box_at(mid - up * (inner / 2 + t / 2), [inner / 2 + t, length / 2, t / 2], R, BLACK_TEA),
-               box_at(mid + up * (inner / 2 + t / 2), [inner / 2 + t, length / 2, t / 2], R, BLACK_TEA),
-               box_at(mid + R @ [inner / 2 + t / 2, 0, 0], [t / 2, length / 2, inner / 2], R, BLACK_TEA),
-               box_at(mid - R @ [inner / 2 + t / 2, 0, 0], [t / 2, length / 2, inner / 2], R, BLACK_TEA)]
+    shapes += [
+        box_at(mid - up * (inner / 2 + t / 2), [inner / 2 + t, length / 2, t / 2], R, BLACK_TEA),
+        box_at(mid + up * (inner / 2 + t / 2), [inner / 2 + t, length / 2, t / 2], R, BLACK_TEA),
+        box_at(mid + R @ [inner / 2 + t / 2, 0, 0], [t / 2, length / 2, inner / 2], R, BLACK_TEA),
+        box_at(mid - R @ [inner / 2 + t / 2, 0, 0], [t / 2, length / 2, inner / 2], R, BLACK_TEA),
+    ]
     tip = base + d * length
     # Top handle: two posts and a 12 mm bar along y, 4 cm above the lid.
-    shapes += [box([-0.006, -0.045, h + 0.006], [0.006, -0.035, h + 0.047], WOOD),
-               box([-0.006, 0.035, h + 0.006], [0.006, 0.045, h + 0.047], WOOD),
-               box([-0.006, -0.045, h + 0.035], [0.006, 0.045, h + 0.047], WOOD)]
-    meta = dict(radius=r, wall=wall, height=h, handle_z=h + 0.041, spout_tip=tip.round(4).tolist(),
-                inside=dict(radius=r - wall, z=[0.006, h]))
+    shapes += [
+        box([-0.006, -0.045, h + 0.006], [0.006, -0.035, h + 0.047], WOOD),
+        box([-0.006, 0.035, h + 0.006], [0.006, 0.045, h + 0.047], WOOD),
+        box([-0.006, -0.045, h + 0.035], [0.006, 0.045, h + 0.047], WOOD),
+    ]
+    meta = dict(
+        radius=r,
+        wall=wall,
+        height=h,
+        handle_z=h + 0.041,
+        spout_tip=tip.round(4).tolist(),
+        inside=dict(radius=r - wall, z=[0.006, h]),
+    )
     return dict(bodies=dict(teapot=dict(shapes=shapes, mass=0.35)), meta=meta)
 
 
@@ -160,8 +184,10 @@ def tea_cup() -> dict:
 
 
 def coaster() -> dict:
-    return dict(bodies=dict(coaster=dict(shapes=[cyl([0, 0, 0], [0, 0, 0.005], 0.075, WOOD)], mass=0.1)),
-                meta=dict(radius=0.075, height=0.005))
+    return dict(
+        bodies=dict(coaster=dict(shapes=[cyl([0, 0, 0], [0, 0, 0.005], 0.075, WOOD)], mass=0.1)),
+        meta=dict(radius=0.075, height=0.005),
+    )
 
 
 BLACK_TEA = (90, 60, 50, 255)
@@ -200,19 +226,38 @@ def storage_box() -> dict:
     """Open storage box, 50 x 30 cm inside, 8 cm walls: 5 x 2 cells of 10 x 15 cm for the objects."""
     ix, iy, wall, floor, h = 0.50, 0.30, 0.008, 0.008, 0.08
     ox, oy = ix / 2 + wall, iy / 2 + wall
-    shapes = [box([-ox, -oy, 0.0], [ox, oy, floor], BLUE_BOX),
-              box([-ox, -oy, 0.0], [-ix / 2, oy, h], BLUE_BOX), box([ix / 2, -oy, 0.0], [ox, oy, h], BLUE_BOX),
-              box([-ix / 2, -oy, 0.0], [ix / 2, -iy / 2, h], BLUE_BOX), box([-ix / 2, iy / 2, 0.0], [ix / 2, oy, h], BLUE_BOX)]
-    cells = [[round(-ix / 2 + (i + 0.5) * ix / 5, 4), round(-iy / 2 + (j + 0.5) * iy / 2, 4)]
-             for j in range(2) for i in range(5)]
+    shapes = [
+        box([-ox, -oy, 0.0], [ox, oy, floor], BLUE_BOX),
+        box([-ox, -oy, 0.0], [-ix / 2, oy, h], BLUE_BOX),
+        box([ix / 2, -oy, 0.0], [ox, oy, h], BLUE_BOX),
+        box([-ix / 2, -oy, 0.0], [ix / 2, -iy / 2, h], BLUE_BOX),
+        box([-ix / 2, iy / 2, 0.0], [ix / 2, oy, h], BLUE_BOX),
+    ]
+    cells = [
+        [round(-ix / 2 + (i + 0.5) * ix / 5, 4), round(-iy / 2 + (j + 0.5) * iy / 2, 4)]
+        for j in range(2)
+        for i in range(5)
+    ]
     meta = dict(inner=[ix, iy], floor=floor, wall_height=h, cells=cells)
     return dict(bodies=dict(storage_box=dict(shapes=shapes, mass=1.2)), meta=meta)
 
 
 BLUE_BOX = (70, 120, 180, 255)
 
-OBJECTS = dict(button=button, mouse=mouse, mousepad=mousepad, cup=cup, holder=holder, can=can, rack=rack,
-               storage_box=storage_box, teapot=teapot, tea_cup=tea_cup, coaster=coaster, **{name: (lambda n=name: household(n)) for name in HOUSEHOLD})
+OBJECTS = dict(
+    button=button,
+    mouse=mouse,
+    mousepad=mousepad,
+    cup=cup,
+    holder=holder,
+    can=can,
+    rack=rack,
+    storage_box=storage_box,
+    teapot=teapot,
+    tea_cup=tea_cup,
+    coaster=coaster,
+    **{name: (lambda n=name: household(n)) for name in HOUSEHOLD},
+)
 
 
 def write(name: str, obj: dict) -> Path:

@@ -17,17 +17,24 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from geometry import BLACK, BLUE, Shape, box, cyl, export_visual, mass_properties
 
 from atg_maniskill.agents import kinematics as kin
-from geometry import BLACK, BLUE, Shape, box, cyl, export_visual, mass_properties
 
 OUT = Path(__file__).resolve().parents[1] / "assets" / "robots" / "ur10_robotiq"
 
 # Link masses (kg): UR10 (CB3) published values; the gripper weighs about 0.9 kg like a 2F-85.
 MASSES = {
-    "base_link": 4.0, "shoulder_link": 7.778, "upper_arm_link": 12.93, "forearm_link": 3.87,
-    "wrist_1_link": 1.96, "wrist_2_link": 1.96, "wrist_3_link": 0.202,
-    "gripper_base": 0.7, "left_finger": 0.1, "right_finger": 0.1,
+    "base_link": 4.0,
+    "shoulder_link": 7.778,
+    "upper_arm_link": 12.93,
+    "forearm_link": 3.87,
+    "wrist_1_link": 1.96,
+    "wrist_2_link": 1.96,
+    "wrist_3_link": 0.202,
+    "gripper_base": 0.7,
+    "left_finger": 0.1,
+    "right_finger": 0.1,
 }
 EFFORT = [330.0, 330.0, 150.0, 54.0, 54.0, 54.0]  # UR10 rated joint torques (N m)
 FINGER_STROKE = 0.0425  # per finger: 85 mm between the pads when open
@@ -61,8 +68,10 @@ def arm_parts_world() -> dict[str, list[Shape]]:
     y_flange = y_w - kin.DH_D[5]
     return {
         "base_link": [cyl([0, 0, 0], [0, 0, 0.076], 0.075, BLACK)],
-        "shoulder_link": [cyl([0, 0, 0.076], [0, 0, z2 + 0.07], 0.075),
-                          cyl([0, 0.06, z2], [0, -0.16, z2], 0.075, BLUE)],
+        "shoulder_link": [
+            cyl([0, 0, 0.076], [0, 0, z2 + 0.07], 0.075),
+            cyl([0, 0.06, z2], [0, -0.16, z2], 0.075, BLUE),
+        ],
         "upper_arm_link": [
             cyl([0, -0.16, z2], [0, -0.29, z2], 0.075, BLUE),
             cyl([-0.06, y_upper, z2], [x3 + 0.05, y_upper, z2], 0.054),
@@ -87,10 +96,14 @@ def gripper_parts() -> dict[str, list[Shape]]:
     pad_lo, pad_hi = kin.TCP_OFFSET - 0.015, kin.TCP_OFFSET + 0.015
 
     def finger(side: float) -> list[Shape]:
-        span = lambda a, b: (min(side * a, side * b), max(side * a, side * b))
+        def span(a: float, b: float) -> tuple[float, float]:
+            return min(side * a, side * b), max(side * a, side * b)
+
         (b0, b1), (p0, p1) = span(0.008, 0.02), span(0.0, 0.008)
-        return [box([-0.011, b0, 0.095], [0.011, b1, pad_hi + 0.002], BLACK),
-                box([-0.011, p0, pad_lo], [0.011, p1, pad_hi], PAD)]
+        return [
+            box([-0.011, b0, 0.095], [0.011, b1, pad_hi + 0.002], BLACK),
+            box([-0.011, p0, pad_lo], [0.011, p1, pad_hi], PAD),
+        ]
 
     return {
         "gripper_base": [
@@ -107,12 +120,20 @@ def _link(robot: ET.Element, name: str, shapes: list[Shape]) -> None:
     if not shapes:
         return
     export_visual(shapes, OUT / "meshes" / f"{name}.glb")
-    com, I = mass_properties(shapes, MASSES[name])
+    com, inertia = mass_properties(shapes, MASSES[name])
     inertial = ET.SubElement(link, "inertial")
     ET.SubElement(inertial, "origin", xyz=_fmt(com), rpy="0 0 0")
     ET.SubElement(inertial, "mass", value=f"{MASSES[name]:.6g}")
-    ET.SubElement(inertial, "inertia", ixx=f"{I[0,0]:.6g}", ixy=f"{I[0,1]:.6g}", ixz=f"{I[0,2]:.6g}",
-                  iyy=f"{I[1,1]:.6g}", iyz=f"{I[1,2]:.6g}", izz=f"{I[2,2]:.6g}")
+    ET.SubElement(
+        inertial,
+        "inertia",
+        ixx=f"{inertia[0, 0]:.6g}",
+        ixy=f"{inertia[0, 1]:.6g}",
+        ixz=f"{inertia[0, 2]:.6g}",
+        iyy=f"{inertia[1, 1]:.6g}",
+        iyz=f"{inertia[1, 2]:.6g}",
+        izz=f"{inertia[2, 2]:.6g}",
+    )
     visual = ET.SubElement(link, "visual")
     ET.SubElement(visual, "origin", xyz="0 0 0", rpy="0 0 0")
     ET.SubElement(ET.SubElement(visual, "geometry"), "mesh", filename=f"meshes/{name}.glb")
@@ -129,8 +150,14 @@ def _joint(robot, name, kind, parent, child, T, axis=(0, 0, 1), lower=None, uppe
     ET.SubElement(joint, "child", link=child)
     if kind != "fixed":
         ET.SubElement(joint, "axis", xyz=_fmt(axis))
-        ET.SubElement(joint, "limit", lower=f"{lower:.9g}", upper=f"{upper:.9g}",
-                      effort=f"{effort:.6g}", velocity=f"{velocity:.6g}")
+        ET.SubElement(
+            joint,
+            "limit",
+            lower=f"{lower:.9g}",
+            upper=f"{upper:.9g}",
+            effort=f"{effort:.6g}",
+            velocity=f"{velocity:.6g}",
+        )
         ET.SubElement(joint, "dynamics", damping="0", friction="0")
 
 
@@ -146,25 +173,47 @@ def build() -> Path:
     for i, name in enumerate(arm_links[1:]):
         _link(robot, name, [p.transformed(np.linalg.inv(frames0[i])) for p in world_parts[name]])
         joint_origin = np.eye(4) if i == 0 else np.linalg.inv(frames0[i - 1]) @ frames0[i]
-        _joint(robot, kin.JOINT_NAMES[i], "revolute", arm_links[i], name, joint_origin,
-               lower=kin.JOINT_LOWER[i], upper=kin.JOINT_UPPER[i], effort=EFFORT[i],
-               velocity=kin.VELOCITY_LIMIT[i])
+        _joint(
+            robot,
+            kin.JOINT_NAMES[i],
+            "revolute",
+            arm_links[i],
+            name,
+            joint_origin,
+            lower=kin.JOINT_LOWER[i],
+            upper=kin.JOINT_UPPER[i],
+            effort=EFFORT[i],
+            velocity=kin.VELOCITY_LIMIT[i],
+        )
 
     grip = gripper_parts()
     _link(robot, "gripper_base", grip["gripper_base"])
-    _joint(robot, "flange_joint", "fixed", "wrist_3_link", "gripper_base",
-           np.linalg.inv(frames0[5]) @ frames0[6])
+    _joint(robot, "flange_joint", "fixed", "wrist_3_link", "gripper_base", np.linalg.inv(frames0[5]) @ frames0[6])
     for side, sign in (("left", 1.0), ("right", -1.0)):
         _link(robot, f"{side}_finger", grip[f"{side}_finger"])
-        _joint(robot, f"{side}_finger_joint", "prismatic", "gripper_base", f"{side}_finger", np.eye(4),
-               axis=(0, sign, 0), lower=0.0, upper=FINGER_STROKE, effort=140.0, velocity=0.15)
+        _joint(
+            robot,
+            f"{side}_finger_joint",
+            "prismatic",
+            "gripper_base",
+            f"{side}_finger",
+            np.eye(4),
+            axis=(0, sign, 0),
+            lower=0.0,
+            upper=FINGER_STROKE,
+            effort=140.0,
+            velocity=0.15,
+        )
     _link(robot, "tcp", [])
     _joint(robot, "tcp_joint", "fixed", "gripper_base", "tcp", np.linalg.inv(frames0[6]) @ frames0[7])
 
     ET.indent(robot)
     path = OUT / "ur10_robotiq.urdf"
-    path.write_text('<?xml version="1.0"?>\n<!-- Generated by scripts/build_robot.py; do not edit. -->\n'
-                    + ET.tostring(robot, encoding="unicode") + "\n")
+    path.write_text(
+        '<?xml version="1.0"?>\n<!-- Generated by scripts/build_robot.py; do not edit. -->\n'
+        + ET.tostring(robot, encoding="unicode")
+        + "\n"
+    )
     return path
 
 

@@ -39,51 +39,77 @@ def segments(name: str, cell: list[float], yaw: float) -> list[dict]:
     z = round(max(0.024, m["height"] - 0.045), 4)  # as low as the gripper's body allows: less swing
     g_open = gripper_for_opening(m["width"] + 0.03)
     rpy = [180, 0, yaw]
-    grasp = {"subtask": f"grasp_{name}", "waypoints": [
-        {"xyz": [0, 0, round(m["height"] + 0.10, 4)], "rpy": rpy, "gripper": g_open},
-        {"xyz": [0, 0, z], "rpy": rpy, "gripper": g_open, "speed": 0.12},
-        {"xyz": [0, 0, z], "rpy": rpy, "gripper": -1, "hold": 8},
-        {"xyz": [0, 0, round(z + 0.15, 4)], "rpy": rpy, "gripper": -1, "speed": 0.15},
-    ]}
+    grasp = {
+        "subtask": f"grasp_{name}",
+        "waypoints": [
+            {"xyz": [0, 0, round(m["height"] + 0.10, 4)], "rpy": rpy, "gripper": g_open},
+            {"xyz": [0, 0, z], "rpy": rpy, "gripper": g_open, "speed": 0.12},
+            {"xyz": [0, 0, z], "rpy": rpy, "gripper": -1, "hold": 8},
+            {"xyz": [0, 0, round(z + 0.15, 4)], "rpy": rpy, "gripper": -1, "speed": 0.15},
+        ],
+    }
     floor = meta("storage_box")["floor"]
-    place = {"subtask": f"place_{name}", "carry": name, "waypoints": [
-        {"xyz": [cell[0], cell[1], 0.13], "rpy": [0, 0, 90], "gripper": -1},
-        {"xyz": [cell[0], cell[1], round(floor + 0.01, 4)], "rpy": [0, 0, 90], "gripper": -1, "speed": 0.08},
-        {"xyz": [cell[0], cell[1], round(floor + 0.01, 4)], "rpy": [0, 0, 90], "gripper": g_open, "hold": 6},
-        {"xyz": [0, 0, 0.12], "rpy": [0, 0, 0], "gripper": g_open, "relative": True, "speed": 0.2},
-    ]}
+    place = {
+        "subtask": f"place_{name}",
+        "carry": name,
+        "waypoints": [
+            {"xyz": [cell[0], cell[1], 0.13], "rpy": [0, 0, 90], "gripper": -1},
+            {"xyz": [cell[0], cell[1], round(floor + 0.01, 4)], "rpy": [0, 0, 90], "gripper": -1, "speed": 0.08},
+            {"xyz": [cell[0], cell[1], round(floor + 0.01, 4)], "rpy": [0, 0, 90], "gripper": g_open, "hold": 6},
+            {"xyz": [0, 0, 0.12], "rpy": [0, 0, 0], "gripper": g_open, "relative": True, "speed": 0.2},
+        ],
+    }
     return [grasp, place]
 
 
 def spec(variant: str, n: int) -> dict:
     items = ITEMS[:n]
     cells = meta("storage_box")["cells"]
-    objects = {name: {
-        "description": f"{name.replace('_', ' ')}, {meta(name)['length'] * 100:.1f} x {meta(name)['width'] * 100:.1f}"
-                       f" x {meta(name)['height'] * 100:.1f} cm",
-        "xy": [-0.17, -0.2], "xy_half_range": [0.21, 0.17], "yaw_range": [-90, 90],
-        "footprint": meta(name)["footprint"], "friction": [0.4, 1.0], "mass_scale": [0.7, 1.5],
-    } for name in items}
+    objects = {
+        name: {
+            "description": f"{name.replace('_', ' ')}, "
+            f"{meta(name)['length'] * 100:.1f} x {meta(name)['width'] * 100:.1f}"
+            f" x {meta(name)['height'] * 100:.1f} cm",
+            "xy": [-0.17, -0.2],
+            "xy_half_range": [0.21, 0.17],
+            "yaw_range": [-90, 90],
+            "footprint": meta(name)["footprint"],
+            "friction": [0.4, 1.0],
+            "mass_scale": [0.7, 1.5],
+        }
+        for name in items
+    }
     objects["storage_box"] = {
         "description": "open blue storage box, 50 x 30 cm inside, 8 cm walls",
-        "xy": [-0.12, 0.26], "xy_half_range": [0.03, 0.02], "yaw_range": [-5, 5], "footprint": 0.2,
+        "xy": [-0.12, 0.26],
+        "xy_half_range": [0.03, 0.02],
+        "yaw_range": [-5, 5],
+        "footprint": 0.2,
     }
     subtasks = []
     for name in items:
-        subtasks += [{"name": f"grasp_{name}", "object": name, "kind": "grasp"},
-                     {"name": f"place_{name}", "object": "storage_box", "kind": "place"}]
-    experts = {f"wrist_{yaw}": [s for k, name in enumerate(items) for s in segments(name, cells[k], yaw)]
-               for yaw in (0, 180)}
+        subtasks += [
+            {"name": f"grasp_{name}", "object": name, "kind": "grasp"},
+            {"name": f"place_{name}", "object": "storage_box", "kind": "place"},
+        ]
+    experts = {
+        f"wrist_{yaw}": [s for k, name in enumerate(items) for s in segments(name, cells[k], yaw)] for yaw in (0, 180)
+    }
     listed = ", ".join(items)
     return {
-        "name": f"storage_box_{variant.lower()}", "env_id": f"ATG-StorageBox{variant}-v1", "horizon": "long",
+        "name": f"storage_box_{variant.lower()}",
+        "env_id": f"ATG-StorageBox{variant}-v1",
+        "horizon": "long",
         "max_episode_steps": 320 * n + 200,  # ~15 s per object at 20 Hz, plus slack
         "goal": f"Put all {n} objects on the table into the storage box.",
-        "prompt": (f"The robot tidies a cluttered table: it picks up each of the {n} objects ({listed}) in "
-                   f"turn and puts it into an open storage box. There are {2 * n} object-centric segments: for "
-                   "each object, grasp(object) relative to that object's frame, then place(storage_box) "
-                   "relative to the box's frame. Frames have their origin at the object's bottom centre, z up."),
-        "objects": objects, "subtasks": subtasks,
+        "prompt": (
+            f"The robot tidies a cluttered table: it picks up each of the {n} objects ({listed}) in "
+            f"turn and puts it into an open storage box. There are {2 * n} object-centric segments: for "
+            "each object, grasp(object) relative to that object's frame, then place(storage_box) "
+            "relative to the box's frame. Frames have their origin at the object's bottom centre, z up."
+        ),
+        "objects": objects,
+        "subtasks": subtasks,
         "expert": experts,
         "source_demos": [{"variant": demo} for demo in experts],
     }

@@ -21,7 +21,7 @@ class Shape:
     size: tuple[float, ...]
     color: tuple[int, int, int, int] = GREY
 
-    def transformed(self, T: np.ndarray) -> "Shape":
+    def transformed(self, T: np.ndarray) -> Shape:
         return Shape(self.kind, T @ self.T, self.size, self.color)
 
     def mesh(self) -> trimesh.Trimesh:
@@ -36,8 +36,12 @@ class Shape:
     def as_dict(self) -> dict:
         """JSON form read by the envs: SAPIEN pose (p, wxyz) and half sizes; cylinders along local z."""
         q = trimesh.transformations.quaternion_from_matrix(self.T)  # wxyz
-        return {"kind": self.kind, "p": [round(float(x), 6) for x in self.T[:3, 3]],
-                "q": [round(float(x), 8) for x in q], "size": [round(float(x), 6) for x in self.size]}
+        return {
+            "kind": self.kind,
+            "p": [round(float(x), 6) for x in self.T[:3, 3]],
+            "q": [round(float(x), 8) for x in q],
+            "size": [round(float(x), 6) for x in self.size],
+        }
 
 
 def pose(xyz=(0.0, 0.0, 0.0), R: np.ndarray | None = None) -> np.ndarray:

@@ -1,7 +1,8 @@
 """Plot ``scripts/beverage_failures.py`` results side by side: each policy's descent offsets against the
 slot's 3 mm clearance, and its episodes' outcomes (docs/policy.md).
 
-    python scripts/plot_beverage_failures.py A.json B.json --labels "8000 it" "16000 it" --out docs/img/policy/beverage_descent.png
+    python scripts/plot_beverage_failures.py A.json B.json --labels "8000 it" "16000 it" \
+        --out docs/img/policy/beverage_descent.png
 """
 
 from __future__ import annotations
@@ -42,8 +43,13 @@ def main() -> None:
         if offsets:
             left.plot([r["summary"]["descent_median_mm"]] * 2, [i - 0.3, i + 0.3], color="k")
     left.axvline(SLOT_CLEARANCE_MM, color="tab:red", ls="--", label=f"clearance {SLOT_CLEARANCE_MM:.0f} mm")
-    left.set_yticks(range(len(results)), [f"{lab}\n({r['summary']['descended']} of {r['summary']['episodes']} descended)"
-                                          for lab, r in zip(labels, results)])
+    left.set_yticks(
+        range(len(results)),
+        [
+            f"{lab}\n({r['summary']['descended']} of {r['summary']['episodes']} descended)"
+            for lab, r in zip(labels, results)
+        ],
+    )
     left.set_xscale("log")
     left.set_xlabel("can's offset from the slot centre when it comes down (mm, larger axis; bar: median)")
     left.legend(loc="lower right")

@@ -34,8 +34,12 @@ def main(task: str, source: Path, skills: Path, out: Path, demo: int = 0) -> Non
     axes[0].plot(t, [20 * s["gripper_opening"] for s in states], label="pad gap x20 (m)")
     for name in spec.objects:
         axes[1].plot(t, [s[f"{name}_pose"][2] for s in states], label=f"{name} z (m)")
-        axes[1].plot(t, [np.linalg.norm(s["tcp_pose"][:3] - s[f"{name}_pose"][:3]) for s in states], "--",
-                     label=f"tcp-{name} distance (m)")
+        axes[1].plot(
+            t,
+            [np.linalg.norm(s["tcp_pose"][:3] - s[f"{name}_pose"][:3]) for s in states],
+            "--",
+            label=f"tcp-{name} distance (m)",
+        )
     for k, name in enumerate(discriminator_names(spec)):
         axes[2].step(t, flags[:, k] + 1.2 * k, where="post", label=name)
     for ax in axes:
@@ -53,4 +57,10 @@ def main(task: str, source: Path, skills: Path, out: Path, demo: int = 0) -> Non
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], Path(sys.argv[2]), Path(sys.argv[3]), Path(sys.argv[4]), int(sys.argv[5]) if len(sys.argv) > 5 else 0)
+    main(
+        sys.argv[1],
+        Path(sys.argv[2]),
+        Path(sys.argv[3]),
+        Path(sys.argv[4]),
+        int(sys.argv[5]) if len(sys.argv) > 5 else 0,
+    )

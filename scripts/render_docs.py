@@ -30,5 +30,8 @@ if __name__ == "__main__":
     for task in task_names():
         spec = load_spec(task)
         demo = spec.source_demos[0]
-        render(spec.env_id, DOCS / "tasks" / f"{task}.png",
-               {"object_poses": {n: list(p) for n, p in demo.object_poses.items()}})
+        render(
+            spec.env_id,
+            DOCS / "tasks" / f"{task}.png",
+            {"object_poses": {n: list(p) for n, p in demo.object_poses.items()}},
+        )

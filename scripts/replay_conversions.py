@@ -84,17 +84,30 @@ def main() -> None:
                 saved, n = report["saved"], report["replayed"]
                 failed = [e["episode_id"] for e in report["episodes"] if not e["success"]]
             low, high = wilson_interval(saved, n)
-            late = {} if target in ("format 1", "pd_joint_pos") else \
-                {i: steps_to_success_after_end(args.dataset, target, i) for i in failed}
-            rows.append(dict(target=target, saved=saved, episodes=n, rate=saved / n, ci95=[low, high],
-                             failed=failed if target != "format 1" else None, steps_to_success_after_end=late,
-                             wall_s=round(time.perf_counter() - started, 1)))
+            late = (
+                {}
+                if target in ("format 1", "pd_joint_pos")
+                else {i: steps_to_success_after_end(args.dataset, target, i) for i in failed}
+            )
+            rows.append(
+                dict(
+                    target=target,
+                    saved=saved,
+                    episodes=n,
+                    rate=saved / n,
+                    ci95=[low, high],
+                    failed=failed if target != "format 1" else None,
+                    steps_to_success_after_end=late,
+                    wall_s=round(time.perf_counter() - started, 1),
+                )
+            )
             print(json.dumps(rows[-1]), flush=True)
     info = json.loads((args.dataset / "trajectory.json").read_text())
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp_out = args.out.with_name(f".{args.out.name}.tmp")
-    tmp_out.write_text(json.dumps(dict(dataset=str(args.dataset), env_id=info["env_info"]["env_id"], rows=rows),
-                                  indent=1) + "\n")
+    tmp_out.write_text(
+        json.dumps(dict(dataset=str(args.dataset), env_id=info["env_info"]["env_id"], rows=rows), indent=1) + "\n"
+    )
     tmp_out.replace(args.out)
 
 

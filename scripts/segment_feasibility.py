@@ -32,10 +32,24 @@ def feasibility(run: Path) -> pd.DataFrame:
     for k, seen in sorted(selections.items()):
         everyone = set().union(*seen)
         for key in sorted(everyone):
-            rows.append(dict(run=run.name, subtask=k, candidate=key, selections=len(seen),
-                             reachable_pct=100 * sum(key in s for s in seen) / len(seen)))
-        rows.append(dict(run=run.name, subtask=k, candidate="all at once", selections=len(seen),
-                         reachable_pct=100 * sum(s == everyone for s in seen) / len(seen)))
+            rows.append(
+                dict(
+                    run=run.name,
+                    subtask=k,
+                    candidate=key,
+                    selections=len(seen),
+                    reachable_pct=100 * sum(key in s for s in seen) / len(seen),
+                )
+            )
+        rows.append(
+            dict(
+                run=run.name,
+                subtask=k,
+                candidate="all at once",
+                selections=len(seen),
+                reachable_pct=100 * sum(s == everyone for s in seen) / len(seen),
+            )
+        )
     return pd.DataFrame(rows)
 
 

@@ -49,7 +49,11 @@ def keep_renderer():
     import sapien
     import torch
 
-    yield sapien.render.RenderSystem(sapien.Device("cpu")) if not torch.cuda.is_available() else sapien.render.RenderSystem()
+    yield (
+        sapien.render.RenderSystem(sapien.Device("cpu"))
+        if not torch.cuda.is_available()
+        else sapien.render.RenderSystem()
+    )
 
 
 @pytest.fixture
@@ -129,8 +133,23 @@ def ray_cluster():
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=secrets.token_hex(16))
-    started = subprocess.run([ray, "start", "--head", "--port", str(port), "--num-cpus", "2", "--include-dashboard",
-                              "false", "--disable-usage-stats"], capture_output=True, text=True, env=env)
+    started = subprocess.run(
+        [
+            ray,
+            "start",
+            "--head",
+            "--port",
+            str(port),
+            "--num-cpus",
+            "2",
+            "--include-dashboard",
+            "false",
+            "--disable-usage-stats",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     assert started.returncode == 0, started.stderr[-2000:]
     try:
         yield f"127.0.0.1:{port}", env

@@ -27,8 +27,22 @@ SCRIPT = textwrap.dedent(
 
 
 def test_wheel_installs_and_creates_an_env_outside_the_repo(tmp_path):
-    subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "--no-build-isolation",
-                    "-q", "-w", str(tmp_path / "dist")], check=True, capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            str(REPO),
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path / "dist"),
+        ],
+        check=True,
+        capture_output=True,
+    )
     wheel = next((tmp_path / "dist").glob("atg_maniskill-*.whl"))
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
@@ -36,8 +50,11 @@ def test_wheel_installs_and_creates_an_env_outside_the_repo(tmp_path):
     # The fresh venv sees the dependencies (not our editable install: .pth files of an added
     # directory are not processed), and gets the package itself only from the wheel.
     (site / "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site), str(wheel)],
-                   check=True, capture_output=True)
+    subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site), str(wheel)],
+        check=True,
+        capture_output=True,
+    )
     workdir = tmp_path / "elsewhere"
     workdir.mkdir()
     (workdir / "use_env.py").write_text(SCRIPT.format(venv=venv))

@@ -7,11 +7,14 @@ import pytest
 from atg_maniskill.stats import bootstrap_difference_p, fisher_p, rate_text, wilson_interval
 
 
-@pytest.mark.parametrize("k, n, low, high", [
-    (85, 100, 0.76716, 0.90694),  # centre (0.85 + 1.96^2/200) / (1 + 1.96^2/100), half-width as in Wilson (1927)
-    (0, 10, 0.0, 0.27753),  # both ends: 1.96^2/20 / (1 + 1.96^2/10) * 2
-    (10, 10, 0.72247, 1.0),
-])
+@pytest.mark.parametrize(
+    "k, n, low, high",
+    [
+        (85, 100, 0.76716, 0.90694),  # centre (0.85 + 1.96^2/200) / (1 + 1.96^2/100), half-width as in Wilson (1927)
+        (0, 10, 0.0, 0.27753),  # both ends: 1.96^2/20 / (1 + 1.96^2/10) * 2
+        (10, 10, 0.72247, 1.0),
+    ],
+)
 def test_wilson_intervals_match_the_formula_worked_by_hand(k, n, low, high):
     assert wilson_interval(k, n) == pytest.approx((low, high), abs=1e-5)
 

@@ -75,9 +75,10 @@ def _as_pose_array(T: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(T)):
         raise ValueError("pose contains NaN or inf")
     R = T[..., :3, :3]
-    if np.abs(R @ np.swapaxes(R, -1, -2) - np.eye(3)).max() > 1e-6 or np.abs(
-        T[..., 3, :] - [0.0, 0.0, 0.0, 1.0]
-    ).max() > 1e-9:
+    if (
+        np.abs(R @ np.swapaxes(R, -1, -2) - np.eye(3)).max() > 1e-6
+        or np.abs(T[..., 3, :] - [0.0, 0.0, 0.0, 1.0]).max() > 1e-9
+    ):
         raise ValueError("pose is not a rigid transform (rotation not orthonormal or bad last row)")
     return T
 
@@ -187,10 +188,16 @@ def _ik_branches(T: np.ndarray, q6_singular: np.ndarray, tol: float) -> np.ndarr
     x, y = T60[:, None, :3, 0], T60[:, None, :3, 1]  # (N, 1, 3)
     singular = np.abs(s5) < _SINGULAR_EPS
     s5_safe = np.where(singular, 1.0, s5)
-    q6 = np.where(singular, q6_singular[:, None],
-                  np.arctan2((-x[..., 1] * s1 + y[..., 1] * c1) / s5_safe, (x[..., 0] * s1 - y[..., 0] * c1) / s5_safe))
-    T14 = (_rigid_inverse(_dh(q1, d1, 0.0, DH_ALPHA[0])) @ T06[:, None]
-           @ _rigid_inverse(_dh(q5, d5, 0.0, DH_ALPHA[4]) @ _dh(q6, d6, 0.0, DH_ALPHA[5])))  # (N, 4, 4, 4)
+    q6 = np.where(
+        singular,
+        q6_singular[:, None],
+        np.arctan2((-x[..., 1] * s1 + y[..., 1] * c1) / s5_safe, (x[..., 0] * s1 - y[..., 0] * c1) / s5_safe),
+    )
+    T14 = (
+        _rigid_inverse(_dh(q1, d1, 0.0, DH_ALPHA[0]))
+        @ T06[:, None]
+        @ _rigid_inverse(_dh(q5, d5, 0.0, DH_ALPHA[4]) @ _dh(q6, d6, 0.0, DH_ALPHA[5]))
+    )  # (N, 4, 4, 4)
     p13 = T14[..., :3, 3] - d4 * T14[..., :3, 1]
     c3 = (p13[..., 0] ** 2 + p13[..., 1] ** 2 - a2**2 - a3**2) / (2 * a2 * a3)
     ok = np.repeat(ok5 & (np.abs(c3) <= 1.0 + 1e-9), 2, axis=1)  # (N, 8)

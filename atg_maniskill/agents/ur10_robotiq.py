@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import sapien
 import torch
@@ -70,8 +69,13 @@ class UR10Robotiq(BaseAgent):
         arm_pd_joint_delta_pos = PDJointPosControllerConfig(lower=-0.1, upper=0.1, use_delta=True, **arm)
         ee = dict(ee_link=self.ee_link_name, urdf_path=self.urdf_path, **arm)
         arm_pd_ee_pose = PDEEPoseControllerConfig(
-            pos_lower=-2.0, pos_upper=2.0, rot_lower=-np.pi, rot_upper=np.pi,
-            use_delta=False, normalize_action=False, **ee,
+            pos_lower=-2.0,
+            pos_upper=2.0,
+            rot_lower=-np.pi,
+            rot_upper=np.pi,
+            use_delta=False,
+            normalize_action=False,
+            **ee,
         )
         arm_pd_ee_delta_pose = PDEEPoseControllerConfig(
             pos_lower=-0.1, pos_upper=0.1, rot_lower=-0.1, rot_upper=0.1, **ee

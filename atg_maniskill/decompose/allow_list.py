@@ -25,45 +25,196 @@ MAX_LINES = 400
 MAX_EXPONENT = 64
 """A constant exponent above this (``10 ** 10**8``) is refused: it would hang the parent's check."""
 
-NUMPY = frozenset({
-    "np.abs", "np.all", "np.any", "np.arccos", "np.arcsin", "np.arctan", "np.arctan2", "np.argmax",
-    "np.argmin", "np.array", "np.asarray", "np.ceil", "np.clip", "np.concatenate", "np.cos",
-    "np.count_nonzero", "np.cross", "np.cumsum", "np.deg2rad", "np.degrees", "np.diff", "np.dot",
-    "np.e", "np.einsum", "np.exp", "np.floor", "np.hypot", "np.inf", "np.isclose", "np.isfinite",
-    "np.isnan", "np.linalg.det", "np.linalg.inv", "np.linalg.norm", "np.log", "np.logical_and",
-    "np.logical_not", "np.logical_or", "np.matmul", "np.max", "np.maximum", "np.mean", "np.median",
-    "np.min", "np.minimum", "np.ones", "np.pi", "np.prod", "np.rad2deg", "np.radians", "np.round",
-    "np.sign", "np.sin", "np.sort", "np.sqrt", "np.square", "np.stack", "np.std", "np.sum", "np.tan",
-    "np.trace", "np.transpose", "np.vstack", "np.hstack", "np.where", "np.zeros",
-})
+NUMPY = frozenset(
+    {
+        "np.abs",
+        "np.all",
+        "np.any",
+        "np.arccos",
+        "np.arcsin",
+        "np.arctan",
+        "np.arctan2",
+        "np.argmax",
+        "np.argmin",
+        "np.array",
+        "np.asarray",
+        "np.ceil",
+        "np.clip",
+        "np.concatenate",
+        "np.cos",
+        "np.count_nonzero",
+        "np.cross",
+        "np.cumsum",
+        "np.deg2rad",
+        "np.degrees",
+        "np.diff",
+        "np.dot",
+        "np.e",
+        "np.einsum",
+        "np.exp",
+        "np.floor",
+        "np.hypot",
+        "np.inf",
+        "np.isclose",
+        "np.isfinite",
+        "np.isnan",
+        "np.linalg.det",
+        "np.linalg.inv",
+        "np.linalg.norm",
+        "np.log",
+        "np.logical_and",
+        "np.logical_not",
+        "np.logical_or",
+        "np.matmul",
+        "np.max",
+        "np.maximum",
+        "np.mean",
+        "np.median",
+        "np.min",
+        "np.minimum",
+        "np.ones",
+        "np.pi",
+        "np.prod",
+        "np.rad2deg",
+        "np.radians",
+        "np.round",
+        "np.sign",
+        "np.sin",
+        "np.sort",
+        "np.sqrt",
+        "np.square",
+        "np.stack",
+        "np.std",
+        "np.sum",
+        "np.tan",
+        "np.trace",
+        "np.transpose",
+        "np.vstack",
+        "np.hstack",
+        "np.where",
+        "np.zeros",
+    }
+)
 """The NumPy the code may call or read: pure functions and constants, as full dotted paths."""
 
-VALUE_ATTRIBUTES = frozenset({
-    "T", "all", "any", "argmax", "argmin", "astype", "clip", "copy", "dot", "flatten", "get", "item",
-    "items", "keys", "max", "mean", "min", "ndim", "prod", "ravel", "reshape", "round", "shape", "size",
-    "std", "sum", "tolist", "values",
-})
+VALUE_ATTRIBUTES = frozenset(
+    {
+        "T",
+        "all",
+        "any",
+        "argmax",
+        "argmin",
+        "astype",
+        "clip",
+        "copy",
+        "dot",
+        "flatten",
+        "get",
+        "item",
+        "items",
+        "keys",
+        "max",
+        "mean",
+        "min",
+        "ndim",
+        "prod",
+        "ravel",
+        "reshape",
+        "round",
+        "shape",
+        "size",
+        "std",
+        "sum",
+        "tolist",
+        "values",
+    }
+)
 """Attributes allowed on values (arrays, numbers, the state dict): data and pure methods only."""
 
-BUILTINS = ("abs", "all", "any", "bool", "dict", "enumerate", "float", "int", "len", "list", "max", "min",
-            "range", "reversed", "round", "sorted", "sum", "tuple", "zip")
+BUILTINS = (
+    "abs",
+    "all",
+    "any",
+    "bool",
+    "dict",
+    "enumerate",
+    "float",
+    "int",
+    "len",
+    "list",
+    "max",
+    "min",
+    "range",
+    "reversed",
+    "round",
+    "sorted",
+    "sum",
+    "tuple",
+    "zip",
+)
 """The builtins the worker provides; every other builtin name is undefined there."""
 
-STATEMENTS = (ast.FunctionDef, ast.Assign, ast.AugAssign, ast.If, ast.For, ast.While, ast.Return, ast.Expr,
-              ast.Pass, ast.Break, ast.Continue)
-EXPRESSIONS = (ast.BoolOp, ast.BinOp, ast.UnaryOp, ast.Compare, ast.IfExp, ast.Call, ast.Constant, ast.Name,
-               ast.Attribute, ast.Subscript, ast.Slice, ast.Tuple, ast.List, ast.Dict, ast.ListComp,
-               ast.GeneratorExp, ast.comprehension, ast.keyword, ast.arguments, ast.arg, ast.Module)
+STATEMENTS = (
+    ast.FunctionDef,
+    ast.Assign,
+    ast.AugAssign,
+    ast.If,
+    ast.For,
+    ast.While,
+    ast.Return,
+    ast.Expr,
+    ast.Pass,
+    ast.Break,
+    ast.Continue,
+)
+EXPRESSIONS = (
+    ast.BoolOp,
+    ast.BinOp,
+    ast.UnaryOp,
+    ast.Compare,
+    ast.IfExp,
+    ast.Call,
+    ast.Constant,
+    ast.Name,
+    ast.Attribute,
+    ast.Subscript,
+    ast.Slice,
+    ast.Tuple,
+    ast.List,
+    ast.Dict,
+    ast.ListComp,
+    ast.GeneratorExp,
+    ast.comprehension,
+    ast.keyword,
+    ast.arguments,
+    ast.arg,
+    ast.Module,
+)
 CONTEXTS_AND_OPERATORS = (ast.expr_context, ast.boolop, ast.operator, ast.unaryop, ast.cmpop)
 RULES = {
-    ast.Import: "no imports (np is provided)", ast.ImportFrom: "no imports (np is provided)",
-    ast.ClassDef: "no classes", ast.Lambda: "no lambdas", ast.JoinedStr: "no f-strings",
-    ast.FormattedValue: "no f-strings", ast.NamedExpr: "no ':=' assignments", ast.With: "no context managers",
-    ast.Try: "no exception handling", ast.Raise: "no raise", ast.Global: "no global state",
-    ast.Nonlocal: "no nonlocal state", ast.Delete: "no del", ast.Yield: "no generators",
-    ast.YieldFrom: "no generators", ast.AsyncFunctionDef: "no async code", ast.Await: "no async code",
-    ast.Starred: "no * unpacking", ast.Set: "no sets", ast.SetComp: "no set comprehensions",
-    ast.DictComp: "no dict comprehensions", ast.AnnAssign: "no annotations", ast.Assert: "no assert",
+    ast.Import: "no imports (np is provided)",
+    ast.ImportFrom: "no imports (np is provided)",
+    ast.ClassDef: "no classes",
+    ast.Lambda: "no lambdas",
+    ast.JoinedStr: "no f-strings",
+    ast.FormattedValue: "no f-strings",
+    ast.NamedExpr: "no ':=' assignments",
+    ast.With: "no context managers",
+    ast.Try: "no exception handling",
+    ast.Raise: "no raise",
+    ast.Global: "no global state",
+    ast.Nonlocal: "no nonlocal state",
+    ast.Delete: "no del",
+    ast.Yield: "no generators",
+    ast.YieldFrom: "no generators",
+    ast.AsyncFunctionDef: "no async code",
+    ast.Await: "no async code",
+    ast.Starred: "no * unpacking",
+    ast.Set: "no sets",
+    ast.SetComp: "no set comprehensions",
+    ast.DictComp: "no dict comprehensions",
+    ast.AnnAssign: "no annotations",
+    ast.Assert: "no assert",
 }
 
 
@@ -104,7 +255,12 @@ def _check_top_level(tree: ast.Module) -> set[str]:
     """Functions and literal constants only; returns the names they define."""
     names: set[str] = set()
     for i, node in enumerate(tree.body):
-        if isinstance(node, ast.Expr) and i == 0 and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str):
+        if (
+            isinstance(node, ast.Expr)
+            and i == 0
+            and isinstance(node.value, ast.Constant)
+            and isinstance(node.value.value, str)
+        ):
             continue  # the module docstring
         if type(node) in RULES:
             _fail(node, RULES[type(node)])
@@ -196,8 +352,12 @@ class _FunctionChecker(ast.NodeVisitor):
 
     def visit_BinOp(self, node: ast.BinOp) -> None:
         exponent = node.right
-        if (isinstance(node.op, ast.Pow) and isinstance(exponent, ast.Constant)
-                and isinstance(exponent.value, (int, float)) and abs(exponent.value) > MAX_EXPONENT):
+        if (
+            isinstance(node.op, ast.Pow)
+            and isinstance(exponent, ast.Constant)
+            and isinstance(exponent.value, (int, float))
+            and abs(exponent.value) > MAX_EXPONENT
+        ):
             _fail(node, "exponent too large")
         self.generic_visit(node)
 

@@ -44,27 +44,33 @@ def segment(flags: np.ndarray, states: list[dict], spec: TaskSpec, demo: int) ->
     ends = subtask_ends(flags)
     for k, sub in enumerate(spec.subtasks):
         if ends[k] < 0:
-            raise ValidationError(f"demo {demo}: subtask {k} ({sub.name}) never fires"
-                                  + (f" after subtask {k - 1} ended at step {ends[k - 1]}" if k else ""))
+            raise ValidationError(
+                f"demo {demo}: subtask {k} ({sub.name}) never fires"
+                + (f" after subtask {k - 1} ended at step {ends[k - 1]}" if k else "")
+            )
     starts, prev = [], 0
     for k, sub in enumerate(spec.subtasks):
         ref = f"{sub.object}_pose"
-        dist = np.array([np.linalg.norm(s["tcp_pose"][:3] - s[ref][:3]) for s in states[prev:ends[k] + 1]])
+        dist = np.array([np.linalg.norm(s["tcp_pose"][:3] - s[ref][:3]) for s in states[prev : ends[k] + 1]])
         outside = np.flatnonzero(dist > dist[-1] + APPROACH_MARGIN)
         starts.append(prev + (int(outside[-1]) + 1 if len(outside) else 0))
         prev = ends[k] + 1
     for k in range(len(ends) - 1):
-        held = flags[ends[k]:starts[k + 1], k]
+        held = flags[ends[k] : starts[k + 1], k]
         # a flicker of a step or two (contact jitter as an object settles) is not a lapse
-        lapses = [i for i in range(len(held) - MAX_FLICKER) if not held[i:i + MAX_FLICKER + 1].any()]
+        lapses = [i for i in range(len(held) - MAX_FLICKER) if not held[i : i + MAX_FLICKER + 1].any()]
         if lapses:
-            raise ValidationError(f"demo {demo}: subtask {k} ({spec.subtasks[k].name}) fires at step {ends[k]} but "
-                                  f"is false again from step {ends[k] + lapses[0]}, before subtask {k + 1} starts "
-                                  f"(step {starts[k + 1]})")
+            raise ValidationError(
+                f"demo {demo}: subtask {k} ({spec.subtasks[k].name}) fires at step {ends[k]} but "
+                f"is false again from step {ends[k] + lapses[0]}, before subtask {k + 1} starts "
+                f"(step {starts[k + 1]})"
+            )
     return Segmentation(ends, starts)
 
 
-def build_library(spec: TaskSpec, demos_arrays: list[dict], segmentations: list[Segmentation]) -> tuple[list[dict], dict]:
+def build_library(
+    spec: TaskSpec, demos_arrays: list[dict], segmentations: list[Segmentation]
+) -> tuple[list[dict], dict]:
     """Skill entries (json-able) and their arrays (name -> array) for ``library.json`` / ``library.npz``."""
     entries, arrays = [], {}
     for i, (ep, seg) in enumerate(zip(demos_arrays, segmentations)):
@@ -72,15 +78,26 @@ def build_library(spec: TaskSpec, demos_arrays: list[dict], segmentations: list[
             start, end = seg.starts[k], seg.ends[k]
             # object pose observed when the skill starts (state before action `start`)
             T_W_O = pose_to_matrix(ep["object_poses"][sub.object][start])
-            T_W_E = np.stack([pose_to_matrix(p) for p in ep["tcp_cmd"][start:end + 1]])
+            T_W_E = np.stack([pose_to_matrix(p) for p in ep["tcp_cmd"][start : end + 1]])
             T_O_E = np.linalg.inv(T_W_O) @ T_W_E
             key = f"demo{i}_sub{k}"
             arrays[f"{key}_T_O_E"] = T_O_E
-            arrays[f"{key}_gripper"] = ep["gripper_cmd"][start:end + 1]
+            arrays[f"{key}_gripper"] = ep["gripper_cmd"][start : end + 1]
             arrays[f"{key}_T_W_O"] = T_W_O
-            entries.append(dict(demo=i, subtask=k, name=sub.name, object=sub.object, start=start, end=end,
-                                steps=end - start + 1, arrays=key,
-                                initiation=T_O_E[0].round(6).tolist(), termination=T_O_E[-1].round(6).tolist()))
+            entries.append(
+                dict(
+                    demo=i,
+                    subtask=k,
+                    name=sub.name,
+                    object=sub.object,
+                    start=start,
+                    end=end,
+                    steps=end - start + 1,
+                    arrays=key,
+                    initiation=T_O_E[0].round(6).tolist(),
+                    termination=T_O_E[-1].round(6).tolist(),
+                )
+            )
     return entries, arrays
 
 
@@ -100,8 +117,17 @@ def build_source_demos(spec: TaskSpec, demos_arrays: list[dict], segmentations: 
     return arrays
 
 
-def write_skills(out: Path, *, prompt: str, code: str, segmentation: dict, entries: list[dict],
-                 arrays: dict, source_arrays: dict, backend: str) -> None:
+def write_skills(
+    out: Path,
+    *,
+    prompt: str,
+    code: str,
+    segmentation: dict,
+    entries: list[dict],
+    arrays: dict,
+    source_arrays: dict,
+    backend: str,
+) -> None:
     """All outputs of `atg decompose`, each written to a temporary name and renamed."""
     out.mkdir(parents=True, exist_ok=True)
 

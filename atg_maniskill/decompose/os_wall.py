@@ -44,7 +44,9 @@ def bwrap_path() -> str:
     """The ``bwrap`` executable; ``WallUnavailable`` if there is none."""
     found = shutil.which("bwrap")
     if found is None:
-        raise WallUnavailable(f"the sandbox for generated code needs bubblewrap, which is not installed; {INSTALL_HINT}")
+        raise WallUnavailable(
+            f"the sandbox for generated code needs bubblewrap, which is not installed; {INSTALL_HINT}"
+        )
     return found
 
 
@@ -82,22 +84,60 @@ def _read_only_tree() -> list[str]:
 def walled_command(worker_file: Path, worker_args: list[str]) -> list[str]:
     """The command line that runs ``python -I worker_file worker_args`` inside the wall."""
     python = str(Path(sys.executable).absolute())
-    args = [bwrap_path(), *_read_only_tree(),
-            "--ro-bind", str(Path(worker_file).resolve()), WORKER_PATH,
-            "--proc", "/proc", "--dev", "/dev",
-            "--size", str(TMP_BYTES), "--perms", "1777", "--tmpfs", "/tmp", "--chdir", "/tmp",
-            "--unshare-ipc", "--unshare-pid", "--unshare-net", "--unshare-uts", "--unshare-cgroup-try",
-            "--die-with-parent", "--new-session", "--clearenv",
-            "--setenv", "OPENBLAS_NUM_THREADS", "1", "--setenv", "OMP_NUM_THREADS", "1",
-            "--setenv", "MKL_NUM_THREADS", "1"]
+    args = [
+        bwrap_path(),
+        *_read_only_tree(),
+        "--ro-bind",
+        str(Path(worker_file).resolve()),
+        WORKER_PATH,
+        "--proc",
+        "/proc",
+        "--dev",
+        "/dev",
+        "--size",
+        str(TMP_BYTES),
+        "--perms",
+        "1777",
+        "--tmpfs",
+        "/tmp",
+        "--chdir",
+        "/tmp",
+        "--unshare-ipc",
+        "--unshare-pid",
+        "--unshare-net",
+        "--unshare-uts",
+        "--unshare-cgroup-try",
+        "--die-with-parent",
+        "--new-session",
+        "--clearenv",
+        "--setenv",
+        "OPENBLAS_NUM_THREADS",
+        "1",
+        "--setenv",
+        "OMP_NUM_THREADS",
+        "1",
+        "--setenv",
+        "MKL_NUM_THREADS",
+        "1",
+    ]
     inner = [python, "-I", WORKER_PATH, *worker_args]
     if os.geteuid() == 0:
         setpriv = shutil.which("setpriv")
         if setpriv is None:
-            raise WallUnavailable("the sandbox runs as root and needs util-linux's setpriv to drop to nobody; "
-                                  "install util-linux")
-        inner = [setpriv, f"--reuid={NOBODY}", f"--regid={NOBODY}", "--clear-groups", "--inh-caps=-all",
-                 "--bounding-set=-all", "--no-new-privs", "--", *inner]
+            raise WallUnavailable(
+                "the sandbox runs as root and needs util-linux's setpriv to drop to nobody; install util-linux"
+            )
+        inner = [
+            setpriv,
+            f"--reuid={NOBODY}",
+            f"--regid={NOBODY}",
+            "--clear-groups",
+            "--inh-caps=-all",
+            "--bounding-set=-all",
+            "--no-new-privs",
+            "--",
+            *inner,
+        ]
     else:
         args += ["--unshare-user", "--uid", str(NOBODY), "--gid", str(NOBODY), "--cap-drop", "ALL"]
     return [*args, "--", *inner]

@@ -7,8 +7,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from atg_maniskill.decompose.library import (ValidationError, build_library, build_source_demos, segment,
-                                             write_skills)
+from atg_maniskill.decompose.library import ValidationError, build_library, build_source_demos, segment, write_skills
 from atg_maniskill.decompose.sandbox import Sandbox, SandboxError
 from atg_maniskill.decompose.synth import load_demo_states, synthesize
 from atg_maniskill.decompose.vlm import VLMError, ask_vlm, build_prompt, pose_arrays
@@ -53,8 +52,15 @@ def decompose(spec: TaskSpec, source: Path, out: Path, backend: str = "synth", v
         if vlm is None:
             raise ValueError("the vlm backend needs --vlm-url and --vlm-model")
         try:
-            code = ask_vlm(prompt, source / "scene.png", pose_arrays(demos, spec), vlm.url, vlm.model,
-                           os.environ.get("ATG_VLM_API_KEY"), vlm.timeout_s)
+            code = ask_vlm(
+                prompt,
+                source / "scene.png",
+                pose_arrays(demos, spec),
+                vlm.url,
+                vlm.model,
+                os.environ.get("ATG_VLM_API_KEY"),
+                vlm.timeout_s,
+            )
             segmentations = segment_demos(code, spec, demos)
         except (VLMError, SandboxError, ValidationError) as e:
             if not vlm.fallback:
@@ -71,9 +77,23 @@ def decompose(spec: TaskSpec, source: Path, out: Path, backend: str = "synth", v
         except (SandboxError, ValidationError) as e:
             raise DecompositionError(f"synth: {e}") from None
     entries, lib_arrays = build_library(spec, arrays, segmentations)
-    segmentation = [dict(demo=i, subtask_ends=s.ends, object_centric_starts=s.starts,
-                         free_space=[[(s.ends[k - 1] + 1) if k else 0, s.starts[k] - 1] for k in range(len(s.ends))])
-                    for i, s in enumerate(segmentations)]
-    write_skills(out, prompt=prompt, code=code, segmentation=segmentation, entries=entries, arrays=lib_arrays,
-                 source_arrays=build_source_demos(spec, arrays, segmentations), backend=used)
+    segmentation = [
+        dict(
+            demo=i,
+            subtask_ends=s.ends,
+            object_centric_starts=s.starts,
+            free_space=[[(s.ends[k - 1] + 1) if k else 0, s.starts[k] - 1] for k in range(len(s.ends))],
+        )
+        for i, s in enumerate(segmentations)
+    ]
+    write_skills(
+        out,
+        prompt=prompt,
+        code=code,
+        segmentation=segmentation,
+        entries=entries,
+        arrays=lib_arrays,
+        source_arrays=build_source_demos(spec, arrays, segmentations),
+        backend=used,
+    )
     return dict(backend=used, note=note, demos=len(demos), skills=len(entries), segmentation=segmentation)

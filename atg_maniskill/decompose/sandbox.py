@@ -42,17 +42,21 @@ class Sandbox:
         self.functions = list(functions)
         self.timeout_s = WATCHDOG_S
         try:
-            command = walled_command(Path(__file__).with_name("sandbox_worker.py"),
-                                     [str(MEMORY_LIMIT_BYTES), ",".join(BUILTINS), str(call_timeout_s)])
+            command = walled_command(
+                Path(__file__).with_name("sandbox_worker.py"),
+                [str(MEMORY_LIMIT_BYTES), ",".join(BUILTINS), str(call_timeout_s)],
+            )
         except WallUnavailable as e:
             raise SandboxError(f"refusing to run generated code: {e}") from None
-        self._proc = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                      stderr=subprocess.PIPE, text=True)
+        self._proc = subprocess.Popen(
+            command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
         reply = self._ask({"code": code, "functions": self.functions})
         if "refused" in reply or "error" in reply:
             self.close()
-            raise SandboxError(f"refusing to run generated code: {reply['refused']}" if "refused" in reply
-                               else reply["error"])
+            raise SandboxError(
+                f"refusing to run generated code: {reply['refused']}" if "refused" in reply else reply["error"]
+            )
 
     def _ask(self, message: dict) -> dict:
         try:
@@ -103,7 +107,7 @@ class Sandbox:
             self._proc.kill()
         self._proc.wait()
 
-    def __enter__(self) -> "Sandbox":
+    def __enter__(self) -> Sandbox:
         return self
 
     def __exit__(self, *exc) -> None:

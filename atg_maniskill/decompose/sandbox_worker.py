@@ -27,21 +27,93 @@ import numpy as np
 # glibc falls back to clone, where the flag can be read (clone3 passes its flags in memory).
 DENIED = {
     "x86_64": dict(
-        socket=41, connect=42, accept=43, bind=49, listen=50, socketpair=53, fork=57, vfork=58, execve=59,
-        ptrace=101, setuid=105, setgid=106, setreuid=113, setregid=114, setgroups=116, setresuid=117,
-        setresgid=119, setfsuid=122, setfsgid=123, pivot_root=155, chroot=161, mount=165, umount2=166,
-        swapon=167, reboot=169, init_module=175, kexec_load=246, add_key=248, request_key=249, keyctl=250,
-        unshare=272, perf_event_open=298, name_to_handle_at=303, open_by_handle_at=304, setns=308,
-        process_vm_readv=310, process_vm_writev=311, finit_module=313, bpf=321, execveat=322,
-        userfaultfd=323, io_uring_setup=425, accept4=288),
+        socket=41,
+        connect=42,
+        accept=43,
+        bind=49,
+        listen=50,
+        socketpair=53,
+        fork=57,
+        vfork=58,
+        execve=59,
+        ptrace=101,
+        setuid=105,
+        setgid=106,
+        setreuid=113,
+        setregid=114,
+        setgroups=116,
+        setresuid=117,
+        setresgid=119,
+        setfsuid=122,
+        setfsgid=123,
+        pivot_root=155,
+        chroot=161,
+        mount=165,
+        umount2=166,
+        swapon=167,
+        reboot=169,
+        init_module=175,
+        kexec_load=246,
+        add_key=248,
+        request_key=249,
+        keyctl=250,
+        unshare=272,
+        perf_event_open=298,
+        name_to_handle_at=303,
+        open_by_handle_at=304,
+        setns=308,
+        process_vm_readv=310,
+        process_vm_writev=311,
+        finit_module=313,
+        bpf=321,
+        execveat=322,
+        userfaultfd=323,
+        io_uring_setup=425,
+        accept4=288,
+    ),
     "aarch64": dict(
-        socket=198, connect=203, accept=202, bind=200, listen=201, socketpair=199, execve=221, ptrace=117,
-        setuid=146, setgid=144, setreuid=145, setregid=143, setgroups=159, setresuid=147, setresgid=149,
-        setfsuid=151, setfsgid=152, pivot_root=41, chroot=51, mount=40, umount2=39, swapon=224, reboot=142,
-        init_module=105, kexec_load=104, add_key=217, request_key=218, keyctl=219, unshare=97,
-        perf_event_open=241, name_to_handle_at=264, open_by_handle_at=265, setns=268, process_vm_readv=270,
-        process_vm_writev=271, finit_module=273, bpf=280, execveat=281, userfaultfd=282,
-        io_uring_setup=425, accept4=242),
+        socket=198,
+        connect=203,
+        accept=202,
+        bind=200,
+        listen=201,
+        socketpair=199,
+        execve=221,
+        ptrace=117,
+        setuid=146,
+        setgid=144,
+        setreuid=145,
+        setregid=143,
+        setgroups=159,
+        setresuid=147,
+        setresgid=149,
+        setfsuid=151,
+        setfsgid=152,
+        pivot_root=41,
+        chroot=51,
+        mount=40,
+        umount2=39,
+        swapon=224,
+        reboot=142,
+        init_module=105,
+        kexec_load=104,
+        add_key=217,
+        request_key=218,
+        keyctl=219,
+        unshare=97,
+        perf_event_open=241,
+        name_to_handle_at=264,
+        open_by_handle_at=265,
+        setns=268,
+        process_vm_readv=270,
+        process_vm_writev=271,
+        finit_module=273,
+        bpf=280,
+        execveat=281,
+        userfaultfd=282,
+        io_uring_setup=425,
+        accept4=242,
+    ),
 }
 CLONE = {"x86_64": 56, "aarch64": 220}
 CLONE3 = 435
@@ -68,16 +140,25 @@ def _alarm(signum, frame):
 def seccomp_program(arch: str) -> list[tuple[int, int, int, int]]:
     """The filter as (code, jt, jf, k) instructions: wrong architecture kills, denied calls fail."""
     deny = RET_ERRNO | errno.EPERM
-    program = [(LD_ABS_W, 0, 0, 4), (JEQ_K, 1, 0, AUDIT_ARCH[arch]), (RET_K, 0, 0, RET_KILL_PROCESS),
-               (LD_ABS_W, 0, 0, 0)]
+    program = [
+        (LD_ABS_W, 0, 0, 4),
+        (JEQ_K, 1, 0, AUDIT_ARCH[arch]),
+        (RET_K, 0, 0, RET_KILL_PROCESS),
+        (LD_ABS_W, 0, 0, 0),
+    ]
     if arch == "x86_64":  # the x32 ABI reaches the same calls under other numbers
         program += [(JGE_K, 0, 1, X32_SYSCALL_BIT), (RET_K, 0, 0, deny)]
     for number in sorted(DENIED[arch].values()):
         program += [(JEQ_K, 0, 1, number), (RET_K, 0, 0, deny)]
     program += [(JEQ_K, 0, 1, CLONE3), (RET_K, 0, 0, RET_ERRNO | errno.ENOSYS)]
     # clone: load the low word of its flags (args[0], offset 16) and allow it only for a thread
-    program += [(JEQ_K, 0, 3, CLONE[arch]), (LD_ABS_W, 0, 0, 16), (JSET_K, 1, 0, CLONE_THREAD),
-                (RET_K, 0, 0, deny), (RET_K, 0, 0, RET_ALLOW)]
+    program += [
+        (JEQ_K, 0, 3, CLONE[arch]),
+        (LD_ABS_W, 0, 0, 16),
+        (JSET_K, 1, 0, CLONE_THREAD),
+        (RET_K, 0, 0, deny),
+        (RET_K, 0, 0, RET_ALLOW),
+    ]
     return program
 
 

@@ -18,12 +18,17 @@ import numpy as np
 PARTICLE = re.compile(r"particle_(\d+)$")
 
 
-def step_state(t: int, tcp_pose: np.ndarray, gripper: float, qpos: np.ndarray,
-               bodies: dict[str, np.ndarray], objects: list[str]) -> dict[str, np.ndarray]:
+def step_state(
+    t: int, tcp_pose: np.ndarray, gripper: float, qpos: np.ndarray, bodies: dict[str, np.ndarray], objects: list[str]
+) -> dict[str, np.ndarray]:
     """The state after action ``t``: the tcp pose, the gripper command of step t, the robot's qpos
     (8,) and the simulator states (13,) of the bodies (objects and particles) after the action."""
-    s = {"t": np.array(float(t)), "tcp_pose": np.asarray(tcp_pose), "gripper": np.array(gripper),
-         "gripper_opening": np.array(qpos[-2:].sum())}
+    s = {
+        "t": np.array(float(t)),
+        "tcp_pose": np.asarray(tcp_pose),
+        "gripper": np.array(gripper),
+        "gripper_opening": np.array(qpos[-2:].sum()),
+    }
     for n in objects:
         s[f"{n}_pose"] = bodies[n][:7]
         s[f"{n}_vel"] = bodies[n][7:10]
@@ -38,9 +43,17 @@ def demo_states(arrays: dict, body_states: dict[str, np.ndarray]) -> list[dict[s
     """States after each action of one demo: ``read_dataset(..., body_states=True)`` arrays
     (body states: p, q, linear and angular velocity: (T+1, 13)) -> a list of T dicts."""
     objects = list(arrays["object_poses"])
-    return [step_state(t, arrays["tcp_pose"][t + 1], arrays["gripper_cmd"][t], arrays["qpos"][t + 1],
-                       {n: b[t + 1] for n, b in body_states.items()}, objects)
-            for t in range(len(arrays["actions"]))]
+    return [
+        step_state(
+            t,
+            arrays["tcp_pose"][t + 1],
+            arrays["gripper_cmd"][t],
+            arrays["qpos"][t + 1],
+            {n: b[t + 1] for n, b in body_states.items()},
+            objects,
+        )
+        for t in range(len(arrays["actions"]))
+    ]
 
 
 def recording_states(rec, objects: list[str], start: int, stop: int) -> list[dict[str, np.ndarray]]:

@@ -72,8 +72,11 @@ def _close_step(states: list[dict], after: int) -> int | None:
 
 def synthesize(spec: TaskSpec, demos: list[list[dict]]) -> str:
     """Python source with one ``subtask_<k>_<name>(state) -> bool`` per subtask."""
-    out = [f'"""Subtask discriminators for {spec.name}, written by `atg decompose --backend synth` from '
-           f'{len(demos)} source demos.\n\n{_state_doc()}"""\n', HELPERS]
+    out = [
+        f'"""Subtask discriminators for {spec.name}, written by `atg decompose --backend synth` from '
+        f'{len(demos)} source demos.\n\n{_state_doc()}"""\n',
+        HELPERS,
+    ]
     cursor = [0] * len(demos)  # per demo: where the previous subtask's evidence was found
     carried: str | None = None
     for k, sub in enumerate(spec.subtasks):
@@ -85,13 +88,15 @@ def synthesize(spec: TaskSpec, demos: list[list[dict]]) -> str:
             for i, d in enumerate(demos):
                 close = _close_step(d, cursor[i]) or cursor[i]
                 release = _release_steps(d, close) or len(d) - 1
-                z = np.array([s[f"{sub.object}_pose"][2] for s in d[close:release + 1]])
+                z = np.array([s[f"{sub.object}_pose"][2] for s in d[close : release + 1]])
                 lifts.append(z.max() - rest)
                 cursor[i] = close
             lift = float(np.clip(0.1 * min(lifts), 0.005, 0.02))
-            body = (f'    """grasp({ref}): the gripper is closed and the {ref} has risen {lift * 100:.1f} cm above its\n'
-                    f'    resting height ({rest:.3f} m; 10 % of the smallest lift in the demos)."""\n'
-                    f'    return bool(state["gripper"] <= {CLOSED} and {obj}[2] > {_fmt(rest + lift)})\n')
+            body = (
+                f'    """grasp({ref}): the gripper is closed and the {ref} has risen {lift * 100:.1f} cm above its\n'
+                f'    resting height ({rest:.3f} m; 10 % of the smallest lift in the demos)."""\n'
+                f'    return bool(state["gripper"] <= {CLOSED} and {obj}[2] > {_fmt(rest + lift)})\n'
+            )
             carried = sub.object
         elif sub.kind in ("place", "hang"):
             if carried is None:
@@ -104,7 +109,9 @@ def synthesize(spec: TaskSpec, demos: list[list[dict]]) -> str:
                 # where the object went after the fingers let go: until the next grasp (or 2 s, or the end)
                 stop = min(_close_step(d, release) or len(d), release + 40, len(d))
                 locals_ += [_local(s[f"{ref}_pose"], s[f"{carried}_pose"][:3]) for s in d[release:stop]]
-                grips.append(float(np.median([s["gripper_opening"] for s in d[max(cursor[i], release - 10):release]])))
+                grips.append(
+                    float(np.median([s["gripper_opening"] for s in d[max(cursor[i], release - 10) : release]]))
+                )
                 spins.append(float(d[-1][f"{carried}_angvel"]))
                 cursor[i] = release
             lo = np.min(locals_, axis=0) - [0.02, 0.02, 0.015]
@@ -115,12 +122,14 @@ def synthesize(spec: TaskSpec, demos: list[list[dict]]) -> str:
             # a dropped object bounces and a hanging one swings: its spin must settle too
             spin = np.clip(2 * max(spins) + 0.05, 0.1, 0.3) if sub.kind == "hang" else 0.5
             still += f' and state["{carried}_angvel"] < {_fmt(spin)}'
-            body = (f'    """{sub.kind}({ref}): the {carried} is where the demos let go of it in the {ref}\'s frame,\n'
-                    f'    the fingers have opened past their grip on it ({max(grips) * 1000:.0f} mm) and it is still."""\n'
-                    f'    local = in_frame(state["{ref}_pose"], state["{carried}_pose"][:3])\n'
-                    f'    inside = bool(np.all(local >= {_vec(lo)}) and np.all(local <= {_vec(hi)}))\n'
-                    f'    released = bool(state["gripper"] > {CLOSED} and state["gripper_opening"] > {_fmt(opening)})\n'
-                    f'    return inside and released and bool({still})\n')
+            body = (
+                f'    """{sub.kind}({ref}): the {carried} is where the demos let go of it in the {ref}\'s frame,\n'
+                f'    the fingers have opened past their grip on it ({max(grips) * 1000:.0f} mm) and it is still."""\n'
+                f'    local = in_frame(state["{ref}_pose"], state["{carried}_pose"][:3])\n'
+                f"    inside = bool(np.all(local >= {_vec(lo)}) and np.all(local <= {_vec(hi)}))\n"
+                f'    released = bool(state["gripper"] > {CLOSED} and state["gripper_opening"] > {_fmt(opening)})\n'
+                f"    return inside and released and bool({still})\n"
+            )
             carried = None
         elif sub.kind == "press":
             lows, radial = [], []
@@ -129,10 +138,12 @@ def synthesize(spec: TaskSpec, demos: list[list[dict]]) -> str:
                 lows.append(local[:, 2].min())
                 radial.append(np.linalg.norm(local[np.argmin(local[:, 2]), :2]))
             z_press = max(lows) + 0.001
-            body = (f'    """press({ref}): the tcp is over the {ref}\'s axis (within 2 cm) and as low in its frame as\n'
-                    f'    the demos pushed ({z_press * 1000:.1f} mm)."""\n'
-                    f'    local = in_frame(state["{ref}_pose"], state["tcp_pose"][:3])\n'
-                    f'    return bool(local[2] <= {_fmt(z_press)} and np.linalg.norm(local[:2]) < 0.02)\n')
+            body = (
+                f'    """press({ref}): the tcp is over the {ref}\'s axis (within 2 cm) and as low in its frame as\n'
+                f'    the demos pushed ({z_press * 1000:.1f} mm)."""\n'
+                f'    local = in_frame(state["{ref}_pose"], state["tcp_pose"][:3])\n'
+                f"    return bool(local[2] <= {_fmt(z_press)} and np.linalg.norm(local[:2]) < 0.02)\n"
+            )
         elif sub.kind == "pour":
             if sub.threshold is None:
                 raise ValueError(f"{spec.name}: pour subtask {sub.name!r} needs a threshold (fraction) in the spec")
@@ -145,13 +156,17 @@ def synthesize(spec: TaskSpec, demos: list[list[dict]]) -> str:
             local = np.concatenate(ends)
             radius = float(np.percentile(np.linalg.norm(local[:, :2], axis=1), 95)) + 0.003
             top = float(local[:, 2].max()) + 0.01
-            body = (f'    """pour({ref}): at least {sub.threshold:.0%} of the particles are inside the {ref}: within\n'
-                    f'    {radius * 100:.1f} cm of its axis and {top * 100:.1f} cm of its base, where the demos\' tea ended."""\n'
-                    f'    inside = 0\n'
-                    f'    for particle in state["particles"]:\n'
-                    f'        local = in_frame(state["{ref}_pose"], particle)\n'
-                    f'        inside += int(np.linalg.norm(local[:2]) <= {_fmt(radius)} and -0.005 <= local[2] <= {_fmt(top)})\n'
-                    f'    return inside >= {sub.threshold} * len(state["particles"])\n')
+            body = (
+                f'    """pour({ref}): at least {sub.threshold:.0%} of the particles are inside the {ref}: within\n'
+                f"    {radius * 100:.1f} cm of its axis and {top * 100:.1f} cm of its base, "
+                f'where the demos\' tea ended."""\n'
+                f"    inside = 0\n"
+                f'    for particle in state["particles"]:\n'
+                f'        local = in_frame(state["{ref}_pose"], particle)\n'
+                f"        inside += int(np.linalg.norm(local[:2]) <= {_fmt(radius)} "
+                f"and -0.005 <= local[2] <= {_fmt(top)})\n"
+                f'    return inside >= {sub.threshold} * len(state["particles"])\n'
+            )
         else:
             raise ValueError(f"{spec.name}: no synthesis rule for subtask kind {sub.kind!r}")
         out.append(f"\ndef {name}(state):\n{body}")

@@ -19,8 +19,10 @@ import numpy as np
 from atg_maniskill.decompose.state import __doc__ as STATE_DOC
 from atg_maniskill.envs.spec import TaskSpec
 
-SYSTEM = ("You write Python subtask discriminator functions for robot demonstrations. Reply with one "
-          "```python code block and nothing else that matters.")
+SYSTEM = (
+    "You write Python subtask discriminator functions for robot demonstrations. Reply with one "
+    "```python code block and nothing else that matters."
+)
 POSE_STRIDE = 5
 """Every 5th step (4 Hz) of the pose arrays goes into the request, to keep it small."""
 MAX_REPLY_BYTES = 8 * 2**20
@@ -67,9 +69,12 @@ def pose_arrays(demos: list[list[dict]], spec: TaskSpec) -> str:
     out = []
     for i, d in enumerate(demos):
         steps = d[::POSE_STRIDE]
-        entry = {"demo": i, "steps": [int(s["t"]) for s in steps],
-                 "tcp_pose": np.round([s["tcp_pose"] for s in steps], 3).tolist(),
-                 "gripper": np.round([float(s["gripper"]) for s in steps], 2).tolist()}
+        entry = {
+            "demo": i,
+            "steps": [int(s["t"]) for s in steps],
+            "tcp_pose": np.round([s["tcp_pose"] for s in steps], 3).tolist(),
+            "gripper": np.round([float(s["gripper"]) for s in steps], 2).tolist(),
+        }
         for name in spec.objects:
             entry[f"{name}_pose"] = np.round([s[f"{name}_pose"] for s in steps], 3).tolist()
         out.append(entry)
@@ -83,29 +88,39 @@ def extract_code(reply: str) -> str:
     return max(blocks, key=len)
 
 
-def ask_vlm(prompt: str, image: Path, poses_json: str, url: str, model: str, api_key: str | None,
-            timeout_s: float) -> str:
+def ask_vlm(
+    prompt: str, image: Path, poses_json: str, url: str, model: str, api_key: str | None, timeout_s: float
+) -> str:
     """The code of the endpoint's reply; raises ``VLMError`` with the reason.
 
     ``timeout_s`` is one deadline for the whole exchange, however slowly the server sends. Only
     method-preserving redirects (307/308) to the same origin are followed, so the key never goes
     to another host; replies over ``MAX_REPLY_BYTES`` are refused unread."""
     image_b64 = base64.b64encode(Path(image).read_bytes()).decode()
-    body = {"model": model, "temperature": 0, "messages": [
-        {"role": "system", "content": SYSTEM},
-        {"role": "user", "content": [
-            {"type": "text", "text": prompt + "\nPose arrays:\n" + poses_json},
-            {"type": "image_url", "image_url": {"url": f"data:image/png;base64,{image_b64}"}},
-        ]},
-    ]}
+    body = {
+        "model": model,
+        "temperature": 0,
+        "messages": [
+            {"role": "system", "content": SYSTEM},
+            {
+                "role": "user",
+                "content": [
+                    {"type": "text", "text": prompt + "\nPose arrays:\n" + poses_json},
+                    {"type": "image_url", "image_url": {"url": f"data:image/png;base64,{image_b64}"}},
+                ],
+            },
+        ],
+    }
     headers = {"Content-Type": "application/json", **({"Authorization": f"Bearer {api_key}"} if api_key else {})}
     deadline = time.monotonic() + timeout_s
     try:
         raw = _post(url.rstrip("/") + "/chat/completions", json.dumps(body).encode(), headers, deadline)
-    except (TimeoutError, socket.timeout):
+    except TimeoutError:
         raise VLMError(f"no reply from {url} within {timeout_s:.0f} s") from None
     except http.client.IncompleteRead as e:
-        raise VLMError(f"{url} sent a reply cut short ({len(e.partial)} bytes of {len(e.partial) + (e.expected or 0)})") from None
+        raise VLMError(
+            f"{url} sent a reply cut short ({len(e.partial)} bytes of {len(e.partial) + (e.expected or 0)})"
+        ) from None
     except (http.client.HTTPException, OSError) as e:
         raise VLMError(f"cannot reach {url} ({type(e).__name__}: {e})") from None
     try:
@@ -133,8 +148,10 @@ def _post(url: str, data: bytes, headers: dict[str, str], deadline: float) -> by
         here = (parts.scheme, parts.hostname, parts.port)
         origin = origin or here
         if here != origin:
-            raise VLMError(f"the endpoint redirected to another origin ({parts.scheme}://{parts.netloc}); "
-                           "not followed, so the API key stays with the endpoint you named")
+            raise VLMError(
+                f"the endpoint redirected to another origin ({parts.scheme}://{parts.netloc}); "
+                "not followed, so the API key stays with the endpoint you named"
+            )
         kind = http.client.HTTPSConnection if parts.scheme == "https" else http.client.HTTPConnection
         connection = kind(parts.hostname, parts.port, timeout=_remaining(deadline))
         connection.connect()
@@ -152,8 +169,10 @@ def _post(url: str, data: bytes, headers: dict[str, str], deadline: float) -> by
                 url = urllib.parse.urljoin(url, response.getheader("Location"))
                 continue
             if response.status in (301, 302, 303):
-                raise VLMError(f"the endpoint answered HTTP {response.status} (a redirect that would drop the request "
-                               "body); use the URL it names")
+                raise VLMError(
+                    f"the endpoint answered HTTP {response.status} (a redirect that would drop the request "
+                    "body); use the URL it names"
+                )
             if response.status != 200:
                 raise VLMError(f"{url} answered HTTP {response.status}")
             return _read_body(response, sock, deadline)
@@ -170,8 +189,10 @@ def _post(url: str, data: bytes, headers: dict[str, str], deadline: float) -> by
 def _read_body(response: http.client.HTTPResponse, sock: socket.socket, deadline: float) -> bytes:
     declared = response.getheader("Content-Length")
     if declared is not None and declared.isdigit() and int(declared) > MAX_REPLY_BYTES:
-        raise VLMError(f"the reply is {int(declared) / 2**20:.0f} MiB, more than the {MAX_REPLY_BYTES / 2**20:.0f} MiB "
-                       "a reply may be")
+        raise VLMError(
+            f"the reply is {int(declared) / 2**20:.0f} MiB, more than the {MAX_REPLY_BYTES / 2**20:.0f} MiB "
+            "a reply may be"
+        )
     chunks, size = [], 0
     while True:
         sock.settimeout(_remaining(deadline))

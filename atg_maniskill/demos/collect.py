@@ -32,8 +32,15 @@ STYLE_TRIES = 10
 """Draws of the operator's style a teleop-style source demo may take to succeed."""
 
 
-def attempt(env, spec: TaskSpec, variant: str, seed: int, options: dict, style: TeleopStyle | None = None,
-            rng: np.random.Generator | None = None) -> Episode:
+def attempt(
+    env,
+    spec: TaskSpec,
+    variant: str,
+    seed: int,
+    options: dict,
+    style: TeleopStyle | None = None,
+    rng: np.random.Generator | None = None,
+) -> Episode:
     """Reset with ``seed``/``options`` (and a scene rebuild) and run the expert; raises ``ExecutionFailure``."""
     options = reset_for_recording(env, seed, options)
     dynamics = {k: dict(v) for k, v in env.unwrapped.dynamics.items()}
@@ -70,8 +77,11 @@ def collect_source(task: str, out: Path, style: str = "scripted", seed: int = 0)
             except ExecutionFailure as e:
                 failure = e
         else:
-            raise DemoError(f"{task}: source demo {i} ({demo.variant}) failed"
-                            + (f" in all {STYLE_TRIES} teleop draws" if style == "teleop" else "") + f": {failure}")
+            raise DemoError(
+                f"{task}: source demo {i} ({demo.variant}) failed"
+                + (f" in all {STYLE_TRIES} teleop draws" if style == "teleop" else "")
+                + f": {failure}"
+            )
         if i == 0:
             out.mkdir(parents=True, exist_ok=True)
             env.reset(seed=i, options=options)
@@ -81,9 +91,15 @@ def collect_source(task: str, out: Path, style: str = "scripted", seed: int = 0)
     return episodes
 
 
-def collect_retargeted(task: str, num: int, seed: int, out: Path | None = None,
-                       max_attempts: int | None = None, randomize_dynamics: bool = False,
-                       progress: bool = True) -> tuple[list[Episode], dict[str, int]]:
+def collect_retargeted(
+    task: str,
+    num: int,
+    seed: int,
+    out: Path | None = None,
+    max_attempts: int | None = None,
+    randomize_dynamics: bool = False,
+    progress: bool = True,
+) -> tuple[list[Episode], dict[str, int]]:
     """``num`` successful expert demos on random layouts (seeds ``RETARGET_SEED_OFFSET + seed + j``),
     the expert variants taken in turn. Returns the episodes and failure counts by reason."""
     if num < 1:

@@ -32,6 +32,7 @@ from atg_maniskill.inputs import InputError, read_json, require
 
 log = logging.getLogger(__name__)
 
+
 class DatasetError(InputError):
     """A dataset folder that is missing, damaged, or not one of ours."""
 
@@ -79,12 +80,17 @@ class Episode:
 
 
 def _stack_states(states: list[dict]) -> dict[str, dict[str, np.ndarray]]:
-    return {kind: {name: np.stack([s[kind][name] for s in states]) for name in states[0][kind]}
-            for kind in states[0]}
+    return {kind: {name: np.stack([s[kind][name] for s in states]) for name in states[0][kind]} for kind in states[0]}
 
 
-def write_dataset(out_dir: Path, env_id: str, env_kwargs: dict, max_episode_steps: int,
-                  episodes: list[Episode], subtask_names: list[str]) -> Path:
+def write_dataset(
+    out_dir: Path,
+    env_id: str,
+    env_kwargs: dict,
+    max_episode_steps: int,
+    episodes: list[Episode],
+    subtask_names: list[str],
+) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     h5_tmp = out_dir / ".trajectory.h5.tmp"
     meta = []
@@ -111,22 +117,45 @@ def write_dataset(out_dir: Path, env_id: str, env_kwargs: dict, max_episode_step
             poses = extra.create_group("object_poses")
             for name, arr in rec.object_poses.items():
                 poses[name] = np.array(arr, dtype=np.float32)
-            meta.append(dict(
-                episode_id=i, episode_seed=ep.seed, control_mode="pd_joint_pos",
-                elapsed_steps=len(rec.actions), success=bool(success.any()),
-                reset_kwargs=dict(seed=ep.seed, options=ep.reset_options),
-                variant=ep.variant, subtask_ends=ep.subtask_ends, dynamics=ep.dynamics, **ep.extra,
-            ))
+            meta.append(
+                dict(
+                    episode_id=i,
+                    episode_seed=ep.seed,
+                    control_mode="pd_joint_pos",
+                    elapsed_steps=len(rec.actions),
+                    success=bool(success.any()),
+                    reset_kwargs=dict(seed=ep.seed, options=ep.reset_options),
+                    variant=ep.variant,
+                    subtask_ends=ep.subtask_ends,
+                    dynamics=ep.dynamics,
+                    **ep.extra,
+                )
+            )
     return publish_dataset(out_dir, h5_tmp, env_id, env_kwargs, max_episode_steps, subtask_names, meta)
 
 
-def publish_dataset(out_dir: Path, h5_tmp: Path, env_id: str, env_kwargs: dict, max_episode_steps: int,
-                    subtask_names: list[str], episodes_meta: list[dict]) -> Path:
+def publish_dataset(
+    out_dir: Path,
+    h5_tmp: Path,
+    env_id: str,
+    env_kwargs: dict,
+    max_episode_steps: int,
+    subtask_names: list[str],
+    episodes_meta: list[dict],
+) -> Path:
     """Move a written ``h5_tmp`` into place as ``trajectory.h5`` and write the ``trajectory.json`` that
     describes its episodes (ManiSkill's format plus our ``subtasks``), each file atomically."""
-    h5_path, json_path, json_tmp = out_dir / "trajectory.h5", out_dir / "trajectory.json", out_dir / ".trajectory.json.tmp"
-    info = dict(env_info=dict(env_id=env_id, env_kwargs=env_kwargs, max_episode_steps=max_episode_steps),
-                atg_format=DATASET_FORMAT, subtasks=subtask_names, episodes=episodes_meta)
+    h5_path, json_path, json_tmp = (
+        out_dir / "trajectory.h5",
+        out_dir / "trajectory.json",
+        out_dir / ".trajectory.json.tmp",
+    )
+    info = dict(
+        env_info=dict(env_id=env_id, env_kwargs=env_kwargs, max_episode_steps=max_episode_steps),
+        atg_format=DATASET_FORMAT,
+        subtasks=subtask_names,
+        episodes=episodes_meta,
+    )
     json_tmp.write_text(json.dumps(info, indent=1) + "\n")
     os.replace(h5_tmp, h5_path)
     os.replace(json_tmp, json_path)
@@ -159,13 +188,17 @@ def upgrade_dataset_json(json_path: Path) -> str | None:
     tmp = json_path.with_name(f".{json_path.name}.tmp")
     tmp.write_text(json.dumps(info, indent=1) + "\n")
     os.replace(tmp, json_path)
-    note = (f"{json_path}: older dataset format; added the scene rebuild (reset_kwargs.options.reconfigure) "
-            f"to {len(changed)} of {len(info['episodes'])} episodes, so that ManiSkill's replay tool resets "
-            "them as they were recorded")
+    note = (
+        f"{json_path}: older dataset format; added the scene rebuild (reset_kwargs.options.reconfigure) "
+        f"to {len(changed)} of {len(info['episodes'])} episodes, so that ManiSkill's replay tool resets "
+        "them as they were recorded"
+    )
     unsure = sum("attempt" not in ep for ep in changed)
     if unsure:
-        note += (f"; {unsure} of them are not generated and were recorded after plain resets, which no "
-                 "reset can reproduce: record them again (atg demos / atg import-demos) for an exact replay")
+        note += (
+            f"; {unsure} of them are not generated and were recorded after plain resets, which no "
+            "reset can reproduce: record them again (atg demos / atg import-demos) for an exact replay"
+        )
     return note
 
 
@@ -196,8 +229,7 @@ def read_trajectory_json(json_path: Path) -> dict[str, Any]:
         raise DatasetError(f"{json_path}: atg_format {info['atg_format']!r} is not a format number")
     env_id = info["env_info"]["env_id"]
     if spec_for_env(env_id) is None:
-        raise DatasetError(f"{json_path}: env_id {env_id!r} is not one of ours (the envs of "
-                           f"{', '.join(task_names())})")
+        raise DatasetError(f"{json_path}: env_id {env_id!r} is not one of ours (the envs of {', '.join(task_names())})")
     seen: set[int] = set()
     for ep in info["episodes"]:
         if ep["episode_id"] in seen:
@@ -213,8 +245,10 @@ def check_recorded_by_us(info: dict[str, Any], json_path: Path) -> None:
     modes |= {ep.get("control_mode", RECORDED_CONTROL_MODE) for ep in info["episodes"]}
     if modes != {RECORDED_CONTROL_MODE}:
         wrong = sorted(str(m) for m in modes - {RECORDED_CONTROL_MODE})
-        raise DatasetError(f"{json_path}: control mode {', '.join(wrong)}; datasets of ours record "
-                           f"{RECORDED_CONTROL_MODE} (atg replay converts them to other modes)")
+        raise DatasetError(
+            f"{json_path}: control mode {', '.join(wrong)}; datasets of ours record "
+            f"{RECORDED_CONTROL_MODE} (atg replay converts them to other modes)"
+        )
 
 
 def check_actions(actions: np.ndarray, where: str, joint_targets: bool) -> None:
@@ -228,31 +262,40 @@ def check_actions(actions: np.ndarray, where: str, joint_targets: bool) -> None:
         raise DatasetError(f"{where}: actions holds NaN or inf")
     if joint_targets:
         if np.abs(actions[:, :6]).max() > JOINT_TARGET_MAX:
-            raise DatasetError(f"{where}: an arm joint target of {np.abs(actions[:, :6]).max():.3g} rad, beyond the "
-                               f"joints' +-{JOINT_TARGET_MAX:.2f}")
+            raise DatasetError(
+                f"{where}: an arm joint target of {np.abs(actions[:, :6]).max():.3g} rad, beyond the "
+                f"joints' +-{JOINT_TARGET_MAX:.2f}"
+            )
         if np.abs(actions[:, 6]).max() > 1.0 + 1e-6:
             raise DatasetError(f"{where}: a gripper action of {np.abs(actions[:, 6]).max():.3g}, outside [-1, 1]")
 
 
 def _episode_arrays(g: h5py.Group, where: str, body_states: bool, objects: list[str]) -> dict[str, Any]:
     if "atg" not in g:
-        raise DatasetError(f"{where}: no atg/ group, so not a dataset of ours (a plain ManiSkill trajectory, such "
-                           "as one converted by atg replay?); train on the dataset atg demos, atg generate or "
-                           "atg import-demos wrote")
-    missing = [k for k in ("actions", "success") if k not in g] + [f"atg/{k}" for k in (*STEP_ARRAYS, "object_poses")
-                                                                   if k not in g["atg"]]
+        raise DatasetError(
+            f"{where}: no atg/ group, so not a dataset of ours (a plain ManiSkill trajectory, such "
+            "as one converted by atg replay?); train on the dataset atg demos, atg generate or "
+            "atg import-demos wrote"
+        )
+    missing = [k for k in ("actions", "success") if k not in g] + [
+        f"atg/{k}" for k in (*STEP_ARRAYS, "object_poses") if k not in g["atg"]
+    ]
     if missing:
         raise DatasetError(f"{where}: lacks {', '.join(missing)}")
     arrays = {"actions": g["actions"][()], "success": g["success"][()]}
     for key, item in g["atg"].items():
         arrays[key] = {n: d[()] for n, d in item.items()} if isinstance(item, h5py.Group) else item[()]
-    for key, values in [(k, v) for k, v in arrays.items() if k != "object_poses"] + list(arrays["object_poses"].items()):
+    for key, values in [(k, v) for k, v in arrays.items() if k != "object_poses"] + list(
+        arrays["object_poses"].items()
+    ):
         if np.asarray(values).dtype.kind not in "fiub":
             raise DatasetError(f"{where}: {key} holds {np.asarray(values).dtype} values, not numbers")
     check_actions(arrays["actions"], where, joint_targets=True)
     if set(arrays["object_poses"]) != set(objects):
-        raise DatasetError(f"{where}: holds the poses of {', '.join(sorted(arrays['object_poses']))}, but its env's "
-                           f"objects are {', '.join(sorted(objects))} (a dataset of another task?)")
+        raise DatasetError(
+            f"{where}: holds the poses of {', '.join(sorted(arrays['object_poses']))}, but its env's "
+            f"objects are {', '.join(sorted(objects))} (a dataset of another task?)"
+        )
     T = len(arrays["actions"])
     expected = dict(tcp_pose=(T + 1, 7), tcp_cmd=(T, 7), gripper_cmd=(T,), qpos=(T + 1, 8))
     for key, shape in expected.items():
@@ -291,8 +334,9 @@ def read_dataset(folder: Path, body_states: bool = False) -> tuple[dict, list[di
     except DatasetError:
         raise
     except (OSError, KeyError, TypeError, ValueError, RuntimeError) as e:  # h5py on a truncated or damaged file
-        raise DatasetError(f"{h5_path}: not a readable HDF5 file, truncated or damaged "
-                           f"({str(e).splitlines()[0][:100]})") from None
+        raise DatasetError(
+            f"{h5_path}: not a readable HDF5 file, truncated or damaged ({str(e).splitlines()[0][:100]})"
+        ) from None
     return info, episodes
 
 
@@ -320,6 +364,7 @@ def check_trajectory_file(h5_path: Path) -> dict[str, Any]:
     except DatasetError:
         raise
     except (OSError, KeyError, TypeError, ValueError, RuntimeError) as e:
-        raise DatasetError(f"{h5_path}: not a readable HDF5 file, truncated or damaged "
-                           f"({str(e).splitlines()[0][:100]})") from None
+        raise DatasetError(
+            f"{h5_path}: not a readable HDF5 file, truncated or damaged ({str(e).splitlines()[0][:100]})"
+        ) from None
     return info

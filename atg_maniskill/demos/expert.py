@@ -196,8 +196,9 @@ class TeleopDriver(TcpDriver):
         super().follow(T, gripper)
 
 
-def run_expert(env, spec: TaskSpec, variant: str, style: TeleopStyle | None = None,
-               rng: np.random.Generator | None = None) -> Recording:
+def run_expert(
+    env, spec: TaskSpec, variant: str, style: TeleopStyle | None = None, rng: np.random.Generator | None = None
+) -> Recording:
     """Execute one expert variant from the env's current state; returns the recording of a success
     or raises ``ExecutionFailure``. With a ``style`` (and its ``rng``), as an operator would."""
     flag_keys = [f"subtask_{k}_{s.name}" for k, s in enumerate(spec.subtasks)]
@@ -219,9 +220,14 @@ def run_expert(env, spec: TaskSpec, variant: str, style: TeleopStyle | None = No
                     goal = goal.copy()
                     goal[:2, 3] += rng.uniform(-style.approach_shift_m, style.approach_shift_m, 2)
                 if rng.random() < style.hesitation_probability:
-                    driver.follow(np.repeat(driver.T_cmd[None], rng.integers(style.hesitation_steps[0],
-                                                                             style.hesitation_steps[1] + 1), axis=0),
-                                  driver.rec.gripper_cmd[-1] if driver.rec.gripper_cmd else wp.gripper)
+                    driver.follow(
+                        np.repeat(
+                            driver.T_cmd[None],
+                            rng.integers(style.hesitation_steps[0], style.hesitation_steps[1] + 1),
+                            axis=0,
+                        ),
+                        driver.rec.gripper_cmd[-1] if driver.rec.gripper_cmd else wp.gripper,
+                    )
                 speed = rng.uniform(*style.speed_range)
             driver.move(goal, wp.gripper, wp.speed * speed, np.deg2rad(wp.rot_speed) * speed, wp.hold)
             if driver.done:

@@ -68,8 +68,9 @@ def export_robomimic(dataset: Path, out: Path) -> Path:
                 demo.create_dataset(f"next_obs/{key}", data=values[1:])
             total += T
         data.attrs["total"] = total
-        data.attrs["env_args"] = json.dumps(dict(env_name=env_info["env_id"], type=ROBOMIMIC_GYM_ENV_TYPE,
-                                                 env_kwargs=env_info["env_kwargs"]))
+        data.attrs["env_args"] = json.dumps(
+            dict(env_name=env_info["env_id"], type=ROBOMIMIC_GYM_ENV_TYPE, env_kwargs=env_info["env_kwargs"])
+        )
     os.replace(tmp, path)
     return path
 

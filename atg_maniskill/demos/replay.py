@@ -66,8 +66,11 @@ class ReplayCheck:
 
 def _flat_states(group: h5py.Group) -> np.ndarray:
     """``env_states`` of one trajectory as (T+1, D), actors then articulations, by name."""
-    parts = [group[kind][name][()].reshape(len(group[kind][name]), -1)
-             for kind in sorted(group) for name in sorted(group[kind])]
+    parts = [
+        group[kind][name][()].reshape(len(group[kind][name]), -1)
+        for kind in sorted(group)
+        for name in sorted(group[kind])
+    ]
     return np.concatenate(parts, axis=1)
 
 
@@ -90,7 +93,7 @@ def _match(out: h5py.Group, src: h5py.Group, same_actions: bool, recorded_first:
     for start in starts:
         if not same_actions:
             return int(start)
-        actions = out["actions"][int(start):]
+        actions = out["actions"][int(start) :]
         if len(actions) == _steps(src) and np.array_equal(actions, src["actions"][()]):
             return int(start)
     return None
@@ -192,27 +195,44 @@ def replay(argv: list[str]) -> dict[str, Any] | None:
     output_h5 = _output_path(args, source_h5, env_kwargs)
     control_mode = env_kwargs.get("control_mode", "pd_joint_pos")
     same_actions = args.target_control_mode in (None, control_mode)
-    check = check_replayed(source_h5, output_h5, same_actions,
-                           recorded_first=int(args.use_first_env_state or args.use_env_states))
+    check = check_replayed(
+        source_h5, output_h5, same_actions, recorded_first=int(args.use_first_env_state or args.use_env_states)
+    )
     by_problem: dict[str, list[int]] = {}
     for episode_id, wrong in check.repaired.items():
         for problem in wrong:
             by_problem.setdefault(problem, []).append(episode_id)
     for problem, ids in by_problem.items():
-        log.warning("warning: %s: the saved replay of %d episode(s) %s (source episodes %s)", output_h5, len(ids),
-                    problem, ", ".join(map(str, ids)))
+        log.warning(
+            "warning: %s: the saved replay of %d episode(s) %s (source episodes %s)",
+            output_h5,
+            len(ids),
+            problem,
+            ", ".join(map(str, ids)),
+        )
     saved = set(check.saved)
     episodes = source_info["episodes"][: args.count]
-    report = dict(source=str(source_h5), output=str(output_h5), control_mode=args.target_control_mode or control_mode,
-                  obs_mode=args.obs_mode, replayed=len(episodes), saved=len(saved),
-                  repaired={str(k): v for k, v in check.repaired.items()}, dropped=len(check.dropped),
-                  episodes=[dict(episode_id=ep["episode_id"], seed=ep["episode_seed"],
-                                 success=ep["episode_id"] in saved) for ep in episodes])
+    report = dict(
+        source=str(source_h5),
+        output=str(output_h5),
+        control_mode=args.target_control_mode or control_mode,
+        obs_mode=args.obs_mode,
+        replayed=len(episodes),
+        saved=len(saved),
+        repaired={str(k): v for k, v in check.repaired.items()},
+        dropped=len(check.dropped),
+        episodes=[
+            dict(episode_id=ep["episode_id"], seed=ep["episode_seed"], success=ep["episode_id"] in saved)
+            for ep in episodes
+        ],
+    )
     report_path = output_h5.with_suffix(".replay.json")
     tmp = report_path.with_name(f".{report_path.name}.tmp")
     tmp.write_text(json.dumps(report, indent=1) + "\n")
     os.replace(tmp, report_path)
     if check.dropped:
-        raise ReplayMismatchError(f"{output_h5}: {len(check.dropped)} saved trajectories match no source episode of "
-                          f"{source_h5} and were dropped; the file now holds the {len(saved)} that do")
+        raise ReplayMismatchError(
+            f"{output_h5}: {len(check.dropped)} saved trajectories match no source episode of "
+            f"{source_h5} and were dropped; the file now holds the {len(saved)} that do"
+        )
     return report

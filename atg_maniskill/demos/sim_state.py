@@ -24,8 +24,11 @@ class StateReader:
             raise ValueError("StateReader reads one CPU-simulated env; use env.get_state_dict() otherwise")
         registry = u.scene.state_dict_registry
         # ManiSkill leaves static actors out of the state; kinematic ones are stored with zero velocity.
-        self._actors = [(a.name, a._objs[0], a._bodies[0] if a.px_body_type == "dynamic" else None)
-                        for a in registry.actors.values() if a.px_body_type != "static"]
+        self._actors = [
+            (a.name, a._objs[0], a._bodies[0] if a.px_body_type == "dynamic" else None)
+            for a in registry.actors.values()
+            if a.px_body_type != "static"
+        ]
         self._articulations = [(a.name, a.root._objs[0], a._objs[0]) for a in registry.articulations.values()]
         self._tcp = u.agent.tcp._objs[0]
 
@@ -40,14 +43,31 @@ class StateReader:
         state: dict[str, dict[str, np.ndarray]] = {}
         if self._actors:
             state["actors"] = {
-                name: np.concatenate([entity.pose.p, entity.pose.q, _ZERO_VELOCITY if body is None else
-                                      np.concatenate([body.linear_velocity, body.angular_velocity])])
-                for name, entity, body in self._actors}
+                name: np.concatenate(
+                    [
+                        entity.pose.p,
+                        entity.pose.q,
+                        _ZERO_VELOCITY
+                        if body is None
+                        else np.concatenate([body.linear_velocity, body.angular_velocity]),
+                    ]
+                )
+                for name, entity, body in self._actors
+            }
         if self._articulations:
             state["articulations"] = {
-                name: np.concatenate([root.entity_pose.p, root.entity_pose.q, root.linear_velocity,
-                                      root.angular_velocity, art.qpos, art.qvel])
-                for name, root, art in self._articulations}
+                name: np.concatenate(
+                    [
+                        root.entity_pose.p,
+                        root.entity_pose.q,
+                        root.linear_velocity,
+                        root.angular_velocity,
+                        art.qpos,
+                        art.qvel,
+                    ]
+                )
+                for name, root, art in self._articulations
+            }
         return state
 
 
@@ -60,10 +80,10 @@ def root_pose(state: dict[str, dict[str, np.ndarray]], name: str) -> np.ndarray:
 def joint_positions(state: dict[str, dict[str, np.ndarray]], name: str) -> np.ndarray:
     """qpos (dof,) of articulation ``name`` in a recorded state."""
     s = state["articulations"][name]
-    return s[13:13 + (len(s) - 13) // 2]
+    return s[13 : 13 + (len(s) - 13) // 2]
 
 
 def joint_velocities(state: dict[str, dict[str, np.ndarray]], name: str) -> np.ndarray:
     """qvel (dof,) of articulation ``name`` in a recorded state."""
     s = state["articulations"][name]
-    return s[13 + (len(s) - 13) // 2:]
+    return s[13 + (len(s) - 13) // 2 :]

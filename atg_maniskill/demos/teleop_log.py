@@ -72,8 +72,11 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
         except (TypeError, ValueError):
             raise LogError(f"{path}: column {name!r} has a non-numeric value") from None
 
-    data = {"t": column("t"), "gripper": column("gripper"),
-            "tcp_pose": np.stack([column(c) for c in POSE_COLUMNS], axis=1)}
+    data = {
+        "t": column("t"),
+        "gripper": column("gripper"),
+        "tcp_pose": np.stack([column(c) for c in POSE_COLUMNS], axis=1),
+    }
     for name in sorted({c.split(".")[0] for c in columns if "." in c}):
         cols = [f"{name}.{c}" for c in POSE_COLUMNS]
         absent = [c for c in cols if c not in columns]
@@ -100,30 +103,39 @@ def read_log(path: Path, spec: TaskSpec) -> TeleopLog:
         raise LogError(f"{path}: missing field(s) {', '.join(missing)}")
     t, tcp, grip = data["t"], data["tcp_pose"], data["gripper"]
     if t.ndim != 1 or len(t) < 2 or tcp.shape != (len(t), 7) or grip.shape != (len(t),):
-        raise LogError(f"{path}: expected t (T,), tcp_pose (T, 7), gripper (T,) with T >= 2; got "
-                       f"{t.shape}, {tcp.shape}, {grip.shape}")
+        raise LogError(
+            f"{path}: expected t (T,), tcp_pose (T, 7), gripper (T,) with T >= 2; got "
+            f"{t.shape}, {tcp.shape}, {grip.shape}"
+        )
     for name, arr in (("t", t), ("tcp_pose", tcp), ("gripper", grip)):
         bad = np.flatnonzero(~np.isfinite(arr.reshape(len(t), -1)).all(axis=1))
         if len(bad):
             raise LogError(f"{path}: {name} has NaN or inf at row {bad[0]}")
     steps = np.flatnonzero(np.diff(t) <= 0)
     if len(steps):
-        raise LogError(f"{path}: time is not strictly increasing at row {steps[0] + 1} "
-                       f"({t[steps[0]]:.4f} s then {t[steps[0] + 1]:.4f} s)")
+        raise LogError(
+            f"{path}: time is not strictly increasing at row {steps[0] + 1} "
+            f"({t[steps[0]]:.4f} s then {t[steps[0] + 1]:.4f} s)"
+        )
     if np.abs(tcp[:, :3]).max() > MAX_REACH:
-        raise LogError(f"{path}: tcp positions reach {np.abs(tcp[:, :3]).max():.1f}; positions must be in "
-                       "metres (millimetres?)")
+        raise LogError(
+            f"{path}: tcp positions reach {np.abs(tcp[:, :3]).max():.1f}; positions must be in metres (millimetres?)"
+        )
     norms = np.linalg.norm(tcp[:, 3:], axis=1)
     if np.abs(norms - 1).max() > 1e-3:
-        raise LogError(f"{path}: tcp quaternions are not unit length (row {np.argmax(np.abs(norms - 1))}, "
-                       f"norm {norms[np.argmax(np.abs(norms - 1))]:.3f}); use w, x, y, z")
+        raise LogError(
+            f"{path}: tcp quaternions are not unit length (row {np.argmax(np.abs(norms - 1))}, "
+            f"norm {norms[np.argmax(np.abs(norms - 1))]:.3f}); use w, x, y, z"
+        )
     if grip.min() < 0 or grip.max() > 1:
         raise LogError(f"{path}: gripper must be a closing command in [0, 1], got {grip.min():.2f}..{grip.max():.2f}")
     objects = {k.split(".", 1)[1]: v for k, v in data.items() if k.startswith("object.")}
     unknown = sorted(set(objects) - set(spec.objects))
     if unknown:
-        raise LogError(f"{path}: unknown object(s) {', '.join(unknown)} for task {spec.name}; "
-                       f"its objects: {', '.join(spec.objects)}")
+        raise LogError(
+            f"{path}: unknown object(s) {', '.join(unknown)} for task {spec.name}; "
+            f"its objects: {', '.join(spec.objects)}"
+        )
     absent = sorted(set(spec.objects) - set(objects))
     if absent:
         raise LogError(f"{path}: no pose for object(s) {', '.join(absent)} (needed before contact, A3)")
@@ -137,8 +149,13 @@ def write_log(log: TeleopLog, path: Path) -> None:
     """Write a log in the documented format (by suffix: .npz or .csv)."""
     path = Path(path)
     if path.suffix.lower() == ".npz":
-        np.savez(path, t=log.t, tcp_pose=log.tcp_pose, gripper=log.gripper,
-                 **{f"object.{n}": p for n, p in log.objects.items()})
+        np.savez(
+            path,
+            t=log.t,
+            tcp_pose=log.tcp_pose,
+            gripper=log.gripper,
+            **{f"object.{n}": p for n, p in log.objects.items()},
+        )
         return
     header = ["t", *POSE_COLUMNS, "gripper"] + [f"{n}.{c}" for n in log.objects for c in POSE_COLUMNS]
     with open(path, "w", newline="") as f:
@@ -182,8 +199,13 @@ def replay_log(log: TeleopLog, spec: TaskSpec, env_kwargs: dict, seed: int = 0) 
         if driver.done:
             break
     env.close()
-    drift = dict(max_mm=1000 * float(np.max(pos_err)), mean_mm=1000 * float(np.mean(pos_err)),
-                 max_deg=float(np.degrees(np.max(rot_err))), steps=len(pos_err), success=driver.done)
+    drift = dict(
+        max_mm=1000 * float(np.max(pos_err)),
+        mean_mm=1000 * float(np.mean(pos_err)),
+        max_deg=float(np.degrees(np.max(rot_err))),
+        steps=len(pos_err),
+        success=driver.done,
+    )
     return Episode(seed, options, "imported", driver.rec, {}), drift
 
 

@@ -38,9 +38,12 @@ class ButtonPressingEnv(TableTopEnv):
         add_body(cap, "button", "cap")
         cap.set_joint_name("cap_joint")
         cap.set_joint_properties(
-            type="prismatic", limits=[[-m["travel"], 0.0]],
-            pose_in_parent=sapien.Pose(p=[0, 0, m["cap_rest_z"]]) * _X_TO_Z, pose_in_child=_X_TO_Z,
-            friction=0.0, damping=0.0,
+            type="prismatic",
+            limits=[[-m["travel"], 0.0]],
+            pose_in_parent=sapien.Pose(p=[0, 0, m["cap_rest_z"]]) * _X_TO_Z,
+            pose_in_child=_X_TO_Z,
+            friction=0.0,
+            damping=0.0,
         )
         builder.set_initial_pose(self.nominal_pose("button"))
         self.button = builder.build(name="button", fix_root_link=True)
@@ -52,4 +55,6 @@ class ButtonPressingEnv(TableTopEnv):
         depression = -self.button.qpos[:, 0]
         by_finger = finger_contact(self, self.button.links_map["cap"])
         pressed = (depression >= meta("button")["pressed_depth"]) & by_finger
-        return dict(success=pressed, subtask_0_press=pressed, cap_depression=depression, cap_touched_by_finger=by_finger)
+        return dict(
+            success=pressed, subtask_0_press=pressed, cap_depression=depression, cap_touched_by_finger=by_finger
+        )

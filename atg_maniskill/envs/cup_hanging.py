@@ -32,12 +32,16 @@ class CupHangingEnv(TableTopEnv):
     def _evaluate(self) -> dict[str, torch.Tensor]:
         holding = grasped(self, self.cup)
         height = self.cup.pose.p[:, 2]
-        force = lambda other: torch.linalg.norm(self.contact_force(self.cup, other), dim=1)
+
+        def force(other):
+            return torch.linalg.norm(self.contact_force(self.cup, other), dim=1)
+
         on_holder = force(self.holder) > 1e-3
         off_table = force(self.table) <= 1e-3
         still = (torch.linalg.norm(self.cup.linear_velocity, dim=1) < 0.03) & (
             torch.linalg.norm(self.cup.angular_velocity, dim=1) < 0.3
         )
         hanging = on_holder & off_table & (height > 0.05) & released(self, self.cup) & still
-        return dict(success=hanging, subtask_0_grasp=holding & (height > 0.01), subtask_1_hang=hanging,
-                    cup_on_holder=on_holder)
+        return dict(
+            success=hanging, subtask_0_grasp=holding & (height > 0.01), subtask_1_hang=hanging, cup_on_holder=on_holder
+        )

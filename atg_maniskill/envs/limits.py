@@ -70,7 +70,9 @@ def check_reset_options(options: Any, objects: Iterable[str], movable: Iterable[
     objects, movable = list(objects), list(movable)
     poses = options.get("object_poses") or {}
     if not isinstance(poses, dict):
-        raise LimitError(f"reset option object_poses: expected a dict of name -> [x, y, yaw_deg], got {type(poses).__name__}")
+        raise LimitError(
+            f"reset option object_poses: expected a dict of name -> [x, y, yaw_deg], got {type(poses).__name__}"
+        )
     check_keys("reset option object_poses", poses, objects, "object")
     for name, pose in poses.items():
         where = f"reset option object_poses.{name}"
@@ -80,8 +82,9 @@ def check_reset_options(options: Any, objects: Iterable[str], movable: Iterable[
         in_range(f"{where} yaw (deg)", pose[2], -360.0, 360.0)
     dynamics = options.get("dynamics") or {}
     if not isinstance(dynamics, dict):
-        raise LimitError(f"reset option dynamics: expected a dict of name -> {{friction, mass_scale}}, "
-                         f"got {type(dynamics).__name__}")
+        raise LimitError(
+            f"reset option dynamics: expected a dict of name -> {{friction, mass_scale}}, got {type(dynamics).__name__}"
+        )
     check_keys("reset option dynamics", dynamics, movable, "movable object")
     for name, values in dynamics.items():
         where = f"reset option dynamics.{name}"

@@ -57,7 +57,9 @@ def _settings(entry: dict, where: str) -> tuple[np.ndarray, np.ndarray, float | 
             raise limits.LimitError(f"{where}: mesh needs 'file', the mesh's path relative to the spec")
         scale = entry.get("scale", 1.0)
         scale = [scale] * 3 if not isinstance(scale, (list, tuple)) else list(scale)
-        origin = list(entry.get("origin", (0.0, 0.0, 0.0))) if isinstance(entry.get("origin", ()), (list, tuple)) else None
+        origin = (
+            list(entry.get("origin", (0.0, 0.0, 0.0))) if isinstance(entry.get("origin", ()), (list, tuple)) else None
+        )
         if len(scale) != 3 or origin is None or len(origin) != 3:
             raise limits.LimitError(f"{where}: mesh scale must be one or three numbers and origin three numbers")
         scale = [limits.in_range(f"{where}: mesh scale", v, 0.0, 1000.0, lo_open=True) for v in scale]
@@ -82,8 +84,10 @@ def load_mesh_asset(entry: dict, spec_dir: Path, where: str) -> MeshAsset:
     if path.suffix.lower() not in (".obj", ".glb", ".gltf", ".ply", ".stl"):
         raise MeshAssetError(f"{where}: unsupported mesh type {path.suffix}; use OBJ, GLB or PLY")
     if path.stat().st_size > MAX_MESH_BYTES:
-        raise MeshAssetError(f"{where}: {path} is {path.stat().st_size / 2**20:.0f} MiB, more than the "
-                             f"{MAX_MESH_BYTES / 2**20:.0f} MiB a mesh may be (decimate the scan)")
+        raise MeshAssetError(
+            f"{where}: {path} is {path.stat().st_size / 2**20:.0f} MiB, more than the "
+            f"{MAX_MESH_BYTES / 2**20:.0f} MiB a mesh may be (decimate the scan)"
+        )
     try:
         mesh = trimesh.load(path, force="mesh")
     except Exception as e:  # trimesh raises many types for broken files
@@ -94,8 +98,10 @@ def load_mesh_asset(entry: dict, spec_dir: Path, where: str) -> MeshAsset:
     mesh.apply_translation(origin)
     extents = mesh.extents
     if extents.max() > MAX_SIZE or extents.min() < MIN_SIZE:
-        raise MeshAssetError(f"{where}: {path.name} is {np.round(extents, 4).tolist()} m after scaling; "
-                             f"expected {MIN_SIZE}-{MAX_SIZE} m (wrong units? set scale, e.g. 0.001 for mm)")
+        raise MeshAssetError(
+            f"{where}: {path.name} is {np.round(extents, 4).tolist()} m after scaling; "
+            f"expected {MIN_SIZE}-{MAX_SIZE} m (wrong units? set scale, e.g. 0.001 for mm)"
+        )
     if not mesh.is_watertight:
         log.warning("%s: %s is not watertight (holes in the scan); its collision parts close them", where, path.name)
     key = hashlib.sha1(path.read_bytes() + json.dumps([scale.tolist(), origin.tolist()]).encode()).hexdigest()[:12]
@@ -115,8 +121,11 @@ def _decompose(mesh: trimesh.Trimesh, cache: Path, where: str, name: str) -> lis
     try:
         import coacd
     except ModuleNotFoundError:
-        log.warning("%s: coacd is not installed; %s collides as its convex hull (pip install coacd for a "
-                    "convex decomposition)", where, name)
+        log.warning(
+            "%s: coacd is not installed; %s collides as its convex hull (pip install coacd for a convex decomposition)",
+            where,
+            name,
+        )
         hulls = [mesh.convex_hull]
     else:
         pieces = coacd.run_coacd(coacd.Mesh(mesh.vertices, mesh.faces), threshold=0.05)

@@ -38,5 +38,4 @@ class MousePlacementEnv(TableTopEnv):
         on_pad = over_pad & ((local[:, 2] - pad["thickness"]).abs() <= 0.01) & upright(self.mouse, 15.0)
         still = torch.linalg.norm(self.mouse.linear_velocity, dim=1) < 0.02
         placed = on_pad & still & released(self, self.mouse)
-        return dict(success=placed, subtask_0_grasp=holding & lifted, subtask_1_place=placed,
-                    mouse_over_pad=over_pad)
+        return dict(success=placed, subtask_0_grasp=holding & lifted, subtask_1_place=placed, mouse_over_pad=over_pad)

@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import json
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -15,7 +15,7 @@ from atg_maniskill.assets import ASSET_DIR
 _Z_TO_X = sapien.Pose(q=[0.7071068, 0.0, 0.7071068, 0.0])  # our cylinders run along z, SAPIEN's along x
 
 
-@lru_cache(maxsize=None)
+@cache
 def load_asset(name: str) -> dict[str, Any]:
     """The parsed ``object.json`` of asset ``name``."""
     path = ASSET_DIR / "objects" / name / "object.json"
@@ -53,4 +53,6 @@ def build_actor(scene, asset: str, name: str, initial_pose: sapien.Pose, kind: s
     builder = scene.create_actor_builder()
     add_body(builder, asset, asset)
     builder.initial_pose = initial_pose
-    return getattr(builder, {"dynamic": "build", "kinematic": "build_kinematic", "static": "build_static"}[kind])(name=name)
+    return getattr(builder, {"dynamic": "build", "kinematic": "build_kinematic", "static": "build_static"}[kind])(
+        name=name
+    )

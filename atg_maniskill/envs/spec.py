@@ -11,7 +11,7 @@ import math
 import types
 import typing
 from dataclasses import MISSING, dataclass, field, fields
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -187,8 +187,10 @@ def _check_ranges(item: Any) -> None:
         if item.yaw_range[0] > item.yaw_range[1]:
             raise limits.LimitError(f"yaw_range: {list(item.yaw_range)} runs backwards")
         limits.in_range("footprint", item.footprint, 0.0, limits.FOOTPRINT_MAX, lo_open=True)
-        for key, bounds, lo, hi, lo_open in (("friction", item.friction, 0.0, limits.FRICTION_MAX, False),
-                                             ("mass_scale", item.mass_scale, 0.0, limits.MASS_SCALE_MAX, True)):
+        for key, bounds, lo, hi, lo_open in (
+            ("friction", item.friction, 0.0, limits.FRICTION_MAX, False),
+            ("mass_scale", item.mass_scale, 0.0, limits.MASS_SCALE_MAX, True),
+        ):
             if bounds is not None:
                 for i, v in enumerate(bounds):
                     limits.in_range(f"{key}[{i}]", v, lo, hi, lo_open=lo_open)
@@ -233,18 +235,24 @@ def parse_spec(data: dict, path: Path) -> TaskSpec:
     if not isinstance(data, dict):
         raise SpecError(f"{where}: top level must be a mapping")
     data = dict(data)
-    objects = {name: _build(ObjectSpec, o, f"{where}: objects.{name}", name=str(name))
-               for name, o in _mapping(data.pop("objects", None), f"{where}: objects").items()}
-    subtasks = tuple(_build(SubtaskSpec, s, f"{where}: subtasks[{i}]")
-                     for i, s in enumerate(_sequence(data.pop("subtasks", None), f"{where}: subtasks")))
+    objects = {
+        name: _build(ObjectSpec, o, f"{where}: objects.{name}", name=str(name))
+        for name, o in _mapping(data.pop("objects", None), f"{where}: objects").items()
+    }
+    subtasks = tuple(
+        _build(SubtaskSpec, s, f"{where}: subtasks[{i}]")
+        for i, s in enumerate(_sequence(data.pop("subtasks", None), f"{where}: subtasks"))
+    )
     expert = {}
     for variant, segments in _mapping(data.pop("expert", None), f"{where}: expert").items():
         segs = []
         for j, seg in enumerate(_sequence(segments, f"{where}: expert.{variant}")):
             loc = f"{where}: expert.{variant}[{j}]"
             seg = _mapping(seg, loc)
-            wps = tuple(_build(Waypoint, w, f"{loc}.waypoints[{k}]")
-                        for k, w in enumerate(_sequence(seg.get("waypoints"), f"{loc}.waypoints")))
+            wps = tuple(
+                _build(Waypoint, w, f"{loc}.waypoints[{k}]")
+                for k, w in enumerate(_sequence(seg.get("waypoints"), f"{loc}.waypoints"))
+            )
             segs.append(_build(ExpertSegment, {**seg, "waypoints": wps}, loc))
         expert[variant] = tuple(segs)
     demos = []
@@ -252,10 +260,13 @@ def parse_spec(data: dict, path: Path) -> TaskSpec:
         loc = f"{where}: source_demos[{i}]"
         d = dict(_mapping(d, loc))
         poses = _mapping(d.get("object_poses"), f"{loc}.object_poses")
-        d["object_poses"] = {k: _typed(v, tuple[float, float, float], f"{loc}.object_poses.{k}") for k, v in poses.items()}
+        d["object_poses"] = {
+            k: _typed(v, tuple[float, float, float], f"{loc}.object_poses.{k}") for k, v in poses.items()
+        }
         demos.append(_build(SourceDemo, d, loc))
-    spec = _build(TaskSpec, data, where, objects=objects, subtasks=subtasks, expert=expert,
-                  source_demos=tuple(demos), path=path)
+    spec = _build(
+        TaskSpec, data, where, objects=objects, subtasks=subtasks, expert=expert, source_demos=tuple(demos), path=path
+    )
     _check_references(spec)
     return spec
 
@@ -318,7 +329,7 @@ def load_spec_file(path: Path) -> TaskSpec:
     return parse_spec(data, path)
 
 
-@lru_cache(maxsize=None)
+@cache
 def load_spec(task: str) -> TaskSpec:
     """The spec of ``task`` (a file stem in ``tasks/``); unknown names list the known ones."""
     path = SPEC_DIR / f"{task}.yaml"

@@ -26,9 +26,7 @@ class StorageBoxEnv(TableTopEnv):
     """
 
     def _load_objects(self, options: dict):
-        self.objects = {
-            name: self.build_object(name, name) for name in self.task_spec.objects
-        }
+        self.objects = {name: self.build_object(name, name) for name in self.task_spec.objects}
         self.items = [name for name in self.task_spec.objects if name != BOX]
 
     def _evaluate(self) -> dict[str, torch.Tensor]:
@@ -36,8 +34,12 @@ class StorageBoxEnv(TableTopEnv):
         items = [self.objects[name] for name in self.items]
         p = torch.stack([item.pose.p for item in items], dim=1)  # (B, N, 3)
         local = positions_in_frame(box.pose, p)
-        inside = ((local[..., 0].abs() <= m["inner"][0] / 2) & (local[..., 1].abs() <= m["inner"][1] / 2)
-                  & (local[..., 2] <= m["wall_height"]) & (local[..., 2] >= m["floor"] - 0.01))
+        inside = (
+            (local[..., 0].abs() <= m["inner"][0] / 2)
+            & (local[..., 1].abs() <= m["inner"][1] / 2)
+            & (local[..., 2] <= m["wall_height"])
+            & (local[..., 2] >= m["floor"] - 0.01)
+        )
         # let go = no longer held between the pads (a finger may still graze it among its neighbours)
         held = torch.stack([grasped(self, item) for item in items], dim=1)
         speed = torch.linalg.norm(torch.stack([item.linear_velocity for item in items], dim=1), dim=-1)

@@ -65,7 +65,7 @@ def positions_in_frame(frame, points: torch.Tensor) -> torch.Tensor:
     return inv.p[:, None] + quaternion_apply(inv.q[:, None], points)
 
 
-def finger_contact(env: "TableTopEnv", body, min_force: float = 1e-3) -> torch.Tensor:
+def finger_contact(env: TableTopEnv, body, min_force: float = 1e-3) -> torch.Tensor:
     """A finger touches ``body`` (an actor or an articulation's link): (B,) bool."""
     agent = env.agent
     touch = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
@@ -74,12 +74,12 @@ def finger_contact(env: "TableTopEnv", body, min_force: float = 1e-3) -> torch.T
     return touch
 
 
-def released(env: "TableTopEnv", actor) -> torch.Tensor:
+def released(env: TableTopEnv, actor) -> torch.Tensor:
     """Neither finger touches the actor: (B,) bool."""
     return ~finger_contact(env, actor)
 
 
-def grasped(env: "TableTopEnv", actor) -> torch.Tensor:
+def grasped(env: TableTopEnv, actor) -> torch.Tensor:
     """The gripper holds the actor between both pads: (B,) bool."""
     agent = env.agent
     if not all(env.may_touch(finger, actor) for finger in (agent.finger1_link, agent.finger2_link)):
@@ -102,9 +102,16 @@ class TableTopEnv(BaseEnv):
     TASK: ClassVar[str | None] = None
     agent: UR10Robotiq
 
-    def __init__(self, *args, robot_uids: str = "ur10_robotiq", robot_init_qpos_noise: float = 0.0,
-                 randomize_dynamics: bool = False, task_spec: str | None = None, object_poses_in_obs: bool = False,
-                 **kwargs):
+    def __init__(
+        self,
+        *args,
+        robot_uids: str = "ur10_robotiq",
+        robot_init_qpos_noise: float = 0.0,
+        randomize_dynamics: bool = False,
+        task_spec: str | None = None,
+        object_poses_in_obs: bool = False,
+        **kwargs,
+    ):
         """``task_spec``: path of a spec file to use instead of ``tasks/<TASK>.yaml`` (same objects,
         e.g. with a scanned mesh swapped in). ``object_poses_in_obs``: put the objects' poses in the
         observation's ``extra`` in every obs mode (the paper feeds estimated poses to its policy);
@@ -172,12 +179,16 @@ class TableTopEnv(BaseEnv):
         ground = self.scene.create_actor_builder()
         plane = sapien.Pose(p=[0, 0, -TABLE_HEIGHT], q=[0.7071068, 0, -0.7071068, 0])
         ground.add_plane_collision(plane)
-        ground.add_plane_visual(plane, [10, 10, 10], material=sapien.render.RenderMaterial(base_color=[0.35, 0.35, 0.38, 1]))
+        ground.add_plane_visual(
+            plane, [10, 10, 10], material=sapien.render.RenderMaterial(base_color=[0.35, 0.35, 0.38, 1])
+        )
         ground.initial_pose = sapien.Pose()
         self.ground = ground.build_static(name="ground")
         self._load_objects(options)
         if self.task_spec is not None and set(self.objects) != set(self.task_spec.objects):
-            raise RuntimeError(f"{type(self).__name__} built {sorted(self.objects)}, spec has {sorted(self.task_spec.objects)}")
+            raise RuntimeError(
+                f"{type(self).__name__} built {sorted(self.objects)}, spec has {sorted(self.task_spec.objects)}"
+            )
         if self.randomize_dynamics and self.scene.gpu_sim_enabled:
             self._draw_dynamics_per_env()
 
@@ -233,8 +244,12 @@ class TableTopEnv(BaseEnv):
             if o.name in fixed:
                 x, y, yaw = fixed[o.name]
                 return torch.tensor([[x, y, np.deg2rad(yaw)]], dtype=torch.float32).repeat(n, 1)
-            lo = torch.tensor([o.xy[0] - o.xy_half_range[0], o.xy[1] - o.xy_half_range[1], np.deg2rad(o.yaw + o.yaw_range[0])])
-            hi = torch.tensor([o.xy[0] + o.xy_half_range[0], o.xy[1] + o.xy_half_range[1], np.deg2rad(o.yaw + o.yaw_range[1])])
+            lo = torch.tensor(
+                [o.xy[0] - o.xy_half_range[0], o.xy[1] - o.xy_half_range[1], np.deg2rad(o.yaw + o.yaw_range[0])]
+            )
+            hi = torch.tensor(
+                [o.xy[0] + o.xy_half_range[0], o.xy[1] + o.xy_half_range[1], np.deg2rad(o.yaw + o.yaw_range[1])]
+            )
             return lo + (hi - lo) * torch.rand((n, 3))
 
         # Objects are placed one after another; each is redrawn (in the envs where it clashes with
@@ -271,8 +286,10 @@ class TableTopEnv(BaseEnv):
             for name in layout:
                 layout[name][redo] = fresh[name]
         if not placed.all():
-            raise RuntimeError(f"{self.task_spec.name}: no room for every object after {MAX_LAYOUT_RESTARTS} "
-                               "fresh layouts; widen the randomization ranges or shrink footprints")
+            raise RuntimeError(
+                f"{self.task_spec.name}: no room for every object after {MAX_LAYOUT_RESTARTS} "
+                "fresh layouts; widen the randomization ranges or shrink footprints"
+            )
         return layout
 
     def _place_objects(self, env_idx: torch.Tensor, fixed: dict[str, list[float]]) -> None:
@@ -317,8 +334,11 @@ class TableTopEnv(BaseEnv):
         ``self.dynamics`` then holds one value per env."""
         self.dynamics = {}
         for name, o, obj in self._randomizable_bodies():
-            values = {key: self._batched_episode_rng.uniform(bounds[0], bounds[1])
-                      for key, bounds in (("friction", o.friction), ("mass_scale", o.mass_scale)) if bounds}
+            values = {
+                key: self._batched_episode_rng.uniform(bounds[0], bounds[1])
+                for key, bounds in (("friction", o.friction), ("mass_scale", o.mass_scale))
+                if bounds
+            }
             for i, body in enumerate(obj._bodies):
                 self._apply_dynamics(name, body, {key: float(v[i]) for key, v in values.items()})
             self.dynamics[name] = {key: [float(x) for x in v] for key, v in values.items()}
@@ -328,8 +348,10 @@ class TableTopEnv(BaseEnv):
         those given in the reset options. (On the GPU they are drawn per env at reconfiguration.)"""
         if self.gpu_sim_enabled:
             if given:
-                raise ValueError("reset option 'dynamics' needs the CPU simulator (physx_cpu); on the GPU, "
-                                 "randomize_dynamics=True draws them per env when the scene is built")
+                raise ValueError(
+                    "reset option 'dynamics' needs the CPU simulator (physx_cpu); on the GPU, "
+                    "randomize_dynamics=True draws them per env when the scene is built"
+                )
             return
         if not self.randomize_dynamics and not given:
             return
@@ -346,10 +368,7 @@ class TableTopEnv(BaseEnv):
             self.dynamics[name] = values
 
     def _get_obs_extra(self, info: dict):
-        obs = dict(
-            tcp_pose=self.agent.tcp_pose.raw_pose,
-            gripper_opening=self.agent.gripper_opening[:, None],
-        )
+        obs = dict(tcp_pose=self.agent.tcp_pose.raw_pose, gripper_opening=self.agent.gripper_opening[:, None])
         if self.object_poses_in_obs or self.obs_mode_struct.use_state:
             for name, obj in self.task_objects.items():
                 obs[f"{name}_pose"] = obj.pose.raw_pose
@@ -361,9 +380,11 @@ class TableTopEnv(BaseEnv):
         hundreds of contacts a step, and ``evaluate`` asks about a few pairs."""
         if self.gpu_sim_enabled:
             return self.scene.get_pairwise_contact_forces(a, b)
-        impulses = [sign * np.sum([p.impulse for p in points], axis=0)
-                    for contact, sign in self._contacts().get((a._bodies[0], b._bodies[0]), ())
-                    if (points := contact.points)]
+        impulses = [
+            sign * np.sum([p.impulse for p in points], axis=0)
+            for contact, sign in self._contacts().get((a._bodies[0], b._bodies[0]), ())
+            if (points := contact.points)
+        ]
         if not impulses:
             return torch.zeros(1, 3, device=self.device)
         return torch.as_tensor(sum(impulses) / self.scene.px.timestep, dtype=torch.float32, device=self.device)[None]

@@ -23,7 +23,8 @@ class TeaPouringEnv(TableTopEnv):
     spheres) into the cup through the spout, and put the teapot back down on the coaster.
 
     **Randomizations:** teapot, cup and coaster positions within 16 x 16, 10 x 10 and 10 x 10 cm
-    regions, yaw +-30 deg for the teapot (cup and coaster are round) (``tasks/tea_pouring.yaml``); friction and mass of the teapot
+    regions, yaw +-30 deg for the teapot (cup and coaster are round) (``tasks/tea_pouring.yaml``);
+    friction and mass of the teapot
     when ``randomize_dynamics=True``.
 
     **Success Conditions:** at least 60 % of the particles are inside the cup; the teapot stands
@@ -50,8 +51,9 @@ class TeaPouringEnv(TableTopEnv):
         self.particles = []
         for i in range(NUM_PARTICLES):
             builder = self.scene.create_actor_builder()
-            builder.add_sphere_collision(radius=PARTICLE_RADIUS, material=material,
-                                         density=0.002 / (4 / 3 * np.pi * PARTICLE_RADIUS**3))
+            builder.add_sphere_collision(
+                radius=PARTICLE_RADIUS, material=material, density=0.002 / (4 / 3 * np.pi * PARTICLE_RADIUS**3)
+            )
             builder.add_sphere_visual(radius=PARTICLE_RADIUS, material=render)
             builder.initial_pose = sapien.Pose(p=[0.0, 0.0, 0.5 + 0.02 * i])
             self.particles.append(builder.build(name=f"particle_{i}"))
@@ -59,8 +61,9 @@ class TeaPouringEnv(TableTopEnv):
         g = (np.arange(5) - 2) * 0.012
         grid = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)[:NUM_PARTICLES]
         floor = meta("teapot")["inside"]["z"][0] + PARTICLE_RADIUS + 0.001
-        self._particle_slots = torch.tensor(np.c_[grid, np.full(len(grid), floor)], dtype=torch.float32,
-                                            device=self.device)
+        self._particle_slots = torch.tensor(
+            np.c_[grid, np.full(len(grid), floor)], dtype=torch.float32, device=self.device
+        )
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         super()._initialize_episode(env_idx, options)
@@ -95,10 +98,15 @@ class TeaPouringEnv(TableTopEnv):
         poured = self.particles_in_cup()
         local = (self.coaster.pose.inv() * self.teapot.pose).p
         on_coaster = (torch.linalg.norm(local[:, :2], dim=1) <= coaster["radius"] - 0.03) & (
-            (local[:, 2] - coaster["height"]).abs() <= 0.01)
+            (local[:, 2] - coaster["height"]).abs() <= 0.01
+        )
         still = torch.linalg.norm(self.teapot.linear_velocity, dim=1) < 0.03
         placed = on_coaster & upright(self.teapot, 10.0) & still & released(self, self.teapot)
         enough = poured >= self.task_spec.subtasks[1].threshold
-        return dict(success=enough & placed,
-                    subtask_0_grasp=grasped(self, self.teapot) & (self.teapot.pose.p[:, 2] > 0.01),
-                    subtask_1_pour=enough, subtask_2_place=enough & placed, poured_fraction=poured)
+        return dict(
+            success=enough & placed,
+            subtask_0_grasp=grasped(self, self.teapot) & (self.teapot.pose.p[:, 2] > 0.01),
+            subtask_1_pour=enough,
+            subtask_2_place=enough & placed,
+            poured_fraction=poured,
+        )

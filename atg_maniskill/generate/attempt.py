@@ -106,8 +106,10 @@ class Outcome:
 def check_library(spec: TaskSpec, library: SkillLibrary, options: AttemptOptions) -> None:
     """Raises ``LibraryError`` when the library lacks what the options need."""
     if options.segments == "contiguous" and not library.sources:
-        raise LibraryError(f"{library.folder}: contiguous segments need the whole source demos "
-                           f"(source_demos.npz); run `atg decompose {spec.name}` again")
+        raise LibraryError(
+            f"{library.folder}: contiguous segments need the whole source demos "
+            f"(source_demos.npz); run `atg decompose {spec.name}` again"
+        )
 
 
 class Attempter:
@@ -147,8 +149,14 @@ class Attempter:
             return outcome, None
         outcome.vel_change_deg_s = _velocity_changes(driver, self.env.unwrapped).round(3).tolist()
         dynamics = {k: dict(v) for k, v in self.env.unwrapped.dynamics.items()}
-        episode = Episode(seed, reset_options, "generated", driver.rec, dynamics,
-                          extra=dict(attempt=index, skills=outcome.skills, strategy=self.options.strategy))
+        episode = Episode(
+            seed,
+            reset_options,
+            "generated",
+            driver.rec,
+            dynamics,
+            extra=dict(attempt=index, skills=outcome.skills, strategy=self.options.strategy),
+        )
         return outcome, episode
 
     def _execute(self, driver: Executor, outcome: Outcome, seed: int) -> None:
@@ -161,27 +169,36 @@ class Attempter:
         T_last_target = driver.T_cmd
         for k, sub in enumerate(self.spec.subtasks):
             T_W_O = driver.object_world(sub.object)  # observed when the subtask starts (A3)
-            skills = (self.library.candidates(k) if ends is None else
-                      [contiguous_skill(self.library, i, k, ends) for i in range(len(self.library.sources))])
+            skills = (
+                self.library.candidates(k)
+                if ends is None
+                else [contiguous_skill(self.library, i, k, ends) for i in range(len(self.library.sources))]
+            )
             if demo is not None:
                 skills = [s for s in skills if s.demo == demo]
-            chosen, candidates = select(opts.strategy, skills, T_W_O, driver.T_cmd, driver.q,
-                                        driver.T_base_world, select_rng, opts.weights)
+            chosen, candidates = select(
+                opts.strategy, skills, T_W_O, driver.T_cmd, driver.q, driver.T_base_world, select_rng, opts.weights
+            )
             outcome.penalties.append({c.skill.key: c.penalty for c in candidates if c.penalty is not None})
             if chosen is None:
                 raise ExecutionFailure("ik", f"no candidate for {sub.name} is reachable")
             if not opts.select_per_subtask:
                 demo = chosen.skill.demo
             outcome.skills.append(chosen.skill.key)
-            outcome.transitions.append(dict(
-                trans_m=round(float(np.linalg.norm(chosen.T_W_start[:3, 3] - driver.T_cmd[:3, 3])), 5),
-                rot_deg=round(float(np.degrees(rotation_angle(chosen.T_W_start[:3, :3], driver.T_cmd[:3, :3]))), 3)))
+            outcome.transitions.append(
+                dict(
+                    trans_m=round(float(np.linalg.norm(chosen.T_W_start[:3, 3] - driver.T_cmd[:3, 3])), 5),
+                    rot_deg=round(float(np.degrees(rotation_angle(chosen.T_W_start[:3, :3], driver.T_cmd[:3, :3]))), 3),
+                )
+            )
             poses, grip = adapt(chosen.skill, T_W_O), chosen.skill.gripper
             hold_gripper = grip[0] if gripper is None else gripper
             if opts.transition == "interpolate":
                 transition = interpolate_transition(T_last_target, poses[0], opts.interpolation_steps, opts.fixed_steps)
             else:
-                transition = plan_transition(driver.T_cmd, poses[0], driver.q, driver.T_base_world, dt, opts.speed_scale)
+                transition = plan_transition(
+                    driver.T_cmd, poses[0], driver.q, driver.T_base_world, dt, opts.speed_scale
+                )
             driver.track(transition, hold_gripper)
             start = len(driver.rec.actions)
             if not driver.done:
@@ -192,8 +209,10 @@ class Attempter:
                 outcome.success = True
                 return
             if opts.checks and not self._fired(driver, k, start, poses[-1], gripper):
-                raise ExecutionFailure(f"subtask:{sub.name}", f"its discriminator did not fire within "
-                                       f"{SUBTASK_BUDGET_STEPS} steps of the segment's end")
+                raise ExecutionFailure(
+                    f"subtask:{sub.name}",
+                    f"its discriminator did not fire within {SUBTASK_BUDGET_STEPS} steps of the segment's end",
+                )
             if driver.done:
                 outcome.success = True
                 return

@@ -66,8 +66,10 @@ class ClippedDeltaExecutor(TcpDriver):
 def clipped_command(T_now: np.ndarray, T_target: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
     """The pose MimicGen commands from ``T_now`` towards ``T_target``: the normalized delta (position
     / POS_CLIP, world rotation vector / ROT_CLIP), plus ``noise`` (6,), clipped to [-1, 1] per component."""
-    delta = np.r_[(T_target[:3, 3] - T_now[:3, 3]) / POS_CLIP,
-                  Rotation.from_matrix(T_target[:3, :3] @ T_now[:3, :3].T).as_rotvec() / ROT_CLIP]
+    delta = np.r_[
+        (T_target[:3, 3] - T_now[:3, 3]) / POS_CLIP,
+        Rotation.from_matrix(T_target[:3, :3] @ T_now[:3, :3].T).as_rotvec() / ROT_CLIP,
+    ]
     if noise is not None:
         delta = delta + noise
     delta = np.clip(delta, -1.0, 1.0)
@@ -83,7 +85,9 @@ def damped_least_squares(q: np.ndarray, T_goal_base: np.ndarray) -> np.ndarray:
     q = q.copy()
     for _ in range(DLS_ITERATIONS):
         T, J = kin.fk_and_jacobian(q)
-        error = np.r_[T_goal_base[:3, 3] - T[:3, 3], Rotation.from_matrix(T_goal_base[:3, :3] @ T[:3, :3].T).as_rotvec()]
+        error = np.r_[
+            T_goal_base[:3, 3] - T[:3, 3], Rotation.from_matrix(T_goal_base[:3, :3] @ T[:3, :3].T).as_rotvec()
+        ]
         q = q + J.T @ np.linalg.solve(J @ J.T + DLS_DAMPING**2 * np.eye(6), error)
         q = np.clip(q, kin.JOINT_LOWER, kin.JOINT_UPPER)
     return q

@@ -11,7 +11,8 @@ setting             value                                       MimicGen's sourc
 ==================  ==========================================  ===================================================
 strategy            random                                      ``datagen/selection_strategy.py``, ``RandomStrategy``
                                                                 (the task configs' default ``selection_strategy``)
-select_per_subtask  False (one source demo for every subtask)   ``DataGenerator.generate(select_src_per_subtask=False)``;
+select_per_subtask  False (one source demo for every subtask)   ``DataGenerator.generate``
+                                                                (``select_src_per_subtask=False``);
                                                                 ``configs/config.py``: False (True only in its
                                                                 Stack, StackThree and PickPlace experiment configs)
 segments            contiguous, approach motion included        ``DataGenerator.generate``: ``eef_pose[start:end]``
@@ -23,7 +24,8 @@ interpolation_steps 5                                           ``num_interpolat
 fixed_steps         0                                           ``num_fixed_steps=0``
 action_noise        0.05 (normalized), segments only            ``action_noise=0.05``,
                                                                 ``apply_noise_during_interpolation=False``
-executor            clipped_delta (0.05 m, 0.5 rad per step)    ``env_interfaces/robosuite.py``, ``target_pose_to_action``
+executor            clipped_delta (0.05 m, 0.5 rad per step)    ``env_interfaces/robosuite.py``,
+                                                                ``target_pose_to_action``
 checks              none: every segment runs to its end         ``DataGenerator.generate`` (success at any step)
 ==================  ==========================================  ===================================================
 
@@ -41,9 +43,18 @@ from atg_maniskill.generate.attempt import AttemptOptions
 
 METHODS: dict[str, AttemptOptions] = {
     "autotrialgen": AttemptOptions(),
-    "mimicgen": AttemptOptions(strategy="random", select_per_subtask=False, segments="contiguous", term_offset=(10, 20),
-                               transition="interpolate", interpolation_steps=5, fixed_steps=0, action_noise=0.05,
-                               executor="clipped_delta", checks=False),
+    "mimicgen": AttemptOptions(
+        strategy="random",
+        select_per_subtask=False,
+        segments="contiguous",
+        term_offset=(10, 20),
+        transition="interpolate",
+        interpolation_steps=5,
+        fixed_steps=0,
+        action_noise=0.05,
+        executor="clipped_delta",
+        checks=False,
+    ),
 }
 SELECTION_SETTINGS = ("strategy", "select_per_subtask", "weights")
 """What ``atg ablation`` calls selection; every other setting is the pipeline."""

@@ -101,12 +101,22 @@ def _backend(cfg: GenerateConfig, library, options: AttemptOptions) -> Backend:
 
 def generation_options(cfg: GenerateConfig) -> AttemptOptions:
     """The method's settings with the ones given on the command line in their place."""
-    return method_options(cfg.method, strategy=cfg.strategy, select_per_subtask=cfg.select_per_subtask,
-                          weights=Weights(cfg.lambda_manip, cfg.lambda_prox, cfg.alpha, cfg.beta, cfg.manip_penalty),
-                          segments=cfg.segments, term_offset=cfg.term_offset, transition=cfg.transition,
-                          interpolation_steps=cfg.interpolation_steps, fixed_steps=cfg.fixed_steps,
-                          action_noise=cfg.action_noise, executor=cfg.executor, checks=cfg.checks,
-                          speed_scale=cfg.speed_scale, randomize_dynamics=cfg.dynamics)
+    return method_options(
+        cfg.method,
+        strategy=cfg.strategy,
+        select_per_subtask=cfg.select_per_subtask,
+        weights=Weights(cfg.lambda_manip, cfg.lambda_prox, cfg.alpha, cfg.beta, cfg.manip_penalty),
+        segments=cfg.segments,
+        term_offset=cfg.term_offset,
+        transition=cfg.transition,
+        interpolation_steps=cfg.interpolation_steps,
+        fixed_steps=cfg.fixed_steps,
+        action_noise=cfg.action_noise,
+        executor=cfg.executor,
+        checks=cfg.checks,
+        speed_scale=cfg.speed_scale,
+        randomize_dynamics=cfg.dynamics,
+    )
 
 
 def default_out(cfg: GenerateConfig, options: AttemptOptions) -> Path:
@@ -137,19 +147,30 @@ def generate(cfg: GenerateConfig) -> dict:
     check_library(spec, library, options)
     cfg = replace(cfg, workers=workers, out=output_folder(cfg.out or default_out(cfg, options), "--out", ("run.json",)))
     out = cfg.out
-    store = RunStore(out, dict(task=cfg.task, env_id=spec.env_id, seed=cfg.seed, library=library.digest,
-                               **asdict(options)))
+    store = RunStore(
+        out, dict(task=cfg.task, env_id=spec.env_id, seed=cfg.seed, library=library.digest, **asdict(options))
+    )
     env_kwargs = demo_env_kwargs(cfg.dynamics)
     subtasks = [s.name for s in spec.subtasks]
     outcomes = store.done()
-    if settle(outcomes, cfg.num, max_attempts) is not None and (previous := store.stats()) \
-            and previous["num"] == cfg.num and (out / "trajectory.h5").is_file():
+    if (
+        settle(outcomes, cfg.num, max_attempts) is not None
+        and (previous := store.stats())
+        and previous["num"] == cfg.num
+        and (out / "trajectory.h5").is_file()
+    ):
         return previous  # a finished run is not redone
     started = time.perf_counter()
     if settle(outcomes, cfg.num, max_attempts) is None:
         try:
-            _run_attempts(cfg, store, outcomes, max_attempts, _backend(cfg, library, options),
-                          (spec.env_id, env_kwargs, spec.max_episode_steps, subtasks))
+            _run_attempts(
+                cfg,
+                store,
+                outcomes,
+                max_attempts,
+                _backend(cfg, library, options),
+                (spec.env_id, env_kwargs, spec.max_episode_steps, subtasks),
+            )
         finally:
             store.add_wall_time(time.perf_counter() - started)
     chosen, counted = settle(outcomes, cfg.num, max_attempts)
@@ -158,11 +179,19 @@ def generate(cfg: GenerateConfig) -> dict:
     for i in chosen:
         for key in outcomes[i]["skills"]:
             used[key] = used.get(key, 0) + 1
-    stats = dict(task=cfg.task, method=cfg.method, strategy=options.strategy, seed=cfg.seed, num=cfg.num,
-                 **run_stats([outcomes[i] for i in range(counted)]),
-                 wall_s=round(store.wall_time(), 2), workers=cfg.workers,
-                 backend="ray" if cfg.ray_address else "local", skills_used=dict(sorted(used.items())),
-                 options=json.loads(json.dumps(asdict(options))))  # as stats.json holds them (tuples as lists)
+    stats = dict(
+        task=cfg.task,
+        method=cfg.method,
+        strategy=options.strategy,
+        seed=cfg.seed,
+        num=cfg.num,
+        **run_stats([outcomes[i] for i in range(counted)]),
+        wall_s=round(store.wall_time(), 2),
+        workers=cfg.workers,
+        backend="ray" if cfg.ray_address else "local",
+        skills_used=dict(sorted(used.items())),
+        options=json.loads(json.dumps(asdict(options))),
+    )  # as stats.json holds them (tuples as lists)
     store.write_stats(stats)
     if cfg.videos:
         from atg_maniskill.generate.video import render_videos
@@ -171,13 +200,24 @@ def generate(cfg: GenerateConfig) -> dict:
     return stats
 
 
-def _run_attempts(cfg: GenerateConfig, store: RunStore, outcomes: dict[int, dict], max_attempts: int,
-                  backend: Backend, dataset_info: tuple) -> None:
+def _run_attempts(
+    cfg: GenerateConfig,
+    store: RunStore,
+    outcomes: dict[int, dict],
+    max_attempts: int,
+    backend: Backend,
+    dataset_info: tuple,
+) -> None:
     """Keep the backend busy with the lowest attempts not yet committed until the run is decided."""
     in_flight: set[int] = set()
     successes = sum(o["success"] for o in outcomes.values())
-    bar = tqdm(total=cfg.num, initial=min(successes, cfg.num), desc=f"{cfg.task} {cfg.method}", unit="demo",
-               disable=not cfg.progress)
+    bar = tqdm(
+        total=cfg.num,
+        initial=min(successes, cfg.num),
+        desc=f"{cfg.task} {cfg.method}",
+        unit="demo",
+        disable=not cfg.progress,
+    )
     try:
         while settle(outcomes, cfg.num, max_attempts) is None:
             for i in range(max_attempts):

@@ -107,8 +107,16 @@ def adapt(skill: Skill, T_W_O_now: np.ndarray) -> np.ndarray:
     return T_W_O_now @ skill.T_O_E
 
 
-def select(strategy: str, skills: list[Skill], T_W_O_now: np.ndarray, T_W_tcp: np.ndarray, q_now: np.ndarray,
-           T_base_world: np.ndarray, rng: np.random.Generator, weights: Weights = Weights()) -> tuple[Candidate | None, list[Candidate]]:
+def select(
+    strategy: str,
+    skills: list[Skill],
+    T_W_O_now: np.ndarray,
+    T_W_tcp: np.ndarray,
+    q_now: np.ndarray,
+    T_base_world: np.ndarray,
+    rng: np.random.Generator,
+    weights: Weights = Weights(),
+) -> tuple[Candidate | None, list[Candidate]]:
     """The chosen candidate (None when ``weighted`` finds none reachable) and all candidates scored.
 
     T_W_O_now: the reference object's world pose now; T_W_tcp: the tcp's; q_now: (6,) arm joints;

@@ -26,8 +26,14 @@ import numpy as np
 import pandas as pd
 import tyro
 
-from atg_maniskill.generate.selection import (D_ROT_MAX, D_TRANS_MAX, MANIP_PENALTIES, TABLE3_RATIOS,
-                                              index_from_printed, manipulability_penalty)
+from atg_maniskill.generate.selection import (
+    D_ROT_MAX,
+    D_TRANS_MAX,
+    MANIP_PENALTIES,
+    TABLE3_RATIOS,
+    index_from_printed,
+    manipulability_penalty,
+)
 from atg_maniskill.inputs import InputError, read_json
 
 TERMS = ("manip", "d_trans", "d_rot")
@@ -85,40 +91,49 @@ def load_selections(run: Path) -> tuple[list[Selection], dict]:
             else:
                 raise SelectionReportError(f"{path}: candidates without the index w in a {reading} run")
             skills = outcome.get("skills", [])
-            selections.append(Selection(int(path.stem), k, list(candidates), w,
-                                        np.array([t["d_trans"] for t in terms]),
-                                        np.array([t["d_rot"] for t in terms]),
-                                        skills[k] if k < len(skills) else None))
+            selections.append(
+                Selection(
+                    int(path.stem),
+                    k,
+                    list(candidates),
+                    w,
+                    np.array([t["d_trans"] for t in terms]),
+                    np.array([t["d_rot"] for t in terms]),
+                    skills[k] if k < len(skills) else None,
+                )
+            )
     if not selections:
-        raise SelectionReportError(f"{run}: no recorded weighted-selection terms in attempts/ (only "
-                                   "--strategy weighted records them)")
+        raise SelectionReportError(
+            f"{run}: no recorded weighted-selection terms in attempts/ (only --strategy weighted records them)"
+        )
     return selections, weights
 
 
-def term_values(sel: Selection, lambdas: tuple[float, float], reading: str, alpha: float,
-                beta: float) -> np.ndarray:
+def term_values(sel: Selection, lambdas: tuple[float, float], reading: str, alpha: float, beta: float) -> np.ndarray:
     """(candidates, 3): each candidate's weighted terms of eq. 4 (manip, d_trans, d_rot)."""
     l1, l2 = lambdas
-    return np.stack([l1 * manipulability_penalty(sel.w, reading), l2 * alpha * sel.d_trans,
-                     l2 * beta * sel.d_rot], axis=1)
+    return np.stack(
+        [l1 * manipulability_penalty(sel.w, reading), l2 * alpha * sel.d_trans, l2 * beta * sel.d_rot], axis=1
+    )
 
 
-def totals(sel: Selection, lambdas: tuple[float, float], reading: str, alpha: float = 1.0,
-           beta: float = 1.0) -> np.ndarray:
+def totals(
+    sel: Selection, lambdas: tuple[float, float], reading: str, alpha: float = 1.0, beta: float = 1.0
+) -> np.ndarray:
     """Eq. 4 per candidate, in the very order of operations of ``selection.weighted_penalty``, so that
     near-ties (two grasps a tool roll apart share their manipulability) break as the run broke them."""
     l1, l2 = lambdas
     return l1 * manipulability_penalty(sel.w, reading) + l2 * (alpha * sel.d_trans + beta * sel.d_rot)
 
 
-def choice(sel: Selection, lambdas: tuple[float, float], reading: str, alpha: float = 1.0,
-           beta: float = 1.0) -> int:
+def choice(sel: Selection, lambdas: tuple[float, float], reading: str, alpha: float = 1.0, beta: float = 1.0) -> int:
     """Index of the candidate eq. 5 picks (the first of equal totals, as ``select`` does)."""
     return int(np.argmin(totals(sel, lambdas, reading, alpha, beta)))
 
 
-def margin_shares(sel: Selection, lambdas: tuple[float, float], reading: str, alpha: float = 1.0,
-                  beta: float = 1.0) -> np.ndarray | None:
+def margin_shares(
+    sel: Selection, lambdas: tuple[float, float], reading: str, alpha: float = 1.0, beta: float = 1.0
+) -> np.ndarray | None:
     """Each term's share of the winner's margin over the runner-up, or None (one candidate, or a tie)."""
     if len(sel.keys) < 2:
         return None
@@ -132,8 +147,11 @@ def margin_shares(sel: Selection, lambdas: tuple[float, float], reading: str, al
 def selection_report(selections: list[Selection], alpha: float = 1.0, beta: float = 1.0) -> pd.DataFrame:
     """One row per reading and Table III ratio (see the module docstring)."""
     contested = [s for s in selections if len(s.keys) > 1]
-    picks = {(r, lam): np.array([choice(s, lam, r, alpha, beta) for s in selections])
-             for r in MANIP_PENALTIES for lam in TABLE3_RATIOS}
+    picks = {
+        (r, lam): np.array([choice(s, lam, r, alpha, beta) for s in selections])
+        for r in MANIP_PENALTIES
+        for lam in TABLE3_RATIOS
+    }
     is_contested = np.array([len(s.keys) > 1 for s in selections])
     recorded = np.array([s.recorded is not None for s in selections])
     rows = []
@@ -147,22 +165,28 @@ def selection_report(selections: list[Selection], alpha: float = 1.0, beta: floa
             chosen_rot = np.degrees(np.array([s.d_rot[i] for s, i in zip(selections, pick)]) * D_ROT_MAX)
             same_as_run = [s.keys[i] == s.recorded for s, i, has in zip(selections, pick, recorded) if has]
 
-            def changed(reference: np.ndarray) -> float:
-                return 100 * float(np.mean(pick[is_contested] != reference[is_contested])) if is_contested.any() else 0.0
-
-            row = dict(reading=reading, ratio=f"{lam[0]}:{lam[1]}", selections=len(selections),
-                       contested=int(is_contested.sum()),
-                       changed_vs_1_0_pct=changed(picks[(reading, (1, 0))]),
-                       changed_vs_0_1_pct=changed(picks[(reading, (0, 1))]),
-                       changed_vs_other_reading_pct=changed(picks[(other, lam)]),
-                       changed_vs_run_pct=100 * float(np.mean(np.logical_not(same_as_run))) if same_as_run else np.nan)
+            row = dict(
+                reading=reading,
+                ratio=f"{lam[0]}:{lam[1]}",
+                selections=len(selections),
+                contested=int(is_contested.sum()),
+                changed_vs_1_0_pct=_changed(pick, picks[(reading, (1, 0))], is_contested),
+                changed_vs_0_1_pct=_changed(pick, picks[(reading, (0, 1))], is_contested),
+                changed_vs_other_reading_pct=_changed(pick, picks[(other, lam)], is_contested),
+                changed_vs_run_pct=100 * float(np.mean(np.logical_not(same_as_run))) if same_as_run else np.nan,
+            )
             for t, name in enumerate(TERMS):
                 row[f"share_{name}_pct"] = 100 * float(shares[:, t].mean()) if len(shares) else np.nan
             for t, name in enumerate(TERMS):
-                row[f"decided_by_{name}_pct"] = 100 * float(np.mean(shares.argmax(axis=1) == t)) if len(shares) else np.nan
-            row.update(trans_m_mean=float(chosen_trans.mean()), rot_deg_mean=float(chosen_rot.mean()),
-                       rot_deg_p90=float(np.percentile(chosen_rot, 90)),
-                       rot_over_90_deg_pct=100 * float(np.mean(chosen_rot > 90)))
+                row[f"decided_by_{name}_pct"] = (
+                    100 * float(np.mean(shares.argmax(axis=1) == t)) if len(shares) else np.nan
+                )
+            row.update(
+                trans_m_mean=float(chosen_trans.mean()),
+                rot_deg_mean=float(chosen_rot.mean()),
+                rot_deg_p90=float(np.percentile(chosen_rot, 90)),
+                rot_over_90_deg_pct=100 * float(np.mean(chosen_rot > 90)),
+            )
             rows.append(row)
     return pd.DataFrame(rows)
 
@@ -182,12 +206,18 @@ def plot_selection_report(table: pd.DataFrame, title: str, path: Path) -> None:
         axes[0].plot(x, rows.changed_vs_1_0_pct, styles[reading], color="C0", label=f"vs 1:0, {reading}")
         axes[0].plot(x, rows.changed_vs_0_1_pct, styles[reading], color="C1", label=f"vs 0:1, {reading}")
         axes[1].plot(x, rows.decided_by_manip_pct, styles[reading], color="C2", label=f"manipulability, {reading}")
-        axes[1].plot(x, rows.decided_by_d_trans_pct + rows.decided_by_d_rot_pct, styles[reading], color="C3",
-                     label=f"proximity, {reading}")
+        axes[1].plot(
+            x,
+            rows.decided_by_d_trans_pct + rows.decided_by_d_rot_pct,
+            styles[reading],
+            color="C3",
+            label=f"proximity, {reading}",
+        )
         axes[2].plot(x, rows.rot_deg_mean, styles[reading], color="C4", label=f"mean, {reading}")
         axes[2].plot(x, rows.rot_deg_p90, styles[reading], color="C5", label=f"90th percentile, {reading}")
-    for ax, ylabel in zip(axes, ("choice changed (% of contested)", "deciding term (% of contested)",
-                                 "rotation of the transition (deg)")):
+    for ax, ylabel in zip(
+        axes, ("choice changed (% of contested)", "deciding term (% of contested)", "rotation of the transition (deg)")
+    ):
         ax.set_xlabel("lambda_1 : lambda_2")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
@@ -204,8 +234,15 @@ def run_selection_report(cfg: SelectionReportConfig) -> pd.DataFrame:
     selections, weights = load_selections(cfg.run)
     table = selection_report(selections, weights.get("alpha", 1.0), weights.get("beta", 1.0))
     out = Path(cfg.out or cfg.run)
-    title = (f"{cfg.run}: {len(selections)} selections in {len({s.attempt for s in selections})} attempts, "
-             f"{int(table.contested.iloc[0])} with more than one reachable candidate")
+    title = (
+        f"{cfg.run}: {len(selections)} selections in {len({s.attempt for s in selections})} attempts, "
+        f"{int(table.contested.iloc[0])} with more than one reachable candidate"
+    )
     write_tables(table, out, "selection_report", title)
     plot_selection_report(table, title, out / "selection_report.png")
     return table
+
+
+def _changed(pick: np.ndarray, reference: np.ndarray, is_contested: np.ndarray) -> float:
+    """Percent of the contested selections where ``pick`` chose otherwise than ``reference``."""
+    return 100 * float(np.mean(pick[is_contested] != reference[is_contested])) if is_contested.any() else 0.0

@@ -65,8 +65,9 @@ def load_library(folder: Path, spec: TaskSpec) -> SkillLibrary:
     files = [folder / "library.json", folder / "library.npz", folder / "discriminators.py"]
     missing = [f.name for f in files if not f.is_file()]
     if missing:
-        raise LibraryError(f"no skill library in {folder} (missing {', '.join(missing)}); "
-                           f"run `atg decompose {spec.name}` first")
+        raise LibraryError(
+            f"no skill library in {folder} (missing {', '.join(missing)}); run `atg decompose {spec.name}` first"
+        )
     source_file = folder / "source_demos.npz"
     digest = hashlib.sha256(b"".join(f.read_bytes() for f in files + [source_file] if f.is_file())).hexdigest()[:16]
     index = read_json(files[0], LibraryError)
@@ -79,11 +80,15 @@ def load_library(folder: Path, spec: TaskSpec) -> SkillLibrary:
         except LibraryError as error:
             raise LibraryError(f"{error} (skill {i})") from None
         if not 0 <= e["subtask"] < len(spec.subtasks) or spec.subtasks[e["subtask"]].name != e["name"]:
-            raise LibraryError(f"{folder}: skill {e['arrays']} ({e['name']}) does not match the subtasks of "
-                               f"{spec.name} ({', '.join(s.name for s in spec.subtasks)})")
+            raise LibraryError(
+                f"{folder}: skill {e['arrays']} ({e['name']}) does not match the subtasks of "
+                f"{spec.name} ({', '.join(s.name for s in spec.subtasks)})"
+            )
         if e["object"] not in spec.objects:
-            raise LibraryError(f"{files[0]}: skill {e['arrays']} names unknown object {e['object']!r}; "
-                               f"{spec.name}'s objects: {', '.join(spec.objects)}")
+            raise LibraryError(
+                f"{files[0]}: skill {e['arrays']} names unknown object {e['object']!r}; "
+                f"{spec.name}'s objects: {', '.join(spec.objects)}"
+            )
         key = e["arrays"]
         parts = {}
         for suffix, shape in (("T_O_E", (None, 4, 4)), ("gripper", (None,)), ("T_W_O", (4, 4))):
@@ -94,9 +99,12 @@ def load_library(folder: Path, spec: TaskSpec) -> SkillLibrary:
                 raise LibraryError(f"{files[1]}: {key}_{suffix} holds NaN or inf")
             parts[suffix] = a
         if len(parts["T_O_E"]) == 0 or len(parts["gripper"]) != len(parts["T_O_E"]):
-            raise LibraryError(f"{files[1]}: {key} has {len(parts['T_O_E'])} poses and {len(parts['gripper'])} "
-                               "gripper commands")
-        skills.append(Skill(key, e["demo"], e["subtask"], e["object"], parts["T_O_E"], parts["gripper"], parts["T_W_O"]))
+            raise LibraryError(
+                f"{files[1]}: {key} has {len(parts['T_O_E'])} poses and {len(parts['gripper'])} gripper commands"
+            )
+        skills.append(
+            Skill(key, e["demo"], e["subtask"], e["object"], parts["T_O_E"], parts["gripper"], parts["T_W_O"])
+        )
     for k, sub in enumerate(spec.subtasks):
         if not any(s.subtask == k for s in skills):
             raise LibraryError(f"{folder}: no skill for subtask {k} ({sub.name})")
@@ -133,8 +141,13 @@ def _load_sources(path: Path, spec: TaskSpec, demos: int) -> tuple[SourceDemo, .
             raise LibraryError(f"{path}: demo {i} lacks {', '.join(missing)}")
         a = {n: arrays[f"demo{i}_{n}"] for n in names}
         T = len(a["tcp_cmd"])
-        shapes = dict(tcp_cmd=(T, 4, 4), tcp_pose0=(4, 4), gripper=(T,), ends=(len(spec.subtasks),),
-                      **{f"object_{o}": (T + 1, 4, 4) for o in objects})
+        shapes = dict(
+            tcp_cmd=(T, 4, 4),
+            tcp_pose0=(4, 4),
+            gripper=(T,),
+            ends=(len(spec.subtasks),),
+            **{f"object_{o}": (T + 1, 4, 4) for o in objects},
+        )
         for n, shape in shapes.items():
             if a[n].shape != shape:
                 raise LibraryError(f"{path}: demo{i}_{n} has shape {a[n].shape}, expected {shape}")
@@ -143,6 +156,9 @@ def _load_sources(path: Path, spec: TaskSpec, demos: int) -> tuple[SourceDemo, .
         ends = a["ends"]
         if T == 0 or (np.diff(ends) <= 0).any() or ends[0] < 0 or ends[-1] >= T:
             raise LibraryError(f"{path}: demo{i}_ends {ends.tolist()} do not increase within its {T} steps")
-        sources.append(SourceDemo(a["tcp_cmd"], a["tcp_pose0"], a["gripper"], ends.astype(int),
-                                  {o: a[f"object_{o}"] for o in objects}))
+        sources.append(
+            SourceDemo(
+                a["tcp_cmd"], a["tcp_pose0"], a["gripper"], ends.astype(int), {o: a[f"object_{o}"] for o in objects}
+            )
+        )
     return tuple(sources)

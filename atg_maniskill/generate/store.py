@@ -41,9 +41,17 @@ class RunConfigError(InputError):
     """The output folder holds a run made with other settings."""
 
 
-SETTINGS_ADDED_LATER = {("weights", "manip_penalty"): "printed", ("select_per_subtask",): True,
-                        ("segments",): "object_centric", ("term_offset",): [0, 0], ("transition",): "ruckig",
-                        ("interpolation_steps",): 5, ("fixed_steps",): 0, ("executor",): "ik", ("checks",): True}
+SETTINGS_ADDED_LATER = {
+    ("weights", "manip_penalty"): "printed",
+    ("select_per_subtask",): True,
+    ("segments",): "object_centric",
+    ("term_offset",): [0, 0],
+    ("transition",): "ruckig",
+    ("interpolation_steps",): 5,
+    ("fixed_steps",): 0,
+    ("executor",): "ik",
+    ("checks",): True,
+}
 """Settings that ``run.json`` files written before they existed lack, with the value every such run had."""
 
 
@@ -74,8 +82,10 @@ class RunStore:
             old = _with_later_settings(read_json(existing, RunConfigError))
             changed = sorted(k for k in set(old) | set(config) if old.get(k) != config.get(k))
             if changed:
-                raise RunConfigError(f"{self.out} holds a run with other settings ({', '.join(changed)} differ); "
-                                     "use another --out or delete the folder")
+                raise RunConfigError(
+                    f"{self.out} holds a run with other settings ({', '.join(changed)} differ); "
+                    "use another --out or delete the folder"
+                )
         self.attempts.mkdir(parents=True, exist_ok=True)
         _write_json(existing, config)
 
@@ -126,8 +136,15 @@ class RunStore:
         os.replace(outcome_json, dest / outcome_json.name)
         log.warning("warning: %s; moved to %s, the attempt runs again", problem, dest)
 
-    def commit(self, outcome: Outcome, episode: Episode | None, env_id: str, env_kwargs: dict,
-               max_episode_steps: int, subtasks: list[str]) -> None:
+    def commit(
+        self,
+        outcome: Outcome,
+        episode: Episode | None,
+        env_id: str,
+        env_kwargs: dict,
+        max_episode_steps: int,
+        subtasks: list[str],
+    ) -> None:
         name = f"{outcome.index:06d}"
         if episode is not None:
             folder = self.attempts / name
@@ -136,8 +153,9 @@ class RunStore:
             write_dataset(folder, env_id, env_kwargs, max_episode_steps, [episode], subtasks)
         _write_json(self.attempts / f"{name}.json", asdict(outcome))
 
-    def assemble(self, chosen: list[int], env_id: str, env_kwargs: dict, max_episode_steps: int,
-                 subtasks: list[str]) -> Path:
+    def assemble(
+        self, chosen: list[int], env_id: str, env_kwargs: dict, max_episode_steps: int, subtasks: list[str]
+    ) -> Path:
         """Merge the chosen successes (attempt indices, in order) into ``trajectory.h5`` / ``.json``."""
         h5_tmp = self.out / ".trajectory.h5.tmp"
         episodes = []
@@ -165,7 +183,11 @@ class RunStore:
     def wall_time(self) -> float:
         path = self.out / "wall_time.json"
         recorded = self._optional_json(path)
-        return float(recorded["wall_s"]) if isinstance(recorded, dict) and isinstance(recorded.get("wall_s"), (int, float)) else 0.0
+        return (
+            float(recorded["wall_s"])
+            if isinstance(recorded, dict) and isinstance(recorded.get("wall_s"), (int, float))
+            else 0.0
+        )
 
     @staticmethod
     def _optional_json(path: Path) -> Any:
@@ -181,8 +203,9 @@ class RunStore:
 
 def committed_outcomes(out: Path) -> list[dict]:
     """A finished run's committed outcomes in attempt order (read only; ``RunStore.done`` checks them)."""
-    return sorted((read_json(f) for f in (Path(out) / "attempts").glob("*.json") if f.stem.isdigit()),
-                  key=lambda o: o["index"])
+    return sorted(
+        (read_json(f) for f in (Path(out) / "attempts").glob("*.json") if f.stem.isdigit()), key=lambda o: o["index"]
+    )
 
 
 def settle(outcomes: dict[int, dict], num: int, max_attempts: int) -> tuple[list[int], int] | None:
@@ -204,14 +227,17 @@ def smoothness(vel_change_deg_s: np.ndarray) -> float:
     """The paper's smoothness: the mean of the largest ``SMOOTHNESS_TOP_FRACTION`` of the joint-velocity
     changes |qdot_{t+1} - qdot_t| (norm over the six arm joints, deg/s, between consecutive 50 ms
     control steps)."""
-    top = np.sort(vel_change_deg_s)[::-1][:max(1, int(np.ceil(SMOOTHNESS_TOP_FRACTION * len(vel_change_deg_s))))]
+    top = np.sort(vel_change_deg_s)[::-1][: max(1, int(np.ceil(SMOOTHNESS_TOP_FRACTION * len(vel_change_deg_s))))]
     return float(top.mean())
 
 
 def episode_smoothness(outcomes: list[dict]) -> list[float]:
     """``smoothness`` of each successful outcome, in order."""
-    return [smoothness(np.asarray(o["vel_change_deg_s"], dtype=float)) for o in outcomes
-            if o["success"] and len(o["vel_change_deg_s"])]
+    return [
+        smoothness(np.asarray(o["vel_change_deg_s"], dtype=float))
+        for o in outcomes
+        if o["success"] and len(o["vel_change_deg_s"])
+    ]
 
 
 def run_stats(outcomes: list[dict]) -> dict[str, Any]:
@@ -222,17 +248,21 @@ def run_stats(outcomes: list[dict]) -> dict[str, Any]:
     for o in outcomes:
         if not o["success"]:
             failures[o["reason"]] = failures.get(o["reason"], 0) + 1
-    changes = np.concatenate([np.asarray(o["vel_change_deg_s"], dtype=float) for o in outcomes if o["success"]]
-                             or [np.zeros(0)])
+    changes = np.concatenate(
+        [np.asarray(o["vel_change_deg_s"], dtype=float) for o in outcomes if o["success"]] or [np.zeros(0)]
+    )
     per_episode = [round(v, 3) for v in episode_smoothness(outcomes)]
     mean, low, high = mean_interval(per_episode)
     successes = sum(o["success"] for o in outcomes)
-    return dict(attempts=len(outcomes), successes=successes,
-                success_rate=successes / len(outcomes) if outcomes else 0.0,
-                success_ci95=list(wilson_interval(successes, len(outcomes))),
-                failures=dict(sorted(failures.items())),
-                smoothness_deg_s=smoothness(changes) if len(changes) else None,
-                smoothness_episode_mean=None if not per_episode else mean,
-                smoothness_episode_ci95=None if len(per_episode) < 2 else [low, high],
-                smoothness_per_episode=per_episode,
-                sim_steps=int(sum(o["steps"] for o in outcomes)))
+    return dict(
+        attempts=len(outcomes),
+        successes=successes,
+        success_rate=successes / len(outcomes) if outcomes else 0.0,
+        success_ci95=list(wilson_interval(successes, len(outcomes))),
+        failures=dict(sorted(failures.items())),
+        smoothness_deg_s=smoothness(changes) if len(changes) else None,
+        smoothness_episode_mean=None if not per_episode else mean,
+        smoothness_episode_ci95=None if len(per_episode) < 2 else [low, high],
+        smoothness_per_episode=per_episode,
+        sim_steps=int(sum(o["steps"] for o in outcomes)),
+    )

@@ -57,8 +57,14 @@ def interpolate_transition(T_from: np.ndarray, T_to: np.ndarray, steps: int, fix
     return np.concatenate([cartesian_path(T_from, T_to, s), np.repeat(T_to[None], fixed_steps, axis=0)])
 
 
-def plan_transition(T_from: np.ndarray, T_to: np.ndarray, q_from: np.ndarray, T_base_world: np.ndarray,
-                    dt: float, speed_scale: float = 1.0) -> np.ndarray:
+def plan_transition(
+    T_from: np.ndarray,
+    T_to: np.ndarray,
+    q_from: np.ndarray,
+    T_base_world: np.ndarray,
+    dt: float,
+    speed_scale: float = 1.0,
+) -> np.ndarray:
     """World tcp poses, one per control step of ``dt`` s, from ``T_from`` (excluded) to ``T_to``
     (included): (N, 4, 4), N = 0 when already there; with a retreat to ``CLEARANCE_Z`` first when
     ``T_from`` is lower. Raises ``ExecutionFailure('ik')`` when the path leaves the workspace or needs
@@ -74,8 +80,9 @@ def plan_transition(T_from: np.ndarray, T_to: np.ndarray, q_from: np.ndarray, T_
     return np.concatenate(legs)
 
 
-def _line(T_from: np.ndarray, T_to: np.ndarray, q_from: np.ndarray, T_base_world: np.ndarray,
-          dt: float, speed_scale: float) -> tuple[np.ndarray, np.ndarray]:
+def _line(
+    T_from: np.ndarray, T_to: np.ndarray, q_from: np.ndarray, T_base_world: np.ndarray, dt: float, speed_scale: float
+) -> tuple[np.ndarray, np.ndarray]:
     """One straight leg, at rest at both ends: (poses (N, 4, 4), joints at its end (6,))."""
     dist = float(np.linalg.norm(T_to[:3, 3] - T_from[:3, 3]))
     angle = float((Rotation.from_matrix(T_from[:3, :3]).inv() * Rotation.from_matrix(T_to[:3, :3])).magnitude())
@@ -90,8 +97,10 @@ def _line(T_from: np.ndarray, T_to: np.ndarray, q_from: np.ndarray, T_base_world
         raise ExecutionFailure("ik", "transition needs an IK branch change")
     dq_ds = np.abs(np.diff(q, axis=0)).max(axis=0) * n  # (6,) max |dq_j/ds| along the path
     dq_ds = np.maximum(dq_ds, 1e-9)
-    v = min(np.min(kin.VELOCITY_LIMIT / dq_ds), TCP_SPEED_MAX / max(dist, 1e-9),
-            TCP_ROT_SPEED_MAX / max(angle, 1e-9)) * speed_scale
+    v = (
+        min(np.min(kin.VELOCITY_LIMIT / dq_ds), TCP_SPEED_MAX / max(dist, 1e-9), TCP_ROT_SPEED_MAX / max(angle, 1e-9))
+        * speed_scale
+    )
     a = np.min(kin.ACCELERATION_LIMIT / dq_ds) * speed_scale**2
     j = np.min(kin.JERK_LIMIT / dq_ds) * speed_scale**3
     s_of_t = _time_profile(v, a, j)

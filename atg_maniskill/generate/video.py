@@ -28,8 +28,12 @@ def render_videos(run: Path, count: int, fps: int = 20) -> list[Path]:
             arrays = {kind: {name: d[()] for name, d in group.items()} for kind, group in states.items()}
             frames = []
             for t in range(len(next(iter(arrays["actors"].values())))):
-                env.unwrapped.set_state_dict({kind: {name: torch.from_numpy(a[t:t + 1]) for name, a in group.items()}
-                                              for kind, group in arrays.items()})
+                env.unwrapped.set_state_dict(
+                    {
+                        kind: {name: torch.from_numpy(a[t : t + 1]) for name, a in group.items()}
+                        for kind, group in arrays.items()
+                    }
+                )
                 frames.append(np.asarray(env.render()[0].cpu().numpy(), dtype=np.uint8))
             name = f"episode_{ep['episode_id']}"
             images_to_video(frames, str(out), name, fps=fps, verbose=False)

@@ -40,8 +40,7 @@ def make_attempter(task: str, library: SkillLibrary, options: AttemptOptions) ->
 
 def local_pool(workers: int, task: str, library: SkillLibrary, options: AttemptOptions) -> LocalPool:
     """``workers`` local attempt processes."""
-    return LocalPool(workers, partial(make_attempter, task, library, options), preload=__name__,
-                     on_crash=crash_result)
+    return LocalPool(workers, partial(make_attempter, task, library, options), preload=__name__, on_crash=crash_result)
 
 
 _RAY_ATTEMPTERS: dict[tuple, Attempter] = {}

@@ -25,9 +25,18 @@ import numpy as np
 import pandas as pd
 
 from atg_maniskill.generate.methods import METHODS, mixed
-from atg_maniskill.harness.jobs import (HarnessConfig, Job, cached_result, episode_outcomes, episode_smoothness,
-                                        generation_job,
-                                        policy_jobs, run_jobs, save_figure, write_tables)
+from atg_maniskill.harness.jobs import (
+    HarnessConfig,
+    Job,
+    cached_result,
+    episode_outcomes,
+    episode_smoothness,
+    generation_job,
+    policy_jobs,
+    run_jobs,
+    save_figure,
+    write_tables,
+)
 from atg_maniskill.stats import bootstrap_difference_p, fisher_p, mean_interval, welch_p, wilson_interval
 
 SELECTIONS = {"random": "mimicgen", "weighted": "autotrialgen"}
@@ -48,12 +57,16 @@ def ablation_job(task: str, selection: str, pipeline: str, num: int, max_attempt
     """The generation job of one cell: ``pipeline``'s method with ``selection``'s selection settings
     (the two methods share their eq. 4 weights, so strategy and select_per_subtask are what differ)."""
     base, cell = METHODS[PIPELINES[pipeline]], mixed(SELECTIONS[selection], PIPELINES[pipeline])
-    settings = {f.name: getattr(cell, f.name) for f in fields(cell)
-                if f.name not in ("strategy", "weights") and getattr(cell, f.name) != getattr(base, f.name)}
+    settings = {
+        f.name: getattr(cell, f.name)
+        for f in fields(cell)
+        if f.name not in ("strategy", "weights") and getattr(cell, f.name) != getattr(base, f.name)
+    }
     if cell.weights != base.weights:
         raise ValueError("the methods' eq. 4 weights differ; generation_job would not carry them")
-    return generation_job(task, cell.strategy, num, max_attempts=max_attempts, method=PIPELINES[pipeline],
-                          settings=settings)
+    return generation_job(
+        task, cell.strategy, num, max_attempts=max_attempts, method=PIPELINES[pipeline], settings=settings
+    )
 
 
 def ablation_jobs(cfg: AblationConfig) -> dict[tuple[str, str, str], tuple[Job, list[Job]]]:
@@ -66,7 +79,10 @@ def ablation_jobs(cfg: AblationConfig) -> dict[tuple[str, str, str], tuple[Job, 
         for pipeline in PIPELINES:
             for selection in SELECTIONS:
                 gen = ablation_job(task, selection, pipeline, cfg.attempts or preset.demos, cfg.attempts)
-                plan[(task, selection, pipeline)] = (gen, [] if cfg.attempts else policy_jobs(gen, preset, seeds, episodes))
+                plan[(task, selection, pipeline)] = (
+                    gen,
+                    [] if cfg.attempts else policy_jobs(gen, preset, seeds, episodes),
+                )
     return plan
 
 
@@ -99,11 +115,20 @@ def ablation_frame(plan, cache: Path) -> tuple[pd.DataFrame, dict[tuple[str, str
         k, n = r["successes"], r["attempts"]
         low, high = wilson_interval(k, n)
         s_mean, s_low, s_high = mean_interval(smooth[(task, selection, pipeline)])
-        row = dict(task=task, selection=selection, pipeline=pipeline, method=_name(selection, pipeline),
-                   attempts=n, generation_success=100 * k / n, generation_ci95_low=100 * low,
-                   generation_ci95_high=100 * high, smoothness_deg_s=s_mean, smoothness_ci95_low=s_low,
-                   smoothness_ci95_high=s_high,
-                   failures=", ".join(f"{reason} {count}" for reason, count in r["failures"].items()) or "none")
+        row = dict(
+            task=task,
+            selection=selection,
+            pipeline=pipeline,
+            method=_name(selection, pipeline),
+            attempts=n,
+            generation_success=100 * k / n,
+            generation_ci95_low=100 * low,
+            generation_ci95_high=100 * high,
+            smoothness_deg_s=s_mean,
+            smoothness_ci95_low=s_low,
+            smoothness_ci95_high=s_high,
+            failures=", ".join(f"{reason} {count}" for reason, count in r["failures"].items()) or "none",
+        )
         other_selection = (task, "random", pipeline) if selection == "weighted" else None
         other_pipeline = (task, selection, "MimicGen's") if pipeline == "ours" else None
         for effect, other in (("selection", other_selection), ("pipeline", other_pipeline)):
@@ -112,8 +137,12 @@ def ablation_frame(plan, cache: Path) -> tuple[pd.DataFrame, dict[tuple[str, str
             episodes = policy[(task, selection, pipeline)]
             pk, pn = sum(map(sum, episodes)), sum(map(len, episodes))
             p_low, p_high = wilson_interval(pk, pn)
-            row.update(policy_success=100 * pk / pn, policy_ci95_low=100 * p_low, policy_ci95_high=100 * p_high,
-                       policy_episodes=pn)
+            row.update(
+                policy_success=100 * pk / pn,
+                policy_ci95_low=100 * p_low,
+                policy_ci95_high=100 * p_high,
+                policy_episodes=pn,
+            )
         rows.append(row)
     return pd.DataFrame(rows), smooth
 
@@ -121,8 +150,12 @@ def ablation_frame(plan, cache: Path) -> tuple[pd.DataFrame, dict[tuple[str, str
 def _effects(effect: str, cells, smooth, policy, base_key, key) -> dict[str, float]:
     """``key``'s cell minus ``base_key``'s: generation (points, Fisher's p), smoothness (deg/s, Welch's
     p) and policy success (points, bootstrap p) when trained; nan where there is no base cell."""
-    out = {f"{effect}_effect_pts": np.nan, f"p_{effect}": np.nan, f"{effect}_effect_smoothness": np.nan,
-           f"p_{effect}_smoothness": np.nan}
+    out = {
+        f"{effect}_effect_pts": np.nan,
+        f"p_{effect}": np.nan,
+        f"{effect}_effect_smoothness": np.nan,
+        f"p_{effect}_smoothness": np.nan,
+    }
     if policy[key] is not None:
         out.update({f"{effect}_effect_policy_pts": np.nan, f"p_{effect}_policy": np.nan})
     if base_key is None:
@@ -148,16 +181,19 @@ def plot_smoothness(per_episode: dict[tuple[str, str, str], list[float]], path: 
 
     tasks = list(dict.fromkeys(t for t, _, _ in per_episode))
     columns = list(dict.fromkeys((s, p) for _, s, p in per_episode))
-    fig, axes = plt.subplots(len(tasks), len(columns), figsize=(3.2 * len(columns), 2.4 * len(tasks)),
-                             squeeze=False, sharex="row")
+    fig, axes = plt.subplots(
+        len(tasks), len(columns), figsize=(3.2 * len(columns), 2.4 * len(tasks)), squeeze=False, sharex="row"
+    )
     for i, task in enumerate(tasks):
         for j, (selection, pipeline) in enumerate(columns):
             ax, values = axes[i, j], per_episode.get((task, selection, pipeline), [])
             if values:
                 ax.hist(values, bins=20, color="tab:blue" if pipeline == "ours" else "tab:orange")
             name = _name(selection, pipeline)
-            ax.set_title(f"{task}\n{selection} x {pipeline}" + (f" ({name})" if name else "") + f", n = {len(values)}",
-                         fontsize=8)
+            ax.set_title(
+                f"{task}\n{selection} x {pipeline}" + (f" ({name})" if name else "") + f", n = {len(values)}",
+                fontsize=8,
+            )
             ax.set_xlabel("smoothness (deg/s), per episode", fontsize=8)
     fig.tight_layout()
     save_figure(fig, path)

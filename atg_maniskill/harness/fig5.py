@@ -16,8 +16,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from atg_maniskill.harness.jobs import (HarnessConfig, Job, episode_outcomes, generation_job, policy_jobs, run_jobs,
-                                        save_figure, success_percent, write_tables)
+from atg_maniskill.harness.jobs import (
+    HarnessConfig,
+    Job,
+    episode_outcomes,
+    generation_job,
+    policy_jobs,
+    run_jobs,
+    save_figure,
+    success_percent,
+    write_tables,
+)
 from atg_maniskill.harness.table1 import method_job
 from atg_maniskill.stats import wilson_interval
 
@@ -42,9 +51,11 @@ def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:
     sizes = sorted(cfg.sizes or SIZES[cfg.preset])
     plan = {}
     for task in cfg.tasks:
-        sources = {"generated": generation_job(task, "weighted", sizes[-1]),
-                   "mimicgen": method_job(task, "mimicgen", sizes[-1]),
-                   "expert": Job("expert", dict(task=task, num=sizes[-1], seed=0))}
+        sources = {
+            "generated": generation_job(task, "weighted", sizes[-1]),
+            "mimicgen": method_job(task, "mimicgen", sizes[-1]),
+            "expert": Job("expert", dict(task=task, num=sizes[-1], seed=0)),
+        }
         for source, dataset in sources.items():
             for n in sizes:
                 plan[(task, source, n)] = policy_jobs(dataset, preset, seeds, episodes, demos=n)
@@ -60,8 +71,18 @@ def run_fig5(cfg: Fig5Config) -> pd.DataFrame:
         episodes = episode_outcomes(evals, cfg.cache)
         k, total = sum(map(sum, episodes)), sum(map(len, episodes))
         low, high = wilson_interval(k, total)
-        rows.append(dict(task=task, source=source, demos=n, success=np.mean(success), success_std=np.std(success),
-                         episodes=total, ci95_low=100 * low, ci95_high=100 * high))
+        rows.append(
+            dict(
+                task=task,
+                source=source,
+                demos=n,
+                success=np.mean(success),
+                success_std=np.std(success),
+                episodes=total,
+                ci95_low=100 * low,
+                ci95_high=100 * high,
+            )
+        )
     table = pd.DataFrame(rows)
     write_tables(table, Path(cfg.out), "fig5")
     plot_fig5(table, Path(cfg.out) / "fig5.png")

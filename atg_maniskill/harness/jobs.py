@@ -34,7 +34,7 @@ log = logging.getLogger(__name__)
 class Job:
     kind: str  # skills | expert | generate | train | evaluate
     params: dict[str, Any]
-    needs: tuple["Job", ...] = field(default=())
+    needs: tuple[Job, ...] = field(default=())
 
     @property
     def key(self) -> str:
@@ -48,7 +48,7 @@ class Job:
         return dict(kind=self.kind, params=self.params, needs=[j.to_dict() for j in self.needs])
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Job":
+    def from_dict(cls, d: dict) -> Job:
         return cls(d["kind"], d["params"], tuple(cls.from_dict(n) for n in d["needs"]))
 
 
@@ -56,9 +56,13 @@ class JobError(RuntimeError):
     """A harness job failed; the message names it and ends with its last error line."""
 
 
-OUTPUTS = {"skills": ("skills/library.json", "skills/source_demos.npz", "source/trajectory.h5"), "expert": ("trajectory.h5", "trajectory.json"),
-           "generate": ("trajectory.h5", "trajectory.json", "stats.json"),
-           "train": ("policy.safetensors", "config.json"), "evaluate": ("eval.json",)}
+OUTPUTS = {
+    "skills": ("skills/library.json", "skills/source_demos.npz", "source/trajectory.h5"),
+    "expert": ("trajectory.h5", "trajectory.json"),
+    "generate": ("trajectory.h5", "trajectory.json", "stats.json"),
+    "train": ("policy.safetensors", "config.json"),
+    "evaluate": ("eval.json",),
+}
 """The files each kind of job leaves: a cache entry without them is not a result."""
 
 TRAIN_RESULT = ("episodes", "loss_last", "train_s")
@@ -98,8 +102,11 @@ def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
         from atg_maniskill.envs.spec import load_spec
 
         collect_source(p["task"], out / "source")
-        result = {k: v for k, v in decompose(load_spec(p["task"]), out / "source", out / "skills").items()
-                  if k in ("backend", "demos", "skills")}
+        result = {
+            k: v
+            for k, v in decompose(load_spec(p["task"]), out / "source", out / "skills").items()
+            if k in ("backend", "demos", "skills")
+        }
     elif job.kind == "expert":
         from atg_maniskill.demos.collect import collect_retargeted
 
@@ -108,26 +115,56 @@ def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
     elif job.kind == "generate":
         from atg_maniskill.generate.runner import GenerateConfig, generate
 
-        stats = generate(GenerateConfig(p["task"], num=p["num"], strategy=p["strategy"], seed=p["seed"],
-                                        lambda_manip=p["lambda_manip"], lambda_prox=p["lambda_prox"],
-                                        manip_penalty=p.get("manip_penalty", "printed"),
-                                        max_attempts=p.get("max_attempts"), method=p.get("method", "autotrialgen"),
-                                        **p.get("settings", {}), workers=workers,
-                                        skills=job.needs[0].folder(cache) / "skills", out=out, progress=False))
+        stats = generate(
+            GenerateConfig(
+                p["task"],
+                num=p["num"],
+                strategy=p["strategy"],
+                seed=p["seed"],
+                lambda_manip=p["lambda_manip"],
+                lambda_prox=p["lambda_prox"],
+                manip_penalty=p.get("manip_penalty", "printed"),
+                max_attempts=p.get("max_attempts"),
+                method=p.get("method", "autotrialgen"),
+                **p.get("settings", {}),
+                workers=workers,
+                skills=job.needs[0].folder(cache) / "skills",
+                out=out,
+                progress=False,
+            )
+        )
         result = {k: stats[k] for k in ("attempts", "successes", "success_rate", "smoothness_deg_s", "failures")}
     elif job.kind == "train":
         from atg_maniskill.policy.train import TrainConfig, train
 
-        summary = train(TrainConfig(job.needs[0].folder(cache), out, preset=p["preset"], demos=p["demos"],
-                                    seed=p["seed"], iters=p.get("iters"), progress=False))
+        summary = train(
+            TrainConfig(
+                job.needs[0].folder(cache),
+                out,
+                preset=p["preset"],
+                demos=p["demos"],
+                seed=p["seed"],
+                iters=p.get("iters"),
+                progress=False,
+            )
+        )
         result = {k: summary[k] for k in TRAIN_RESULT}
     elif job.kind == "evaluate":
         from atg_maniskill.policy.rollout import EvaluateConfig, evaluate
 
-        report = evaluate(EvaluateConfig(job.needs[0].folder(cache), episodes=p["episodes"], seed=p["seed"],
-                                         obs_noise_m=p.get("obs_noise_m", 0.0), obs_noise_deg=p.get("obs_noise_deg", 0.0),
-                                         dynamics=p.get("dynamics", "nominal"), workers=workers, out=out / "eval.json",
-                                         progress=False))
+        report = evaluate(
+            EvaluateConfig(
+                job.needs[0].folder(cache),
+                episodes=p["episodes"],
+                seed=p["seed"],
+                obs_noise_m=p.get("obs_noise_m", 0.0),
+                obs_noise_deg=p.get("obs_noise_deg", 0.0),
+                dynamics=p.get("dynamics", "nominal"),
+                workers=workers,
+                out=out / "eval.json",
+                progress=False,
+            )
+        )
         result = {k: report[k] for k in ("success_once", "success_at_end", "episodes", "crashed")}
     else:
         raise ValueError(f"unknown job kind {job.kind!r}")
@@ -175,7 +212,8 @@ class HarnessConfig:
     """The settings every table and figure shares; each adds its own fields."""
 
     preset: Literal["smoke", "cpu", "paper"] = "smoke"
-    """smoke: minutes (CI); cpu: one 2-core machine, hours to days (docs/reproducing.md); paper: the paper's scale (GPU / cluster)."""
+    """smoke: minutes (CI); cpu: one 2-core machine, hours to days (docs/reproducing.md); paper: the
+    paper's scale (GPU / cluster)."""
     tasks: list[str] = field(default_factory=task_names)
     """Task variants to run (default: all eight)."""
     seeds: list[int] | None = None
@@ -219,7 +257,9 @@ def episode_smoothness(gen: Job, cache: Path) -> list[float]:
     from its attempts (stats.json written before per-episode smoothness existed lacks it)."""
     from atg_maniskill.generate import store
 
-    return store.episode_smoothness(store.committed_outcomes(gen.folder(cache))[:cached_result(gen, cache)["attempts"]])
+    return store.episode_smoothness(
+        store.committed_outcomes(gen.folder(cache))[: cached_result(gen, cache)["attempts"]]
+    )
 
 
 def episode_outcomes(evals: list[Job], cache: Path) -> list[list[bool]]:
@@ -243,9 +283,17 @@ def check_tasks(tasks: list[str]) -> None:
         raise SpecError(f"unknown task(s) {', '.join(unknown)}; known tasks: {', '.join(task_names())}")
 
 
-def generation_job(task: str, strategy: str, num: int, lambda_manip: float = 1.0, lambda_prox: float = 1.0,
-                   manip_penalty: str = DEFAULT_MANIP_PENALTY, max_attempts: int | None = None,
-                   method: str = "autotrialgen", settings: dict[str, Any] | None = None) -> Job:
+def generation_job(
+    task: str,
+    strategy: str,
+    num: int,
+    lambda_manip: float = 1.0,
+    lambda_prox: float = 1.0,
+    manip_penalty: str = DEFAULT_MANIP_PENALTY,
+    max_attempts: int | None = None,
+    method: str = "autotrialgen",
+    settings: dict[str, Any] | None = None,
+) -> Job:
     """``num`` generated successes (seed 0) from the task's source demos and synth decomposition, in
     at most ``max_attempts`` attempts (default: generate's), with the ``method``'s settings
     (``generate/methods.py``), ``strategy`` and any other ``settings`` (``GenerateConfig`` fields) in
@@ -266,8 +314,9 @@ def generation_job(task: str, strategy: str, num: int, lambda_manip: float = 1.0
     return Job("generate", params, (Job("skills", dict(task=task)),))
 
 
-def policy_jobs(dataset: Job, preset: HarnessPreset, seeds: list[int], episodes: int, demos: int | None = None,
-                **conditions: Any) -> list[Job]:
+def policy_jobs(
+    dataset: Job, preset: HarnessPreset, seeds: list[int], episodes: int, demos: int | None = None, **conditions: Any
+) -> list[Job]:
     """One evaluation (after its training on the first ``demos`` episodes, default the preset's) per
     policy seed; ``conditions`` (obs_noise_m, obs_noise_deg, dynamics) evaluate in another twin."""
     evals = []
@@ -321,8 +370,9 @@ class LocalLauncher:
 
     def start(self, job: Job, cache: Path, workers: int, log: Path) -> subprocess.Popen:
         with log.open("w") as f:
-            return subprocess.Popen(_job_command(cache, workers, job), stdout=f, stderr=subprocess.STDOUT,
-                                    env=self._env)
+            return subprocess.Popen(
+                _job_command(cache, workers, job), stdout=f, stderr=subprocess.STDOUT, env=self._env
+            )
 
     def exit_code(self, proc: subprocess.Popen) -> int | None:
         return proc.poll()
@@ -338,7 +388,8 @@ def _job_process_on_node(cache: Path, workers: int, job: Job, log: Path) -> int:
 
 
 class RayLauncher:
-    """Each job as a Ray task on the cluster at ``address``: a generation or evaluation job reserves its workers' CPUs."""
+    """Each job as a Ray task on the cluster at ``address``: a generation or evaluation job reserves
+    its workers' CPUs."""
 
     def __init__(self, address: str):
         from atg_maniskill.generate.workers import connect_ray
@@ -380,8 +431,10 @@ def _run_launched(todo: list[Job], cache: Path, workers: int, parallel: int, lau
                 del running[key]
                 if code != 0 or cached_result(job, cache) is None:
                     lines = log.read_text().strip().splitlines() if log.is_file() else []
-                    raise JobError(f"{job.kind} job {job.key} failed (exit {code}; log {log}): "
-                                   f"{lines[-1] if lines else 'no output'}")
+                    raise JobError(
+                        f"{job.kind} job {job.key} failed (exit {code}; log {log}): "
+                        f"{lines[-1] if lines else 'no output'}"
+                    )
                 bar.update()
     finally:
         for _, handle, _ in running.values():

@@ -16,9 +16,19 @@ import numpy as np
 import pandas as pd
 
 from atg_maniskill.generate.methods import METHODS as PROFILES
-from atg_maniskill.harness.jobs import (HarnessConfig, Job, cached_result, episode_outcomes, episode_smoothness,
-                                        generation_job,
-                                        policy_jobs, run_jobs, success_percent, with_averaged_row, write_tables)
+from atg_maniskill.harness.jobs import (
+    HarnessConfig,
+    Job,
+    cached_result,
+    episode_outcomes,
+    episode_smoothness,
+    generation_job,
+    policy_jobs,
+    run_jobs,
+    success_percent,
+    with_averaged_row,
+    write_tables,
+)
 from atg_maniskill.stats import bootstrap_difference_p, fisher_p, mean_interval, welch_p, wilson_interval
 
 METHODS = {"mimicgen": "MimicGen", "autotrialgen": "AutoTrialGen"}
@@ -56,9 +66,20 @@ def run_table1(cfg: Table1Config) -> pd.DataFrame:
     return table
 
 
-PER_TASK_ONLY = ("policy_ci95_low", "policy_ci95_high", "policy_diff_pts", "p_policy", "generation_ci95_low",
-                 "generation_ci95_high", "generation_diff_pts", "p_generation", "smoothness_ci95_low",
-                 "smoothness_ci95_high", "smoothness_diff", "p_smoothness")
+PER_TASK_ONLY = (
+    "policy_ci95_low",
+    "policy_ci95_high",
+    "policy_diff_pts",
+    "p_policy",
+    "generation_ci95_low",
+    "generation_ci95_high",
+    "generation_diff_pts",
+    "p_generation",
+    "smoothness_ci95_low",
+    "smoothness_ci95_high",
+    "smoothness_diff",
+    "p_smoothness",
+)
 """Intervals and tests: given per task, left empty in the averaged rows."""
 
 
@@ -81,24 +102,43 @@ def table1_frame(plan, cache: Path) -> pd.DataFrame:
         g_low, g_high = wilson_interval(g["successes"], g["attempts"])
         smooth[(task, method)] = episode_smoothness(gen, cache)
         s_mean, s_low, s_high = mean_interval(smooth[(task, method)])
-        row = dict(task=task, method=METHODS[method], policy_success=np.mean(success),
-                   policy_success_std=np.std(success), seeds=len(evals), episodes=n,
-                   policy_ci95_low=100 * p_low, policy_ci95_high=100 * p_high,
-                   generation_success=100 * g["success_rate"], attempts=g["attempts"],
-                   generation_ci95_low=100 * g_low, generation_ci95_high=100 * g_high,
-                   smoothness_deg_s=s_mean, smoothness_ci95_low=s_low, smoothness_ci95_high=s_high,
-                   # evaluations cached before crashes were counted carry no "crashed"
-                   crashed_episodes=sum(cached_result(e, cache).get("crashed", 0) for e in evals),
-                   paper_policy_success=ref.get((task, method, "policy_success"), np.nan),
-                   paper_generation_success=ref.get((task, method, "generation_success"), np.nan),
-                   policy_diff_pts=np.nan, p_policy=np.nan, generation_diff_pts=np.nan, p_generation=np.nan,
-                   smoothness_diff=np.nan, p_smoothness=np.nan)
+        row = dict(
+            task=task,
+            method=METHODS[method],
+            policy_success=np.mean(success),
+            policy_success_std=np.std(success),
+            seeds=len(evals),
+            episodes=n,
+            policy_ci95_low=100 * p_low,
+            policy_ci95_high=100 * p_high,
+            generation_success=100 * g["success_rate"],
+            attempts=g["attempts"],
+            generation_ci95_low=100 * g_low,
+            generation_ci95_high=100 * g_high,
+            smoothness_deg_s=s_mean,
+            smoothness_ci95_low=s_low,
+            smoothness_ci95_high=s_high,
+            # evaluations cached before crashes were counted carry no "crashed"
+            crashed_episodes=sum(cached_result(e, cache).get("crashed", 0) for e in evals),
+            paper_policy_success=ref.get((task, method, "policy_success"), np.nan),
+            paper_generation_success=ref.get((task, method, "generation_success"), np.nan),
+            policy_diff_pts=np.nan,
+            p_policy=np.nan,
+            generation_diff_pts=np.nan,
+            p_generation=np.nan,
+            smoothness_diff=np.nan,
+            p_smoothness=np.nan,
+        )
         if method == "autotrialgen" and (task, "mimicgen") in outcomes:
             diff, p = bootstrap_difference_p(outcomes[(task, "mimicgen")], episodes)
             (ka, na), (kb, nb) = generated[(task, "mimicgen")], generated[(task, "autotrialgen")]
-            row.update(policy_diff_pts=100 * diff, p_policy=p, generation_diff_pts=100 * (kb / nb - ka / na),
-                       p_generation=fisher_p(kb, nb, ka, na),
-                       smoothness_diff=s_mean - float(np.mean(smooth[(task, "mimicgen")] or [np.nan])),
-                       p_smoothness=welch_p(smooth[(task, "mimicgen")], smooth[(task, method)]))
+            row.update(
+                policy_diff_pts=100 * diff,
+                p_policy=p,
+                generation_diff_pts=100 * (kb / nb - ka / na),
+                p_generation=fisher_p(kb, nb, ka, na),
+                smoothness_diff=s_mean - float(np.mean(smooth[(task, "mimicgen")] or [np.nan])),
+                p_smoothness=welch_p(smooth[(task, "mimicgen")], smooth[(task, method)]),
+            )
         rows.append(row)
     return with_averaged_row(pd.DataFrame(rows), PER_TASK_ONLY)

@@ -11,11 +11,24 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from atg_maniskill.harness.jobs import (HarnessConfig, policy_jobs, run_jobs,
-                                        success_percent, with_averaged_row, write_tables)
+from atg_maniskill.harness.jobs import (
+    HarnessConfig,
+    policy_jobs,
+    run_jobs,
+    success_percent,
+    with_averaged_row,
+    write_tables,
+)
 from atg_maniskill.harness.table1 import METHODS, REFERENCE, method_job
 
-TABLE2_TASKS = ["button_pressing", "mouse_placement", "cup_hanging", "beverage_placement", "storage_box_t0", "tea_pouring"]
+TABLE2_TASKS = [
+    "button_pressing",
+    "mouse_placement",
+    "cup_hanging",
+    "beverage_placement",
+    "storage_box_t0",
+    "tea_pouring",
+]
 
 
 @dataclass
@@ -32,10 +45,19 @@ class Table2Config(HarnessConfig):
 
 def table2_jobs(cfg: Table2Config) -> dict:
     preset, seeds, episodes = cfg.settings()
-    return {(task, method): policy_jobs(method_job(task, method, preset.demos), preset, seeds, episodes,
-                                        obs_noise_m=cfg.obs_noise_m, obs_noise_deg=cfg.obs_noise_deg,
-                                        dynamics="held_out")
-            for task in cfg.tasks for method in METHODS}
+    return {
+        (task, method): policy_jobs(
+            method_job(task, method, preset.demos),
+            preset,
+            seeds,
+            episodes,
+            obs_noise_m=cfg.obs_noise_m,
+            obs_noise_deg=cfg.obs_noise_deg,
+            dynamics="held_out",
+        )
+        for task in cfg.tasks
+        for method in METHODS
+    }
 
 
 def run_table2(cfg: Table2Config) -> pd.DataFrame:
@@ -46,9 +68,21 @@ def run_table2(cfg: Table2Config) -> pd.DataFrame:
     rows = []
     for (task, method), evals in plan.items():
         success = success_percent(evals, cfg.cache)
-        rows.append(dict(task=task, method=METHODS[method], sim_proxy_success=np.mean(success),
-                         sim_proxy_success_std=np.std(success), paper_real_success=ref.get((task, method), np.nan)))
+        rows.append(
+            dict(
+                task=task,
+                method=METHODS[method],
+                sim_proxy_success=np.mean(success),
+                sim_proxy_success_std=np.std(success),
+                paper_real_success=ref.get((task, method), np.nan),
+            )
+        )
     table = with_averaged_row(pd.DataFrame(rows))
-    write_tables(table, Path(cfg.out), "table2", f"Table II, SIMULATION PROXY (no real robot): held-out dynamics and "
-                 f"pose noise {cfg.obs_noise_m * 1000:g} mm / {cfg.obs_noise_deg:g} deg; the paper's column is its real UR10.")
+    write_tables(
+        table,
+        Path(cfg.out),
+        "table2",
+        f"Table II, SIMULATION PROXY (no real robot): held-out dynamics and "
+        f"pose noise {cfg.obs_noise_m * 1000:g} mm / {cfg.obs_noise_deg:g} deg; the paper's column is its real UR10.",
+    )
     return table

@@ -17,8 +17,16 @@ import pandas as pd
 
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.generate.selection import DEFAULT_MANIP_PENALTY, TABLE3_RATIOS
-from atg_maniskill.harness.jobs import (HarnessConfig, cached_result, generation_job, policy_jobs, run_jobs,
-                                        save_figure, success_percent, write_tables)
+from atg_maniskill.harness.jobs import (
+    HarnessConfig,
+    cached_result,
+    generation_job,
+    policy_jobs,
+    run_jobs,
+    save_figure,
+    success_percent,
+    write_tables,
+)
 from atg_maniskill.harness.table1 import REFERENCE
 from atg_maniskill.stats import fisher_p, wilson_interval
 
@@ -53,8 +61,9 @@ def table3_jobs(cfg: Table3Config) -> dict[tuple[str, str], tuple]:
         for l1, l2 in cfg.ratio_pairs():
             # With one term weighted 0 the argmin is the same in both readings: one job serves both.
             reading = cfg.manip_penalty if l1 and l2 else "printed"
-            gen = generation_job(task, "weighted", cfg.attempts or preset.demos, float(l1), float(l2), reading,
-                                 max_attempts=cfg.attempts)
+            gen = generation_job(
+                task, "weighted", cfg.attempts or preset.demos, float(l1), float(l2), reading, max_attempts=cfg.attempts
+            )
             evals = [] if cfg.attempts else policy_jobs(gen, preset, seeds, episodes)
             plan[(task, f"{l1}:{l2}")] = (gen, evals)
     return plan
@@ -83,13 +92,22 @@ def table3_generation_frame(plan, cache: Path) -> pd.DataFrame:
     for (task, ratio), r in results.items():
         low, high = wilson_interval(r["successes"], r["attempts"])
         base = results.get((task, "1:1"))
-        rows.append(dict(task=task, ratio=ratio, attempts=r["attempts"], successes=r["successes"],
-                         generation_success=100 * r["successes"] / r["attempts"], ci95_low=100 * low,
-                         ci95_high=100 * high,
-                         p_vs_1_1=np.nan if base is None or ratio == "1:1" else
-                         fisher_p(r["successes"], r["attempts"], base["successes"], base["attempts"]),
-                         smoothness_deg_s=r["smoothness_deg_s"],
-                         failures=", ".join(f"{k} {v}" for k, v in r["failures"].items()) or "none"))
+        rows.append(
+            dict(
+                task=task,
+                ratio=ratio,
+                attempts=r["attempts"],
+                successes=r["successes"],
+                generation_success=100 * r["successes"] / r["attempts"],
+                ci95_low=100 * low,
+                ci95_high=100 * high,
+                p_vs_1_1=np.nan
+                if base is None or ratio == "1:1"
+                else fisher_p(r["successes"], r["attempts"], base["successes"], base["attempts"]),
+                smoothness_deg_s=r["smoothness_deg_s"],
+                failures=", ".join(f"{k} {v}" for k, v in r["failures"].items()) or "none",
+            )
+        )
     return pd.DataFrame(rows)
 
 
@@ -102,9 +120,14 @@ def plot_table3_generation(table: pd.DataFrame, title: str, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(7, 4))
     for i, (task, rows) in enumerate(table.groupby("task", sort=False)):
         x = np.arange(len(rows)) + (i - table.task.nunique() / 2) * 0.05
-        ax.errorbar(x, rows.generation_success, yerr=[rows.generation_success - rows.ci95_low,
-                                                       rows.ci95_high - rows.generation_success],
-                    fmt="o-", capsize=3, label=task)
+        ax.errorbar(
+            x,
+            rows.generation_success,
+            yerr=[rows.generation_success - rows.ci95_low, rows.ci95_high - rows.generation_success],
+            fmt="o-",
+            capsize=3,
+            label=task,
+        )
         ax.set_xticks(np.arange(len(rows)), list(rows.ratio))
     ax.set_xlabel("lambda_1 (manipulability) : lambda_2 (pose proximity)")
     ax.set_ylabel("generation success (%), 95 % Wilson interval")
@@ -120,16 +143,30 @@ def table3_frame(plan, cache: Path) -> pd.DataFrame:
     """Rows: short_horizon / long_horizon / all (only groups with tasks); columns: ours and the paper's per ratio."""
     ref = pd.read_csv(REFERENCE, comment="#")
     ref = ref[ref.table == "III"].set_index(["task", "metric"])["value"]
-    per_task = pd.DataFrame([dict(task=task, ratio=ratio, horizon=load_spec(task).horizon,
-                                  success=np.mean(success_percent(evals, cache)))
-                             for (task, ratio), (_, evals) in plan.items()])
+    per_task = pd.DataFrame(
+        [
+            dict(
+                task=task, ratio=ratio, horizon=load_spec(task).horizon, success=np.mean(success_percent(evals, cache))
+            )
+            for (task, ratio), (_, evals) in plan.items()
+        ]
+    )
     rows = []
-    for group, members in (("short_horizon", per_task[per_task.horizon == "short"]),
-                           ("long_horizon", per_task[per_task.horizon == "long"]), ("all", per_task)):
+    for group, members in (
+        ("short_horizon", per_task[per_task.horizon == "short"]),
+        ("long_horizon", per_task[per_task.horizon == "long"]),
+        ("all", per_task),
+    ):
         if len(members):
             means = members.groupby("ratio", sort=False).success.mean()
-            rows.append(dict(group=group, tasks=members.task.nunique(), **{r: means[r] for r in means.index},
-                             **{f"paper {r}": ref.get((group, f"lambda_{r}"), np.nan) for r in means.index}))
+            rows.append(
+                dict(
+                    group=group,
+                    tasks=members.task.nunique(),
+                    **{r: means[r] for r in means.index},
+                    **{f"paper {r}": ref.get((group, f"lambda_{r}"), np.nan) for r in means.index},
+                )
+            )
     return pd.DataFrame(rows)
 
 

@@ -4,9 +4,9 @@ normalizer, and the training windows.
 Observation per step (O = 8 + 9 + 1 + 9 * objects, + 9 * objects with ``tcp_in_object_frames``):
 joint positions (8: arm + fingers), tcp pose (position + 6-D rotation), gripper opening, per task
 object (spec order) its pose (position + 6-D rotation), and optionally the tcp pose in each object's
-frame (MimicGen's object-centric view of the same state). Action per step (A = 10): the commanded absolute tcp pose (position + 6-D rotation)
-and the gripper command. The 6-D rotation is the matrix's first two columns (Zhou et al.): continuous,
-unlike quaternions or Euler angles.
+frame (MimicGen's object-centric view of the same state). Action per step (A = 10): the commanded
+absolute tcp pose (position + 6-D rotation) and the gripper command. The 6-D rotation is the
+matrix's first two columns (Zhou et al.): continuous, unlike quaternions or Euler angles.
 """
 
 from __future__ import annotations
@@ -61,14 +61,16 @@ def tcp_in_frame(tcp_pose: np.ndarray, object_pose: np.ndarray) -> np.ndarray:
     return np.concatenate([T[:3, 3], T[:3, 0], T[:3, 1]])
 
 
-def observation(qpos: np.ndarray, tcp_pose: np.ndarray, objects: list[np.ndarray],
-                tcp_in_object_frames: bool = False) -> np.ndarray:
+def observation(
+    qpos: np.ndarray, tcp_pose: np.ndarray, objects: list[np.ndarray], tcp_in_object_frames: bool = False
+) -> np.ndarray:
     """One step's observation vector (O,) from raw state: qpos (8,), tcp pose (7,), object poses (7,)
     each; with ``tcp_in_object_frames``, also the tcp pose in each object's frame (9 per object)."""
     qpos = np.asarray(qpos, dtype=np.float64)
     relative = [tcp_in_frame(tcp_pose, p) for p in objects] if tcp_in_object_frames else []
-    return np.concatenate([qpos, pose_features(tcp_pose), [qpos[-2:].sum()], *[pose_features(p) for p in objects],
-                           *relative])
+    return np.concatenate(
+        [qpos, pose_features(tcp_pose), [qpos[-2:].sum()], *[pose_features(p) for p in objects], *relative]
+    )
 
 
 @dataclass
@@ -99,9 +101,22 @@ def load_demos(folder: Path, objects: list[str], limit: int | None = None, tcp_i
         if missing:
             raise PolicyDataError(f"{folder}: episodes lack the poses of {', '.join(missing)}")
         T = len(ep["tcp_cmd"])
-        obs.append(np.stack([observation(ep["qpos"][t], ep["tcp_pose"][t], [ep["object_poses"][n][t] for n in objects],
-                                         tcp_in_object_frames) for t in range(T)]).astype(np.float32))
-        actions.append(np.concatenate([pose_features(ep["tcp_cmd"]), ep["gripper_cmd"][:, None]], axis=1).astype(np.float32))
+        obs.append(
+            np.stack(
+                [
+                    observation(
+                        ep["qpos"][t],
+                        ep["tcp_pose"][t],
+                        [ep["object_poses"][n][t] for n in objects],
+                        tcp_in_object_frames,
+                    )
+                    for t in range(T)
+                ]
+            ).astype(np.float32)
+        )
+        actions.append(
+            np.concatenate([pose_features(ep["tcp_cmd"]), ep["gripper_cmd"][:, None]], axis=1).astype(np.float32)
+        )
     digest = hashlib.sha256((Path(folder) / "trajectory.h5").read_bytes()).hexdigest()[:16]
     return Demos(obs, actions, objects, info["env_info"]["env_id"], digest)
 
@@ -129,7 +144,7 @@ class Normalizer(torch.nn.Module):
         self.register_buffer("low", torch.zeros(dim))
         self.register_buffer("high", torch.ones(dim))
 
-    def fit(self, data: np.ndarray) -> "Normalizer":
+    def fit(self, data: np.ndarray) -> Normalizer:
         low, high = data.min(axis=0), data.max(axis=0)
         flat = high - low < 1e-6
         low, high = np.where(flat, low - 1, low), np.where(flat, low + 1, high)

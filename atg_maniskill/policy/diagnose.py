@@ -52,9 +52,11 @@ def chunk_errors(predicted: np.ndarray, recorded: np.ndarray) -> dict[str, np.nd
     ``predicted``, ``recorded``: (N, T, 10) actions (position, 6-D rotation, gripper)."""
     R_p, R_r = rotation_from_6d(predicted[..., 3:9]), rotation_from_6d(recorded[..., 3:9])
     cos = (np.einsum("...ij,...ij->...", R_p, R_r) - 1) / 2  # trace(R_pᵀ R_r) = 1 + 2 cos θ
-    return dict(position_m=np.linalg.norm(predicted[..., :3] - recorded[..., :3], axis=-1),
-                rotation_deg=np.rad2deg(np.arccos(np.clip(cos, -1.0, 1.0))),
-                gripper=np.abs(predicted[..., 9] - recorded[..., 9]))
+    return dict(
+        position_m=np.linalg.norm(predicted[..., :3] - recorded[..., :3], axis=-1),
+        rotation_deg=np.rad2deg(np.arccos(np.clip(cos, -1.0, 1.0))),
+        gripper=np.abs(predicted[..., 9] - recorded[..., 9]),
+    )
 
 
 def _summary(values: np.ndarray) -> dict[str, float]:
@@ -74,8 +76,10 @@ def open_loop_error(cfg: OpenLoopConfig) -> dict:
         raise ValueError(f"--stride must be at least 1, got {stride}")
     demos = load_demos(cfg.dataset, summary["objects"], cfg.episodes, pcfg.tcp_in_object_frames)
     if demos.obs[0].shape[1] != policy.obs_dim:
-        raise PolicyDataError(f"{cfg.dataset}: observations of size {demos.obs[0].shape[1]}; the policy in "
-                              f"{cfg.checkpoint} takes {policy.obs_dim} (another task?)")
+        raise PolicyDataError(
+            f"{cfg.dataset}: observations of size {demos.obs[0].shape[1]}; the policy in "
+            f"{cfg.checkpoint} takes {policy.obs_dim} (another task?)"
+        )
     obs_w, act_w = [], []
     for obs, act in zip(demos.obs, demos.actions):
         T = len(act)
@@ -86,15 +90,22 @@ def open_loop_error(cfg: OpenLoopConfig) -> dict:
     draws = []
     for d in range(cfg.draws):
         generator = torch.Generator().manual_seed(cfg.seed * 1000 + d)
-        draws.append(np.concatenate([policy.act(obs_w[i:i + BATCH], generator).numpy()
-                                     for i in range(0, len(obs_w), BATCH)]))
+        draws.append(
+            np.concatenate([policy.act(obs_w[i : i + BATCH], generator).numpy() for i in range(0, len(obs_w), BATCH)])
+        )
     draws = np.stack(draws)  # (draws, N, T_action, 10)
     per_draw = [chunk_errors(p, recorded) for p in draws]
     mean_prediction = chunk_errors(draws.mean(axis=0), recorded)
     spread = np.linalg.norm(draws[..., :3] - draws[..., :3].mean(axis=0), axis=-1).mean(axis=0)  # (N, T)
     report = dict(
-        checkpoint=str(cfg.checkpoint), dataset=str(cfg.dataset), episodes=len(demos.actions), windows=len(recorded),
-        stride=stride, draws=cfg.draws, seed=cfg.seed, action_horizon=pcfg.action_horizon,
+        checkpoint=str(cfg.checkpoint),
+        dataset=str(cfg.dataset),
+        episodes=len(demos.actions),
+        windows=len(recorded),
+        stride=stride,
+        draws=cfg.draws,
+        seed=cfg.seed,
+        action_horizon=pcfg.action_horizon,
         first_action={k: _summary(np.concatenate([e[k][:, 0] for e in per_draw])) for k in per_draw[0]},
         chunk={k: _summary(np.concatenate([e[k].ravel() for e in per_draw])) for k in per_draw[0]},
         mean_of_draws_chunk={k: _summary(v.ravel()) for k, v in mean_prediction.items()},

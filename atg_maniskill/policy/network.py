@@ -102,15 +102,22 @@ class ConditionalUnet1D(nn.Module):
         self.down = nn.ModuleList()
         for i, (a, b) in enumerate(levels):
             last = i == len(levels) - 1
-            self.down.append(nn.ModuleList([block(a, b), block(b, b),
-                                             nn.Identity() if last else nn.Conv1d(b, b, 3, stride=2, padding=1)]))
+            self.down.append(
+                nn.ModuleList(
+                    [block(a, b), block(b, b), nn.Identity() if last else nn.Conv1d(b, b, 3, stride=2, padding=1)]
+                )
+            )
         mid = dims[-1]
         self.mid = nn.ModuleList([block(mid, mid), block(mid, mid)])
         self.up = nn.ModuleList()
         for a, b in reversed(levels[1:]):  # every up level undoes one halving
-            self.up.append(nn.ModuleList([block(2 * b, a), block(a, a), nn.ConvTranspose1d(a, a, 4, stride=2, padding=1)]))
+            self.up.append(
+                nn.ModuleList([block(2 * b, a), block(a, a), nn.ConvTranspose1d(a, a, 4, stride=2, padding=1)])
+            )
         start = size.down_dims[0]
-        self.head = nn.Sequential(_conv_block(start, start, size.kernel_size, size.n_groups), nn.Conv1d(start, action_dim, 1))
+        self.head = nn.Sequential(
+            _conv_block(start, start, size.kernel_size, size.n_groups), nn.Conv1d(start, action_dim, 1)
+        )
 
     def forward(self, x: torch.Tensor, k: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
         """x: (B, T_pred, A) noisy actions, k: (B,) steps, cond: (B, T_obs * O) -> noise (B, T_pred, A)."""

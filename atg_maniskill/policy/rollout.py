@@ -127,9 +127,13 @@ class Rollout:
         self.cfg = cfg
         self.policy, self.summary = load_checkpoint(cfg.checkpoint)
         self.spec = load_spec(self.summary["task"])
-        self.env = gym.make(self.summary["env_id"], control_mode="pd_ee_pose", obs_mode="state",
-                            randomize_dynamics=cfg.dynamics == "training",
-                            render_mode="rgb_array" if cfg.videos else None)
+        self.env = gym.make(
+            self.summary["env_id"],
+            control_mode="pd_ee_pose",
+            obs_mode="state",
+            randomize_dynamics=cfg.dynamics == "training",
+            render_mode="rgb_array" if cfg.videos else None,
+        )
         self.T_base_world = np.linalg.inv(pose_to_matrix(self.env.unwrapped.agent.robot.pose.raw_pose[0]))
         self.max_steps = episode_limit(self.summary)
 
@@ -144,10 +148,15 @@ class Rollout:
         dynamics = {k: dict(v) for k, v in u.dynamics.items()}
 
         def observe() -> np.ndarray:
-            poses = [_noisy(u.objects[n].pose.raw_pose[0].numpy(), rng, cfg.obs_noise_m, cfg.obs_noise_deg)
-                     for n in objects]
-            return observation(u.agent.robot.get_qpos()[0].numpy(), u.agent.tcp_pose.raw_pose[0].numpy(), poses,
-                               self.policy.cfg.tcp_in_object_frames)
+            poses = [
+                _noisy(u.objects[n].pose.raw_pose[0].numpy(), rng, cfg.obs_noise_m, cfg.obs_noise_deg) for n in objects
+            ]
+            return observation(
+                u.agent.robot.get_qpos()[0].numpy(),
+                u.agent.tcp_pose.raw_pose[0].numpy(),
+                poses,
+                self.policy.cfg.tcp_in_object_frames,
+            )
 
         # history: (obs_horizon, obs_dim), the newest last
         history = deque([observe()] * self.policy.cfg.obs_horizon, maxlen=self.policy.cfg.obs_horizon)
@@ -169,8 +178,15 @@ class Rollout:
                     frames.append(self._frame(steps, success_once))
                 if steps >= self.max_steps:
                     break
-        record = dict(episode=index, seed=seed, success_once=success_once, success_at_end=success, steps=steps,
-                      subtask_once=subtasks, dynamics=dynamics)
+        record = dict(
+            episode=index,
+            seed=seed,
+            success_once=success_once,
+            success_at_end=success,
+            steps=steps,
+            subtask_once=subtasks,
+            dynamics=dynamics,
+        )
         if frames is not None:
             record["video"] = self._write_video(frames, index, success_once)
         return record
@@ -231,8 +247,11 @@ class EpisodeLog:
                 damaged = 0
                 for line in lines[1:]:
                     record = _json_line(line)
-                    if not isinstance(record, dict) or not all(k in record for k in self.RECORD_FIELDS) \
-                            or not isinstance(record["episode"], int):
+                    if (
+                        not isinstance(record, dict)
+                        or not all(k in record for k in self.RECORD_FIELDS)
+                        or not isinstance(record["episode"], int)
+                    ):
                         damaged += 1
                         continue
                     self.done[record["episode"]] = record
@@ -254,8 +273,11 @@ class EpisodeLog:
 
 def episode_log_header(cfg: EvaluateConfig) -> dict:
     """What an episode log's records depend on: the weights and every setting but the episode count."""
-    settings = {k: v for k, v in asdict(cfg).items()
-                if k not in ("checkpoint", "episodes", "workers", "out", "videos", "progress")}
+    settings = {
+        k: v
+        for k, v in asdict(cfg).items()
+        if k not in ("checkpoint", "episodes", "workers", "out", "videos", "progress")
+    }
     weights = hashlib.sha256((Path(cfg.checkpoint) / WEIGHTS_FILE).read_bytes()).hexdigest()
     return dict(policy_sha256=weights, **settings)
 
@@ -273,8 +295,9 @@ def evaluate(cfg: EvaluateConfig) -> dict:
     todo = [i for i in range(cfg.episodes) if i not in log.done or (i < cfg.videos and "video" not in log.done[i])]
     if todo:
         threads = max(1, torch.get_num_threads() // cfg.workers)
-        pool = LocalPool(min(cfg.workers, len(todo)), partial(Rollout, cfg, threads), preload=__name__,
-                         on_crash=crashed_episode)
+        pool = LocalPool(
+            min(cfg.workers, len(todo)), partial(Rollout, cfg, threads), preload=__name__, on_crash=crashed_episode
+        )
         try:
             for i in todo:
                 pool.submit(i, episode_seed(cfg.seed, i))
@@ -283,15 +306,24 @@ def evaluate(cfg: EvaluateConfig) -> dict:
         finally:
             pool.close()
     results = [log.done[i] for i in range(cfg.episodes)]
-    report = dict(checkpoint=str(cfg.checkpoint), task=summary["task"], dataset_hash=summary["dataset_hash"],
-                  seed=cfg.seed, episodes=cfg.episodes, max_steps=episode_limit(summary),
-                  obs_noise_m=cfg.obs_noise_m, obs_noise_deg=cfg.obs_noise_deg, dynamics=cfg.dynamics,
-                  success_once=float(np.mean([r["success_once"] for r in results])),
-                  success_once_ci95=list(wilson_interval(sum(r["success_once"] for r in results), len(results))),
-                  success_at_end=float(np.mean([r["success_at_end"] for r in results])),
-                  success_at_end_ci95=list(wilson_interval(sum(r["success_at_end"] for r in results), len(results))),
-                  subtask_once=subtask_rates(results), crashed=sum("crashed" in r for r in results),
-                  per_episode=results)
+    report = dict(
+        checkpoint=str(cfg.checkpoint),
+        task=summary["task"],
+        dataset_hash=summary["dataset_hash"],
+        seed=cfg.seed,
+        episodes=cfg.episodes,
+        max_steps=episode_limit(summary),
+        obs_noise_m=cfg.obs_noise_m,
+        obs_noise_deg=cfg.obs_noise_deg,
+        dynamics=cfg.dynamics,
+        success_once=float(np.mean([r["success_once"] for r in results])),
+        success_once_ci95=list(wilson_interval(sum(r["success_once"] for r in results), len(results))),
+        success_at_end=float(np.mean([r["success_at_end"] for r in results])),
+        success_at_end_ci95=list(wilson_interval(sum(r["success_at_end"] for r in results), len(results))),
+        subtask_once=subtask_rates(results),
+        crashed=sum("crashed" in r for r in results),
+        per_episode=results,
+    )
     tmp = out.with_name(f".{out.name}.tmp")
     tmp.write_text(json.dumps(report, indent=1) + "\n")
     os.replace(tmp, out)

@@ -29,8 +29,15 @@ from tqdm import tqdm
 from atg_maniskill.demos.dataset import read_dataset_info
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.inputs import UsageError, nearest, output_folder, read_json, require
-from atg_maniskill.policy.data import (ACTION_DIM, Demos, Normalizer, PolicyDataError, gripper_levels, load_demos,
-                                       windows)
+from atg_maniskill.policy.data import (
+    ACTION_DIM,
+    Demos,
+    Normalizer,
+    PolicyDataError,
+    gripper_levels,
+    load_demos,
+    windows,
+)
 from atg_maniskill.policy.network import NETWORK_PRESETS, build_network
 
 
@@ -65,13 +72,23 @@ PRESETS = {
 
 
 def ddpm(cfg: PolicyConfig) -> DDPMScheduler:
-    return DDPMScheduler(num_train_timesteps=cfg.train_timesteps, beta_schedule="squaredcos_cap_v2",
-                         clip_sample=True, prediction_type="epsilon")
+    return DDPMScheduler(
+        num_train_timesteps=cfg.train_timesteps,
+        beta_schedule="squaredcos_cap_v2",
+        clip_sample=True,
+        prediction_type="epsilon",
+    )
 
 
 def ddim(cfg: PolicyConfig) -> DDIMScheduler:
-    return DDIMScheduler(num_train_timesteps=cfg.train_timesteps, beta_schedule="squaredcos_cap_v2",
-                         clip_sample=True, prediction_type="epsilon", set_alpha_to_one=True, steps_offset=0)
+    return DDIMScheduler(
+        num_train_timesteps=cfg.train_timesteps,
+        beta_schedule="squaredcos_cap_v2",
+        clip_sample=True,
+        prediction_type="epsilon",
+        set_alpha_to_one=True,
+        steps_offset=0,
+    )
 
 
 class DiffusionPolicy(torch.nn.Module):
@@ -87,7 +104,7 @@ class DiffusionPolicy(torch.nn.Module):
         self.gripper_levels: list[float] | None = None
         """The demos' gripper commands (``data.gripper_levels``): ``act`` snaps its prediction to the nearest."""
 
-    def train(self, mode: bool = True) -> "DiffusionPolicy":
+    def train(self, mode: bool = True) -> DiffusionPolicy:
         self._traced = {}  # weights may change from here on
         return super().train(mode)
 
@@ -125,8 +142,10 @@ class DiffusionPolicy(torch.nn.Module):
     def act(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
         """obs: (B, T_obs, O) raw -> actions (B, T_action, A) raw: the executed part of the prediction."""
         if obs.shape[1:] != (self.cfg.obs_horizon, self.obs_dim):
-            raise PolicyDataError(f"observation window of shape {tuple(obs.shape[1:])}; this policy takes "
-                                  f"({self.cfg.obs_horizon}, {self.obs_dim}) (a checkpoint from another task?)")
+            raise PolicyDataError(
+                f"observation window of shape {tuple(obs.shape[1:])}; this policy takes "
+                f"({self.cfg.obs_horizon}, {self.obs_dim}) (a checkpoint from another task?)"
+            )
         cond = self.obs_norm.normalize(obs).flatten(1)
         x = torch.randn((len(obs), self.cfg.pred_horizon, ACTION_DIM), generator=generator, device=obs.device)
         self.sampler.set_timesteps(self.cfg.inference_steps)
@@ -135,7 +154,7 @@ class DiffusionPolicy(torch.nn.Module):
             eps = net(x, k.expand(len(x)).to(obs.device), cond)
             x = self.sampler.step(eps, k, x).prev_sample
         start = self.cfg.obs_horizon - 1
-        actions = self.action_norm.unnormalize(x[:, start:start + self.cfg.action_horizon])
+        actions = self.action_norm.unnormalize(x[:, start : start + self.cfg.action_horizon])
         if self.gripper_levels is not None:
             levels = torch.tensor(self.gripper_levels, dtype=actions.dtype, device=actions.device)
             actions[..., -1] = levels[(actions[..., -1:] - levels).abs().argmin(dim=-1)]
@@ -196,26 +215,51 @@ def train(cfg: TrainConfig) -> dict:
     if cfg.tcp_in_object_frames:
         pcfg = replace(pcfg, tcp_in_object_frames=True)
     demos = load_demos(cfg.dataset, list(spec.objects), cfg.demos, pcfg.tcp_in_object_frames)
-    for name, value in (("--checkpoint-every", cfg.checkpoint_every), ("--snapshot-every", cfg.snapshot_every),
-                        ("--eval-episodes", cfg.eval_episodes)):
+    for name, value in (
+        ("--checkpoint-every", cfg.checkpoint_every),
+        ("--snapshot-every", cfg.snapshot_every),
+        ("--eval-episodes", cfg.eval_episodes),
+    ):
         if value < 0:
             raise UsageError(f"{name} must not be negative, got {value}")
     if cfg.eval_episodes and not cfg.snapshot_every:
         raise UsageError("--eval-episodes evaluates the snapshots: set --snapshot-every too")
     output_folder(cfg.out, "--out", (CONFIG_FILE, TrainingRun.STATE))
     device = _device(cfg.device)
-    described = dict(task=task, env_id=env_id, dataset=str(cfg.dataset), dataset_hash=demos.digest,
-                     episodes=len(demos.obs), samples=sum(len(a) for a in demos.actions),
-                     mean_episode_length=demos.mean_length, objects=demos.objects, obs_dim=int(demos.obs[0].shape[1]),
-                     policy=asdict(pcfg), seed=cfg.seed, device=str(device))
-    run = TrainingRun(Path(cfg.out), dict(dataset_hash=demos.digest, policy=asdict(pcfg), seed=cfg.seed),
-                      cfg.checkpoint_every, cfg.resume, cfg.log, cfg.snapshot_every, described,
-                      (cfg.eval_episodes, cfg.eval_workers))
+    described = dict(
+        task=task,
+        env_id=env_id,
+        dataset=str(cfg.dataset),
+        dataset_hash=demos.digest,
+        episodes=len(demos.obs),
+        samples=sum(len(a) for a in demos.actions),
+        mean_episode_length=demos.mean_length,
+        objects=demos.objects,
+        obs_dim=int(demos.obs[0].shape[1]),
+        policy=asdict(pcfg),
+        seed=cfg.seed,
+        device=str(device),
+    )
+    run = TrainingRun(
+        Path(cfg.out),
+        dict(dataset_hash=demos.digest, policy=asdict(pcfg), seed=cfg.seed),
+        cfg.checkpoint_every,
+        cfg.resume,
+        cfg.log,
+        cfg.snapshot_every,
+        described,
+        (cfg.eval_episodes, cfg.eval_workers),
+    )
     policy, losses, _ = fit(demos, pcfg, cfg.seed, device, cfg.progress, run)
     wall = run.train_s()
-    summary = dict(described, gripper_levels=policy.gripper_levels, train_s=round(wall, 2),
-                   samples_per_s=pcfg.iters * pcfg.batch_size / wall,
-                   loss_first=float(np.mean(losses[:10])), loss_last=float(np.mean(losses[-10:])))
+    summary = dict(
+        described,
+        gripper_levels=policy.gripper_levels,
+        train_s=round(wall, 2),
+        samples_per_s=pcfg.iters * pcfg.batch_size / wall,
+        loss_first=float(np.mean(losses[:10])),
+        loss_last=float(np.mean(losses[-10:])),
+    )
     save_checkpoint(cfg.out, policy.cpu(), summary)
     run.finish()
     return summary
@@ -231,21 +275,43 @@ class TrainingRun:
 
     STATE, TENSORS = "train_state.json", "train_state.safetensors"
 
-    def __init__(self, out: Path, identity: dict, every: int, resume: bool, log: bool,
-                 snapshot_every: int = 0, described: dict | None = None, evaluation: tuple[int, int] = (0, 1)):
+    def __init__(
+        self,
+        out: Path,
+        identity: dict,
+        every: int,
+        resume: bool,
+        log: bool,
+        snapshot_every: int = 0,
+        described: dict | None = None,
+        evaluation: tuple[int, int] = (0, 1),
+    ):
         self.out, self.identity, self.every, self.log = Path(out), json.loads(json.dumps(identity)), every, log
-        self.snapshot_every, self.described, (self.eval_episodes, self.eval_workers) = snapshot_every, described or {}, evaluation
+        self.snapshot_every, self.described, (self.eval_episodes, self.eval_workers) = (
+            snapshot_every,
+            described or {},
+            evaluation,
+        )
         self.resumed, self.earlier_s, self.paused_s = None, 0.0, 0.0
         self.started = time.perf_counter()
         if resume:
             if not (self.out / self.STATE).is_file():
-                raise CheckpointError(f"--resume: no training state in {self.out} ({self.STATE}); train without --resume")
+                raise CheckpointError(
+                    f"--resume: no training state in {self.out} ({self.STATE}); train without --resume"
+                )
             state = read_json(self.out / self.STATE, CheckpointError, 64 * MAX_CONFIG_BYTES)
-            require(state, self.out / self.STATE, dict(identity=dict, iteration=int, losses=list, rest=dict), CheckpointError)
+            require(
+                state,
+                self.out / self.STATE,
+                dict(identity=dict, iteration=int, losses=list, rest=dict),
+                CheckpointError,
+            )
             if state["identity"] != self.identity:
                 changed = sorted(k for k in self.identity if state["identity"].get(k) != self.identity[k])
-                raise CheckpointError(f"{self.out / self.STATE}: a training run with other settings "
-                                      f"({', '.join(changed)} differ); train without --resume or into another folder")
+                raise CheckpointError(
+                    f"{self.out / self.STATE}: a training run with other settings "
+                    f"({', '.join(changed)} differ); train without --resume or into another folder"
+                )
             self.resumed = state
             self.earlier_s = float(state["rest"].get("train_s", 0.0))
         self.writer = None
@@ -254,18 +320,28 @@ class TrainingRun:
         """Training time so far, over every process of the run (resumed ones included), evaluations excluded."""
         return self.earlier_s + time.perf_counter() - self.started - self.paused_s
 
-    def snapshot(self, iteration: int, policy: "DiffusionPolicy") -> None:
+    def snapshot(self, iteration: int, policy: DiffusionPolicy) -> None:
         """Save ``policy`` (holding the EMA weights) as a checkpoint in snapshots/<iteration>/, and
         evaluate and log it if asked to."""
         folder = self.out / "snapshots" / f"{iteration:07d}"
-        save_checkpoint(folder, policy, dict(self.described, gripper_levels=policy.gripper_levels, iteration=iteration,
-                                             train_s=round(self.train_s(), 2)))
+        save_checkpoint(
+            folder,
+            policy,
+            dict(
+                self.described,
+                gripper_levels=policy.gripper_levels,
+                iteration=iteration,
+                train_s=round(self.train_s(), 2),
+            ),
+        )
         if not self.eval_episodes:
             return
         from atg_maniskill.policy.rollout import EvaluateConfig, evaluate
 
         paused = time.perf_counter()
-        report = evaluate(EvaluateConfig(folder, episodes=self.eval_episodes, workers=self.eval_workers, progress=False))
+        report = evaluate(
+            EvaluateConfig(folder, episodes=self.eval_episodes, workers=self.eval_workers, progress=False)
+        )
         if self.writer is not None:
             self.writer.add_scalar("eval/success_once", report["success_once"], iteration)
             self.writer.add_scalar("eval/success_at_end", report["success_at_end"], iteration)
@@ -302,8 +378,9 @@ class TrainingRun:
         try:
             return load_file(str(self.out / self.TENSORS))
         except (SafetensorError, OSError, ValueError) as e:
-            raise CheckpointError(f"{self.out / self.TENSORS}: not a readable safetensors file "
-                                  f"({str(e).splitlines()[0]})") from None
+            raise CheckpointError(
+                f"{self.out / self.TENSORS}: not a readable safetensors file ({str(e).splitlines()[0]})"
+            ) from None
 
     def close(self) -> None:
         if self.writer is not None:
@@ -324,10 +401,17 @@ def _training_tensors(policy, optimizer, ema) -> dict[str, torch.Tensor]:
     return tensors
 
 
-def fit(demos: Demos, pcfg: PolicyConfig, seed: int = 0, device: torch.device = torch.device("cpu"),
-        progress: bool = False, run: TrainingRun | None = None) -> tuple[DiffusionPolicy, list[float], int]:
+def fit(
+    demos: Demos,
+    pcfg: PolicyConfig,
+    seed: int = 0,
+    device: torch.device | None = None,
+    progress: bool = False,
+    run: TrainingRun | None = None,
+) -> tuple[DiffusionPolicy, list[float], int]:
     """Train from scratch, or on from ``run``'s saved state: (the policy with its EMA weights, the
-    loss per iteration, the window count)."""
+    loss per iteration, the window count). ``device``: the CPU unless given."""
+    device = device or torch.device("cpu")
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     obs_w, act_w = windows(demos, pcfg.obs_horizon, pcfg.pred_horizon)  # (N, T_obs, O), (N, T_pred, A)
@@ -337,7 +421,9 @@ def fit(demos: Demos, pcfg: PolicyConfig, seed: int = 0, device: torch.device = 
     policy.action_norm.fit(act_w.reshape(-1, ACTION_DIM))
     policy.to(device)
     obs_t, act_t = torch.as_tensor(obs_w, device=device), torch.as_tensor(act_w, device=device)
-    optimizer = torch.optim.AdamW(policy.net.parameters(), lr=pcfg.lr, betas=(0.95, 0.999), weight_decay=pcfg.weight_decay)
+    optimizer = torch.optim.AdamW(
+        policy.net.parameters(), lr=pcfg.lr, betas=(0.95, 0.999), weight_decay=pcfg.weight_decay
+    )
     schedule = get_cosine_schedule_with_warmup(optimizer, pcfg.warmup_steps, pcfg.iters)
     ema = EMAModel(policy.net.parameters(), decay=0.9999, use_ema_warmup=True, power=pcfg.ema_power)
     scheduler = ddpm(pcfg)
@@ -347,8 +433,9 @@ def fit(demos: Demos, pcfg: PolicyConfig, seed: int = 0, device: torch.device = 
     if run is not None:
         run.start(start)
     try:
-        for it in tqdm(range(start, pcfg.iters), initial=start, total=pcfg.iters, desc="train", unit="it",
-                       disable=not progress):
+        for it in tqdm(
+            range(start, pcfg.iters), initial=start, total=pcfg.iters, desc="train", unit="it", disable=not progress
+        ):
             idx = torch.as_tensor(rng.integers(0, len(obs_t), pcfg.batch_size), device=device)
             loss = policy.loss(obs_t[idx], act_t[idx], scheduler)
             optimizer.zero_grad()
@@ -360,10 +447,18 @@ def fit(demos: Demos, pcfg: PolicyConfig, seed: int = 0, device: torch.device = 
             if run is not None:
                 run.record(it, losses[-1], schedule.get_last_lr()[0])
                 if run.every and (it + 1) % run.every == 0 and it + 1 < pcfg.iters:
-                    run.save(it + 1, losses, _training_tensors(policy, optimizer, ema),
-                             dict(schedule=schedule.state_dict(), ema_step=ema.optimization_step,
-                                  param_groups=optimizer.state_dict()["param_groups"],
-                                  numpy_rng=rng.bit_generator.state, train_s=run.train_s()))
+                    run.save(
+                        it + 1,
+                        losses,
+                        _training_tensors(policy, optimizer, ema),
+                        dict(
+                            schedule=schedule.state_dict(),
+                            ema_step=ema.optimization_step,
+                            param_groups=optimizer.state_dict()["param_groups"],
+                            numpy_rng=rng.bit_generator.state,
+                            train_s=run.train_s(),
+                        ),
+                    )
                 if run.snapshot_every and (it + 1) % run.snapshot_every == 0 and it + 1 < pcfg.iters:
                     ema.store(policy.net.parameters())
                     ema.copy_to(policy.net.parameters())
@@ -381,12 +476,13 @@ def _restore(run: TrainingRun, policy, optimizer, schedule, ema, rng, device) ->
     state, tensors = run.resumed, run.load_tensors()
     where = run.out / run.TENSORS
     try:
-        policy.load_state_dict({k[len("policy."):]: v for k, v in tensors.items() if k.startswith("policy.")})
+        policy.load_state_dict({k[len("policy.") :]: v for k, v in tensors.items() if k.startswith("policy.")})
         opt = optimizer.state_dict()
         opt["param_groups"] = state["rest"]["param_groups"]
         for i in opt["param_groups"][0]["params"]:
-            opt["state"][i] = {k.split(".", 2)[2]: v.to(device) for k, v in tensors.items()
-                               if k.startswith(f"optimizer.{i}.")}
+            opt["state"][i] = {
+                k.split(".", 2)[2]: v.to(device) for k, v in tensors.items() if k.startswith(f"optimizer.{i}.")
+            }
         optimizer.load_state_dict(opt)
         ema.shadow_params = [tensors[f"ema.{i}"].to(device) for i in range(len(ema.shadow_params))]
         ema.optimization_step = int(state["rest"]["ema_step"])
@@ -394,7 +490,9 @@ def _restore(run: TrainingRun, policy, optimizer, schedule, ema, rng, device) ->
         torch.set_rng_state(tensors["torch_rng"])
         rng.bit_generator.state = state["rest"]["numpy_rng"]
     except (KeyError, RuntimeError, ValueError, TypeError) as e:
-        raise CheckpointError(f"{where}: does not hold this run's training state ({str(e).splitlines()[0][:120]})") from None
+        raise CheckpointError(
+            f"{where}: does not hold this run's training state ({str(e).splitlines()[0][:120]})"
+        ) from None
     policy.to(device)
     return state["iteration"], [float(x) for x in state["losses"]]
 
@@ -429,13 +527,23 @@ def save_checkpoint(out: Path, policy: DiffusionPolicy, summary: dict) -> None:
     tmp = out / f".{WEIGHTS_FILE}.tmp"
     save_file({k: v.detach().cpu().contiguous() for k, v in policy.state_dict().items()}, str(tmp))
     os.replace(tmp, out / WEIGHTS_FILE)
-    (out / f".{CONFIG_FILE}.tmp").write_text(json.dumps(dict(summary, checkpoint_format=CHECKPOINT_FORMAT), indent=1) + "\n")
+    (out / f".{CONFIG_FILE}.tmp").write_text(
+        json.dumps(dict(summary, checkpoint_format=CHECKPOINT_FORMAT), indent=1) + "\n"
+    )
     os.replace(out / f".{CONFIG_FILE}.tmp", out / CONFIG_FILE)
 
 
-CONFIG_LIMITS = dict(obs_dim=(1, 4096), obs_horizon=(1, 16), action_horizon=(1, 256), pred_horizon=(1, 256),
-                     train_timesteps=(1, 10_000), inference_steps=(1, 10_000), iters=(0, 10_000_000),
-                     batch_size=(1, 65_536), warmup_steps=(0, 10_000_000))
+CONFIG_LIMITS = dict(
+    obs_dim=(1, 4096),
+    obs_horizon=(1, 16),
+    action_horizon=(1, 256),
+    pred_horizon=(1, 256),
+    train_timesteps=(1, 10_000),
+    inference_steps=(1, 10_000),
+    iters=(0, 10_000_000),
+    batch_size=(1, 65_536),
+    warmup_steps=(0, 10_000_000),
+)
 """Sizes a checkpoint's config may give, checked before the network is built (a 1e8 ``obs_dim``
 would allocate 51 GB)."""
 
@@ -460,11 +568,14 @@ def check_policy_config(summary: dict, where: Path) -> PolicyConfig:
     if cfg.network not in NETWORK_PRESETS:
         raise CheckpointError(f"{where}: unknown network {cfg.network!r}{nearest(cfg.network, NETWORK_PRESETS)}")
     if cfg.obs_horizon - 1 + cfg.action_horizon > cfg.pred_horizon:
-        raise CheckpointError(f"{where}: obs_horizon {cfg.obs_horizon} - 1 + action_horizon {cfg.action_horizon} "
-                              f"is more than pred_horizon {cfg.pred_horizon}")
+        raise CheckpointError(
+            f"{where}: obs_horizon {cfg.obs_horizon} - 1 + action_horizon {cfg.action_horizon} "
+            f"is more than pred_horizon {cfg.pred_horizon}"
+        )
     if cfg.inference_steps > cfg.train_timesteps:
-        raise CheckpointError(f"{where}: inference_steps {cfg.inference_steps} is more than train_timesteps "
-                              f"{cfg.train_timesteps}")
+        raise CheckpointError(
+            f"{where}: inference_steps {cfg.inference_steps} is more than train_timesteps {cfg.train_timesteps}"
+        )
     return cfg
 
 
@@ -473,7 +584,9 @@ def _policy_from(summary: dict, state: dict[str, torch.Tensor], where: Path) -> 
     try:
         policy = DiffusionPolicy(pcfg, int(summary["obs_dim"]))
         levels = summary.get("gripper_levels")  # absent in checkpoints from before it existed: no snapping
-        if levels is not None and not (isinstance(levels, list) and levels and all(isinstance(v, (int, float)) for v in levels)):
+        if levels is not None and not (
+            isinstance(levels, list) and levels and all(isinstance(v, (int, float)) for v in levels)
+        ):
             raise TypeError(f"gripper_levels must be a list of numbers, got {levels!r}")
         policy.gripper_levels = None if levels is None else [float(v) for v in levels]
     except (TypeError, ValueError) as e:
@@ -481,8 +594,9 @@ def _policy_from(summary: dict, state: dict[str, torch.Tensor], where: Path) -> 
     try:
         policy.load_state_dict(state)
     except RuntimeError as e:
-        raise CheckpointError(f"{where / WEIGHTS_FILE}: does not fit {where / CONFIG_FILE} "
-                              f"({str(e).splitlines()[0].strip()} ...)") from None
+        raise CheckpointError(
+            f"{where / WEIGHTS_FILE}: does not fit {where / CONFIG_FILE} ({str(e).splitlines()[0].strip()} ...)"
+        ) from None
     if not all(torch.isfinite(t).all() for t in state.values()):
         raise CheckpointError(f"{where / WEIGHTS_FILE}: holds NaN or infinite weights")
     return policy.eval()
@@ -497,16 +611,21 @@ def load_checkpoint(folder: Path) -> tuple[DiffusionPolicy, dict]:
     weights = folder / WEIGHTS_FILE
     if not weights.is_file():
         if (folder / LEGACY_FILE).is_file():
-            raise CheckpointError(f"{folder / LEGACY_FILE}: a checkpoint of an earlier version, a pickle that can "
-                                  f"run code when loaded, so it is not loaded; if you trust where it came from, "
-                                  f"convert it with `atg convert-checkpoint {folder} --trust`, or train again")
-        raise CheckpointError(f"no checkpoint in {folder} (expected {WEIGHTS_FILE} and {CONFIG_FILE}; "
-                              "run `atg train` first)")
+            raise CheckpointError(
+                f"{folder / LEGACY_FILE}: a checkpoint of an earlier version, a pickle that can "
+                f"run code when loaded, so it is not loaded; if you trust where it came from, "
+                f"convert it with `atg convert-checkpoint {folder} --trust`, or train again"
+            )
+        raise CheckpointError(
+            f"no checkpoint in {folder} (expected {WEIGHTS_FILE} and {CONFIG_FILE}; run `atg train` first)"
+        )
     summary = read_json(folder / CONFIG_FILE, CheckpointError, MAX_CONFIG_BYTES)
     require(summary, folder / CONFIG_FILE, dict(policy=dict, obs_dim=int, task=str, env_id=str), CheckpointError)
     if summary.get("checkpoint_format") != CHECKPOINT_FORMAT:
-        raise CheckpointError(f"{folder / CONFIG_FILE}: checkpoint format {summary.get('checkpoint_format')!r}, "
-                              f"this version reads {CHECKPOINT_FORMAT}")
+        raise CheckpointError(
+            f"{folder / CONFIG_FILE}: checkpoint format {summary.get('checkpoint_format')!r}, "
+            f"this version reads {CHECKPOINT_FORMAT}"
+        )
     try:
         state = load_file(str(weights))
     except (SafetensorError, OSError, ValueError) as e:
@@ -527,16 +646,24 @@ def convert_legacy_checkpoint(folder: Path, trust: bool) -> Path:
     if not legacy.is_file():
         raise CheckpointError(f"{legacy}: no such file (nothing to convert)")
     if not trust:
-        raise CheckpointError(f"{legacy}: a pickle can run code when loaded; add --trust if you trust where it came "
-                              "from (it is then read with torch's restricted unpickler)")
+        raise CheckpointError(
+            f"{legacy}: a pickle can run code when loaded; add --trust if you trust where it came "
+            "from (it is then read with torch's restricted unpickler)"
+        )
     try:
         blob = torch.load(legacy, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
-        raise CheckpointError(f"{legacy}: holds objects other than tensors and plain values, which could run "
-                              f"code; refused even with --trust ({str(e).splitlines()[0][:120]})") from None
+        raise CheckpointError(
+            f"{legacy}: holds objects other than tensors and plain values, which could run "
+            f"code; refused even with --trust ({str(e).splitlines()[0][:120]})"
+        ) from None
     except (EOFError, RuntimeError, OSError) as e:
         raise CheckpointError(f"{legacy}: not a readable torch checkpoint ({str(e).splitlines()[0][:120]})") from None
-    if not isinstance(blob, dict) or not isinstance(blob.get("summary"), dict) or not isinstance(blob.get("state"), dict):
+    if (
+        not isinstance(blob, dict)
+        or not isinstance(blob.get("summary"), dict)
+        or not isinstance(blob.get("state"), dict)
+    ):
         raise CheckpointError(f"{legacy}: not a checkpoint of ours (expected a summary and a state dict)")
     summary = {k: v for k, v in blob["summary"].items() if k != "checkpoint_format"}
     policy = _policy_from(summary, blob["state"], folder)

@@ -58,7 +58,6 @@ def test_unreachable_pose_gives_empty_solution_set():
     assert kin.ik(T).shape == (0, 6)
 
 
-
 def test_ik_path_picks_what_ik_picks_pose_by_pose():
     for _ in range(20):
         q0, q1 = random_q(2)
@@ -83,6 +82,7 @@ def test_ik_path_stops_where_the_path_leaves_the_workspace_or_needs_a_branch_cha
     assert np.allclose(kin.fk(q)[:, :3, 3], line[: len(q), :3, 3])
     q, stop = kin.ik_path(kin.fk(np.stack([q0, -q0])), q0, max_step=0.3)  # a jump to another pose
     assert stop == "jump" and len(q) == 1
+
 
 @pytest.mark.parametrize(
     "call",
@@ -151,8 +151,12 @@ def test_manipulability_max_bounds_the_index_and_is_attained():
     m = kin.manipulability(q)
     assert m.max() <= kin.MANIPULABILITY_MAX
     start = q[np.argmax(m), 1:5]
-    res = minimize(lambda x: -kin.manipulability(np.r_[0.0, x, 0.0]), start, method="Nelder-Mead",
-                   options=dict(xatol=1e-10, fatol=1e-12, maxiter=4000))
+    res = minimize(
+        lambda x: -kin.manipulability(np.r_[0.0, x, 0.0]),
+        start,
+        method="Nelder-Mead",
+        options=dict(xatol=1e-10, fatol=1e-12, maxiter=4000),
+    )
     assert -res.fun == pytest.approx(kin.MANIPULABILITY_MAX, abs=2e-5)
 
 
@@ -161,6 +165,10 @@ def test_reach_bounds_the_tcp_distance_from_the_shoulder_and_is_attained():
     q = random_q(20000)
     dist = np.linalg.norm(kin.fk(q)[:, :3, 3] - shoulder, axis=1)
     assert dist.max() <= kin.REACH
-    res = minimize(lambda x: -np.linalg.norm(kin.fk(x)[:3, 3] - shoulder), q[np.argmax(dist)], method="Nelder-Mead",
-                   options=dict(xatol=1e-10, fatol=1e-12, maxiter=4000))
+    res = minimize(
+        lambda x: -np.linalg.norm(kin.fk(x)[:3, 3] - shoulder),
+        q[np.argmax(dist)],
+        method="Nelder-Mead",
+        options=dict(xatol=1e-10, fatol=1e-12, maxiter=4000),
+    )
     assert -res.fun == pytest.approx(kin.REACH, abs=2e-4)

@@ -55,7 +55,12 @@ def test_agent_metadata(make_env):
     env.reset(seed=0)
     agent = env.unwrapped.agent
     assert agent.uid == "ur10_robotiq"
-    assert set(agent.supported_control_modes) >= {"pd_joint_pos", "pd_joint_delta_pos", "pd_ee_pose", "pd_ee_delta_pose"}
+    assert set(agent.supported_control_modes) >= {
+        "pd_joint_pos",
+        "pd_joint_delta_pos",
+        "pd_ee_pose",
+        "pd_ee_delta_pose",
+    }
     np.testing.assert_allclose(agent.robot.get_qpos()[0, :6].numpy(), REST_QPOS, atol=1e-6)
     limits = agent.robot.get_qlimits()[0].numpy()
     np.testing.assert_allclose(limits[:6, 1], kin.JOINT_UPPER, atol=1e-6)

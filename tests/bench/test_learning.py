@@ -14,10 +14,34 @@ BENCH = Path(__file__).resolve().parents[2] / "bench" / "learning.py"
 @pytest.mark.slow
 def test_the_learning_bench_writes_its_curve_and_resumes(tmp_path):
     out = tmp_path / "learning.json"
-    cmd = [sys.executable, str(BENCH), "--tasks", "button_pressing", "--preset", "smoke", "--iters", "20",
-           "--demos", "4", "--episodes", "2", "--curve-points", "2", "--curve-episodes", "1",
-           "--open-loop-episodes", "2", "--videos", "1", "--workers", "1", "--cache", str(tmp_path / "cache"),
-           "--out", str(out)]
+    cmd = [
+        sys.executable,
+        str(BENCH),
+        "--tasks",
+        "button_pressing",
+        "--preset",
+        "smoke",
+        "--iters",
+        "20",
+        "--demos",
+        "4",
+        "--episodes",
+        "2",
+        "--curve-points",
+        "2",
+        "--curve-episodes",
+        "1",
+        "--open-loop-episodes",
+        "2",
+        "--videos",
+        "1",
+        "--workers",
+        "1",
+        "--cache",
+        str(tmp_path / "cache"),
+        "--out",
+        str(out),
+    ]
     done = subprocess.run(cmd, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-3000:]
     result = json.loads(out.read_text())["tasks"]["button_pressing"]

@@ -67,7 +67,9 @@ STATIC = {
     # the exact escape of issue 34: a default argument that runs when the code is loaded
     "default argument escape (issue 34)": (
         'def subtask_0_press(state, pwn=np.ma.core.builtins.getattr(np.ma.core.builtins, "_" + "_import_" + '
-        '"_")("o" + "s").system("id > F")):\n    return True', "line 1: no default arguments"),
+        '"_")("o" + "s").system("id > F")):\n    return True',
+        "line 1: no default arguments",
+    ),
     "keyword-only default": ("def subtask_0_grasp(state, *, x=1):\n    return True", "no default arguments"),
 }
 
@@ -117,7 +119,10 @@ def test_what_discriminators_need_is_allowed():
             near = np.linalg.norm(local[:2], axis=0) < 0.1 and state.get("gripper", 1.0) <= -0.9
             return bool(near) if total >= 0 else all(x > 0 for x in local.shape)
     ''')
-    assert [n.name for n in check_source(code).body if isinstance(n, ast.FunctionDef)] == ["in_frame", "subtask_0_grasp"]
+    assert [n.name for n in check_source(code).body if isinstance(n, ast.FunctionDef)] == [
+        "in_frame",
+        "subtask_0_grasp",
+    ]
 
 
 def test_good_code_runs_and_names_are_checked():
@@ -131,7 +136,7 @@ def test_good_code_runs_and_names_are_checked():
 
 # --- wall 2, on its own: code that wall 1 would refuse is let through on purpose ---------------------------
 
-PROBE = '''
+PROBE = """
 import os, socket, subprocess
 ran = open("/tmp/private", "w").write("x") == 1
 started = os.system("true") == 0
@@ -157,7 +162,7 @@ try:
 except OSError:
     root = os.getuid() == 0 or os.geteuid() == 0
 flags = [ran, started, wrote, connected, root]
-'''
+"""
 PROBE_NAMES = ["ran_unrestricted", "started_a_program", "wrote_outside_tmp", "connected", "is_root"]
 
 
@@ -167,10 +172,12 @@ def unrestricted(target: str, port: int) -> str:
     source = PROBE.replace("TARGET", repr(target)).replace("PORT", str(port))
     code = f"SOURCE = {source!r}\n"
     for i, name in enumerate(PROBE_NAMES):
-        code += (f"\ndef {name}(state):\n"
-                 f"    scope = {{'__builtins__': np.ma.core.builtins}}\n"
-                 f"    np.ma.core.builtins.exec(SOURCE, scope)\n"
-                 f"    return scope['flags'][{i}]\n")
+        code += (
+            f"\ndef {name}(state):\n"
+            f"    scope = {{'__builtins__': np.ma.core.builtins}}\n"
+            f"    np.ma.core.builtins.exec(SOURCE, scope)\n"
+            f"    return scope['flags'][{i}]\n"
+        )
     return code
 
 
@@ -183,12 +190,18 @@ def test_the_os_wall_stops_code_that_got_past_the_allow_list(tmp_path, monkeypat
     code = unrestricted(str(target), listener.getsockname()[1])
     with pytest.raises(SandboxError, match="np.ma.core.builtins is not one of the allowed"):
         check_source(code)
-    monkeypatch.setattr(sandbox, "function_names", lambda c: [n.name for n in ast.parse(c).body
-                                                               if isinstance(n, ast.FunctionDef)])
+    monkeypatch.setattr(
+        sandbox, "function_names", lambda c: [n.name for n in ast.parse(c).body if isinstance(n, ast.FunctionDef)]
+    )
     with Sandbox(code, PROBE_NAMES, call_timeout_s=5.0) as box:
         flags = dict(zip(PROBE_NAMES, box.evaluate([STATE])[0].tolist()))
-    assert flags == {"ran_unrestricted": True, "started_a_program": False, "wrote_outside_tmp": False,
-                     "connected": False, "is_root": False}
+    assert flags == {
+        "ran_unrestricted": True,
+        "started_a_program": False,
+        "wrote_outside_tmp": False,
+        "connected": False,
+        "is_root": False,
+    }
     assert not target.exists()
     with pytest.raises(TimeoutError):
         listener.accept()
@@ -199,9 +212,11 @@ def test_the_worker_sees_no_secrets_and_no_project_files(monkeypatch):
     monkeypatch.setenv("ATG_VLM_API_KEY", "secret-key")
     monkeypatch.setattr(sandbox, "function_names", lambda c: ["sees_key", "sees_project", "sees_numpy"])
     peek = "def {}(state):\n    return np.ma.core.builtins.__import__('os').{}\n"
-    code = (peek.format("sees_key", "environ.get('ATG_VLM_API_KEY') is not None")
-            + peek.format("sees_project", f"path.exists({sandbox.__file__!r})")
-            + peek.format("sees_numpy", f"path.exists({np.__file__!r})"))
+    code = (
+        peek.format("sees_key", "environ.get('ATG_VLM_API_KEY') is not None")
+        + peek.format("sees_project", f"path.exists({sandbox.__file__!r})")
+        + peek.format("sees_numpy", f"path.exists({np.__file__!r})")
+    )
     with Sandbox(code, ["sees_key", "sees_project", "sees_numpy"]) as box:
         assert box.evaluate([STATE]).tolist() == [[False, False, True]]
 

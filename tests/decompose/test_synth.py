@@ -68,7 +68,7 @@ def test_skill_library_reapplied_reproduces_the_demo(source, skills, task):
         T_W_O = pose_to_matrix(ep["object_poses"][skill["object"]][skill["start"]])
         np.testing.assert_allclose(arrays[f"{skill['arrays']}_T_W_O"], T_W_O, atol=1e-12)
         T_W_E = T_W_O @ arrays[f"{skill['arrays']}_T_O_E"]
-        expected = np.stack([pose_to_matrix(p) for p in ep["tcp_cmd"][skill["start"]:skill["end"] + 1]])
+        expected = np.stack([pose_to_matrix(p) for p in ep["tcp_cmd"][skill["start"] : skill["end"] + 1]])
         np.testing.assert_allclose(T_W_E, expected, atol=1e-6)
         np.testing.assert_allclose(skill["initiation"], arrays[f"{skill['arrays']}_T_O_E"][0], atol=1e-6)
         assert skill["object"] == spec.subtasks[skill["subtask"]].object

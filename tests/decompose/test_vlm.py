@@ -58,7 +58,7 @@ def test_good_reply_is_accepted_end_to_end(server, source, tmp_path, monkeypatch
     code = (tmp_path / "discriminators.py").read_text()
     assert "def subtask_1_place(state):" in code and "mouse_height" in code
     assert json.loads((tmp_path / "segmentation.json").read_text())["backend"] == "vlm"
-    (case, auth, body), = Recorded.requests
+    ((case, auth, body),) = Recorded.requests
     assert auth == "Bearer test-key" and body["model"] == "some-vlm"
     text, image = body["messages"][1]["content"]
     assert SPEC.goal in text["text"] and "def subtask_0_grasp(state: dict) -> bool" in text["text"]
@@ -68,14 +68,17 @@ def test_good_reply_is_accepted_end_to_end(server, source, tmp_path, monkeypatch
     assert (tmp_path / "prompt.txt").read_text() in text["text"]
 
 
-@pytest.mark.parametrize("case, reason", [
-    ("hostile", "no imports"),
-    ("escape", "line 1: no default arguments"),
-    ("never_fires", "never fires"),
-    ("malformed", "no ```python code block"),
-    ("timeout", "no reply"),
-    ("error", "HTTP 500"),
-])
+@pytest.mark.parametrize(
+    "case, reason",
+    [
+        ("hostile", "no imports"),
+        ("escape", "line 1: no default arguments"),
+        ("never_fires", "never fires"),
+        ("malformed", "no ```python code block"),
+        ("timeout", "no reply"),
+        ("error", "HTTP 500"),
+    ],
+)
 def test_bad_replies_fall_back_to_synth_or_fail_with_the_reason(server, source, tmp_path, case, reason):
     config = VLMConfig(f"{server}/{case}/v1", "some-vlm", timeout_s=1.0)
     result = decompose(SPEC, source["mouse_placement"], tmp_path / "fallback", "vlm", config)

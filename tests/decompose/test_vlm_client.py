@@ -62,8 +62,11 @@ class Endpoint:
 
     def send(self, conn, status: str, body: bytes, extra: str = "", length: int | None = None):
         length = len(body) if length is None else length
-        conn.sendall(f"HTTP/1.1 {status}\r\nContent-Type: application/json\r\nContent-Length: {length}\r\n{extra}"
-                     "Connection: close\r\n\r\n".encode() + body)
+        conn.sendall(
+            f"HTTP/1.1 {status}\r\nContent-Type: application/json\r\nContent-Length: {length}\r\n{extra}"
+            "Connection: close\r\n\r\n".encode()
+            + body
+        )
 
     def case_good(self, conn):
         self.send(conn, "200 OK", GOOD)
@@ -159,12 +162,15 @@ def test_a_body_dropping_redirect_is_refused(endpoint, image):
         ask(f"{server.url}/moved/v1", image)
 
 
-@pytest.mark.parametrize("case, message", [
-    ("huge", "400 MiB|381 MiB, more than the 8 MiB"),
-    ("endless", "more than the 8 MiB"),
-    ("nested", "nested too deeply"),
-    ("short", "cut short"),
-])
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ("huge", "400 MiB|381 MiB, more than the 8 MiB"),
+        ("endless", "more than the 8 MiB"),
+        ("nested", "nested too deeply"),
+        ("short", "cut short"),
+    ],
+)
 def test_oversized_nested_and_short_replies_are_one_error(endpoint, image, case, message):
     server, _ = endpoint
     with pytest.raises(VLMError, match=message):

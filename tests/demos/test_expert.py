@@ -48,9 +48,9 @@ def test_source_demos_succeed_with_subtasks_in_order(source, task):
 REQUIRED_RATE = {"storage_box_t1": 0.6, "storage_box_t2": 0.6}  # the rest: 0.85
 
 
-@pytest.mark.parametrize("task", [
-    t if load_spec(t).horizon == "short" else pytest.param(t, marks=pytest.mark.slow) for t in TASKS
-])
+@pytest.mark.parametrize(
+    "task", [t if load_spec(t).horizon == "short" else pytest.param(t, marks=pytest.mark.slow) for t in TASKS]
+)
 def test_expert_retargets_to_random_layouts(task):
     episodes, failures = collect_retargeted(task, num=20, seed=0, max_attempts=20, progress=False)
     rate = len(episodes) / 20
@@ -61,9 +61,16 @@ def test_expert_retargets_to_random_layouts(task):
 def _sabotaged(spec, lift: float):
     """The expert with every waypoint raised by ``lift`` metres: it reaches for nothing."""
     expert = {
-        v: tuple(dataclasses.replace(seg, carry=None, waypoints=tuple(
-            dataclasses.replace(w, xyz=(w.xyz[0], w.xyz[1], w.xyz[2] + lift)) for w in seg.waypoints))
-            for seg in segs)
+        v: tuple(
+            dataclasses.replace(
+                seg,
+                carry=None,
+                waypoints=tuple(
+                    dataclasses.replace(w, xyz=(w.xyz[0], w.xyz[1], w.xyz[2] + lift)) for w in seg.waypoints
+                ),
+            )
+            for seg in segs
+        )
         for v, segs in spec.expert.items()
     }
     return dataclasses.replace(spec, expert=expert)
@@ -86,9 +93,21 @@ def test_subtask_flags_stay_false_in_a_failed_demo(task):
 @pytest.mark.parametrize("task", ["button_pressing", "mouse_placement"])
 def test_source_demos_replay_with_maniskills_tool(source, task, tmp_path):
     out = subprocess.run(
-        [sys.executable, "-m", "atg_maniskill.cli", "replay", "--traj-path", str(source[task] / "trajectory.h5"),
-         "--use-first-env-state", "-c", "pd_ee_pose", "--save-traj"],
-        capture_output=True, text=True, cwd=tmp_path,
+        [
+            sys.executable,
+            "-m",
+            "atg_maniskill.cli",
+            "replay",
+            "--traj-path",
+            str(source[task] / "trajectory.h5"),
+            "--use-first-env-state",
+            "-c",
+            "pd_ee_pose",
+            "--save-traj",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
     )
     assert out.returncode == 0, out.stderr[-2000:]
     converted = json.loads(next(source[task].glob("trajectory.state.pd_ee_pose.*.json")).read_text())
@@ -101,16 +120,30 @@ def test_source_demos_replay_with_maniskills_tool(source, task, tmp_path):
     (folder / "trajectory.h5").write_bytes(h5.read_bytes())
     (folder / "trajectory.json").write_text(json.dumps(converted))
     for dataset, message in ((h5, "no dataset in"), (folder, "not a dataset of ours")):
-        out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "train", str(dataset), "--out",
-                              str(tmp_path / "ckpt"), "--preset", "smoke"], capture_output=True, text=True)
+        out = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "atg_maniskill.cli",
+                "train",
+                str(dataset),
+                "--out",
+                str(tmp_path / "ckpt"),
+                "--preset",
+                "smoke",
+            ],
+            capture_output=True,
+            text=True,
+        )
         assert out.returncode == 2 and "Traceback" not in out.stderr
         assert message in out.stderr.strip().splitlines()[-1]
     assert not (tmp_path / "ckpt").exists()
 
 
 def test_unknown_task_is_one_clear_error():
-    out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "demos", "no_such_task"],
-                         capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "atg_maniskill.cli", "demos", "no_such_task"], capture_output=True, text=True
+    )
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
     assert lines[-1].startswith("error: unknown task 'no_such_task'; known tasks:") and "Traceback" not in out.stderr
@@ -147,9 +180,12 @@ def test_teleop_style_source_demos_vary_like_an_operators_and_still_decompose(so
     assert [len(e.recording.actions) for e in teleop] != [len(a["actions"]) for a in scripted]
     for ep, ref in zip(teleop, scripted):
         cmd, ref_cmd = np.array(ep.recording.tcp_cmd), ref["tcp_cmd"]
+
         # the tremor: third differences of the commanded positions, about 2 mm for a 1 mm tremor,
         # where a min-jerk script's stay below 0.1 mm
-        jerk = lambda c: np.median(np.linalg.norm(np.diff(c[:, :3], n=3, axis=0), axis=1))
+        def jerk(c):
+            return np.median(np.linalg.norm(np.diff(c[:, :3], n=3, axis=0), axis=1))
+
         assert 1e-3 < jerk(cmd) < 4e-3 and jerk(ref_cmd) < 1e-4
         assert ep.recording.success[-1]
     result = decompose(spec, tmp_path / "a", tmp_path / "skills")

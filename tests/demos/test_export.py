@@ -20,8 +20,15 @@ def _robomimic_dataset(path, obs_keys, seq_length=1):
 
     obs_utils.initialize_obs_utils_with_obs_specs({"obs": {"low_dim": list(obs_keys)}})
     return robomimic_dataset.SequenceDataset(
-        hdf5_path=str(path), obs_keys=tuple(obs_keys), dataset_keys=("actions", "actions_tcp", "rewards", "dones"),
-        frame_stack=1, seq_length=seq_length, pad_seq_length=True, hdf5_cache_mode="all", load_next_obs=True)
+        hdf5_path=str(path),
+        obs_keys=tuple(obs_keys),
+        dataset_keys=("actions", "actions_tcp", "rewards", "dones"),
+        frame_stack=1,
+        seq_length=seq_length,
+        pad_seq_length=True,
+        hdf5_cache_mode="all",
+        load_next_obs=True,
+    )
 
 
 @pytest.mark.parametrize("task", ["button_pressing", "storage_box_t0"])
@@ -54,8 +61,21 @@ def test_robomimic_sequences_for_a_diffusion_policy_window(generated, tmp_path):
 
 
 def test_exporting_a_folder_that_is_not_a_dataset_is_one_line(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "export", str(tmp_path), "--to", "robomimic",
-                          "--out", str(tmp_path / "out")], capture_output=True, text=True)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "atg_maniskill.cli",
+            "export",
+            str(tmp_path),
+            "--to",
+            "robomimic",
+            "--out",
+            str(tmp_path / "out"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 2
     assert out.stderr.count("\n") == 1 and str(tmp_path) in out.stderr and "Traceback" not in out.stderr
     assert not (tmp_path / "out" / "dataset.hdf5").exists()

@@ -45,7 +45,9 @@ def saved_against_source(source_h5, output_h5):
             np.testing.assert_array_equal(a["actions"][()], b["actions"][()])
             for kind in a["env_states"]:
                 for name in a["env_states"][kind]:
-                    np.testing.assert_allclose(b["env_states"][kind][name][0], a["env_states"][kind][name][0], atol=1e-6)
+                    np.testing.assert_allclose(
+                        b["env_states"][kind][name][0], a["env_states"][kind][name][0], atol=1e-6
+                    )
 
 
 def test_generated_episodes_record_the_rebuild_and_replay_at_100_percent(generated, tmp_path):
@@ -107,8 +109,7 @@ def test_a_trajectory_saved_after_a_failed_replay_is_cut_back_to_its_own_steps(g
     saved_against_source(source, output)
 
 
-def test_a_saved_trajectory_that_matches_no_source_is_dropped_and_the_command_fails(generated, tmp_path,
-                                                                                     monkeypatch):
+def test_a_saved_trajectory_that_matches_no_source_is_dropped_and_the_command_fails(generated, tmp_path, monkeypatch):
     source = copy_dataset(generated, tmp_path)
     info = json.loads(source.with_suffix(".json").read_text())
     info["episodes"] = info["episodes"][:3]
@@ -126,8 +127,10 @@ def test_a_saved_trajectory_that_matches_no_source_is_dropped_and_the_command_fa
         replay(["--traj-path", str(source), "--save-traj"])
     with h5py.File(output) as f:
         assert sorted(f) == ["traj_0", "traj_1"]
-    assert [e["episode_seed"] for e in json.loads(output.with_suffix(".json").read_text())["episodes"]] == \
-        [info["episodes"][0]["episode_seed"], info["episodes"][2]["episode_seed"]]
+    assert [e["episode_seed"] for e in json.loads(output.with_suffix(".json").read_text())["episodes"]] == [
+        info["episodes"][0]["episode_seed"],
+        info["episodes"][2]["episode_seed"],
+    ]
     report = json.loads(output.with_suffix(".replay.json").read_text())
     assert [e["success"] for e in report["episodes"]] == [True, False, True]
 
@@ -135,4 +138,6 @@ def test_a_saved_trajectory_that_matches_no_source_is_dropped_and_the_command_fa
 def test_a_missing_trajectory_is_one_clear_error(tmp_path, capsys):
     assert atg(["replay", "--traj-path", str(tmp_path / "missing.h5")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [f"error: {tmp_path / 'missing.h5'}: no trajectory file with its .json beside it (ManiSkill's format)"]
+    assert err == [
+        f"error: {tmp_path / 'missing.h5'}: no trajectory file with its .json beside it (ManiSkill's format)"
+    ]

@@ -42,22 +42,41 @@ def _broken(log, **change):
     return type(log)(**fields)
 
 
-@pytest.mark.parametrize("breakage, message", [
-    (lambda log: _broken(log, tcp_pose=log.tcp_pose * np.r_[[1000] * 3, [1] * 4]), "metres"),
-    (lambda log: _broken(log, t=np.r_[log.t[:5], log.t[4], log.t[6:]]), "not strictly increasing at row 5"),
-    (lambda log: _broken(log, gripper=np.where(np.arange(len(log.t)) == 7, np.nan, log.gripper)), "NaN or inf at row 7"),
-    (lambda log: _broken(log, objects={**log.objects, "keyboard": log.objects["mouse"]}), "unknown object"),
-    (lambda log: _broken(log, objects={"mouse": log.objects["mouse"]}), "no pose for object"),
-    (lambda log: _broken(log, tcp_pose=log.tcp_pose * np.r_[[1] * 3, [2] * 4]), "unit length"),
-])
+@pytest.mark.parametrize(
+    "breakage, message",
+    [
+        (lambda log: _broken(log, tcp_pose=log.tcp_pose * np.r_[[1000] * 3, [1] * 4]), "metres"),
+        (lambda log: _broken(log, t=np.r_[log.t[:5], log.t[4], log.t[6:]]), "not strictly increasing at row 5"),
+        (
+            lambda log: _broken(log, gripper=np.where(np.arange(len(log.t)) == 7, np.nan, log.gripper)),
+            "NaN or inf at row 7",
+        ),
+        (lambda log: _broken(log, objects={**log.objects, "keyboard": log.objects["mouse"]}), "unknown object"),
+        (lambda log: _broken(log, objects={"mouse": log.objects["mouse"]}), "no pose for object"),
+        (lambda log: _broken(log, tcp_pose=log.tcp_pose * np.r_[[1] * 3, [2] * 4]), "unit length"),
+    ],
+)
 @pytest.mark.parametrize("suffix", [".npz", ".csv"])
 def test_bad_logs_get_one_clear_error_and_write_nothing(source_log, tmp_path, breakage, message, suffix):
     path = tmp_path / f"bad{suffix}"
     write_log(breakage(source_log[1]), path)
     with pytest.raises(LogError, match=message):
         read_log(path, SPEC)
-    out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "import-demos", str(path), "--task",
-                          "mouse_placement", "--out", str(tmp_path / "out")], capture_output=True, text=True)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "atg_maniskill.cli",
+            "import-demos",
+            str(path),
+            "--task",
+            "mouse_placement",
+            "--out",
+            str(tmp_path / "out"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.strip().startswith("error:") and len(out.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()

@@ -15,8 +15,11 @@ from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
 import atg_maniskill  # noqa: F401
 
-ENV_IDS = sorted(e for e, spec in REGISTERED_ENVS.items()
-                 if e.startswith("ATG-") and spec.cls.__module__.startswith("atg_maniskill."))
+ENV_IDS = sorted(
+    e
+    for e, spec in REGISTERED_ENVS.items()
+    if e.startswith("ATG-") and spec.cls.__module__.startswith("atg_maniskill.")
+)
 """The package's envs (a test module may register helper envs of its own)."""
 OBS_MODES = ["none", "state", "state_dict", "sensor_data", "rgb", "depth", "segmentation", "rgbd", "pointcloud"]
 SMALL_CAMERAS = dict(width=64, height=48)
@@ -160,8 +163,11 @@ def _checker_results(env_id: str) -> dict[str, str]:
     """Each of Gymnasium's env checks (and ``check_env`` itself) -> "ok" or the error's first line,
     through ManiSkill's CPU wrapper."""
     env = CPUGymWrapper(gym.make(env_id, obs_mode="state"))
-    checks = {name: fn for name, fn in inspect.getmembers(env_checker, inspect.isfunction)
-              if name.startswith("check_") and next(iter(inspect.signature(fn).parameters)) == "env"}
+    checks = {
+        name: fn
+        for name, fn in inspect.getmembers(env_checker, inspect.isfunction)
+        if name.startswith("check_") and next(iter(inspect.signature(fn).parameters)) == "env"
+    }
     results = {}
     for name, check in checks.items():
         try:

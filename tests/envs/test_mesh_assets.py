@@ -1,7 +1,6 @@
 """Real-to-sim assets: a task object from a mesh file (a stand-in for a scan) instead of the built-in."""
 
 import gymnasium as gym
-import numpy as np
 import pytest
 import trimesh
 import yaml
@@ -61,7 +60,10 @@ def test_scanned_mouse_replaces_the_builtin_and_the_task_runs(tmp_path, caplog):
         (dict(file="mouse_scan.obj", scale=0.001, mass=0), "mesh mass \\(kg\\): 0 is outside"),
         (dict(file="mouse_scan.obj", scale=0.001, density=-5), "mesh density"),
         (dict(file="mouse_scan.obj", scale=[0.001, 0.001], mass=0.1), "scale must be one or three"),
-        (dict(file="mouse_scan.obj", scale=0.001, origin=[0, 0, float("inf")], mass=0.1), "origin \\(m\\): inf is not finite"),
+        (
+            dict(file="mouse_scan.obj", scale=0.001, origin=[0, 0, float("inf")], mass=0.1),
+            "origin \\(m\\): inf is not finite",
+        ),
     ],
 )
 def test_bad_mesh_entries_are_clear_errors(tmp_path, mesh, message):

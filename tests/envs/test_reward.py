@@ -36,7 +36,7 @@ def test_the_reward_rises_along_a_source_demo_and_peaks_at_success(source, task)
     assert success[-1] and rewards[-1] == 1.0
     assert (rewards[~success] < 1.0).all()  # the maximum is success's alone
     quarter = len(rewards) // 4
-    assert rewards[-quarter:].mean() > rewards[quarter:2 * quarter].mean() > rewards[:quarter].mean() - 1e-6
+    assert rewards[-quarter:].mean() > rewards[quarter : 2 * quarter].mean() > rewards[:quarter].mean() - 1e-6
     # each subtask done lifts the reward by a stage: it never falls more than a stage's shaping
     assert np.diff(rewards).min() > -1.0 / (len(load_spec(task).subtasks) + 1)
 

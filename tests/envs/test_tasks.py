@@ -1,6 +1,5 @@
 """Every registered task env: observation modes, seeding, random actions, physics-based evaluate()."""
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -46,8 +45,15 @@ def test_object_poses_enter_visual_observations_only_when_asked_and_no_render_wa
     spec = load_spec("mouse_placement")
     obs, _ = make_env(spec.env_id, obs_mode="rgb", object_poses_in_obs=True).reset(seed=0)
     assert {f"{n}_pose" for n in spec.objects} <= set(obs["extra"])
-    out = subprocess.run([sys.executable, "-c", "import gymnasium as gym, atg_maniskill; "
-                          f"gym.make('{spec.env_id}', obs_mode='rgb').reset(seed=0)"], capture_output=True, text=True)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            f"import gymnasium as gym, atg_maniskill; gym.make('{spec.env_id}', obs_mode='rgb').reset(seed=0)",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 0 and "sapien_cuda" not in out.stderr + out.stdout
 
 
@@ -77,7 +83,7 @@ def _assert_layouts_fit(spec, xy: dict[str, np.ndarray]) -> None:
         assert (np.abs(xy[name][:, 1] - o.xy[1]) <= o.xy_half_range[1] + 1e-6).all()
     names = list(spec.objects)
     for i, a in enumerate(names):
-        for b in names[i + 1:]:
+        for b in names[i + 1 :]:
             gap = np.linalg.norm(xy[a] - xy[b], axis=1)
             assert (gap >= spec.objects[a].footprint + spec.objects[b].footprint - 1e-6).all()
 
@@ -150,7 +156,9 @@ def test_random_actions_succeed_in_at_most_1_of_20_episodes(make_env, task, cont
 def test_an_arm_link_pressing_the_button_is_not_success(make_env):
     """With absolute joint targets the arm swings into the cap and depresses it (3 of these 20
     episodes, the forearm each time, measured before fingers were required): never success."""
-    env = make_env(load_spec("button_pressing").env_id, control_mode="pd_joint_pos", obs_mode="none", reward_mode="none")
+    env = make_env(
+        load_spec("button_pressing").env_id, control_mode="pd_joint_pos", obs_mode="none", reward_mode="none"
+    )
     env.action_space.seed(0)
     pressed_by_arm = 0
     for episode in range(20):

@@ -46,8 +46,9 @@ def test_a_clipped_command_moves_at_most_the_clip_per_component_from_the_measure
     near = pose([0.51, 0.0, 0.4], [0.0, 0.0, 0.1])
     np.testing.assert_allclose(clipped_command(now, near), near, atol=1e-12)  # within the clip: the target itself
     # noise in normalized units: 1.0 on x is one clip, and the sum is clipped again
-    np.testing.assert_allclose(clipped_command(now, near, np.r_[1.0, 0, 0, 0, 0, 0])[:3, 3] - now[:3, 3],
-                               [POS_CLIP, 0.0, 0.0])
+    np.testing.assert_allclose(
+        clipped_command(now, near, np.r_[1.0, 0, 0, 0, 0, 0])[:3, 3] - now[:3, 3], [POS_CLIP, 0.0, 0.0]
+    )
 
 
 def source_demo(ends, length):
@@ -143,8 +144,17 @@ def pose_from_pq(pq):
 
 
 def test_select_once_uses_one_source_demo_for_every_subtask_and_the_executor_never_fails_as_ik(skills, tmp_path):
-    stats = generate(GenerateConfig("mouse_placement", method="mimicgen", num=6, max_attempts=6,
-                                    skills=skills["mouse_placement"], out=tmp_path, progress=False))
+    stats = generate(
+        GenerateConfig(
+            "mouse_placement",
+            method="mimicgen",
+            num=6,
+            max_attempts=6,
+            skills=skills["mouse_placement"],
+            out=tmp_path,
+            progress=False,
+        )
+    )
     assert "ik" not in stats["failures"]
     outcomes = [json.loads(f.read_text()) for f in sorted((tmp_path / "attempts").glob("*.json"))]
     assert len(outcomes) == 6
@@ -159,8 +169,18 @@ def test_a_methods_run_is_the_same_for_any_worker_count(skills, tmp_path):
     runs = []
     for workers in (1, 2):
         out = tmp_path / f"w{workers}"
-        generate(GenerateConfig("button_pressing", method="mimicgen", num=3, seed=5, workers=workers,
-                                skills=skills["button_pressing"], out=out, progress=False))
+        generate(
+            GenerateConfig(
+                "button_pressing",
+                method="mimicgen",
+                num=3,
+                seed=5,
+                workers=workers,
+                skills=skills["button_pressing"],
+                out=out,
+                progress=False,
+            )
+        )
         runs.append(out)
     assert_same_run(*runs)
 
@@ -170,8 +190,12 @@ def test_methods_are_named_bundles_whose_parts_mix():
     mg = method_options("mimicgen", strategy="weighted", action_noise=None)
     assert mg.strategy == "weighted" and mg.action_noise == 0.05 and mg.executor == "clipped_delta"
     cell = mixed("autotrialgen", "mimicgen")  # our selection in MimicGen's pipeline
-    assert (cell.strategy, cell.select_per_subtask, cell.transition, cell.executor) == ("weighted", True, "interpolate",
-                                                                                        "clipped_delta")
+    assert (cell.strategy, cell.select_per_subtask, cell.transition, cell.executor) == (
+        "weighted",
+        True,
+        "interpolate",
+        "clipped_delta",
+    )
     with pytest.raises(ValueError, match="unknown method"):
         method_options("no_such_method")
 
@@ -184,12 +208,32 @@ def test_a_library_without_the_whole_source_demos_is_one_line_for_contiguous_seg
     folder = tmp_path / "old_skills"
     shutil.copytree(skills["button_pressing"], folder)
     (folder / "source_demos.npz").unlink()
-    out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "generate", "button_pressing", "--method", "mimicgen",
-                          "--num", "1", "--skills", str(folder), "--out", str(tmp_path / "run")], capture_output=True, text=True)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "atg_maniskill.cli",
+            "generate",
+            "button_pressing",
+            "--method",
+            "mimicgen",
+            "--num",
+            "1",
+            "--skills",
+            str(folder),
+            "--out",
+            str(tmp_path / "run"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 2, out.stderr[-2000:]
     line = out.stderr.strip().splitlines()[-1]
-    assert line.startswith(f"error: {folder}: contiguous segments need the whole source demos") and "atg decompose" in line
+    assert (
+        line.startswith(f"error: {folder}: contiguous segments need the whole source demos") and "atg decompose" in line
+    )
     # our own method does not need them
-    stats = generate(GenerateConfig("button_pressing", num=1, max_attempts=1, skills=folder, out=tmp_path / "ours",
-                                    progress=False))
+    stats = generate(
+        GenerateConfig("button_pressing", num=1, max_attempts=1, skills=folder, out=tmp_path / "ours", progress=False)
+    )
     assert stats["attempts"] == 1

@@ -20,8 +20,9 @@ NUM = 4
 
 
 def atg(*args, env=None, cwd=None):
-    return subprocess.run([sys.executable, "-m", "atg_maniskill.cli", *map(str, args)], capture_output=True,
-                          text=True, env=env, cwd=cwd)
+    return subprocess.run(
+        [sys.executable, "-m", "atg_maniskill.cli", *map(str, args)], capture_output=True, text=True, env=env, cwd=cwd
+    )
 
 
 def episodes(folder):
@@ -85,10 +86,25 @@ def test_a_finished_run_is_not_redone_and_a_larger_one_extends_it(reference, ski
 
 
 def test_kill_9_mid_run_then_the_same_command_resumes_without_loss_or_duplicates(reference, skills, tmp_path):
-    cmd = [sys.executable, "-m", "atg_maniskill.cli", "generate", TASK, "--num", NUM, "--seed", 3,
-           "--skills", skills[TASK], "--out", tmp_path, "--no-progress"]
-    proc = subprocess.Popen(list(map(str, cmd)), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+    cmd = [
+        sys.executable,
+        "-m",
+        "atg_maniskill.cli",
+        "generate",
+        TASK,
+        "--num",
+        NUM,
+        "--seed",
+        3,
+        "--skills",
+        skills[TASK],
+        "--out",
+        tmp_path,
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(
+        list(map(str, cmd)), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
     deadline = time.time() + 120
     while len(list((tmp_path / "attempts").glob("*.json"))) < 2 and time.time() < deadline:
         time.sleep(0.05)
@@ -103,8 +119,22 @@ def test_kill_9_mid_run_then_the_same_command_resumes_without_loss_or_duplicates
 
 def test_a_crashing_worker_costs_one_attempt_and_is_replaced(skills, tmp_path):
     env = dict(os.environ, ATG_CRASH_AT="1")
-    out = atg("generate", TASK, "--num", 3, "--seed", 3, "--workers", 2, "--skills", skills[TASK], "--out", tmp_path,
-              "--no-progress", env=env)
+    out = atg(
+        "generate",
+        TASK,
+        "--num",
+        3,
+        "--seed",
+        3,
+        "--workers",
+        2,
+        "--skills",
+        skills[TASK],
+        "--out",
+        tmp_path,
+        "--no-progress",
+        env=env,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     stats = json.loads((tmp_path / "stats.json").read_text())
     assert stats["successes"] == 3 and stats["failures"].get("crash") == 1
@@ -115,8 +145,24 @@ def test_a_crashing_worker_costs_one_attempt_and_is_replaced(skills, tmp_path):
 
 def test_ray_backend_gives_the_same_episodes(reference, skills, ray_cluster, tmp_path):
     address, env = ray_cluster
-    out = atg("generate", TASK, "--num", NUM, "--seed", 3, "--workers", 2, "--skills", skills[TASK], "--out",
-              tmp_path, "--no-progress", "--ray-address", address, env=env)
+    out = atg(
+        "generate",
+        TASK,
+        "--num",
+        NUM,
+        "--seed",
+        3,
+        "--workers",
+        2,
+        "--skills",
+        skills[TASK],
+        "--out",
+        tmp_path,
+        "--no-progress",
+        "--ray-address",
+        address,
+        env=env,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     assert_same_run(reference[0], tmp_path)
     assert json.loads((tmp_path / "stats.json").read_text())["backend"] == "ray"
@@ -131,10 +177,13 @@ def test_generated_episodes_replay_with_maniskills_tool_and_succeed(reference, t
     assert len(replayed) == NUM and all(e["success"] for e in replayed)
 
 
-@pytest.mark.parametrize("args, code, message", [
-    (["--num", "0"], 2, "error: --num must be at least 1, got 0"),
-    (["--skills", "/nonexistent"], 2, "error: no skill library in /nonexistent"),
-])
+@pytest.mark.parametrize(
+    "args, code, message",
+    [
+        (["--num", "0"], 2, "error: --num must be at least 1, got 0"),
+        (["--skills", "/nonexistent"], 2, "error: no skill library in /nonexistent"),
+    ],
+)
 def test_bad_input_is_one_clear_error(args, code, message, tmp_path):
     out = atg("generate", TASK, "--out", tmp_path, *args)
     assert out.returncode == code and out.stderr.strip().splitlines()[-1].startswith(message)
@@ -164,8 +213,9 @@ def test_videos_show_every_recorded_state(reference, tmp_path):
 def test_a_damaged_run_folder_heals_into_the_undamaged_dataset(reference, skills, tmp_path, caplog):
     """A torn outcome json, a truncated episode and a stray file: named, set aside, redone."""
     shutil.copytree(reference[0], tmp_path, dirs_exist_ok=True)
-    successes = sorted(int(p.stem) for p in (tmp_path / "attempts").glob("*.json")
-                       if json.loads(p.read_text())["success"])
+    successes = sorted(
+        int(p.stem) for p in (tmp_path / "attempts").glob("*.json") if json.loads(p.read_text())["success"]
+    )
     torn, truncated = (tmp_path / "attempts" / f"{i:06d}.json" for i in successes[:2])
     torn.write_text(torn.read_text()[:40])
     h5 = tmp_path / "attempts" / truncated.stem / "trajectory.h5"

@@ -24,8 +24,9 @@ def pose(xyz, rot: Rotation = DOWN) -> np.ndarray:
     return T
 
 
-def skill(i: int, T_O_start: np.ndarray, T_W_O_source: np.ndarray = np.eye(4)) -> Skill:
-    return Skill(f"demo{i}_sub0", i, 0, "obj", T_O_start[None], np.ones(1), T_W_O_source)
+def skill(i: int, T_O_start: np.ndarray, T_W_O_source: np.ndarray | None = None) -> Skill:
+    source = np.eye(4) if T_W_O_source is None else T_W_O_source
+    return Skill(f"demo{i}_sub0", i, 0, "obj", T_O_start[None], np.ones(1), source)
 
 
 # The object sits in front of the robot; the candidates' initiation poses, in its frame.
@@ -53,12 +54,21 @@ def by_hand(s: Skill, w: Weights) -> float:
     return w.lambda_manip * p_manip + w.lambda_prox * (w.alpha * d_trans + w.beta * d_rot)
 
 
-def choose(strategy, skills=CANDIDATES, w=Weights(), rng=None):
-    return select(strategy, skills, T_W_O, T_W_TCP, Q_NOW, T_BASE_WORLD, rng or np.random.default_rng(0), w)
+def choose(strategy, skills=CANDIDATES, w=None, rng=None):
+    rng = rng or np.random.default_rng(0)
+    return select(strategy, skills, T_W_O, T_W_TCP, Q_NOW, T_BASE_WORLD, rng, w or Weights())
 
 
-@pytest.mark.parametrize("w", [Weights(manip_penalty="printed"), Weights(1, 2, 1, 1, "printed"),
-                               Weights(5, 1, 2, 0.5, "printed"), Weights(), Weights(5, 1, 2, 0.5, "normalized")])
+@pytest.mark.parametrize(
+    "w",
+    [
+        Weights(manip_penalty="printed"),
+        Weights(1, 2, 1, 1, "printed"),
+        Weights(5, 1, 2, 0.5, "printed"),
+        Weights(),
+        Weights(5, 1, 2, 0.5, "normalized"),
+    ],
+)
 def test_weighted_picks_the_argmin_of_the_hand_computed_penalty(w):
     chosen, scored = choose("weighted", w=w)
     expected = [by_hand(s, w) for s in CANDIDATES]
@@ -88,8 +98,10 @@ def test_the_normalized_reading_lies_in_0_1_and_ranks_like_the_printed_one():
     assert list(np.argsort(a)) == list(np.argsort(b))  # both fall as the index w rises
     assert [c.penalty["w"] for c in printed] == [c.penalty["w"] for c in normalized]
     # so with manipulability alone, both readings pick the same candidate
-    assert choose("weighted", w=Weights(1, 0, manip_penalty="printed"))[0].skill is \
-        choose("weighted", w=Weights(1, 0, manip_penalty="normalized"))[0].skill
+    assert (
+        choose("weighted", w=Weights(1, 0, manip_penalty="printed"))[0].skill
+        is choose("weighted", w=Weights(1, 0, manip_penalty="normalized"))[0].skill
+    )
 
 
 def test_a_tool_roll_leaves_the_manipulability_penalty_unchanged():
@@ -121,8 +133,9 @@ def test_random_is_uniform_and_the_nearest_strategies_keep_to_the_top_k():
 def test_nearest_object_compares_the_source_object_pose_with_the_current_one():
     near = [skill(i, pose([0.0, 0.0, 0.15]), T_W_O) for i in range(3)]
     away = skill(3, pose([0.0, 0.0, 0.15]), pose([0.4, -0.3, 0.0], Rotation.from_euler("z", 90, degrees=True)))
-    picks = {choose("nearest_object", skills=near + [away], rng=np.random.default_rng(i))[0].skill.demo
-             for i in range(100)}
+    picks = {
+        choose("nearest_object", skills=near + [away], rng=np.random.default_rng(i))[0].skill.demo for i in range(100)
+    }
     assert picks == {0, 1, 2}
 
 

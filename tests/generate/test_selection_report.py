@@ -8,8 +8,12 @@ import pytest
 from atg_maniskill.agents import kinematics as kin
 from atg_maniskill.cli import main as atg
 from atg_maniskill.generate.selection import EPS, TABLE3_RATIOS
-from atg_maniskill.generate.selection_report import (SelectionReportConfig, SelectionReportError, load_selections,
-                                                     run_selection_report)
+from atg_maniskill.generate.selection_report import (
+    SelectionReportConfig,
+    SelectionReportError,
+    load_selections,
+    run_selection_report,
+)
 
 # Cup attempt 3 of the issue, in round numbers: A needs a large tool rotation from a good posture, B a
 # small one from a worse posture.
@@ -89,4 +93,7 @@ def test_a_run_without_weighted_terms_is_one_clear_error(tmp_path, capsys):
     with pytest.raises(SelectionReportError, match="only --strategy weighted records them"):
         load_selections(run)
     assert atg(["selection-report", str(tmp_path / "nowhere")]) == 2
-    assert capsys.readouterr().err.strip() == f"error: {tmp_path / 'nowhere'}: no run.json; give a folder written by atg generate"
+    assert (
+        capsys.readouterr().err.strip()
+        == f"error: {tmp_path / 'nowhere'}: no run.json; give a folder written by atg generate"
+    )

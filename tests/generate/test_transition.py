@@ -51,7 +51,6 @@ def test_a_line_out_of_reach_fails_as_ik():
     assert failure.value.reason == "ik"
 
 
-
 def test_a_low_start_retreats_straight_up_before_its_line():
     low = pose([-0.25, 0.1, 0.04])
     q_low = kin.ik(T_BASE_WORLD @ low, q_seed=Q_NOW)[0]

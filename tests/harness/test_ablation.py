@@ -23,8 +23,19 @@ def test_the_diagonal_cells_are_the_two_methods_and_share_table1s_jobs():
 
 
 def run_ablation(tmp_path, *args):
-    cmd = [sys.executable, "-m", "atg_maniskill.cli", "ablation", "--preset", "smoke", "--cache", str(tmp_path / "cache"),
-           "--out", str(tmp_path / "results"), *args]
+    cmd = [
+        sys.executable,
+        "-m",
+        "atg_maniskill.cli",
+        "ablation",
+        "--preset",
+        "smoke",
+        "--cache",
+        str(tmp_path / "cache"),
+        "--out",
+        str(tmp_path / "results"),
+        *args,
+    ]
     out = subprocess.run(cmd, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr[-3000:]
     return pd.read_csv(tmp_path / "results" / "ablation.csv")

@@ -53,7 +53,9 @@ def test_a_failing_job_in_its_own_process_is_one_error_naming_it(tmp_path):
     (train.folder(tmp_path) / "job.json").write_text(json.dumps(dict(kind=train.kind, params=train.params, result={})))
     for name in ("policy.safetensors", "config.json"):  # "done", but its checkpoint is empty
         (train.folder(tmp_path) / name).touch()
-    with pytest.raises(JobError, match=rf"evaluate job {broken.key} failed \(exit 1; log .*\): .*config.json: empty file"):
+    with pytest.raises(
+        JobError, match=rf"evaluate job {broken.key} failed \(exit 1; log .*\): .*config.json: empty file"
+    ):
         run_jobs([broken], HarnessConfig(cache=tmp_path, parallel=2), "jobs")
 
 

@@ -15,13 +15,20 @@ def test_every_size_trains_on_a_prefix_of_one_dataset_per_source():
         assert dataset.kind == ("expert" if source == "expert" else "generate")
         assert dataset.params.get("method", "autotrialgen") == {"mimicgen": "mimicgen"}.get(source, "autotrialgen")
         assert dataset.params["num"] == 10 and dataset.params["task"] == task
-    same = {(t, s): {e.needs[0].needs[0].key for n in (5, 10) for e in plan[(t, s, n)]}
-            for t in ("button_pressing", "cup_hanging") for s in ("generated", "mimicgen", "expert")}
+    same = {
+        (t, s): {e.needs[0].needs[0].key for n in (5, 10) for e in plan[(t, s, n)]}
+        for t in ("button_pressing", "cup_hanging")
+        for s in ("generated", "mimicgen", "expert")
+    }
     assert all(len(keys) == 1 for keys in same.values())
 
 
 def test_fig5_plot_from_results(tmp_path):
-    rows = [dict(task=t, source=s, demos=n, success=50 + n, success_std=2.0)
-            for t in ("button_pressing", "tea_pouring") for s in ("generated", "mimicgen", "expert") for n in (5, 10)]
+    rows = [
+        dict(task=t, source=s, demos=n, success=50 + n, success_std=2.0)
+        for t in ("button_pressing", "tea_pouring")
+        for s in ("generated", "mimicgen", "expert")
+        for n in (5, 10)
+    ]
     plot_fig5(pd.DataFrame(rows), tmp_path / "fig5.png")
     assert (tmp_path / "fig5.png").stat().st_size > 10_000

@@ -25,8 +25,24 @@ def test_job_keys_follow_their_inputs_and_everything_upstream():
 
 
 def test_smoke_table1_runs_end_to_end_with_real_numbers_and_a_rerun_computes_nothing(tmp_path):
-    cmd = [sys.executable, "-m", "atg_maniskill.cli", "table1", "--preset", "smoke", "--tasks", "button_pressing",
-           "--episodes", "2", "--parallel", "2", "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "results")]
+    cmd = [
+        sys.executable,
+        "-m",
+        "atg_maniskill.cli",
+        "table1",
+        "--preset",
+        "smoke",
+        "--tasks",
+        "button_pressing",
+        "--episodes",
+        "2",
+        "--parallel",
+        "2",
+        "--cache",
+        str(tmp_path / "cache"),
+        "--out",
+        str(tmp_path / "results"),
+    ]
     first = subprocess.run(cmd, capture_output=True, text=True)
     assert first.returncode == 0, first.stderr[-3000:]
     table = pd.read_csv(tmp_path / "results" / "table1.csv")
@@ -41,7 +57,8 @@ def test_smoke_table1_runs_end_to_end_with_real_numbers_and_a_rerun_computes_not
     assert (rows.generation_ci95_low <= rows.generation_success).all()
     assert 0 <= rows.loc["AutoTrialGen", "p_generation"] <= 1 and 0 <= rows.loc["AutoTrialGen", "p_policy"] <= 1
     assert rows.loc["AutoTrialGen", "generation_diff_pts"] == pytest.approx(
-        rows.loc["AutoTrialGen", "generation_success"] - rows.loc["MimicGen", "generation_success"])
+        rows.loc["AutoTrialGen", "generation_success"] - rows.loc["MimicGen", "generation_success"]
+    )
     assert table[table.task == "averaged"].p_generation.isna().all()  # no test of averages
     assert "| task" in (tmp_path / "results" / "table1.md").read_text()
     stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "cache").rglob("job.json")}
@@ -53,8 +70,11 @@ def test_smoke_table1_runs_end_to_end_with_real_numbers_and_a_rerun_computes_not
 
 
 def test_an_unknown_task_is_one_clear_error(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "table1", "--tasks", "no_such_task", "--cache",
-                          str(tmp_path)], capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "atg_maniskill.cli", "table1", "--tasks", "no_such_task", "--cache", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 2 and out.stderr.strip().splitlines()[-1].startswith("error: unknown task(s) no_such_task")
 
 

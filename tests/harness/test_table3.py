@@ -23,13 +23,16 @@ def test_table3_averages_each_ratio_over_short_long_and_all_tasks(tmp_path):
         for job, value in zip(evals, values):
             job.folder(tmp_path).mkdir(parents=True)
             (job.folder(tmp_path) / "eval.json").touch()
-            (job.folder(tmp_path) / "job.json").write_text(json.dumps(dict(kind=job.kind, params=job.params,
-                                                                          result=dict(success_once=value))))
+            (job.folder(tmp_path) / "job.json").write_text(
+                json.dumps(dict(kind=job.kind, params=job.params, result=dict(success_once=value)))
+            )
     table = table3_frame(plan, tmp_path).set_index("group")
     assert list(table.index) == ["short_horizon", "long_horizon", "all"]
     for a, b in TABLE3_RATIOS:
         r = f"{a}:{b}"
-        assert table.loc["short_horizon", r] == pytest.approx((success[("button_pressing", r)] + success[("cup_hanging", r)]) / 2)
+        assert table.loc["short_horizon", r] == pytest.approx(
+            (success[("button_pressing", r)] + success[("cup_hanging", r)]) / 2
+        )
         assert table.loc["long_horizon", r] == pytest.approx(success[("storage_box_t0", r)])
         assert table.loc["all", r] == pytest.approx(np.mean([success[(t, r)] for t in cfg.tasks]))
     assert table.loc["all", "paper 1:1"] == 77.3 and table.loc["short_horizon", "tasks"] == 2
@@ -39,8 +42,21 @@ def test_table3_averages_each_ratio_over_short_long_and_all_tasks(tmp_path):
 
 def test_the_generation_side_runs_end_to_end_with_intervals_and_p_values(tmp_path):
     """``--attempts``: exactly N attempts per cell, no policies; 0:1 and 1:0 share one job across readings."""
-    cmd = ["table3", "--attempts", "6", "--ratios", "0:1", "1:1", "1:0", "--tasks", "button_pressing",
-           "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "results")]
+    cmd = [
+        "table3",
+        "--attempts",
+        "6",
+        "--ratios",
+        "0:1",
+        "1:1",
+        "1:0",
+        "--tasks",
+        "button_pressing",
+        "--cache",
+        str(tmp_path / "cache"),
+        "--out",
+        str(tmp_path / "results"),
+    ]
     from atg_maniskill.cli import main as atg
 
     assert atg([*cmd, "--manip-penalty", "normalized"]) == 0
@@ -54,8 +70,13 @@ def test_the_generation_side_runs_end_to_end_with_intervals_and_p_values(tmp_pat
     assert not list((tmp_path / "cache").glob("train/*"))
     jobs = [json.loads(p.read_text()) for p in (tmp_path / "cache").glob("generate/*/job.json")]
     assert sorted(j["params"].get("manip_penalty", "printed") for j in jobs) == ["normalized", "printed", "printed"]
-    printed = Table3Config(tasks=["button_pressing"], attempts=6, ratios=["0:1", "1:1", "1:0"], cache=tmp_path / "cache",
-                           manip_penalty="printed")
+    printed = Table3Config(
+        tasks=["button_pressing"],
+        attempts=6,
+        ratios=["0:1", "1:1", "1:0"],
+        cache=tmp_path / "cache",
+        manip_penalty="printed",
+    )
     plan = table3_jobs(printed)
     assert sum(cached_result(gen, tmp_path / "cache") is not None for gen, _ in plan.values()) == 2  # only 1:1 is new
 
@@ -66,8 +87,9 @@ def test_an_unknown_ratio_is_one_clear_error():
 
 
 def test_a_damaged_cache_entry_is_recomputed_into_the_same_result(tmp_path, caplog):
-    cfg = Table3Config(tasks=["button_pressing"], attempts=3, ratios=["1:1"], cache=tmp_path / "cache",
-                       out=tmp_path / "results")
+    cfg = Table3Config(
+        tasks=["button_pressing"], attempts=3, ratios=["1:1"], cache=tmp_path / "cache", out=tmp_path / "results"
+    )
     first = run_table3(cfg)
     entry = next((tmp_path / "cache").glob("generate/*/job.json"))
     entry.write_text(entry.read_text()[:30])  # torn

@@ -10,8 +10,14 @@ import sys
 import pytest
 import torch
 
-from atg_maniskill.policy.train import (CONFIG_FILE, LEGACY_FILE, WEIGHTS_FILE, CheckpointError,
-                                        convert_legacy_checkpoint, load_checkpoint)
+from atg_maniskill.policy.train import (
+    CONFIG_FILE,
+    LEGACY_FILE,
+    WEIGHTS_FILE,
+    CheckpointError,
+    convert_legacy_checkpoint,
+    load_checkpoint,
+)
 
 
 class LeavesAFile:
@@ -81,23 +87,41 @@ def test_an_old_checkpoint_converts_with_trust_to_the_same_policy(smoke_checkpoi
     assert atg("convert-checkpoint", folder, "--trust").returncode == 0
     converted, _ = load_checkpoint(folder)
     obs = torch.randn(2, new.cfg.obs_horizon, new.obs_dim)
-    torch.testing.assert_close(converted.act(obs, torch.Generator().manual_seed(1)),
-                               new.act(obs, torch.Generator().manual_seed(1)), rtol=0, atol=0)
+    torch.testing.assert_close(
+        converted.act(obs, torch.Generator().manual_seed(1)),
+        new.act(obs, torch.Generator().manual_seed(1)),
+        rtol=0,
+        atol=0,
+    )
 
 
-@pytest.mark.parametrize("damage, message", [
-    (lambda f: (f / WEIGHTS_FILE).write_bytes(b""), "not a readable safetensors file"),
-    (lambda f: (f / WEIGHTS_FILE).write_bytes((f / WEIGHTS_FILE).read_bytes()[:1000]), "not a readable safetensors file"),
-    (lambda f: (f / WEIGHTS_FILE).write_bytes(os.urandom(4096)), "not a readable safetensors file"),
-    (lambda f: (f / CONFIG_FILE).write_text((f / CONFIG_FILE).read_text()[:50]), "torn"),
-    (lambda f: (f / CONFIG_FILE).write_bytes(b"\xa6\x00\xff" * 10), "not a text file"),
-    (lambda f: (f / CONFIG_FILE).unlink(), "no such file"),
-    (lambda f: (f / CONFIG_FILE).write_text(json.dumps({"policy": {}})), "missing the field 'obs_dim'"),
-    (lambda f: (f / CONFIG_FILE).write_text(json.dumps(dict(json.loads((f / CONFIG_FILE).read_text()), obs_dim=99))),
-     "does not fit"),
-    (lambda f: (f / CONFIG_FILE).write_text(json.dumps(dict(json.loads((f / CONFIG_FILE).read_text()),
-                                                            checkpoint_format=7))), "checkpoint format 7"),
-])
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda f: (f / WEIGHTS_FILE).write_bytes(b""), "not a readable safetensors file"),
+        (
+            lambda f: (f / WEIGHTS_FILE).write_bytes((f / WEIGHTS_FILE).read_bytes()[:1000]),
+            "not a readable safetensors file",
+        ),
+        (lambda f: (f / WEIGHTS_FILE).write_bytes(os.urandom(4096)), "not a readable safetensors file"),
+        (lambda f: (f / CONFIG_FILE).write_text((f / CONFIG_FILE).read_text()[:50]), "torn"),
+        (lambda f: (f / CONFIG_FILE).write_bytes(b"\xa6\x00\xff" * 10), "not a text file"),
+        (lambda f: (f / CONFIG_FILE).unlink(), "no such file"),
+        (lambda f: (f / CONFIG_FILE).write_text(json.dumps({"policy": {}})), "missing the field 'obs_dim'"),
+        (
+            lambda f: (f / CONFIG_FILE).write_text(
+                json.dumps(dict(json.loads((f / CONFIG_FILE).read_text()), obs_dim=99))
+            ),
+            "does not fit",
+        ),
+        (
+            lambda f: (f / CONFIG_FILE).write_text(
+                json.dumps(dict(json.loads((f / CONFIG_FILE).read_text()), checkpoint_format=7))
+            ),
+            "checkpoint format 7",
+        ),
+    ],
+)
 def test_a_damaged_checkpoint_is_one_clear_error_naming_the_file(smoke_checkpoint, tmp_path, damage, message):
     folder = tmp_path / "ckpt"
     shutil.copytree(smoke_checkpoint[0], folder)

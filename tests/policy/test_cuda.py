@@ -12,8 +12,9 @@ pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUD
 
 
 def test_cuda_training_gives_a_checkpoint_that_agrees_on_both_devices(source, tmp_path):
-    summary = train(TrainConfig(source["button_pressing"], tmp_path, preset="smoke", iters=50, device="cuda",
-                                progress=False))
+    summary = train(
+        TrainConfig(source["button_pressing"], tmp_path, preset="smoke", iters=50, device="cuda", progress=False)
+    )
     assert summary["device"].startswith("cuda")
     policy, _ = load_checkpoint(tmp_path)
     cfg = policy.cfg

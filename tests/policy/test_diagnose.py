@@ -5,7 +5,6 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
 from scipy.spatial.transform import Rotation
 
 from atg_maniskill.policy.data import pose_features
@@ -41,6 +40,9 @@ def test_a_report_on_the_training_demos(smoke_checkpoint, source, tmp_path):
 
 def test_a_dataset_of_another_task_is_one_line(smoke_checkpoint, source):
     folder, _ = smoke_checkpoint
-    out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "open-loop", str(folder),
-                          str(source["mouse_placement"])], capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "atg_maniskill.cli", "open-loop", str(folder), str(source["mouse_placement"])],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "Traceback" not in out.stderr

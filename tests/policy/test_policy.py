@@ -75,8 +75,13 @@ def test_the_demos_gripper_levels_are_found_and_the_prediction_snaps_to_the_near
     from atg_maniskill.policy.data import Demos, gripper_levels
 
     def demos(grip):
-        return Demos([np.zeros((len(grip), 27), np.float32)],
-                     [np.c_[np.zeros((len(grip), 9)), grip].astype(np.float32)], ["button"], "ATG-ButtonPressing-v1", "x")
+        return Demos(
+            [np.zeros((len(grip), 27), np.float32)],
+            [np.c_[np.zeros((len(grip), 9)), grip].astype(np.float32)],
+            ["button"],
+            "ATG-ButtonPressing-v1",
+            "x",
+        )
 
     assert gripper_levels(demos([1, 1, -0.15, -0.15, -1, 1])) == [-1.0, -0.15, 1.0]
     assert gripper_levels(demos(np.linspace(-1, 1, 50))) is None  # a continuous signal is not snapped
@@ -140,8 +145,11 @@ def test_the_tcp_in_an_objects_frame_is_the_hand_computed_pose():
 def test_a_policy_with_object_frame_features_trains_and_acts(source, tmp_path):
     from atg_maniskill.policy.rollout import EvaluateConfig, evaluate
 
-    summary = train(TrainConfig(source["button_pressing"], tmp_path, preset="smoke", iters=10, progress=False,
-                                tcp_in_object_frames=True))
+    summary = train(
+        TrainConfig(
+            source["button_pressing"], tmp_path, preset="smoke", iters=10, progress=False, tcp_in_object_frames=True
+        )
+    )
     assert summary["policy"]["tcp_in_object_frames"] and summary["obs_dim"] == 8 + 9 + 1 + 9 + 9
     report = evaluate(EvaluateConfig(tmp_path, episodes=1, progress=False))
     assert report["per_episode"][0]["steps"] == report["max_steps"]

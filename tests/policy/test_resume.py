@@ -24,8 +24,17 @@ def test_a_killed_run_resumes_to_the_weights_of_an_uninterrupted_one(source, tmp
     shows that taking a snapshot leaves training untouched."""
     dataset = source["button_pressing"]
     whole = tmp_path / "whole"
-    train(TrainConfig(dataset, whole, preset="smoke", iters=ITERS, checkpoint_every=EVERY, progress=False,
-                      snapshot_every=2 * EVERY))
+    train(
+        TrainConfig(
+            dataset,
+            whole,
+            preset="smoke",
+            iters=ITERS,
+            checkpoint_every=EVERY,
+            progress=False,
+            snapshot_every=2 * EVERY,
+        )
+    )
     assert not (whole / "train_state.json").exists()  # a finished run keeps only its checkpoint
     snapshots = sorted((whole / "snapshots").iterdir())
     assert [int(f.name) for f in snapshots] == [2 * EVERY, 4 * EVERY]  # the last iteration is the checkpoint itself
@@ -40,8 +49,22 @@ def test_a_killed_run_resumes_to_the_weights_of_an_uninterrupted_one(source, tmp
     assert len(events.Scalars("train/lr")) == ITERS
 
     killed = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "atg_maniskill.cli", "train", str(dataset), "--out", str(killed), "--preset", "smoke",
-           "--iters", str(ITERS), "--checkpoint-every", str(EVERY), "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "atg_maniskill.cli",
+        "train",
+        str(dataset),
+        "--out",
+        str(killed),
+        "--preset",
+        "smoke",
+        "--iters",
+        str(ITERS),
+        "--checkpoint-every",
+        str(EVERY),
+        "--no-progress",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 300
     while not (killed / "train_state.json").exists() and proc.poll() is None and time.time() < deadline:
@@ -73,8 +96,11 @@ def test_resume_refuses_another_runs_state_or_none(source, tmp_path):
 def test_snapshots_are_evaluated_and_their_success_logged_outside_the_training_time(source, tmp_path):
     out = tmp_path / "ckpt"
     started = time.perf_counter()
-    summary = train(TrainConfig(source["button_pressing"], out, preset="smoke", iters=20, snapshot_every=10,
-                                eval_episodes=1, progress=False))
+    summary = train(
+        TrainConfig(
+            source["button_pressing"], out, preset="smoke", iters=20, snapshot_every=10, eval_episodes=1, progress=False
+        )
+    )
     wall = time.perf_counter() - started
     report = json.loads((out / "snapshots" / "0000010" / "eval-s0.json").read_text())
     assert report["episodes"] == 1 and report["success_once"] in (0.0, 1.0)

@@ -75,8 +75,9 @@ def test_an_interrupted_evaluation_resumes_from_its_finished_episodes(smoke_chec
 
 
 def test_evaluating_a_missing_checkpoint_is_one_clear_error(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "atg_maniskill.cli", "evaluate", str(tmp_path)], capture_output=True,
-                         text=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "atg_maniskill.cli", "evaluate", str(tmp_path)], capture_output=True, text=True
+    )
     assert out.returncode == 2 and out.stderr.strip().splitlines()[-1].startswith("error: no checkpoint in")
 
 
