@@ -105,7 +105,7 @@ def _export(args: argparse.Namespace) -> int:
 
 def _convert_checkpoint(args: argparse.Namespace) -> int:
     """Convert an earlier version's pickle checkpoint (policy.pt) to safetensors + JSON."""
-    from atg_maniskill.policy.train import convert_legacy_checkpoint
+    from atg_maniskill.policy.checkpoint import convert_legacy_checkpoint
 
     print(f"wrote {convert_legacy_checkpoint(Path(args.checkpoint), args.trust)}")
     return 0

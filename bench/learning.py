@@ -32,9 +32,11 @@ from atg_maniskill.harness.jobs import (
     save_figure,
     train_job,
 )
+from atg_maniskill.policy.checkpoint import load_checkpoint
 from atg_maniskill.policy.diagnose import OpenLoopConfig, open_loop_error
+from atg_maniskill.policy.model import PRESETS
 from atg_maniskill.policy.rollout import EvaluateConfig, evaluate, report_path
-from atg_maniskill.policy.train import PRESETS, TrainConfig, load_checkpoint, train
+from atg_maniskill.policy.train import TrainConfig, train
 from atg_maniskill.stats import wilson_interval
 
 TARGETS = {

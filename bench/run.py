@@ -191,7 +191,8 @@ def policy_benchmarks() -> dict[str, dict[str, float]]:
     import torch
 
     from atg_maniskill.policy.data import ACTION_DIM, Demos
-    from atg_maniskill.policy.train import PRESETS, DiffusionPolicy, fit
+    from atg_maniskill.policy.model import PRESETS, DiffusionPolicy
+    from atg_maniskill.policy.train import fit
 
     rng = np.random.default_rng(0)
     demos = Demos(

@@ -30,7 +30,7 @@ from atg_maniskill.generate.selection_report import SelectionReportError, load_s
 from atg_maniskill.generate.skills import LibraryError, load_library
 from atg_maniskill.generate.store import RunConfigError, RunStore
 from atg_maniskill.inputs import EXIT_BAD_INPUT
-from atg_maniskill.policy.train import CheckpointError, load_checkpoint
+from atg_maniskill.policy.checkpoint import CheckpointError, load_checkpoint
 
 TASK = "button_pressing"
 SPEC = load_spec(TASK)

@@ -21,8 +21,8 @@ import numpy as np
 import torch
 import tyro
 
+from atg_maniskill.policy.checkpoint import load_checkpoint
 from atg_maniskill.policy.data import PolicyDataError, load_demos, rotation_from_6d
-from atg_maniskill.policy.train import load_checkpoint
 
 BATCH = 512
 """Windows denoised at once."""

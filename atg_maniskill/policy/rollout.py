@@ -32,8 +32,8 @@ from tqdm import tqdm
 import atg_maniskill  # noqa: F401  (registers the envs)
 from atg_maniskill.demos.expert import pose_to_matrix
 from atg_maniskill.inputs import cap_workers
+from atg_maniskill.policy.checkpoint import WEIGHTS_FILE, load_checkpoint
 from atg_maniskill.policy.data import features_to_matrix, observation
-from atg_maniskill.policy.train import WEIGHTS_FILE, load_checkpoint
 from atg_maniskill.process_pool import LocalPool
 from atg_maniskill.stats import wilson_interval
 

@@ -10,7 +10,7 @@ import sys
 import pytest
 import torch
 
-from atg_maniskill.policy.train import (
+from atg_maniskill.policy.checkpoint import (
     CONFIG_FILE,
     LEGACY_FILE,
     WEIGHTS_FILE,

@@ -10,9 +10,11 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from atg_maniskill.demos.dataset import DatasetError
+from atg_maniskill.policy.checkpoint import CheckpointError, load_checkpoint
 from atg_maniskill.policy.data import ACTION_DIM, PolicyDataError, features_to_matrix, pose_features
+from atg_maniskill.policy.model import PRESETS, DiffusionPolicy
 from atg_maniskill.policy.network import NETWORK_PRESETS, build_network
-from atg_maniskill.policy.train import PRESETS, CheckpointError, DiffusionPolicy, TrainConfig, load_checkpoint, train
+from atg_maniskill.policy.train import TrainConfig, train
 
 
 @pytest.mark.parametrize("network", sorted(NETWORK_PRESETS))
@@ -125,7 +127,8 @@ def test_bad_inputs_are_clear_errors(source, smoke_checkpoint, tmp_path):
 @pytest.mark.slow
 def test_on_one_demo_the_loss_falls_tenfold_in_a_few_hundred_iterations(source):
     from atg_maniskill.policy.data import load_demos
-    from atg_maniskill.policy.train import PolicyConfig, fit
+    from atg_maniskill.policy.model import PolicyConfig
+    from atg_maniskill.policy.train import fit
 
     demos = load_demos(source["button_pressing"], ["button"], limit=1)
     cfg = PolicyConfig(network="cpu", iters=400, batch_size=64, lr=1e-3, warmup_steps=20)

@@ -10,7 +10,8 @@ import time
 import pytest
 from safetensors.torch import load_file
 
-from atg_maniskill.policy.train import CheckpointError, TrainConfig, load_checkpoint, train
+from atg_maniskill.policy.checkpoint import CheckpointError, load_checkpoint
+from atg_maniskill.policy.train import TrainConfig, train
 
 ITERS, EVERY = 120, 20
 
