@@ -32,8 +32,11 @@ lint: install
 	$(VENV)/bin/ruff check $(LINTED)
 	$(VENV)/bin/ruff format --check $(LINTED)
 
+# Two pytest workers (pytest-xdist): on this 2-core machine tests/envs + tests/agents took 5.2 min
+# against 9.1 min in one process (measured 2026-12-18; each worker builds its own session fixtures).
+TEST_WORKERS ?= 2
 test: install lint
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS)
 
 test-slow: install
 	$(PY) -m pytest -q -m slow

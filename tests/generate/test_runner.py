@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -229,3 +230,10 @@ def test_a_damaged_run_folder_heals_into_the_undamaged_dataset(reference, skills
     assert damaged == [f"{torn.stem}.0", f"{truncated.stem}.0"]
     assert (tmp_path / "attempts" / ".damaged" / f"{truncated.stem}.0" / "episode" / "trajectory.h5").is_file()
     assert_same_run(tmp_path, reference[0])
+
+
+def test_generate_prints_the_folder_it_wrote(skills, tmp_path):
+    out = atg("generate", TASK, "--num", 1, "--skills", skills[TASK], "--no-progress", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-2000:]
+    written = Path(out.stdout.strip().splitlines()[-1].rsplit("written to ", 1)[1])
+    assert written == Path(f"runs/{TASK}/weighted") and (tmp_path / written / "trajectory.h5").is_file()
