@@ -145,6 +145,8 @@ def read_npz(path: Path, error: type[InputError] = InputError, max_bytes: int = 
             )
         with np.load(path, allow_pickle=False) as data:
             return {k: np.asarray(data[k], dtype=np.float64) for k in data.files}
+    except InputError:
+        raise
     except (OSError, ValueError, TypeError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as e:
         raise error(
             f"{path}: not a readable NPZ file ({str(e).splitlines()[0][:100] if str(e) else type(e).__name__})"
