@@ -26,108 +26,24 @@ MAX_EXPONENT = 64
 """A constant exponent above this (``10 ** 10**8``) is refused: it would hang the parent's check."""
 
 NUMPY = frozenset(
-    {
-        "np.abs",
-        "np.all",
-        "np.any",
-        "np.arccos",
-        "np.arcsin",
-        "np.arctan",
-        "np.arctan2",
-        "np.argmax",
-        "np.argmin",
-        "np.array",
-        "np.asarray",
-        "np.ceil",
-        "np.clip",
-        "np.concatenate",
-        "np.cos",
-        "np.count_nonzero",
-        "np.cross",
-        "np.cumsum",
-        "np.deg2rad",
-        "np.degrees",
-        "np.diff",
-        "np.dot",
-        "np.e",
-        "np.einsum",
-        "np.exp",
-        "np.floor",
-        "np.hypot",
-        "np.inf",
-        "np.isclose",
-        "np.isfinite",
-        "np.isnan",
-        "np.linalg.det",
-        "np.linalg.inv",
-        "np.linalg.norm",
-        "np.log",
-        "np.logical_and",
-        "np.logical_not",
-        "np.logical_or",
-        "np.matmul",
-        "np.max",
-        "np.maximum",
-        "np.mean",
-        "np.median",
-        "np.min",
-        "np.minimum",
-        "np.ones",
-        "np.pi",
-        "np.prod",
-        "np.rad2deg",
-        "np.radians",
-        "np.round",
-        "np.sign",
-        "np.sin",
-        "np.sort",
-        "np.sqrt",
-        "np.square",
-        "np.stack",
-        "np.std",
-        "np.sum",
-        "np.tan",
-        "np.trace",
-        "np.transpose",
-        "np.vstack",
-        "np.hstack",
-        "np.where",
-        "np.zeros",
-    }
+    (
+        "np.abs np.all np.any np.arccos np.arcsin np.arctan np.arctan2 np.argmax np.argmin np.array "
+        "np.asarray np.ceil np.clip np.concatenate np.cos np.count_nonzero np.cross np.cumsum "
+        "np.deg2rad np.degrees np.diff np.dot np.e np.einsum np.exp np.floor np.hstack np.hypot "
+        "np.inf np.isclose np.isfinite np.isnan np.linalg.det np.linalg.inv np.linalg.norm np.log "
+        "np.logical_and np.logical_not np.logical_or np.matmul np.max np.maximum np.mean np.median "
+        "np.min np.minimum np.ones np.pi np.prod np.rad2deg np.radians np.round np.sign np.sin "
+        "np.sort np.sqrt np.square np.stack np.std np.sum np.tan np.trace np.transpose np.vstack "
+        "np.where np.zeros "
+    ).split()
 )
 """The NumPy the code may call or read: pure functions and constants, as full dotted paths."""
 
 VALUE_ATTRIBUTES = frozenset(
-    {
-        "T",
-        "all",
-        "any",
-        "argmax",
-        "argmin",
-        "astype",
-        "clip",
-        "copy",
-        "dot",
-        "flatten",
-        "get",
-        "item",
-        "items",
-        "keys",
-        "max",
-        "mean",
-        "min",
-        "ndim",
-        "prod",
-        "ravel",
-        "reshape",
-        "round",
-        "shape",
-        "size",
-        "std",
-        "sum",
-        "tolist",
-        "values",
-    }
+    (
+        "T all any argmax argmin astype clip copy dot flatten get item items keys max mean min ndim "
+        "prod ravel reshape round shape size std sum tolist values "
+    ).split()
 )
 """Attributes allowed on values (arrays, numbers, the state dict): data and pure methods only."""
 
