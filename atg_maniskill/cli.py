@@ -131,7 +131,7 @@ def _generate(argv: list[str]) -> int:
     """Generate demonstrations by trial and error from the skill library (see `atg generate --help`)."""
     import tyro
 
-    from atg_maniskill.generate.runner import GenerateConfig, default_out, generate, generation_options
+    from atg_maniskill.generate.runner import GenerateConfig, default_out, generate
     from atg_maniskill.stats import rate_text
 
     cfg = tyro.cli(GenerateConfig, args=argv, prog="atg generate")
@@ -142,7 +142,7 @@ def _generate(argv: list[str]) -> int:
         f"{cfg.task} {stats['method']} ({stats['strategy']}): "
         f"{stats['successes']}/{stats['attempts']} attempts succeeded "
         f"({rate_text(stats['successes'], stats['attempts'])}); failures: {failures}; smoothness {smooth}; "
-        f"written to {cfg.out or default_out(cfg, generation_options(cfg))}"
+        f"written to {cfg.out or default_out(cfg, stats['strategy'])}"
     )
     return 0 if stats["successes"] >= cfg.num else 1
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 import difflib
 import json
 import math
+import os
+import sys
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -43,9 +45,6 @@ def check_seed_range(option: str, first: int, count: int) -> None:
 
 def cap_workers(option: str, workers: int) -> int:
     """``workers`` local processes, at least 1 and at most the machine's cores (with a note)."""
-    import os
-    import sys
-
     if workers < 1:
         raise UsageError(f"{option} must be at least 1, got {workers}")
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)

@@ -187,11 +187,11 @@ def _post(url: str, data: bytes, headers: dict[str, str], deadline: float) -> by
 
 
 def _read_body(response: http.client.HTTPResponse, sock: socket.socket, deadline: float) -> bytes:
-    declared = response.getheader("Content-Length")
-    if declared is not None and declared.isdigit() and int(declared) > MAX_REPLY_BYTES:
+    header = response.getheader("Content-Length") or ""
+    declared = int(header) if header.isdigit() else None
+    if declared is not None and declared > MAX_REPLY_BYTES:
         raise VLMError(
-            f"the reply is {int(declared) / 2**20:.0f} MiB, more than the {MAX_REPLY_BYTES / 2**20:.0f} MiB "
-            "a reply may be"
+            f"the reply is {declared / 2**20:.0f} MiB, more than the {MAX_REPLY_BYTES / 2**20:.0f} MiB a reply may be"
         )
     chunks, size = [], 0
     while True:
@@ -204,8 +204,8 @@ def _read_body(response: http.client.HTTPResponse, sock: socket.socket, deadline
             raise VLMError(f"the reply is more than the {MAX_REPLY_BYTES / 2**20:.0f} MiB a reply may be")
         chunks.append(chunk)
     _remaining(deadline)  # a shut-down socket also ends in EOF: past the deadline, that is a timeout
-    if declared is not None and declared.isdigit() and size < int(declared):
-        raise http.client.IncompleteRead(b"".join(chunks), int(declared) - size)
+    if declared is not None and size < declared:
+        raise http.client.IncompleteRead(b"".join(chunks), declared - size)
     return b"".join(chunks)
 
 

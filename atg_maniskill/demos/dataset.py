@@ -19,6 +19,8 @@ from __future__ import annotations
 import json
 import logging
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -285,9 +287,8 @@ def _episode_arrays(g: h5py.Group, where: str, body_states: bool, objects: list[
     arrays = {"actions": g["actions"][()], "success": g["success"][()]}
     for key, item in g["atg"].items():
         arrays[key] = {n: d[()] for n, d in item.items()} if isinstance(item, h5py.Group) else item[()]
-    for key, values in [(k, v) for k, v in arrays.items() if k != "object_poses"] + list(
-        arrays["object_poses"].items()
-    ):
+    named = {k: v for k, v in arrays.items() if k != "object_poses"} | arrays["object_poses"]
+    for key, values in named.items():
         if np.asarray(values).dtype.kind not in "fiub":
             raise DatasetError(f"{where}: {key} holds {np.asarray(values).dtype} values, not numbers")
     check_actions(arrays["actions"], where, joint_targets=True)
@@ -306,7 +307,7 @@ def _episode_arrays(g: h5py.Group, where: str, body_states: bool, objects: list[
             raise DatasetError(f"{where}: atg/object_poses/{name} has shape {poses.shape}, expected {(T + 1, 7)}")
     for key in expected:
         if not np.isfinite(arrays[key]).all():
-            raise DatasetError(f"{where}: {'atg/' if key != 'actions' else ''}{key} holds NaN or inf")
+            raise DatasetError(f"{where}: atg/{key} holds NaN or inf")
     if body_states:
         states = g["env_states"]
         arrays["body_states"] = {n: d[()] for n, d in states["actors"].items()}
@@ -323,21 +324,29 @@ def read_dataset(folder: Path, body_states: bool = False) -> tuple[dict, list[di
     h5_path, json_path = Path(folder) / "trajectory.h5", Path(folder) / "trajectory.json"
     objects = list(spec_for_env(info["env_info"]["env_id"]).objects)
     episodes = []
+    with _opened(h5_path) as f:
+        for ep in info["episodes"]:
+            name = f"traj_{ep['episode_id']}"
+            if name not in f:
+                raise DatasetError(f"{h5_path}: no group {name}, which {json_path.name} lists")
+            episodes.append(_episode_arrays(f[name], f"{h5_path}: {name}", body_states, objects))
+    check_recorded_by_us(info, json_path)  # after the atg/ checks, whose message says more
+    return info, episodes
+
+
+@contextmanager
+def _opened(h5_path: Path) -> Iterator[h5py.File]:
+    """``h5_path`` open for reading; h5py's errors on a truncated or damaged file become one
+    ``DatasetError`` line (our own ``DatasetError`` passes through)."""
     try:
         with h5py.File(h5_path, "r") as f:
-            for ep in info["episodes"]:
-                name = f"traj_{ep['episode_id']}"
-                if name not in f:
-                    raise DatasetError(f"{h5_path}: no group {name}, which {json_path.name} lists")
-                episodes.append(_episode_arrays(f[name], f"{h5_path}: {name}", body_states, objects))
-        check_recorded_by_us(info, json_path)  # after the atg/ checks, whose message says more
+            yield f
     except DatasetError:
         raise
-    except (OSError, KeyError, TypeError, ValueError, RuntimeError) as e:  # h5py on a truncated or damaged file
+    except (OSError, KeyError, TypeError, ValueError, RuntimeError) as e:
         raise DatasetError(
             f"{h5_path}: not a readable HDF5 file, truncated or damaged ({str(e).splitlines()[0][:100]})"
         ) from None
-    return info, episodes
 
 
 def check_trajectory_file(h5_path: Path) -> dict[str, Any]:
@@ -349,22 +358,18 @@ def check_trajectory_file(h5_path: Path) -> dict[str, Any]:
     info = read_trajectory_json(json_path)
     objects = list(spec_for_env(info["env_info"]["env_id"]).objects)
     mode = info["env_info"]["env_kwargs"].get("control_mode", RECORDED_CONTROL_MODE)
-    try:
-        with h5py.File(h5_path, "r") as f:
-            for ep in info["episodes"]:
-                name = f"traj_{ep['episode_id']}"
-                where = f"{h5_path}: {name}"
-                if name not in f or "actions" not in f[name]:
-                    raise DatasetError(f"{h5_path}: no group {name} with actions, which {json_path.name} lists")
-                if "atg" in f[name]:
-                    check_recorded_by_us(info, json_path)
-                    _episode_arrays(f[name], where, False, objects)
-                else:
-                    check_actions(f[name]["actions"][()], where, joint_targets=mode == RECORDED_CONTROL_MODE)
-    except DatasetError:
-        raise
-    except (OSError, KeyError, TypeError, ValueError, RuntimeError) as e:
-        raise DatasetError(
-            f"{h5_path}: not a readable HDF5 file, truncated or damaged ({str(e).splitlines()[0][:100]})"
-        ) from None
+    ours = False  # some episode has our atg/ extras, so the file must be in our recorded mode
+    with _opened(h5_path) as f:
+        for ep in info["episodes"]:
+            name = f"traj_{ep['episode_id']}"
+            where = f"{h5_path}: {name}"
+            if name not in f or "actions" not in f[name]:
+                raise DatasetError(f"{h5_path}: no group {name} with actions, which {json_path.name} lists")
+            if "atg" in f[name]:
+                _episode_arrays(f[name], where, False, objects)
+                ours = True
+            else:
+                check_actions(f[name]["actions"][()], where, joint_targets=mode == RECORDED_CONTROL_MODE)
+    if ours:
+        check_recorded_by_us(info, json_path)
     return info

@@ -57,10 +57,8 @@ def _settings(entry: dict, where: str) -> tuple[np.ndarray, np.ndarray, float | 
             raise limits.LimitError(f"{where}: mesh needs 'file', the mesh's path relative to the spec")
         scale = entry.get("scale", 1.0)
         scale = [scale] * 3 if not isinstance(scale, (list, tuple)) else list(scale)
-        origin = (
-            list(entry.get("origin", (0.0, 0.0, 0.0))) if isinstance(entry.get("origin", ()), (list, tuple)) else None
-        )
-        if len(scale) != 3 or origin is None or len(origin) != 3:
+        origin = entry.get("origin", (0.0, 0.0, 0.0))
+        if len(scale) != 3 or not isinstance(origin, (list, tuple)) or len(origin) != 3:
             raise limits.LimitError(f"{where}: mesh scale must be one or three numbers and origin three numbers")
         scale = [limits.in_range(f"{where}: mesh scale", v, 0.0, 1000.0, lo_open=True) for v in scale]
         origin = [limits.in_range(f"{where}: mesh origin (m)", v, -MAX_SIZE, MAX_SIZE) for v in origin]

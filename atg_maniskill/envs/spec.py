@@ -159,9 +159,10 @@ def _build(cls, data: Any, where: str, **extra):
     if not isinstance(data, dict):
         raise SpecError(f"{where}: expected a mapping, got {type(data).__name__}")
     names = {f.name for f in fields(cls)} - set(extra)
-    for key in data:
-        if key not in names:
-            raise SpecError(f"{where}: unknown key {key!r}{nearest(str(key), names)}")
+    try:
+        limits.check_keys(where, data, names)
+    except limits.LimitError as e:
+        raise SpecError(str(e)) from None
     required = {f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING}
     missing = required - set(data) - set(extra)
     if missing:

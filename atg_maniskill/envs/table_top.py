@@ -310,10 +310,10 @@ class TableTopEnv(BaseEnv):
 
     def _randomizable_bodies(self):
         """(name, spec, actor) of every dynamic actor whose spec gives friction or mass ranges."""
-        for name, o in self.task_spec.objects.items():
-            obj = self.objects[name]
-            if not isinstance(obj, Articulation) and obj.px_body_type == "dynamic" and (o.friction or o.mass_scale):
-                yield name, o, obj
+        for name in self._movable_objects():
+            o = self.task_spec.objects[name]
+            if o.friction or o.mass_scale:
+                yield name, o, self.objects[name]
 
     def _apply_dynamics(self, name: str, body, values: dict[str, float]) -> None:
         """Set one simulator body's mass (``mass_scale`` times the nominal) and friction."""

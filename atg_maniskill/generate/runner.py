@@ -119,9 +119,9 @@ def generation_options(cfg: GenerateConfig) -> AttemptOptions:
     )
 
 
-def default_out(cfg: GenerateConfig, options: AttemptOptions) -> Path:
+def default_out(cfg: GenerateConfig, strategy: str) -> Path:
     """runs/<task>/<strategy> for autotrialgen, runs/<task>/<method> for the others."""
-    return Path(f"runs/{cfg.task}/{options.strategy if cfg.method == 'autotrialgen' else cfg.method}")
+    return Path(f"runs/{cfg.task}/{strategy if cfg.method == 'autotrialgen' else cfg.method}")
 
 
 def generate(cfg: GenerateConfig) -> dict:
@@ -133,9 +133,9 @@ def generate(cfg: GenerateConfig) -> dict:
         raise UsageError(f"--max-attempts must be at least 1, got {cfg.max_attempts}")
     max_attempts = cfg.max_attempts or 10 * cfg.num + 20
     check_seed_range("--seed", cfg.seed, max_attempts)
+    if cfg.ray_address and cfg.workers < 1:  # Ray tasks in flight: the cluster's cores, not ours
+        raise UsageError(f"--workers must be at least 1, got {cfg.workers}")
     workers = cfg.workers if cfg.ray_address else cap_workers("--workers", cfg.workers)
-    if workers < 1:
-        raise UsageError(f"--workers must be at least 1, got {workers}")
     if min(cfg.lambda_manip, cfg.lambda_prox, cfg.alpha, cfg.beta) < 0:
         raise UsageError("--lambda-manip, --lambda-prox, --alpha and --beta must not be negative")
     if cfg.term_offset is not None and not 0 <= cfg.term_offset[0] <= cfg.term_offset[1]:
@@ -145,8 +145,8 @@ def generate(cfg: GenerateConfig) -> dict:
     library = load_library(cfg.skills or Path(f"runs/{cfg.task}/skills"), spec)
     options = generation_options(cfg)
     check_library(spec, library, options)
-    cfg = replace(cfg, workers=workers, out=output_folder(cfg.out or default_out(cfg, options), "--out", ("run.json",)))
-    out = cfg.out
+    out = output_folder(cfg.out or default_out(cfg, options.strategy), "--out", ("run.json",))
+    cfg = replace(cfg, workers=workers, out=out)
     store = RunStore(
         out, dict(task=cfg.task, env_id=spec.env_id, seed=cfg.seed, library=library.digest, **asdict(options))
     )
