@@ -53,7 +53,7 @@ def bwrap_path() -> str:
 def _parents(paths: list[str]) -> list[str]:
     """bwrap arguments creating the missing parent folders of ``paths``, world-readable (bwrap's own
     would be root's only, which nobody cannot enter)."""
-    args, made = [], set()
+    args, made = [], {"/tmp"}  # the private /tmp exists already, and must stay writable by nobody
     for path in paths:
         for parent in reversed(Path(path).parents[:-1]):
             if str(parent) not in made:
@@ -86,6 +86,14 @@ def walled_command(worker_file: Path, worker_args: list[str]) -> list[str]:
     python = str(Path(sys.executable).absolute())
     args = [
         bwrap_path(),
+        # the private /tmp first: Python installed under /tmp (a checkout there) is then bound on top
+        # of it, read-only, instead of being hidden by it
+        "--size",
+        str(TMP_BYTES),
+        "--perms",
+        "1777",
+        "--tmpfs",
+        "/tmp",
         *_read_only_tree(),
         "--ro-bind",
         str(Path(worker_file).resolve()),
@@ -94,12 +102,6 @@ def walled_command(worker_file: Path, worker_args: list[str]) -> list[str]:
         "/proc",
         "--dev",
         "/dev",
-        "--size",
-        str(TMP_BYTES),
-        "--perms",
-        "1777",
-        "--tmpfs",
-        "/tmp",
         "--chdir",
         "/tmp",
         "--unshare-ipc",

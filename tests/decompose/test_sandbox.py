@@ -4,6 +4,7 @@ OS wall stops code that got past it; good code runs."""
 import ast
 import socket
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -246,3 +247,13 @@ def test_seccomp_program_jumps_stay_inside_it(arch):
         if code != sandbox_worker.RET_K:
             assert i + 1 + max(jt, jf) < len(program)
     assert program[-1][0] == sandbox_worker.RET_K and len(program) < 4096
+
+
+def test_a_python_installed_under_tmp_is_bound_over_the_private_tmp_not_hidden_by_it(monkeypatch):
+    monkeypatch.setattr(os_wall.sys, "prefix", "/tmp/a-checkout/.venv")
+    command = os_wall.walled_command(Path(sandbox_worker.__file__), [])
+    tmpfs = command.index("--tmpfs")
+    assert command[tmpfs + 1] == "/tmp"
+    bind = next(i for i, a in enumerate(command) if a == "--ro-bind" and command[i + 1] == "/tmp/a-checkout/.venv")
+    assert tmpfs < bind
+    assert ["--dir", "/tmp"] not in [command[i : i + 2] for i in range(len(command))]  # /tmp stays 1777
