@@ -137,3 +137,14 @@ class LocalPool:
                 w.proc.kill()
             w.proc.join()
             w.conn.close()
+
+
+def connect_ray(address: str):
+    """The ``ray`` module, connected to the cluster at ``address`` (once per process)."""
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("--ray-address needs Ray: pip install 'atg_maniskill[cluster]'") from None
+    if not ray.is_initialized():
+        ray.init(address=address, log_to_driver=False)
+    return ray

@@ -74,7 +74,8 @@ def _synthetic_demos(obs_dim: int = 27):
 
 def policy_benchmarks(iters: int, write) -> dict:
     """CUDA against CPU for the Diffusion Policy (synthetic data of button pressing's sizes)."""
-    from atg_maniskill.policy.model import PRESETS, DiffusionPolicy
+    from atg_maniskill.policy.config import PRESETS
+    from atg_maniskill.policy.model import DiffusionPolicy
     from atg_maniskill.policy.train import fit
 
     demos = _synthetic_demos()

@@ -22,21 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
-from atg_maniskill.harness.jobs import (
-    TRAIN_RESULT,
-    HarnessConfig,
-    cached_result,
-    commit_result,
-    generation_job,
-    run_jobs,
-    save_figure,
-    train_job,
-)
+from atg_maniskill.harness.config import HarnessConfig
+from atg_maniskill.harness.jobs import TRAIN_RESULT, cached_result, commit_result, generation_job, train_job
+from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.policy.checkpoint import load_checkpoint
-from atg_maniskill.policy.diagnose import OpenLoopConfig, open_loop_error
-from atg_maniskill.policy.model import PRESETS
-from atg_maniskill.policy.rollout import EvaluateConfig, evaluate, report_path
-from atg_maniskill.policy.train import TrainConfig, train
+from atg_maniskill.policy.config import PRESETS, EvaluateConfig, OpenLoopConfig, TrainConfig
+from atg_maniskill.policy.diagnose import open_loop_error
+from atg_maniskill.policy.rollout import evaluate, report_path
+from atg_maniskill.policy.train import train
+from atg_maniskill.report import save_figure
 from atg_maniskill.stats import wilson_interval
 
 TARGETS = {

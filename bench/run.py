@@ -190,8 +190,9 @@ def policy_benchmarks() -> dict[str, dict[str, float]]:
     on the CPU with button pressing's observation size (27)."""
     import torch
 
+    from atg_maniskill.policy.config import PRESETS
     from atg_maniskill.policy.data import ACTION_DIM, Demos
-    from atg_maniskill.policy.model import PRESETS, DiffusionPolicy
+    from atg_maniskill.policy.model import DiffusionPolicy
     from atg_maniskill.policy.train import fit
 
     rng = np.random.default_rng(0)

@@ -29,7 +29,8 @@ import numpy as np
 from atg_maniskill.demos.expert import pose_to_matrix
 from atg_maniskill.envs.objects import meta
 from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
-from atg_maniskill.policy.rollout import EvaluateConfig, Rollout, episode_seed
+from atg_maniskill.policy.config import EvaluateConfig
+from atg_maniskill.policy.rollout import Rollout, episode_seed
 
 DESCENT_MM = 75.0
 """Can bottom above the rack floor at which the descent's offset is read (the walls stand 60 mm above it)."""

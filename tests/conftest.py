@@ -104,7 +104,8 @@ def skills(source, tmp_path_factory):
 @pytest.fixture(scope="session")
 def generated(skills, tmp_path_factory):
     """Two generated (autotrialgen) demos per task, from the session's skill libraries: task -> folder."""
-    from atg_maniskill.generate.runner import GenerateConfig, generate
+    from atg_maniskill.generate.config import GenerateConfig
+    from atg_maniskill.generate.runner import generate
 
     class Lazy(dict):
         def __missing__(self, task):
@@ -160,7 +161,8 @@ def ray_cluster():
 @pytest.fixture(scope="session")
 def smoke_checkpoint(source, tmp_path_factory):
     """A 20-iteration smoke policy on button pressing's source demos: (folder, summary)."""
-    from atg_maniskill.policy.train import TrainConfig, train
+    from atg_maniskill.policy.config import TrainConfig
+    from atg_maniskill.policy.train import train
 
     out = tmp_path_factory.mktemp("ckpt")
     summary = train(TrainConfig(source["button_pressing"], out, preset="smoke", iters=20, progress=False))

@@ -1,5 +1,2 @@
-"""Robots: the UR10 + parallel gripper agent and its analytic kinematics."""
-
-from atg_maniskill.agents.ur10_robotiq import UR10Robotiq
-
-__all__ = ["UR10Robotiq"]
+"""Robots: the UR10 + parallel gripper agent (``ur10_robotiq``, registered with ManiSkill when that
+module is imported) and its analytic kinematics (``kinematics``, NumPy only)."""

@@ -10,7 +10,6 @@ import numpy as np
 from PIL import Image
 from tqdm import tqdm
 
-import atg_maniskill  # noqa: F401  (registers the envs)
 from atg_maniskill.demos.dataset import Episode, reset_for_recording, write_dataset
 from atg_maniskill.demos.expert import ExecutionFailure, TeleopStyle, run_expert
 from atg_maniskill.envs.spec import TaskSpec, load_spec

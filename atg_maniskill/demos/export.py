@@ -16,16 +16,14 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Literal
 
 import h5py
 import numpy as np
 
+from atg_maniskill.demos.config import EXPORT_FORMATS, ExportFormat
 from atg_maniskill.demos.dataset import read_dataset
 from atg_maniskill.inputs import output_folder
 
-ExportFormat = Literal["robomimic"]
-EXPORT_FORMATS: tuple[str, ...] = ("robomimic",)
 ROBOMIMIC_GYM_ENV_TYPE = 2
 """robomimic's ``EnvType.GYM_TYPE``: the env is made by ``gym.make(env_name, **env_kwargs)``."""
 

@@ -177,8 +177,6 @@ def replay(argv: list[str]) -> dict[str, Any] | None:
     ``--save-traj``, check the saved file and return the per-episode report (also written beside it)."""
     from mani_skill.trajectory import replay_trajectory
 
-    import atg_maniskill  # noqa: F401  (registers the envs)
-
     args = replay_trajectory.parse_args(argv)
     source_h5 = Path(args.traj_path)
     if source_h5.suffix != ".h5" or not source_h5.is_file() or not source_h5.with_suffix(".json").is_file():

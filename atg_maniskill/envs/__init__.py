@@ -1,22 +1,30 @@
-"""Table-top tasks, one file each; importing this package registers them."""
+"""Table-top tasks, one file each (``registration.py`` says how they are registered).
 
-from atg_maniskill.envs.beverage_placement import BeveragePlacementEnv
-from atg_maniskill.envs.button_pressing import ButtonPressingEnv
-from atg_maniskill.envs.cup_hanging import CupHangingEnv
-from atg_maniskill.envs.mouse_placement import MousePlacementEnv
-from atg_maniskill.envs.storage_box import StorageBoxT0Env, StorageBoxT1Env, StorageBoxT2Env
-from atg_maniskill.envs.table_top import EmptyTableEnv, TableTopEnv
-from atg_maniskill.envs.tea_pouring import TeaPouringEnv
+The env classes are importable from here (``from atg_maniskill.envs import ButtonPressingEnv``); each
+is loaded, with ManiSkill, the first time it is asked for.
+"""
 
-__all__ = [
-    "BeveragePlacementEnv",
-    "ButtonPressingEnv",
-    "CupHangingEnv",
-    "MousePlacementEnv",
-    "StorageBoxT0Env",
-    "StorageBoxT1Env",
-    "StorageBoxT2Env",
-    "TeaPouringEnv",
-    "EmptyTableEnv",
-    "TableTopEnv",
-]
+from __future__ import annotations
+
+import importlib
+
+_CLASSES = {
+    "BeveragePlacementEnv": "beverage_placement",
+    "ButtonPressingEnv": "button_pressing",
+    "CupHangingEnv": "cup_hanging",
+    "MousePlacementEnv": "mouse_placement",
+    "StorageBoxT0Env": "storage_box",
+    "StorageBoxT1Env": "storage_box",
+    "StorageBoxT2Env": "storage_box",
+    "TeaPouringEnv": "tea_pouring",
+    "EmptyTableEnv": "table_top",
+    "TableTopEnv": "table_top",
+}
+
+__all__ = list(_CLASSES)
+
+
+def __getattr__(name: str):
+    if name in _CLASSES:
+        return getattr(importlib.import_module(f"atg_maniskill.envs.{_CLASSES[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import sapien
 import torch
-from mani_skill.utils.registration import register_env
 
 from atg_maniskill.envs.objects import add_body, meta
+from atg_maniskill.envs.registration import register_env
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.envs.table_top import TableTopEnv, finger_contact
 

@@ -272,8 +272,9 @@ def parse_spec(data: dict, path: Path) -> TaskSpec:
     return spec
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """YAML's safe loader, refusing a key given twice in one mapping (YAML would keep the last)."""
+class _UniqueKeyLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """YAML's safe loader (libyaml's where PyYAML has it: eight times faster, and ``import atg_maniskill``
+    reads every spec), refusing a key given twice in one mapping (YAML would keep the last)."""
 
     def construct_mapping(self, node, deep=False):
         seen = set()

@@ -13,15 +13,15 @@ from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
 from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
-from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs.articulation import Articulation
 from mani_skill.utils.structs.pose import Pose
 from mani_skill.utils.structs.types import SimConfig
 
-from atg_maniskill.agents import UR10Robotiq
+from atg_maniskill.agents.ur10_robotiq import UR10Robotiq
 from atg_maniskill.envs.limits import TABLE_SIZE, check_reset_options
 from atg_maniskill.envs.mesh_assets import add_mesh_body, load_mesh_asset
 from atg_maniskill.envs.objects import build_actor
+from atg_maniskill.envs.registration import EMPTY_TABLE, register_env
 from atg_maniskill.envs.spec import ObjectSpec, TaskSpec, load_spec, load_spec_file
 
 TABLE_HEIGHT = 0.75
@@ -469,7 +469,7 @@ class TableTopEnv(BaseEnv):
         return self.compute_dense_reward(obs, action, info) / stages
 
 
-@register_env("ATG-EmptyTable-v1", max_episode_steps=200)
+@register_env(*EMPTY_TABLE)
 class EmptyTableEnv(TableTopEnv):
     """**Task Description:** none; the robot on the bare table, for benchmarks and controller checks.
 

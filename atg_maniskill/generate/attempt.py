@@ -16,12 +16,10 @@ from __future__ import annotations
 
 import gc
 from dataclasses import dataclass, field
-from typing import Literal
 
 import gymnasium as gym
 import numpy as np
 
-import atg_maniskill  # noqa: F401  (registers the envs)
 from atg_maniskill.decompose.pipeline import discriminator_names
 from atg_maniskill.decompose.sandbox import Sandbox
 from atg_maniskill.decompose.state import recording_states
@@ -29,12 +27,16 @@ from atg_maniskill.demos.collect import demo_env_kwargs
 from atg_maniskill.demos.dataset import Episode, reset_for_recording
 from atg_maniskill.demos.expert import ExecutionFailure
 from atg_maniskill.demos.sim_state import joint_velocities
+from atg_maniskill.envs.registration import load_envs
 from atg_maniskill.envs.spec import TaskSpec
+from atg_maniskill.generate.config import ExecutorName, Segments, Strategy, Transition
 from atg_maniskill.generate.executors import EXECUTORS, Executor
 from atg_maniskill.generate.segments import contiguous_skill, draw_ends
 from atg_maniskill.generate.selection import Weights, adapt, rotation_angle, select
 from atg_maniskill.generate.skills import LibraryError, SkillLibrary
 from atg_maniskill.generate.transition import interpolate_transition, plan_transition
+
+load_envs()  # here, so that the worker processes forked from this module's import have them
 
 SUBTASK_BUDGET_STEPS = 20
 """Control steps (1 s) the subtask's discriminator may still take to fire after its segment ends."""
@@ -49,18 +51,18 @@ class AttemptOptions:
     """Everything an attempt depends on besides its seed (picklable: sent to workers). The defaults
     are our method, ``autotrialgen``; ``generate/methods.py`` names the bundles and cites MimicGen's."""
 
-    strategy: str = "weighted"
+    strategy: Strategy = "weighted"
     """Skill selection (``selection.STRATEGIES``)."""
     select_per_subtask: bool = True
     """Select for every subtask; False: select a source demo for the first subtask and use its
     segments for all the others (MimicGen's ``select_src_per_subtask=False``)."""
     weights: Weights = Weights()
-    segments: Literal["object_centric", "contiguous"] = "object_centric"
+    segments: Segments = "object_centric"
     """object_centric: the library's skills, free-space approach cut off (ours); contiguous: the whole
     source demo cut at the subtask ends, approach included (MimicGen's, ``generate/segments.py``)."""
     term_offset: tuple[int, int] = (0, 0)
     """Contiguous segments: each non-final end moves later by a uniform draw from this range (steps)."""
-    transition: Literal["ruckig", "interpolate"] = "ruckig"
+    transition: Transition = "ruckig"
     """ruckig: our jerk-limited line timed from the joint limits, with a retreat; interpolate: MimicGen's
     fixed number of interpolated steps from the last target pose."""
     interpolation_steps: int = 5
@@ -71,7 +73,7 @@ class AttemptOptions:
     action_noise: float = 0.0
     """Std of Gaussian noise on each segment step's command, in MimicGen's normalized units
     (x 0.05 m, x 0.5 rad per component; ``executors.POS_CLIP``/``ROT_CLIP``); never in transitions."""
-    executor: Literal["ik", "clipped_delta"] = "ik"
+    executor: ExecutorName = "ik"
     """ik: our IK, aborting on a branch change; clipped_delta: MimicGen's clipped deltas from the
     measured pose (``generate/executors.py``)."""
     checks: bool = True

@@ -40,8 +40,9 @@ from dataclasses import fields, replace
 from typing import Any
 
 from atg_maniskill.generate.attempt import AttemptOptions
+from atg_maniskill.generate.config import Method
 
-METHODS: dict[str, AttemptOptions] = {
+METHODS: dict[Method, AttemptOptions] = {
     "autotrialgen": AttemptOptions(),
     "mimicgen": AttemptOptions(
         strategy="random",

@@ -4,93 +4,21 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Annotated, Literal
 
-import tyro
 from tqdm import tqdm
 
 from atg_maniskill.demos.collect import demo_env_kwargs
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.generate.attempt import AttemptOptions, check_library
+from atg_maniskill.generate.config import GenerateConfig
 from atg_maniskill.generate.methods import method_options
-from atg_maniskill.generate.selection import DEFAULT_MANIP_PENALTY, Weights
+from atg_maniskill.generate.selection import Weights
 from atg_maniskill.generate.skills import load_library
 from atg_maniskill.generate.store import RunStore, run_stats, settle
 from atg_maniskill.generate.workers import Backend, RayPool, local_pool
 from atg_maniskill.inputs import UsageError, cap_workers, check_seed_range, output_folder
-
-
-@dataclass
-class GenerateConfig:
-    """Generate demonstrations by trial and error from a task's skill library (paper IV-C)."""
-
-    task: Annotated[str, tyro.conf.Positional, tyro.conf.arg(metavar="TASK")]
-    """Task name (a file stem in tasks/)."""
-    num: int = 500
-    """Successful demonstrations to keep."""
-    method: Literal["autotrialgen", "mimicgen"] = "autotrialgen"
-    """Named bundle of generation settings (generate/methods.py, docs/generation.md): ours, or MimicGen's
-    as its code does it. The settings below, when given, replace the method's."""
-    strategy: Literal["weighted", "random", "nearest_object", "nearest_robot"] | None = None
-    """Skill selection: weighted manipulability (eq. 1-5), or MimicGen's random / nearest-neighbour
-    (default: the method's, weighted / random)."""
-    select_per_subtask: bool | None = None
-    """Select for every subtask (autotrialgen), or once per episode for all subtasks (mimicgen)."""
-    segments: Literal["object_centric", "contiguous"] | None = None
-    """object_centric: the library's skills (autotrialgen); contiguous: whole source demos cut at the
-    subtask ends, approach included (mimicgen)."""
-    term_offset: tuple[int, int] | None = None
-    """Contiguous segments: range (steps, inclusive) of the random delay of each non-final subtask end
-    (autotrialgen 0 0, mimicgen 10 20)."""
-    transition: Literal["ruckig", "interpolate"] | None = None
-    """ruckig: jerk-limited line timed from the joint limits (autotrialgen); interpolate: a fixed step
-    count from the last target pose (mimicgen)."""
-    interpolation_steps: int | None = None
-    """interpolate: interpolated poses per transition (mimicgen: 5)."""
-    fixed_steps: int | None = None
-    """interpolate: steps held at the segment's first pose after them (mimicgen: 0)."""
-    executor: Literal["ik", "clipped_delta"] | None = None
-    """ik: our IK, a branch change fails the attempt (autotrialgen); clipped_delta: deltas from the
-    measured pose clipped to 0.05 m / 0.5 rad per step (mimicgen)."""
-    checks: bool | None = None
-    """Check each subtask's discriminator and stop when it fails (autotrialgen), or judge only the task (mimicgen)."""
-    seed: int = 0
-    """Attempt i resets the scene with seed SEED + i."""
-    workers: int = 1
-    """Parallel workers (processes, or Ray tasks in flight)."""
-    lambda_manip: float = 1.0
-    """lambda_1 of eq. 4 (manipulability penalty)."""
-    lambda_prox: float = 1.0
-    """lambda_2 of eq. 4 (pose-proximity penalty)."""
-    alpha: float = 1.0
-    """Weight of the translation distance in the proximity penalty."""
-    beta: float = 1.0
-    """Weight of the rotation distance in the proximity penalty."""
-    manip_penalty: Literal["printed", "normalized"] = DEFAULT_MANIP_PENALTY
-    """Reading of eq. 1: printed = 1 / ((w + eps) P_max), as the paper prints it (7.8 and up); normalized =
-    1 - w / P_max, in [0, 1] like the proximity terms, the default (docs/generation.md says why)."""
-    max_attempts: int | None = None
-    """Stop after this many attempts even if short of NUM (default: 10 x NUM + 20)."""
-    action_noise: float | None = None
-    """Std of Gaussian noise on every segment step's command in MimicGen's normalized units (x 0.05 m,
-    x 0.5 rad per axis), never in transitions (autotrialgen 0, mimicgen 0.05)."""
-    speed_scale: float | None = None
-    """ruckig transitions: fraction of the UR10's joint speed (and its square/cube of acceleration/jerk)
-    (default 0.5)."""
-    dynamics: bool = True
-    """Randomize object friction and mass per attempt within the spec's ranges."""
-    videos: int = 0
-    """Render the first K successes to MP4 (videos/ in the output folder)."""
-    ray_address: str | None = None
-    """Send the attempts to the Ray cluster at this address instead of local processes."""
-    skills: Path | None = None
-    """Skill library folder (default runs/<task>/skills)."""
-    out: Path | None = None
-    """Output folder (default runs/<task>/<strategy> for autotrialgen, runs/<task>/<method> otherwise)."""
-    progress: bool = True
-    """Show a progress bar."""
 
 
 def _backend(cfg: GenerateConfig, library, options: AttemptOptions) -> Backend:

@@ -22,26 +22,17 @@ between the current tcp and the adapted initiation pose; uniform among the ``TOP
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 
 from atg_maniskill.agents import kinematics as kin
+from atg_maniskill.generate.config import DEFAULT_MANIP_PENALTY, MANIP_PENALTIES, STRATEGIES, ManipPenalty
 from atg_maniskill.generate.skills import Skill
 
-STRATEGIES = ("weighted", "random", "nearest_object", "nearest_robot")
-MANIP_PENALTIES = ("printed", "normalized")
-"""The two readings of eq. 1 (see the module docstring)."""
-ManipPenalty = Literal["printed", "normalized"]
-DEFAULT_MANIP_PENALTY: ManipPenalty = "normalized"
-"""The reading the measurements support (docs/generation.md, "The default"): on cup hanging the
-printed reading's 1:1 generates 80 % against the normalized reading's 95 % (p = 0.002)."""
 EPS = 1e-3
 """epsilon of eq. 1: bounds the penalty at a singularity."""
 D_TRANS_MAX = 2 * kin.REACH
 D_ROT_MAX = np.pi
-TABLE3_RATIOS = ((0, 1), (1, 5), (1, 2), (1, 1), (2, 1), (5, 1), (1, 0))
-"""lambda_1 (manipulability) : lambda_2 (pose proximity), the paper's seven (Table III)."""
 TOP_K = 3
 """MimicGen's ``nn_k``: the nearest-neighbour strategies pick uniformly among this many."""
 

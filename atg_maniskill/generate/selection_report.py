@@ -20,20 +20,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
 
 import numpy as np
 import pandas as pd
-import tyro
 
-from atg_maniskill.generate.selection import (
-    D_ROT_MAX,
-    D_TRANS_MAX,
-    MANIP_PENALTIES,
-    TABLE3_RATIOS,
-    index_from_printed,
-    manipulability_penalty,
-)
+from atg_maniskill.generate.config import MANIP_PENALTIES, TABLE3_RATIOS, SelectionReportConfig
+from atg_maniskill.generate.selection import D_ROT_MAX, D_TRANS_MAX, index_from_printed, manipulability_penalty
 from atg_maniskill.inputs import InputError, read_json
 
 TERMS = ("manip", "d_trans", "d_rot")
@@ -55,16 +47,6 @@ class Selection:
     d_rot: np.ndarray
     recorded: str | None
     """The key the run chose (None if the attempt ended before executing this subtask)."""
-
-
-@dataclass
-class SelectionReportConfig:
-    """Recompute a run's skill choices offline at every Table III ratio, under both readings of eq. 1."""
-
-    run: Annotated[Path, tyro.conf.Positional, tyro.conf.arg(metavar="RUN_DIR")]
-    """A generation run folder (``atg generate --strategy weighted``)."""
-    out: Path | None = None
-    """Where selection_report.csv / .md / .png go (default: RUN_DIR)."""
 
 
 def load_selections(run: Path) -> tuple[list[Selection], dict]:
@@ -197,7 +179,7 @@ def plot_selection_report(table: pd.DataFrame, title: str, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from atg_maniskill.harness.jobs import save_figure
+    from atg_maniskill.report import save_figure
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
     styles = {"printed": "o-", "normalized": "s--"}
@@ -229,7 +211,7 @@ def plot_selection_report(table: pd.DataFrame, title: str, path: Path) -> None:
 
 def run_selection_report(cfg: SelectionReportConfig) -> pd.DataFrame:
     """Write ``selection_report.csv``, ``.md`` and ``.png``; returns the table."""
-    from atg_maniskill.harness.jobs import write_tables
+    from atg_maniskill.report import write_tables
 
     selections, weights = load_selections(cfg.run)
     table = selection_report(selections, weights.get("alpha", 1.0), weights.get("beta", 1.0))

@@ -12,8 +12,6 @@ import torch
 from mani_skill.utils.visualization.misc import images_to_video
 from tqdm import tqdm
 
-import atg_maniskill  # noqa: F401  (registers the envs)
-
 
 def render_videos(run: Path, count: int, fps: int = 20) -> list[Path]:
     """``run``/videos/episode_<i>.mp4 for the first ``count`` episodes of ``run``/trajectory.h5."""

@@ -13,7 +13,7 @@ from typing import Protocol
 from atg_maniskill.demos.dataset import Episode
 from atg_maniskill.generate.attempt import Attempter, AttemptOptions, Outcome
 from atg_maniskill.generate.skills import SkillLibrary
-from atg_maniskill.process_pool import LocalPool, crash_points, run_or_crash
+from atg_maniskill.process_pool import LocalPool, connect_ray, crash_points, run_or_crash
 
 Result = tuple[Outcome, Episode | None]
 
@@ -52,17 +52,6 @@ def _ray_attempt(task: str, library: SkillLibrary, options: AttemptOptions, inde
     if key not in _RAY_ATTEMPTERS:
         _RAY_ATTEMPTERS[key] = make_attempter(task, library, options)
     return run_or_crash(_RAY_ATTEMPTERS[key], index, seed, crash_points())
-
-
-def connect_ray(address: str):
-    """The ``ray`` module, connected to the cluster at ``address`` (once per process)."""
-    try:
-        import ray
-    except ImportError:
-        raise ValueError("--ray-address needs Ray: pip install 'atg_maniskill[cluster]'") from None
-    if not ray.is_initialized():
-        ray.init(address=address, log_to_driver=False)
-    return ray
 
 
 class RayPool:

@@ -18,39 +18,30 @@ A PNG holds one smoothness histogram per task and cell.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from atg_maniskill.generate.methods import METHODS, mixed
+from atg_maniskill.harness.config import AblationConfig
 from atg_maniskill.harness.jobs import (
-    HarnessConfig,
     Job,
     cached_result,
     episode_outcomes,
     episode_smoothness,
     generation_job,
     policy_jobs,
-    run_jobs,
-    save_figure,
-    write_tables,
 )
+from atg_maniskill.harness.launch import run_jobs
+from atg_maniskill.report import save_figure, write_tables
 from atg_maniskill.stats import bootstrap_difference_p, fisher_p, mean_interval, welch_p, wilson_interval
 
 SELECTIONS = {"random": "mimicgen", "weighted": "autotrialgen"}
 """Selection -> the method whose selection settings it is."""
 PIPELINES = {"MimicGen's": "mimicgen", "ours": "autotrialgen"}
 """Pipeline -> the method whose other settings it is."""
-
-
-@dataclass
-class AblationConfig(HarnessConfig):
-    """Selection {random, weighted} x pipeline {MimicGen's, ours} on every task."""
-
-    attempts: int | None = None
-    """Generation side only: every cell runs exactly this many attempts (seed 0), and no policy is trained."""
 
 
 def ablation_job(task: str, selection: str, pipeline: str, num: int, max_attempts: int | None = None) -> Job:

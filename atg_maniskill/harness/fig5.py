@@ -10,39 +10,20 @@ expert demos (our stand-in for teleoperation).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from atg_maniskill.harness.jobs import (
-    HarnessConfig,
-    Job,
-    episode_outcomes,
-    generation_job,
-    policy_jobs,
-    run_jobs,
-    save_figure,
-    success_percent,
-    write_tables,
-)
+from atg_maniskill.harness.config import Fig5Config
+from atg_maniskill.harness.jobs import Job, episode_outcomes, generation_job, policy_jobs, success_percent
+from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.table1 import method_job
+from atg_maniskill.report import save_figure, write_tables
 from atg_maniskill.stats import wilson_interval
 
-FIG5_TASKS = ["button_pressing", "cup_hanging", "tea_pouring"]
 LABELS = {"generated": "AutoTrialGen (generated)", "mimicgen": "MimicGen (generated)", "expert": "expert demos"}
 SIZES = {"smoke": [5, 10], "cpu": [50, 100], "paper": [50, 100, 500, 1000]}
-
-
-@dataclass
-class Fig5Config(HarnessConfig):
-    """Fig. 5: success vs data scale, and generated vs expert data of equal size."""
-
-    tasks: list[str] = field(default_factory=lambda: list(FIG5_TASKS))
-    """Task variants to run (default: the paper's three)."""
-    sizes: list[int] | None = None
-    """Dataset sizes (default: the preset's: smoke 5, 10; cpu 50, 100; paper 50, 100, 500, 1000)."""
 
 
 def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:

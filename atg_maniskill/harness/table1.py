@@ -9,37 +9,30 @@ order and are cached (``harness/jobs.py``), so a rerun only computes what is mis
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from atg_maniskill.generate.methods import METHODS as PROFILES
+from atg_maniskill.harness.config import Table1Config
 from atg_maniskill.harness.jobs import (
-    HarnessConfig,
     Job,
     cached_result,
     episode_outcomes,
     episode_smoothness,
     generation_job,
     policy_jobs,
-    run_jobs,
     success_percent,
-    with_averaged_row,
-    write_tables,
 )
+from atg_maniskill.harness.launch import run_jobs
+from atg_maniskill.report import with_averaged_row, write_tables
 from atg_maniskill.stats import bootstrap_difference_p, fisher_p, mean_interval, welch_p, wilson_interval
 
 METHODS = {"mimicgen": "MimicGen", "autotrialgen": "AutoTrialGen"}
 """Our method names (the ``method`` column of ``eval_specs/paper_reference.csv``) -> the paper's."""
 REFERENCE = Path(__file__).resolve().parents[1] / "eval_specs" / "paper_reference.csv"
 """The paper's numbers (``eval/`` in the repository, shipped as ``atg_maniskill/eval_specs``)."""
-
-
-@dataclass
-class Table1Config(HarnessConfig):
-    """Reproduce Table I: train and evaluate policies on datasets of the mimicgen and autotrialgen methods."""
 
 
 def method_job(task: str, method: str, num: int) -> Job:

@@ -5,42 +5,16 @@ stand beside the paper's real-robot ones and are labelled as a proxy wherever th
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from atg_maniskill.harness.jobs import (
-    HarnessConfig,
-    policy_jobs,
-    run_jobs,
-    success_percent,
-    with_averaged_row,
-    write_tables,
-)
+from atg_maniskill.harness.config import Table2Config
+from atg_maniskill.harness.jobs import policy_jobs, success_percent
+from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.table1 import METHODS, REFERENCE, method_job
-
-TABLE2_TASKS = [
-    "button_pressing",
-    "mouse_placement",
-    "cup_hanging",
-    "beverage_placement",
-    "storage_box_t0",
-    "tea_pouring",
-]
-
-
-@dataclass
-class Table2Config(HarnessConfig):
-    """Table II, simulation proxy: Table I's policies in a held-out twin (dynamics, pose noise)."""
-
-    tasks: list[str] = field(default_factory=lambda: list(TABLE2_TASKS))
-    """Task variants to run (default: the six of the paper's Table II)."""
-    obs_noise_m: float = 0.005
-    """Std of the noise on observed object positions (m), like a pose estimator's."""
-    obs_noise_deg: float = 2.0
-    """Std of the noise on observed object rotations (deg)."""
+from atg_maniskill.report import with_averaged_row, write_tables
 
 
 def table2_jobs(cfg: Table2Config) -> dict:

@@ -8,47 +8,19 @@ and failure reasons, and a PNG of the rates."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 import pandas as pd
 
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.generate.selection import DEFAULT_MANIP_PENALTY, TABLE3_RATIOS
-from atg_maniskill.harness.jobs import (
-    HarnessConfig,
-    cached_result,
-    generation_job,
-    policy_jobs,
-    run_jobs,
-    save_figure,
-    success_percent,
-    write_tables,
-)
+from atg_maniskill.generate.config import TABLE3_RATIOS
+from atg_maniskill.harness.config import Table3Config
+from atg_maniskill.harness.jobs import cached_result, generation_job, policy_jobs, success_percent
+from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.table1 import REFERENCE
+from atg_maniskill.report import save_figure, write_tables
 from atg_maniskill.stats import fisher_p, wilson_interval
-
-
-@dataclass
-class Table3Config(HarnessConfig):
-    """Reproduce Table III: weighted selection at seven lambda_1 : lambda_2 ratios."""
-
-    manip_penalty: Literal["printed", "normalized"] = DEFAULT_MANIP_PENALTY
-    """Reading of eq. 1 at every ratio (docs/generation.md). 0:1 and 1:0 choose alike in both readings and
-    share their jobs."""
-    attempts: int | None = None
-    """Generation side only: every cell runs exactly this many attempts (seed 0), and no policy is trained."""
-    ratios: list[str] | None = None
-    """Ratios to run, as l1:l2 (default: the paper's seven)."""
-
-    def ratio_pairs(self) -> list[tuple[int, int]]:
-        known = {f"{a}:{b}": (a, b) for a, b in TABLE3_RATIOS}
-        unknown = sorted(set(self.ratios or []) - set(known))
-        if unknown:
-            raise ValueError(f"unknown ratio(s) {', '.join(unknown)}; Table III's are {', '.join(known)}")
-        return [known[r] for r in self.ratios] if self.ratios else list(TABLE3_RATIOS)
 
 
 def table3_jobs(cfg: Table3Config) -> dict[tuple[str, str], tuple]:

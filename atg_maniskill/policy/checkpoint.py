@@ -15,8 +15,9 @@ from pathlib import Path
 import torch
 
 from atg_maniskill.inputs import nearest, read_json, require
+from atg_maniskill.policy.config import PolicyConfig
 from atg_maniskill.policy.data import PolicyDataError
-from atg_maniskill.policy.model import DiffusionPolicy, PolicyConfig
+from atg_maniskill.policy.model import DiffusionPolicy
 from atg_maniskill.policy.network import NETWORK_PRESETS
 
 WEIGHTS_FILE = "policy.safetensors"

@@ -13,38 +13,17 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
 
 import numpy as np
 import torch
-import tyro
 
 from atg_maniskill.policy.checkpoint import load_checkpoint
+from atg_maniskill.policy.config import OpenLoopConfig
 from atg_maniskill.policy.data import PolicyDataError, load_demos, rotation_from_6d
 
 BATCH = 512
 """Windows denoised at once."""
-
-
-@dataclass
-class OpenLoopConfig:
-    """Open-loop action error of a trained policy on a dataset; writes a JSON report."""
-
-    checkpoint: Annotated[Path, tyro.conf.Positional, tyro.conf.arg(metavar="CKPT_DIR")]
-    """Folder written by `atg train`."""
-    dataset: Annotated[Path, tyro.conf.Positional, tyro.conf.arg(metavar="DATASET_DIR")]
-    """Demos to compare with: the training dataset (fit) or another one (generalization)."""
-    episodes: int | None = None
-    """Use the dataset's first N episodes (default: all)."""
-    stride: int | None = None
-    """Compare a chunk every this many steps (default: the policy's action horizon, as rollouts replan)."""
-    draws: int = 4
-    """Diffusion-noise draws per window."""
-    seed: int = 0
-    out: Path | None = None
-    """Report path (default CKPT_DIR/open-loop-<dataset folder name>.json)."""
 
 
 def chunk_errors(predicted: np.ndarray, recorded: np.ndarray) -> dict[str, np.ndarray]:

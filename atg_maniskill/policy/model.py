@@ -5,43 +5,13 @@ loading, ``checkpoint.py``."""
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
 
 import torch
 from diffusers import DDIMScheduler, DDPMScheduler
 
+from atg_maniskill.policy.config import PolicyConfig
 from atg_maniskill.policy.data import ACTION_DIM, Normalizer, PolicyDataError
 from atg_maniskill.policy.network import build_network
-
-
-@dataclass(frozen=True)
-class PolicyConfig:
-    """Horizons, network and optimisation of one preset (Chi et al.'s settings unless noted)."""
-
-    network: str = "cpu"
-    obs_horizon: int = 2
-    action_horizon: int = 8
-    pred_horizon: int = 16
-    train_timesteps: int = 100
-    inference_steps: int = 10
-    """DDIM steps at inference."""
-    iters: int = 3000
-    batch_size: int = 256
-    lr: float = 1e-4
-    weight_decay: float = 1e-6
-    warmup_steps: int = 500
-    ema_power: float = 0.75
-    tcp_in_object_frames: bool = False
-    """Add the tcp pose in each object's frame to the observation (data.observation)."""
-
-
-PRESETS = {
-    "smoke": PolicyConfig(network="smoke", iters=300, batch_size=64, lr=1e-3, warmup_steps=20),
-    # batch 64 and lr 1e-3: a CPU affords ~1/50 of the paper's sample budget; 8000 iterations are
-    # ~24 minutes on 2 cores, and mouse placement still gained from 6000 to 8000 (docs/policy.md)
-    "cpu": PolicyConfig(network="cpu", iters=8000, batch_size=64, lr=1e-3, warmup_steps=50),
-    "paper": PolicyConfig(network="paper", iters=100_000, batch_size=256, warmup_steps=500),
-}
 
 
 def ddpm(cfg: PolicyConfig) -> DDPMScheduler:

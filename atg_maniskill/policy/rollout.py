@@ -16,28 +16,29 @@ import json
 import logging
 import os
 from collections import deque
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 from functools import partial
 from pathlib import Path
-from typing import Annotated, Literal
 
 import gymnasium as gym
 import numpy as np
 import torch
-import tyro
 from mani_skill.utils.visualization.misc import images_to_video, put_info_on_image
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
-import atg_maniskill  # noqa: F401  (registers the envs)
 from atg_maniskill.demos.expert import pose_to_matrix
+from atg_maniskill.envs.registration import load_envs
 from atg_maniskill.inputs import cap_workers
 from atg_maniskill.policy.checkpoint import WEIGHTS_FILE, load_checkpoint
+from atg_maniskill.policy.config import EvaluateConfig
 from atg_maniskill.policy.data import features_to_matrix, observation
 from atg_maniskill.process_pool import LocalPool
 from atg_maniskill.stats import wilson_interval
 
 logger = logging.getLogger(__name__)
+
+load_envs()  # here, so that the worker processes forked from this module's import have them
 
 EVAL_SEED_OFFSET = 2_000_000
 
@@ -49,33 +50,6 @@ def episode_seed(seed: int, index: int) -> int:
 
 HELD_OUT_MARGIN = 0.3
 """Held-out dynamics lie up to this fraction of a range's end beyond it (below the min or above the max)."""
-
-
-@dataclass
-class EvaluateConfig:
-    """Evaluate a trained policy in its task; writes eval.json into the checkpoint folder (or --out)."""
-
-    checkpoint: Annotated[Path, tyro.conf.Positional, tyro.conf.arg(metavar="CKPT_DIR")]
-    """Folder written by `atg train`."""
-    episodes: int = 50
-    seed: int = 0
-    """Evaluation seed set (episode i uses 2 000 000 + 10 000 * SEED + i)."""
-    obs_noise_m: float = 0.0
-    """Std (m) of Gaussian noise on the observed object positions (a pose estimator's error)."""
-    obs_noise_deg: float = 0.0
-    """Std (deg) of the random rotation applied to the observed object orientations."""
-    dynamics: Literal["nominal", "training", "held_out"] = "nominal"
-    """Object friction and mass: nominal, drawn from the spec's (training) ranges, or held out --
-    drawn from just outside them (up to HELD_OUT_MARGIN beyond either end), the simulation proxy
-    for a real robot's unknown dynamics."""
-    workers: int = 1
-    """Episodes run at once, each worker process with its own env (and its share of torch threads)."""
-    out: Path | None = None
-    """Result JSON path (default CKPT_DIR/eval-s<SEED>.json)."""
-    videos: int = 0
-    """Save the first K episodes as MP4s beside the report (<report name>-videos/episode_<i>_<success|failure>.mp4),
-    each frame labelled with the step and whether the task has succeeded."""
-    progress: bool = True
 
 
 def report_path(cfg: EvaluateConfig) -> Path:

@@ -4,13 +4,11 @@ logs and optional snapshots; the checkpoint (``checkpoint.py``) holds everything
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Annotated, Literal
 
 import numpy as np
 import torch
-import tyro
 from diffusers.optimization import get_cosine_schedule_with_warmup
 from diffusers.training_utils import EMAModel
 from tqdm import tqdm
@@ -19,46 +17,10 @@ from atg_maniskill.demos.dataset import read_dataset_info
 from atg_maniskill.envs.spec import spec_for_env
 from atg_maniskill.inputs import UsageError, output_folder
 from atg_maniskill.policy.checkpoint import CONFIG_FILE, save_checkpoint
+from atg_maniskill.policy.config import PRESETS, PolicyConfig, TrainConfig
 from atg_maniskill.policy.data import ACTION_DIM, Demos, gripper_levels, load_demos, windows
-from atg_maniskill.policy.model import PRESETS, DiffusionPolicy, PolicyConfig, ddpm
+from atg_maniskill.policy.model import DiffusionPolicy, ddpm
 from atg_maniskill.policy.training_state import TrainingRun, restore, training_tensors
-
-
-@dataclass
-class TrainConfig:
-    """Train a Diffusion Policy (DDPM, conditional 1-D U-Net) on a dataset folder."""
-
-    dataset: Annotated[Path, tyro.conf.Positional, tyro.conf.arg(metavar="DATASET_DIR")]
-    """Folder with trajectory.h5 + trajectory.json (source, expert or generated demos)."""
-    out: Path
-    """Checkpoint folder (policy.safetensors + config.json)."""
-    preset: Literal["smoke", "cpu", "paper"] = "cpu"
-    """Network size and schedule: smoke (seconds), cpu (minutes on 2 cores), paper (GPU)."""
-    demos: int | None = None
-    """Use only the first N episodes."""
-    seed: int = 0
-    iters: int | None = None
-    """Override the preset's iteration count."""
-    device: Literal["auto", "cpu", "cuda"] = "auto"
-    progress: bool = True
-    checkpoint_every: int = 500
-    """Save the training state (``train_state.*``: weights, optimizer, EMA, schedule, random
-    generators) every this many iterations, for --resume; 0: never."""
-    resume: bool = False
-    """Go on from OUT's training state (same dataset and settings); the result equals an
-    uninterrupted run's, bit for bit on the same device."""
-    log: bool = True
-    """Write TensorBoard event files (loss, learning rate) into OUT: ``tensorboard --logdir OUT``."""
-    tcp_in_object_frames: bool = False
-    """Add the tcp pose in each object's frame to the observation (every preset leaves it off)."""
-    snapshot_every: int = 0
-    """Also save the EMA policy every this many iterations as OUT/snapshots/<iteration>/, a
-    checkpoint `atg evaluate` takes (for learning curves); 0: never."""
-    eval_episodes: int = 0
-    """Evaluate each snapshot on this many episodes (`atg evaluate`, seed 0) and log its success to
-    TensorBoard (``eval/success_once``); the time it takes is not counted as training time."""
-    eval_workers: int = 1
-    """Worker processes of those evaluations."""
 
 
 def _device(name: str) -> torch.device:

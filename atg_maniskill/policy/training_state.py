@@ -87,7 +87,8 @@ class TrainingRun:
         )
         if not self.eval_episodes:
             return
-        from atg_maniskill.policy.rollout import EvaluateConfig, evaluate
+        from atg_maniskill.policy.config import EvaluateConfig
+        from atg_maniskill.policy.rollout import evaluate
 
         paused = time.perf_counter()
         report = evaluate(

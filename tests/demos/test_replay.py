@@ -13,7 +13,8 @@ from mani_skill.trajectory import replay_trajectory
 from atg_maniskill.cli import main as atg
 from atg_maniskill.demos.dataset import DATASET_FORMAT
 from atg_maniskill.demos.replay import CUT_PREFIX, ReplayMismatchError, check_replayed, replay
-from atg_maniskill.generate.runner import GenerateConfig, generate
+from atg_maniskill.generate.config import GenerateConfig
+from atg_maniskill.generate.runner import generate
 
 TASK = "mouse_placement"
 NUM = 20

@@ -13,7 +13,9 @@ import torch
 from mani_skill.utils.registration import REGISTERED_ENVS
 from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
-import atg_maniskill  # noqa: F401
+import atg_maniskill
+
+atg_maniskill.load_envs()  # ManiSkill's registry holds our envs once their modules are loaded
 
 ENV_IDS = sorted(
     e

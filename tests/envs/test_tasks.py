@@ -11,6 +11,9 @@ TASKS = task_names()
 def test_every_spec_names_a_registered_env():
     from mani_skill.utils.registration import REGISTERED_ENVS
 
+    import atg_maniskill
+
+    atg_maniskill.load_envs()
     assert len(TASKS) >= 4
     for task in TASKS:
         assert load_spec(task).env_id in REGISTERED_ENVS

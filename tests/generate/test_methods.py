@@ -9,9 +9,10 @@ from scipy.spatial.transform import Rotation
 
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.generate.attempt import Attempter
+from atg_maniskill.generate.config import GenerateConfig
 from atg_maniskill.generate.executors import POS_CLIP, ROT_CLIP, ClippedDeltaExecutor, clipped_command
 from atg_maniskill.generate.methods import METHODS, method_options, mixed
-from atg_maniskill.generate.runner import GenerateConfig, generate
+from atg_maniskill.generate.runner import generate
 from atg_maniskill.generate.segments import contiguous_skill, draw_ends
 from atg_maniskill.generate.skills import SourceDemo, load_library
 from atg_maniskill.generate.transition import interpolate_transition

@@ -14,7 +14,8 @@ import h5py
 import numpy as np
 import pytest
 
-from atg_maniskill.generate.runner import GenerateConfig, generate
+from atg_maniskill.generate.config import GenerateConfig
+from atg_maniskill.generate.runner import generate
 
 TASK = "button_pressing"
 NUM = 4

@@ -7,13 +7,9 @@ import pytest
 
 from atg_maniskill.agents import kinematics as kin
 from atg_maniskill.cli import main as atg
-from atg_maniskill.generate.selection import EPS, TABLE3_RATIOS
-from atg_maniskill.generate.selection_report import (
-    SelectionReportConfig,
-    SelectionReportError,
-    load_selections,
-    run_selection_report,
-)
+from atg_maniskill.generate.config import TABLE3_RATIOS, SelectionReportConfig
+from atg_maniskill.generate.selection import EPS
+from atg_maniskill.generate.selection_report import SelectionReportError, load_selections, run_selection_report
 
 # Cup attempt 3 of the issue, in round numbers: A needs a large tool rotation from a good posture, B a
 # small one from a worse posture.

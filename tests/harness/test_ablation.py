@@ -7,8 +7,9 @@ import pandas as pd
 import pytest
 
 from atg_maniskill.generate.methods import METHODS
-from atg_maniskill.harness.ablation import AblationConfig, ablation_jobs
-from atg_maniskill.harness.table1 import Table1Config, table1_jobs
+from atg_maniskill.harness.ablation import ablation_jobs
+from atg_maniskill.harness.config import AblationConfig, Table1Config
+from atg_maniskill.harness.table1 import table1_jobs
 
 
 def test_the_diagonal_cells_are_the_two_methods_and_share_table1s_jobs():

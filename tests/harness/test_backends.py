@@ -8,7 +8,9 @@ import h5py
 import numpy as np
 import pytest
 
-from atg_maniskill.harness.jobs import HarnessConfig, Job, JobError, cached_result, generation_job, run_jobs
+from atg_maniskill.harness.config import HarnessConfig
+from atg_maniskill.harness.jobs import Job, JobError, cached_result, generation_job
+from atg_maniskill.harness.launch import run_jobs
 
 TASK = "button_pressing"
 
@@ -65,12 +67,12 @@ def test_local_jobs_get_their_share_of_torch_threads(parallel, tmp_path, monkeyp
     import os
     import sys
 
-    import atg_maniskill.harness.jobs as jobs
+    import atg_maniskill.harness.launch as launch
 
     script = "import os, torch; print('threads', os.environ['OMP_NUM_THREADS'], torch.get_num_threads())"
-    monkeypatch.setattr(jobs, "_job_command", lambda cache, workers, job: [sys.executable, "-c", script])
+    monkeypatch.setattr(launch, "_job_command", lambda cache, workers, job: [sys.executable, "-c", script])
     log = tmp_path / "job.log"
-    proc = jobs.LocalLauncher(parallel).start(Job("train", {}, ()), tmp_path, 1, log)
+    proc = launch.LocalLauncher(parallel).start(Job("train", {}, ()), tmp_path, 1, log)
     assert proc.wait() == 0
     share = max(1, os.cpu_count() // parallel)
     assert log.read_text().split()[-3:] == ["threads", str(share), str(share)]

@@ -2,7 +2,8 @@
 
 import pandas as pd
 
-from atg_maniskill.harness.fig5 import Fig5Config, fig5_jobs, plot_fig5
+from atg_maniskill.harness.config import Fig5Config
+from atg_maniskill.harness.fig5 import fig5_jobs, plot_fig5
 
 
 def test_every_size_trains_on_a_prefix_of_one_dataset_per_source():

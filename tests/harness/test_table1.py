@@ -7,8 +7,9 @@ import pandas as pd
 import pytest
 
 from atg_maniskill.harness import jobs
+from atg_maniskill.harness.config import PRESETS, Table1Config
 from atg_maniskill.harness.jobs import Job
-from atg_maniskill.harness.table1 import Table1Config, table1_jobs
+from atg_maniskill.harness.table1 import table1_jobs
 
 
 def test_job_keys_follow_their_inputs_and_everything_upstream():
@@ -81,7 +82,7 @@ def test_an_unknown_task_is_one_clear_error(tmp_path):
 def test_the_learning_bench_trains_the_policy_table1_evaluates():
     """bench/learning.py trains through train_job; at the preset's iterations its job is Table I's seed-0 training."""
     gen = jobs.generation_job("cup_hanging", "weighted", 100)
-    table1_training = jobs.policy_jobs(gen, jobs.PRESETS["cpu"], [0], 20)[0].needs[0]
+    table1_training = jobs.policy_jobs(gen, PRESETS["cpu"], [0], 20)[0].needs[0]
     assert jobs.train_job(gen, "cpu", 100, seed=0) == table1_training
     assert "iters" not in table1_training.params
     assert jobs.train_job(gen, "cpu", 100, seed=0, iters=50).key != table1_training.key

@@ -3,8 +3,9 @@
 import numpy as np
 
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.harness.table1 import Table1Config, table1_jobs
-from atg_maniskill.harness.table2 import Table2Config, table2_jobs
+from atg_maniskill.harness.config import Table1Config, Table2Config
+from atg_maniskill.harness.table1 import table1_jobs
+from atg_maniskill.harness.table2 import table2_jobs
 from atg_maniskill.policy.rollout import HELD_OUT_MARGIN, held_out_dynamics
 
 

@@ -6,9 +6,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from atg_maniskill.generate.selection import TABLE3_RATIOS
+from atg_maniskill.generate.config import TABLE3_RATIOS
+from atg_maniskill.harness.config import Table3Config
 from atg_maniskill.harness.jobs import cached_result
-from atg_maniskill.harness.table3 import Table3Config, plot_table3, run_table3, table3_frame, table3_jobs
+from atg_maniskill.harness.table3 import plot_table3, run_table3, table3_frame, table3_jobs
 
 
 def test_table3_averages_each_ratio_over_short_long_and_all_tasks(tmp_path):

@@ -3,8 +3,9 @@
 import pytest
 
 from atg_maniskill.demos.collect import collect_retargeted
-from atg_maniskill.policy.rollout import EvaluateConfig, evaluate
-from atg_maniskill.policy.train import TrainConfig, train
+from atg_maniskill.policy.config import EvaluateConfig, TrainConfig
+from atg_maniskill.policy.rollout import evaluate
+from atg_maniskill.policy.train import train
 
 DEMOS = 50
 EPISODES = 20

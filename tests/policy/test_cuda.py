@@ -6,8 +6,9 @@ import pytest
 import torch
 
 from atg_maniskill.policy.checkpoint import load_checkpoint
+from atg_maniskill.policy.config import TrainConfig
 from atg_maniskill.policy.data import ACTION_DIM
-from atg_maniskill.policy.train import TrainConfig, train
+from atg_maniskill.policy.train import train
 
 pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA; CPU-only machine")
 

@@ -7,8 +7,9 @@ import sys
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from atg_maniskill.policy.config import OpenLoopConfig
 from atg_maniskill.policy.data import pose_features
-from atg_maniskill.policy.diagnose import OpenLoopConfig, chunk_errors, open_loop_error
+from atg_maniskill.policy.diagnose import chunk_errors, open_loop_error
 
 
 def _action(position, rotvec_deg, gripper):

@@ -11,10 +11,11 @@ from scipy.spatial.transform import Rotation
 
 from atg_maniskill.demos.dataset import DatasetError
 from atg_maniskill.policy.checkpoint import CheckpointError, load_checkpoint
+from atg_maniskill.policy.config import PRESETS, TrainConfig
 from atg_maniskill.policy.data import ACTION_DIM, PolicyDataError, features_to_matrix, pose_features
-from atg_maniskill.policy.model import PRESETS, DiffusionPolicy
+from atg_maniskill.policy.model import DiffusionPolicy
 from atg_maniskill.policy.network import NETWORK_PRESETS, build_network
-from atg_maniskill.policy.train import TrainConfig, train
+from atg_maniskill.policy.train import train
 
 
 @pytest.mark.parametrize("network", sorted(NETWORK_PRESETS))
@@ -126,8 +127,8 @@ def test_bad_inputs_are_clear_errors(source, smoke_checkpoint, tmp_path):
 
 @pytest.mark.slow
 def test_on_one_demo_the_loss_falls_tenfold_in_a_few_hundred_iterations(source):
+    from atg_maniskill.policy.config import PolicyConfig
     from atg_maniskill.policy.data import load_demos
-    from atg_maniskill.policy.model import PolicyConfig
     from atg_maniskill.policy.train import fit
 
     demos = load_demos(source["button_pressing"], ["button"], limit=1)
@@ -146,7 +147,8 @@ def test_the_tcp_in_an_objects_frame_is_the_hand_computed_pose():
 
 
 def test_a_policy_with_object_frame_features_trains_and_acts(source, tmp_path):
-    from atg_maniskill.policy.rollout import EvaluateConfig, evaluate
+    from atg_maniskill.policy.config import EvaluateConfig
+    from atg_maniskill.policy.rollout import evaluate
 
     summary = train(
         TrainConfig(

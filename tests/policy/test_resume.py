@@ -11,7 +11,8 @@ import pytest
 from safetensors.torch import load_file
 
 from atg_maniskill.policy.checkpoint import CheckpointError, load_checkpoint
-from atg_maniskill.policy.train import TrainConfig, train
+from atg_maniskill.policy.config import TrainConfig
+from atg_maniskill.policy.train import train
 
 ITERS, EVERY = 120, 20
 

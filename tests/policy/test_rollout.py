@@ -6,7 +6,8 @@ import sys
 
 import pytest
 
-from atg_maniskill.policy.rollout import EVAL_SEED_OFFSET, EvaluateConfig, episode_log_header, evaluate
+from atg_maniskill.policy.config import EvaluateConfig
+from atg_maniskill.policy.rollout import EVAL_SEED_OFFSET, episode_log_header, evaluate
 from atg_maniskill.process_pool import LocalPool
 
 

@@ -1,0 +1,111 @@
+"""The typed settings of generation, with no heavy imports: ``atg generate --help`` and
+``atg selection-report --help`` read them without loading the simulator, and every module that names
+a strategy, a method or a reading of eq. 1 takes its type from here."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Literal, get_args
+
+import tyro
+
+Strategy = Literal["weighted", "random", "nearest_object", "nearest_robot"]
+"""Skill selection: eq. 1-5 (``selection.py``), or one of MimicGen's three."""
+STRATEGIES: tuple[Strategy, ...] = get_args(Strategy)
+Method = Literal["autotrialgen", "mimicgen"]
+"""The named bundles of settings (``methods.METHODS``, keyed by these names)."""
+METHOD_NAMES: tuple[Method, ...] = get_args(Method)
+ManipPenalty = Literal["printed", "normalized"]
+"""The two readings of eq. 1 (``selection.py``'s docstring)."""
+MANIP_PENALTIES: tuple[ManipPenalty, ...] = get_args(ManipPenalty)
+DEFAULT_MANIP_PENALTY: ManipPenalty = "normalized"
+"""The reading the measurements support (docs/generation.md, "The default"): on cup hanging the
+printed reading's 1:1 generates 80 % against the normalized reading's 95 % (p = 0.002)."""
+Segments = Literal["object_centric", "contiguous"]
+Transition = Literal["ruckig", "interpolate"]
+ExecutorName = Literal["ik", "clipped_delta"]
+"""The keys of ``executors.EXECUTORS``."""
+TABLE3_RATIOS = ((0, 1), (1, 5), (1, 2), (1, 1), (2, 1), (5, 1), (1, 0))
+"""lambda_1 (manipulability) : lambda_2 (pose proximity), the paper's seven (Table III)."""
+
+
+@dataclass
+class GenerateConfig:
+    """Generate demonstrations by trial and error from a task's skill library (paper IV-C)."""
+
+    task: Annotated[str, tyro.conf.Positional, tyro.conf.arg(metavar="TASK")]
+    """Task name (a file stem in tasks/)."""
+    num: int = 500
+    """Successful demonstrations to keep."""
+    method: Method = "autotrialgen"
+    """Named bundle of generation settings (generate/methods.py, docs/generation.md): ours, or MimicGen's
+    as its code does it. The settings below, when given, replace the method's."""
+    strategy: Strategy | None = None
+    """Skill selection: weighted manipulability (eq. 1-5), or MimicGen's random / nearest-neighbour
+    (default: the method's, weighted / random)."""
+    select_per_subtask: bool | None = None
+    """Select for every subtask (autotrialgen), or once per episode for all subtasks (mimicgen)."""
+    segments: Segments | None = None
+    """object_centric: the library's skills (autotrialgen); contiguous: whole source demos cut at the
+    subtask ends, approach included (mimicgen)."""
+    term_offset: tuple[int, int] | None = None
+    """Contiguous segments: range (steps, inclusive) of the random delay of each non-final subtask end
+    (autotrialgen 0 0, mimicgen 10 20)."""
+    transition: Transition | None = None
+    """ruckig: jerk-limited line timed from the joint limits (autotrialgen); interpolate: a fixed step
+    count from the last target pose (mimicgen)."""
+    interpolation_steps: int | None = None
+    """interpolate: interpolated poses per transition (mimicgen: 5)."""
+    fixed_steps: int | None = None
+    """interpolate: steps held at the segment's first pose after them (mimicgen: 0)."""
+    executor: ExecutorName | None = None
+    """ik: our IK, a branch change fails the attempt (autotrialgen); clipped_delta: deltas from the
+    measured pose clipped to 0.05 m / 0.5 rad per step (mimicgen)."""
+    checks: bool | None = None
+    """Check each subtask's discriminator and stop when it fails (autotrialgen), or judge only the task (mimicgen)."""
+    seed: int = 0
+    """Attempt i resets the scene with seed SEED + i."""
+    workers: int = 1
+    """Parallel workers (processes, or Ray tasks in flight)."""
+    lambda_manip: float = 1.0
+    """lambda_1 of eq. 4 (manipulability penalty)."""
+    lambda_prox: float = 1.0
+    """lambda_2 of eq. 4 (pose-proximity penalty)."""
+    alpha: float = 1.0
+    """Weight of the translation distance in the proximity penalty."""
+    beta: float = 1.0
+    """Weight of the rotation distance in the proximity penalty."""
+    manip_penalty: ManipPenalty = DEFAULT_MANIP_PENALTY
+    """Reading of eq. 1: printed = 1 / ((w + eps) P_max), as the paper prints it (7.8 and up); normalized =
+    1 - w / P_max, in [0, 1] like the proximity terms, the default (docs/generation.md says why)."""
+    max_attempts: int | None = None
+    """Stop after this many attempts even if short of NUM (default: 10 x NUM + 20)."""
+    action_noise: float | None = None
+    """Std of Gaussian noise on every segment step's command in MimicGen's normalized units (x 0.05 m,
+    x 0.5 rad per axis), never in transitions (autotrialgen 0, mimicgen 0.05)."""
+    speed_scale: float | None = None
+    """ruckig transitions: fraction of the UR10's joint speed (and its square/cube of acceleration/jerk)
+    (default 0.5)."""
+    dynamics: bool = True
+    """Randomize object friction and mass per attempt within the spec's ranges."""
+    videos: int = 0
+    """Render the first K successes to MP4 (videos/ in the output folder)."""
+    ray_address: str | None = None
+    """Send the attempts to the Ray cluster at this address instead of local processes."""
+    skills: Path | None = None
+    """Skill library folder (default runs/<task>/skills)."""
+    out: Path | None = None
+    """Output folder (default runs/<task>/<strategy> for autotrialgen, runs/<task>/<method> otherwise)."""
+    progress: bool = True
+    """Show a progress bar."""
+
+
+@dataclass
+class SelectionReportConfig:
+    """Recompute a run's skill choices offline at every Table III ratio, under both readings of eq. 1."""
+
+    run: Annotated[Path, tyro.conf.Positional, tyro.conf.arg(metavar="RUN_DIR")]
+    """A generation run folder (``atg generate --strategy weighted``)."""
+    out: Path | None = None
+    """Where selection_report.csv / .md / .png go (default: RUN_DIR)."""

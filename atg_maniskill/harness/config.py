@@ -1,0 +1,138 @@
+"""The typed settings of the harness, with no heavy imports: its scale presets, the settings every
+table shares (``HarnessConfig``), and each table's and figure's own config, whose ``--help`` is read
+without loading pandas, torch or the simulator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from atg_maniskill.envs.spec import SpecError, task_names
+from atg_maniskill.generate.config import DEFAULT_MANIP_PENALTY, TABLE3_RATIOS, ManipPenalty
+from atg_maniskill.policy.config import PolicyPreset
+
+HarnessPresetName = Literal["smoke", "cpu", "paper"]
+"""The keys of ``PRESETS``."""
+
+
+@dataclass(frozen=True)
+class HarnessPreset:
+    demos: int
+    """Generated demos per task and method."""
+    policy: PolicyPreset
+    """Policy preset (see docs/policy.md)."""
+    seeds: tuple[int, ...]
+    episodes: int
+
+
+PRESETS: dict[HarnessPresetName, HarnessPreset] = {
+    "smoke": HarnessPreset(demos=10, policy="smoke", seeds=(0,), episodes=4),
+    "cpu": HarnessPreset(demos=100, policy="cpu", seeds=(0, 1, 2), episodes=20),
+    "paper": HarnessPreset(demos=500, policy="paper", seeds=(0, 1, 2), episodes=50),
+}
+
+
+@dataclass
+class HarnessConfig:
+    """The settings every table and figure shares; each adds its own fields."""
+
+    preset: HarnessPresetName = "smoke"
+    """smoke: minutes (CI); cpu: one 2-core machine, hours to days (docs/reproducing.md); paper: the
+    paper's scale (GPU / cluster)."""
+    tasks: list[str] = field(default_factory=task_names)
+    """Task variants to run (default: all eight)."""
+    seeds: list[int] | None = None
+    """Policy seeds (default: the preset's)."""
+    episodes: int | None = None
+    """Evaluation episodes per seed (default: the preset's)."""
+    workers: int = 2
+    """Worker processes inside each generation and each evaluation job."""
+    parallel: int = 1
+    """Jobs run at once, each in its own process (or Ray task)."""
+    ray_address: str | None = None
+    """Run the jobs as Ray tasks on the cluster at this address; every node must see the cache folder."""
+    cache: Path = Path("results/cache")
+    """Job cache (content-hashed; safe to keep between runs)."""
+    out: Path = Path("results")
+    """Where the tables (csv, md) and plots go."""
+
+    def settings(self) -> tuple[HarnessPreset, list[int], int]:
+        """The preset, the policy seeds and the episodes per seed (this config's own, else the preset's)."""
+        check_tasks(self.tasks)
+        preset = PRESETS[self.preset]
+        return preset, list(self.seeds or preset.seeds), self.episodes or preset.episodes
+
+
+def check_tasks(tasks: list[str]) -> None:
+    unknown = sorted(set(tasks) - set(task_names()))
+    if unknown:
+        raise SpecError(f"unknown task(s) {', '.join(unknown)}; known tasks: {', '.join(task_names())}")
+
+
+@dataclass
+class Table1Config(HarnessConfig):
+    """Reproduce Table I: train and evaluate policies on datasets of the mimicgen and autotrialgen methods."""
+
+
+TABLE2_TASKS = [
+    "button_pressing",
+    "mouse_placement",
+    "cup_hanging",
+    "beverage_placement",
+    "storage_box_t0",
+    "tea_pouring",
+]
+
+
+@dataclass
+class Table2Config(HarnessConfig):
+    """Table II, simulation proxy: Table I's policies in a held-out twin (dynamics, pose noise)."""
+
+    tasks: list[str] = field(default_factory=lambda: list(TABLE2_TASKS))
+    """Task variants to run (default: the six of the paper's Table II)."""
+    obs_noise_m: float = 0.005
+    """Std of the noise on observed object positions (m), like a pose estimator's."""
+    obs_noise_deg: float = 2.0
+    """Std of the noise on observed object rotations (deg)."""
+
+
+@dataclass
+class Table3Config(HarnessConfig):
+    """Reproduce Table III: weighted selection at seven lambda_1 : lambda_2 ratios."""
+
+    manip_penalty: ManipPenalty = DEFAULT_MANIP_PENALTY
+    """Reading of eq. 1 at every ratio (docs/generation.md). 0:1 and 1:0 choose alike in both readings and
+    share their jobs."""
+    attempts: int | None = None
+    """Generation side only: every cell runs exactly this many attempts (seed 0), and no policy is trained."""
+    ratios: list[str] | None = None
+    """Ratios to run, as l1:l2 (default: the paper's seven)."""
+
+    def ratio_pairs(self) -> list[tuple[int, int]]:
+        known = {f"{a}:{b}": (a, b) for a, b in TABLE3_RATIOS}
+        unknown = sorted(set(self.ratios or []) - set(known))
+        if unknown:
+            raise ValueError(f"unknown ratio(s) {', '.join(unknown)}; Table III's are {', '.join(known)}")
+        return [known[r] for r in self.ratios] if self.ratios else list(TABLE3_RATIOS)
+
+
+FIG5_TASKS = ["button_pressing", "cup_hanging", "tea_pouring"]
+
+
+@dataclass
+class Fig5Config(HarnessConfig):
+    """Fig. 5: success vs data scale, and generated vs expert data of equal size."""
+
+    tasks: list[str] = field(default_factory=lambda: list(FIG5_TASKS))
+    """Task variants to run (default: the paper's three)."""
+    sizes: list[int] | None = None
+    """Dataset sizes (default: the preset's: smoke 5, 10; cpu 50, 100; paper 50, 100, 500, 1000)."""
+
+
+@dataclass
+class AblationConfig(HarnessConfig):
+    """Selection {random, weighted} x pipeline {MimicGen's, ours} on every task."""
+
+    attempts: int | None = None
+    """Generation side only: every cell runs exactly this many attempts (seed 0), and no policy is trained."""

@@ -1,0 +1,137 @@
+"""Running harness jobs in dependency order: in this process, in parallel local processes, or as
+Ray tasks on a cluster (through ``process_pool.connect_ray``, the project's one Ray helper). Each
+job runs in its own process as ``python -m atg_maniskill.harness.launch CACHE WORKERS JOB_JSON``, so a
+simulator crash is one failed job."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from atg_maniskill.harness.config import HarnessConfig
+from atg_maniskill.harness.jobs import Job, JobError, cached_result, run_job
+from atg_maniskill.process_pool import connect_ray
+
+
+def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str) -> None:
+    """Run every job not cached yet, each after the jobs it needs, ``cfg.parallel`` at a time (each in
+    its own process when more than one, or as a Ray task with ``cfg.ray_address``), with a jobs-done bar."""
+    cache, workers = Path(cfg.cache), cfg.workers
+    order, seen = [], set()
+
+    def visit(job: Job) -> None:
+        for need in job.needs:
+            visit(need)
+        if job.key not in seen:
+            seen.add(job.key)
+            order.append(job)
+
+    for job in jobs:
+        visit(job)
+    todo = [j for j in order if cached_result(j, cache) is None]
+    with tqdm(total=len(order), initial=len(order) - len(todo), desc=desc, unit="job") as bar:
+        if cfg.parallel <= 1 and cfg.ray_address is None:
+            for job in todo:
+                bar.set_postfix_str(f"{job.kind} {job.params.get('task', '')}".strip())
+                run_job(job, cache, workers)
+                bar.update()
+            return
+        parallel = max(cfg.parallel, 1)
+        launcher = RayLauncher(cfg.ray_address) if cfg.ray_address else LocalLauncher(parallel)
+        _run_launched(todo, cache, workers, parallel, launcher, bar)
+
+
+def _job_command(cache: Path, workers: int, job: Job) -> list[str]:
+    """This interpreter running one job: ``python -m atg_maniskill.harness.launch CACHE WORKERS JOB_JSON``."""
+    return [sys.executable, "-m", "atg_maniskill.harness.launch", str(cache), str(workers), json.dumps(job.to_dict())]
+
+
+class LocalLauncher:
+    """Each job in its own local process, its torch threads capped at this machine's share per job.
+
+    Uncapped, every job's torch takes all cores and its OpenMP threads spin waiting for each other:
+    two button evaluations at once took 288 s here against 9 s with one thread each."""
+
+    def __init__(self, parallel: int):
+        self._env = dict(os.environ, OMP_NUM_THREADS=str(max(1, (os.cpu_count() or 1) // parallel)))
+
+    def start(self, job: Job, cache: Path, workers: int, log: Path) -> subprocess.Popen:
+        with log.open("w") as f:
+            return subprocess.Popen(
+                _job_command(cache, workers, job), stdout=f, stderr=subprocess.STDOUT, env=self._env
+            )
+
+    def exit_code(self, proc: subprocess.Popen) -> int | None:
+        return proc.poll()
+
+    def stop(self, proc: subprocess.Popen) -> None:
+        proc.kill()
+
+
+def _job_process_on_node(cache: Path, workers: int, job: Job, log: Path) -> int:
+    """Runs in a Ray worker: the job in its own process there (a simulator crash stays a failed job)."""
+    with log.open("w") as f:
+        return subprocess.run(_job_command(cache, workers, job), stdout=f, stderr=subprocess.STDOUT).returncode
+
+
+class RayLauncher:
+    """Each job as a Ray task on the cluster at ``address``: a generation or evaluation job reserves
+    its workers' CPUs."""
+
+    def __init__(self, address: str):
+        self._ray = connect_ray(address)
+        self._remote = self._ray.remote(max_retries=0)(_job_process_on_node)
+
+    def start(self, job: Job, cache: Path, workers: int, log: Path):
+        cpus = workers if job.kind in ("generate", "evaluate") else 1
+        return self._remote.options(num_cpus=cpus).remote(Path(cache).resolve(), workers, job, log.resolve())
+
+    def exit_code(self, ref) -> int | None:
+        ready, _ = self._ray.wait([ref], timeout=0)
+        return self._ray.get(ref) if ready else None
+
+    def stop(self, ref) -> None:
+        self._ray.cancel(ref, force=True)
+
+
+def _run_launched(todo: list[Job], cache: Path, workers: int, parallel: int, launcher, bar: tqdm) -> None:
+    running: dict[str, tuple[Job, Any, Path]] = {}
+    pending = list(todo)
+    try:
+        while pending or running:
+            for job in [j for j in pending if all(cached_result(n, cache) is not None for n in j.needs)]:
+                if len(running) >= parallel:
+                    break
+                pending.remove(job)
+                log = job.folder(cache).with_suffix(".log")  # the job's own output, beside its folder
+                log.parent.mkdir(parents=True, exist_ok=True)
+                running[job.key] = (job, launcher.start(job, cache, workers, log), log)
+            if not running:
+                raise JobError("jobs left whose inputs can never be ready: " + ", ".join(j.kind for j in pending))
+            time.sleep(0.2)
+            for key, (job, handle, log) in list(running.items()):
+                code = launcher.exit_code(handle)
+                if code is None:
+                    continue
+                del running[key]
+                if code != 0 or cached_result(job, cache) is None:
+                    lines = log.read_text().strip().splitlines() if log.is_file() else []
+                    raise JobError(
+                        f"{job.kind} job {job.key} failed (exit {code}; log {log}): "
+                        f"{lines[-1] if lines else 'no output'}"
+                    )
+                bar.update()
+    finally:
+        for _, handle, _ in running.values():
+            launcher.stop(handle)
+
+
+if __name__ == "__main__":  # one job in its own process: python -m atg_maniskill.harness.launch CACHE WORKERS JOB_JSON
+    run_job(Job.from_dict(json.loads(sys.argv[3])), Path(sys.argv[1]), int(sys.argv[2]))
