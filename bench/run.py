@@ -30,10 +30,10 @@ def control_steps_per_s(env_id: str, control_mode: str, steps: int = 300) -> flo
     if control_mode == "pd_joint_pos":
         action = np.r_[REST_QPOS, 1.0]
     else:
-        from scipy.spatial.transform import Rotation
+        from atg_maniskill.geometry import matrix_to_ee_pose_action
 
         T = kin.fk(REST_QPOS)
-        action = np.r_[T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_euler("XYZ"), 1.0]
+        action = np.r_[matrix_to_ee_pose_action(T), 1.0]
     action = action.astype(np.float32)
     env.step(action)
     start = time.perf_counter()

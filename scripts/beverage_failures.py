@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from atg_maniskill.demos.expert import pose_to_matrix
 from atg_maniskill.envs.objects import meta
+from atg_maniskill.geometry import pose_to_matrix
 from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
 from atg_maniskill.policy.config import EvaluateConfig
 from atg_maniskill.policy.rollout import Rollout, episode_seed

@@ -17,8 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from atg_maniskill.demos.expert import pose_to_matrix, subtask_ends
+from atg_maniskill.demos.expert import subtask_ends
 from atg_maniskill.envs.spec import TaskSpec
+from atg_maniskill.geometry import pose_to_matrix
 
 MAX_FLICKER = 2
 """Steps a fired discriminator may drop out for (contact jitter) before validation calls it a lapse."""
@@ -78,7 +79,7 @@ def build_library(
             start, end = seg.starts[k], seg.ends[k]
             # object pose observed when the skill starts (state before action `start`)
             T_W_O = pose_to_matrix(ep["object_poses"][sub.object][start])
-            T_W_E = np.stack([pose_to_matrix(p) for p in ep["tcp_cmd"][start : end + 1]])
+            T_W_E = pose_to_matrix(ep["tcp_cmd"][start : end + 1])
             T_O_E = np.linalg.inv(T_W_O) @ T_W_E
             key = f"demo{i}_sub{k}"
             arrays[f"{key}_T_O_E"] = T_O_E
@@ -108,12 +109,12 @@ def build_source_demos(spec: TaskSpec, demos_arrays: list[dict], segmentations: 
     index), and ``demo<i>_object_<name>`` (T+1, 4, 4) for every reference object."""
     arrays = {}
     for i, (ep, seg) in enumerate(zip(demos_arrays, segmentations)):
-        arrays[f"demo{i}_tcp_cmd"] = np.stack([pose_to_matrix(p) for p in ep["tcp_cmd"]])
+        arrays[f"demo{i}_tcp_cmd"] = pose_to_matrix(ep["tcp_cmd"])
         arrays[f"demo{i}_tcp_pose0"] = pose_to_matrix(ep["tcp_pose"][0])
         arrays[f"demo{i}_gripper"] = np.asarray(ep["gripper_cmd"], dtype=np.float64)
         arrays[f"demo{i}_ends"] = np.asarray(seg.ends, dtype=np.int64)
         for name in dict.fromkeys(sub.object for sub in spec.subtasks):
-            arrays[f"demo{i}_object_{name}"] = np.stack([pose_to_matrix(p) for p in ep["object_poses"][name]])
+            arrays[f"demo{i}_object_{name}"] = pose_to_matrix(ep["object_poses"][name])
     return arrays
 
 

@@ -13,13 +13,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import sapien
-import torch
 from scipy.spatial.transform import Rotation, Slerp
 
 from atg_maniskill.agents import kinematics as kin
 from atg_maniskill.demos.sim_state import StateReader, joint_positions, root_pose
-from atg_maniskill.envs.spec import TaskSpec, Waypoint
+from atg_maniskill.envs.spec import TaskSpec
+from atg_maniskill.geometry import matrix_to_pose_float32, pose_to_matrix, xyz_rpy_to_matrix
 
 MAX_JOINT_STEP = 0.3
 """Largest joint change (rad) allowed in one 50 ms control step; more means an IK branch flip."""
@@ -31,28 +30,6 @@ class ExecutionFailure(RuntimeError):
     def __init__(self, reason: str, detail: str = ""):
         super().__init__(f"{reason}: {detail}" if detail else reason)
         self.reason = reason
-
-
-def pose_to_matrix(raw: torch.Tensor | np.ndarray) -> np.ndarray:
-    """(7,) p + wxyz -> (4, 4)."""
-    raw = np.asarray(raw, dtype=np.float64)
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat(raw[3:7], scalar_first=True).as_matrix()
-    T[:3, 3] = raw[:3]
-    return T
-
-
-def matrix_to_pose(T: np.ndarray) -> np.ndarray:
-    """(4, 4) -> (7,) p + wxyz (SAPIEN's conversion, float32 precision: it runs every control step)."""
-    pose = sapien.Pose(np.asarray(T, dtype=np.float32))
-    return np.r_[pose.p, pose.q].astype(np.float64)
-
-
-def waypoint_matrix(wp: Waypoint) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_euler("xyz", wp.rpy, degrees=True).as_matrix()
-    T[:3, 3] = wp.xyz
-    return T
 
 
 def min_jerk(s: np.ndarray) -> np.ndarray:
@@ -133,7 +110,7 @@ class TcpDriver:
         action = np.r_[q, gripper].astype(np.float32)
         _, _, terminated, truncated, info = self.env.step(action)
         self.rec.actions.append(action)
-        self.rec.tcp_cmd.append(matrix_to_pose(T_world_cmd))
+        self.rec.tcp_cmd.append(matrix_to_pose_float32(T_world_cmd))
         self.rec.gripper_cmd.append(gripper)
         self.rec.flags.append(np.array([bool(info[k][0]) for k in self.flag_keys]))
         self.rec.success.append(bool(info["success"][0]))
@@ -213,7 +190,7 @@ def run_expert(
                 goal = driver.T_cmd.copy()
                 goal[:3, 3] += wp.xyz
             else:
-                goal = T_world_ref @ waypoint_matrix(wp) @ T_carried_tcp
+                goal = T_world_ref @ xyz_rpy_to_matrix(wp.xyz, wp.rpy) @ T_carried_tcp
             speed = 1.0
             if style is not None:
                 if i == 0 and not wp.relative:

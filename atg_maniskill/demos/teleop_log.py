@@ -26,9 +26,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from atg_maniskill.demos.dataset import Episode, reset_for_recording, write_dataset
-from atg_maniskill.demos.expert import ExecutionFailure, TcpDriver, pose_to_matrix
+from atg_maniskill.demos.expert import ExecutionFailure, TcpDriver
 from atg_maniskill.envs.spec import TaskSpec
 from atg_maniskill.envs.table_top import ROBOT_MOUNT
+from atg_maniskill.geometry import matrix_to_pose, pose_to_matrix
 from atg_maniskill.inputs import InputError, read_npz
 
 POSE_COLUMNS = ("x", "y", "z", "qw", "qx", "qy", "qz")
@@ -233,7 +234,7 @@ def log_from_dataset(arrays: dict, object_names: list[str], control_freq: float)
 
     def to_base(raw: np.ndarray) -> np.ndarray:
         T = T_base_world @ pose_to_matrix(raw)
-        return np.r_[T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat(scalar_first=True)]
+        return matrix_to_pose(T)
 
     cmd = arrays["tcp_cmd"]
     tcp = np.stack([to_base(p) for p in np.concatenate([arrays["tcp_pose"][:1], cmd])])

@@ -32,9 +32,10 @@ from atg_maniskill.envs.spec import TaskSpec
 from atg_maniskill.generate.config import ExecutorName, Segments, Strategy, Transition
 from atg_maniskill.generate.executors import EXECUTORS, Executor
 from atg_maniskill.generate.segments import contiguous_skill, draw_ends
-from atg_maniskill.generate.selection import Weights, adapt, rotation_angle, select
+from atg_maniskill.generate.selection import Weights, adapt, select
 from atg_maniskill.generate.skills import LibraryError, SkillLibrary
 from atg_maniskill.generate.transition import interpolate_transition, plan_transition
+from atg_maniskill.geometry import rotation_angle
 
 load_envs()  # here, so that the worker processes forked from this module's import have them
 

@@ -28,6 +28,7 @@ import numpy as np
 from atg_maniskill.agents import kinematics as kin
 from atg_maniskill.generate.config import DEFAULT_MANIP_PENALTY, MANIP_PENALTIES, STRATEGIES, ManipPenalty
 from atg_maniskill.generate.skills import Skill
+from atg_maniskill.geometry import rotation_angle
 
 EPS = 1e-3
 """epsilon of eq. 1: bounds the penalty at a singularity."""
@@ -57,11 +58,6 @@ class Candidate:
     T_W_start: np.ndarray  # (4, 4) adapted initiation pose in the world
     q_start: np.ndarray | None = None  # (6,) nearest IK solution; None: unreachable (weighted only)
     penalty: dict[str, float] | None = None
-
-
-def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
-    """Angle (rad) of R_a^T R_b, as in eq. 3."""
-    return float(np.arccos(np.clip((np.trace(R_a.T @ R_b) - 1) / 2, -1.0, 1.0)))
 
 
 def manipulability_penalty(w: float | np.ndarray, reading: ManipPenalty) -> float | np.ndarray:

@@ -17,10 +17,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from scipy.spatial.transform import Rotation
 
 from atg_maniskill.demos.dataset import read_dataset
-from atg_maniskill.demos.expert import pose_to_matrix
+from atg_maniskill.geometry import pose_features, relative_features
 from atg_maniskill.inputs import InputError
 
 ACTION_DIM = 10
@@ -30,44 +29,13 @@ class PolicyDataError(InputError):
     """A dataset or checkpoint the policy cannot use."""
 
 
-def pose_features(pose: np.ndarray) -> np.ndarray:
-    """(..., 7) p + wxyz -> (..., 9) p + the rotation matrix's first two columns."""
-    pose = np.asarray(pose, dtype=np.float64)
-    R = Rotation.from_quat(pose.reshape(-1, 7)[:, 3:], scalar_first=True).as_matrix()
-    six = np.concatenate([R[:, :, 0], R[:, :, 1]], axis=-1).reshape(*pose.shape[:-1], 6)
-    return np.concatenate([pose[..., :3], six], axis=-1)
-
-
-def rotation_from_6d(six: np.ndarray) -> np.ndarray:
-    """(..., 6) first two rotation columns -> (..., 3, 3), Gram-Schmidt on the two columns."""
-    a, b = six[..., :3], six[..., 3:]
-    x = a / np.linalg.norm(a, axis=-1, keepdims=True)
-    y = b - x * np.sum(x * b, axis=-1, keepdims=True)
-    y /= np.linalg.norm(y, axis=-1, keepdims=True)
-    return np.stack([x, y, np.cross(x, y)], axis=-1)
-
-
-def features_to_matrix(f: np.ndarray) -> np.ndarray:
-    """(9,) position + 6-D rotation -> (4, 4)."""
-    T = np.eye(4)
-    T[:3, :3] = rotation_from_6d(np.asarray(f[3:9], dtype=np.float64))
-    T[:3, 3] = f[:3]
-    return T
-
-
-def tcp_in_frame(tcp_pose: np.ndarray, object_pose: np.ndarray) -> np.ndarray:
-    """(9,) the tcp pose in the object's frame: position + 6-D rotation."""
-    T = np.linalg.inv(pose_to_matrix(object_pose)) @ pose_to_matrix(tcp_pose)
-    return np.concatenate([T[:3, 3], T[:3, 0], T[:3, 1]])
-
-
 def observation(
     qpos: np.ndarray, tcp_pose: np.ndarray, objects: list[np.ndarray], tcp_in_object_frames: bool = False
 ) -> np.ndarray:
     """One step's observation vector (O,) from raw state: qpos (8,), tcp pose (7,), object poses (7,)
     each; with ``tcp_in_object_frames``, also the tcp pose in each object's frame (9 per object)."""
     qpos = np.asarray(qpos, dtype=np.float64)
-    relative = [tcp_in_frame(tcp_pose, p) for p in objects] if tcp_in_object_frames else []
+    relative = [relative_features(tcp_pose, p) for p in objects] if tcp_in_object_frames else []
     return np.concatenate(
         [qpos, pose_features(tcp_pose), [qpos[-2:].sum()], *[pose_features(p) for p in objects], *relative]
     )

@@ -18,9 +18,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from atg_maniskill.geometry import rotation_from_6d
 from atg_maniskill.policy.checkpoint import load_checkpoint
 from atg_maniskill.policy.config import OpenLoopConfig
-from atg_maniskill.policy.data import PolicyDataError, load_demos, rotation_from_6d
+from atg_maniskill.policy.data import PolicyDataError, load_demos
 
 BATCH = 512
 """Windows denoised at once."""

@@ -27,12 +27,12 @@ from mani_skill.utils.visualization.misc import images_to_video, put_info_on_ima
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
-from atg_maniskill.demos.expert import pose_to_matrix
 from atg_maniskill.envs.registration import load_envs
+from atg_maniskill.geometry import features_to_matrix, matrix_to_ee_pose_action, matrix_to_pose, pose_to_matrix
 from atg_maniskill.inputs import cap_workers
 from atg_maniskill.policy.checkpoint import WEIGHTS_FILE, load_checkpoint
 from atg_maniskill.policy.config import EvaluateConfig
-from atg_maniskill.policy.data import features_to_matrix, observation
+from atg_maniskill.policy.data import observation
 from atg_maniskill.process_pool import LocalPool
 from atg_maniskill.stats import wilson_interval
 
@@ -67,7 +67,7 @@ def _noisy(pose: np.ndarray, rng: np.random.Generator, pos_m: float, rot_deg: fl
     T = pose_to_matrix(pose)
     T[:3, 3] += rng.normal(0, pos_m, 3)
     T[:3, :3] = Rotation.from_rotvec(rng.normal(0, np.deg2rad(rot_deg), 3)).as_matrix() @ T[:3, :3]
-    return np.r_[T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat(scalar_first=True)]
+    return matrix_to_pose(T)
 
 
 def held_out_dynamics(spec, rng: np.random.Generator) -> dict[str, dict[str, float]]:
@@ -140,7 +140,7 @@ class Rollout:
             obs = torch.as_tensor(np.stack(history), dtype=torch.float32)[None]  # (1, obs_horizon, obs_dim)
             for a in self.policy.act(obs, generator)[0].numpy():  # action_horizon actions of (10,)
                 T = self.T_base_world @ features_to_matrix(a[:9])
-                action = np.r_[T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_euler("XYZ"), np.clip(a[9], -1, 1)]
+                action = np.r_[matrix_to_ee_pose_action(T), np.clip(a[9], -1, 1)]
                 *_, info = self.env.step(action.astype(np.float32))
                 steps += 1
                 success = bool(info["success"][0])

@@ -9,8 +9,8 @@ from atg_maniskill.decompose.pipeline import segment_demos
 from atg_maniskill.decompose.synth import load_demo_states
 from atg_maniskill.demos.collect import collect_retargeted
 from atg_maniskill.demos.dataset import read_dataset
-from atg_maniskill.demos.expert import pose_to_matrix
 from atg_maniskill.envs.spec import load_spec, task_names
+from atg_maniskill.geometry import pose_to_matrix
 
 TASKS = task_names()
 TOLERANCE = 3  # control steps

@@ -7,8 +7,8 @@ import sys
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from atg_maniskill.geometry import pose_features
 from atg_maniskill.policy.config import OpenLoopConfig
-from atg_maniskill.policy.data import pose_features
 from atg_maniskill.policy.diagnose import chunk_errors, open_loop_error
 
 

@@ -10,9 +10,10 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from atg_maniskill.demos.dataset import DatasetError
+from atg_maniskill.geometry import features_to_matrix, pose_features
 from atg_maniskill.policy.checkpoint import CheckpointError, load_checkpoint
 from atg_maniskill.policy.config import PRESETS, TrainConfig
-from atg_maniskill.policy.data import ACTION_DIM, PolicyDataError, features_to_matrix, pose_features
+from atg_maniskill.policy.data import ACTION_DIM, PolicyDataError
 from atg_maniskill.policy.model import DiffusionPolicy
 from atg_maniskill.policy.network import NETWORK_PRESETS, build_network
 from atg_maniskill.policy.train import train
@@ -138,12 +139,12 @@ def test_on_one_demo_the_loss_falls_tenfold_in_a_few_hundred_iterations(source):
 
 
 def test_the_tcp_in_an_objects_frame_is_the_hand_computed_pose():
-    from atg_maniskill.policy.data import tcp_in_frame
+    from atg_maniskill.geometry import relative_features
 
     yaw90 = Rotation.from_euler("z", 90, degrees=True).as_quat(scalar_first=True)
     obj = np.r_[1.0, 2.0, 0.0, yaw90]
     tcp = np.r_[1.0, 3.0, 0.5, yaw90]  # 1 m along the world's y = the object's x, same orientation
-    np.testing.assert_allclose(tcp_in_frame(tcp, obj), [1, 0, 0.5, 1, 0, 0, 0, 1, 0], atol=1e-12)
+    np.testing.assert_allclose(relative_features(tcp, obj), [1, 0, 0.5, 1, 0, 0, 0, 1, 0], atol=1e-12)
 
 
 def test_a_policy_with_object_frame_features_trains_and_acts(source, tmp_path):
