@@ -195,39 +195,18 @@ def _selection_report(cfg: SelectionReportConfig) -> int:
     return _printed("selection_report", cfg.out or cfg.run)
 
 
-def _table1(cfg: Table1Config) -> int:
-    from atg_maniskill.harness.table1 import run_table1
+def _harness(name: str, runner: str) -> Callable[[Any], int]:
+    """A table or figure: ``runner`` (``module:function``) plans and runs its jobs and writes
+    ``name``.md and its other files into ``cfg.out``, which are then printed and named."""
 
-    run_table1(cfg)
-    return _printed("table1", cfg.out)
+    def run(cfg: Any) -> int:
+        import importlib
 
+        module, function = runner.split(":")
+        getattr(importlib.import_module(module), function)(cfg)
+        return _printed(name, cfg.out)
 
-def _table2(cfg: Table2Config) -> int:
-    from atg_maniskill.harness.table2 import run_table2
-
-    run_table2(cfg)
-    return _printed("table2", cfg.out)
-
-
-def _table3(cfg: Table3Config) -> int:
-    from atg_maniskill.harness.table3 import run_table3
-
-    run_table3(cfg)
-    return _printed("table3", cfg.out)
-
-
-def _fig5(cfg: Fig5Config) -> int:
-    from atg_maniskill.harness.fig5 import run_fig5
-
-    run_fig5(cfg)
-    return _printed("fig5", cfg.out)
-
-
-def _ablation(cfg: AblationConfig) -> int:
-    from atg_maniskill.harness.ablation import run_ablation
-
-    run_ablation(cfg)
-    return _printed("ablation", cfg.out)
+    return run
 
 
 COMMANDS: dict[str, tuple[type, Callable[[Any], int]]] = {
@@ -243,11 +222,11 @@ COMMANDS: dict[str, tuple[type, Callable[[Any], int]]] = {
     "evaluate": (EvaluateConfig, _evaluate),
     "open-loop": (OpenLoopConfig, _open_loop),
     "convert-checkpoint": (ConvertCheckpointConfig, _convert_checkpoint),
-    "table1": (Table1Config, _table1),
-    "table2": (Table2Config, _table2),
-    "table3": (Table3Config, _table3),
-    "fig5": (Fig5Config, _fig5),
-    "ablation": (AblationConfig, _ablation),
+    "table1": (Table1Config, _harness("table1", "atg_maniskill.harness.table1:run_table1")),
+    "table2": (Table2Config, _harness("table2", "atg_maniskill.harness.table2:run_table2")),
+    "table3": (Table3Config, _harness("table3", "atg_maniskill.harness.table3:run_table3")),
+    "fig5": (Fig5Config, _harness("fig5", "atg_maniskill.harness.fig5:run_fig5")),
+    "ablation": (AblationConfig, _harness("ablation", "atg_maniskill.harness.ablation:run_ablation")),
 }
 """Subcommand -> (its typed config, the function that runs it and returns the exit status)."""
 REPLAY_HELP = (

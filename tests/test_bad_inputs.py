@@ -22,7 +22,8 @@ import pytest
 import yaml
 
 from atg_maniskill.cli import main as atg
-from atg_maniskill.demos.dataset import DatasetError, read_dataset
+from atg_maniskill.demos.dataset import DatasetError
+from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.demos.replay import ReplayError, replay
 from atg_maniskill.demos.teleop_log import LogError, log_from_dataset, read_log, write_log
 from atg_maniskill.envs.spec import SpecError, load_spec, load_spec_file

@@ -11,7 +11,7 @@ from atg_maniskill.decompose.library import ValidationError, build_library, buil
 from atg_maniskill.decompose.sandbox import Sandbox, SandboxError
 from atg_maniskill.decompose.synth import load_demo_states, synthesize
 from atg_maniskill.decompose.vlm import VLMError, ask_vlm, build_prompt, pose_arrays
-from atg_maniskill.demos.dataset import read_dataset
+from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.envs.spec import TaskSpec
 
 log = logging.getLogger(__name__)

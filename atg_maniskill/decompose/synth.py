@@ -181,7 +181,7 @@ def _state_doc() -> str:
 
 def load_demo_states(folder) -> list[list[dict]]:
     """State dicts of every demo in a dataset folder."""
-    from atg_maniskill.demos.dataset import read_dataset
+    from atg_maniskill.demos.dataset_reader import read_dataset
 
     _, episodes = read_dataset(folder, body_states=True)
     return [demo_states(ep, ep["body_states"]) for ep in episodes]

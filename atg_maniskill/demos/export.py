@@ -21,7 +21,7 @@ import h5py
 import numpy as np
 
 from atg_maniskill.demos.config import EXPORT_FORMATS, ExportFormat
-from atg_maniskill.demos.dataset import read_dataset
+from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.inputs import output_folder
 
 ROBOMIMIC_GYM_ENV_TYPE = 2

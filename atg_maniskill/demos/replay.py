@@ -4,7 +4,7 @@ ManiSkill's tool (``mani_skill.trajectory.replay_trajectory``) converts a datase
 and control modes by replaying it. Two things keep that exact here:
 
 - the dataset's ``trajectory.json`` is brought to the current format first
-  (``dataset.upgrade_dataset_json``), so every episode resets with the scene rebuild it was recorded
+  (``dataset_reader.upgrade_dataset_json``), so every episode resets with the scene rebuild it was recorded
   with;
 - the file the tool saves is checked episode by episode against its source (``check_replayed``),
   which repairs what ManiSkill 3.0.1 gets wrong:
@@ -30,7 +30,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from atg_maniskill.demos.dataset import check_trajectory_file, read_trajectory_json, upgrade_dataset_json
+from atg_maniskill.demos.dataset_reader import check_trajectory_file, read_trajectory_json, upgrade_dataset_json
 from atg_maniskill.inputs import InputError
 
 log = logging.getLogger(__name__)

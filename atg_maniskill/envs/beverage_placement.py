@@ -6,9 +6,10 @@ import torch
 from mani_skill.utils.structs.pose import Pose
 
 from atg_maniskill.envs.objects import meta
+from atg_maniskill.envs.predicates import grasped, released, upright
 from atg_maniskill.envs.registration import register_env
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.envs.table_top import TableTopEnv, grasped, released, upright
+from atg_maniskill.envs.table_top import TableTopEnv
 
 
 @register_env("ATG-BeveragePlacement-v1", max_episode_steps=load_spec("beverage_placement").max_episode_steps)

@@ -6,9 +6,10 @@ import sapien
 import torch
 
 from atg_maniskill.envs.objects import add_body, meta
+from atg_maniskill.envs.predicates import finger_contact
 from atg_maniskill.envs.registration import register_env
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.envs.table_top import TableTopEnv, finger_contact
+from atg_maniskill.envs.table_top import TableTopEnv
 
 _X_TO_Z = sapien.Pose(q=[0.7071068, 0.0, -0.7071068, 0.0])  # SAPIEN prismatic joints slide along x
 

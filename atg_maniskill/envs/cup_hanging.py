@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import torch
 
+from atg_maniskill.envs.predicates import grasped, released
 from atg_maniskill.envs.registration import register_env
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.envs.table_top import TableTopEnv, grasped, released
+from atg_maniskill.envs.table_top import TableTopEnv
 
 
 @register_env("ATG-CupHanging-v1", max_episode_steps=load_spec("cup_hanging").max_episode_steps)

@@ -5,9 +5,10 @@ from __future__ import annotations
 import torch
 
 from atg_maniskill.envs.objects import meta
+from atg_maniskill.envs.predicates import grasped, released, upright
 from atg_maniskill.envs.registration import register_env
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.envs.table_top import TableTopEnv, grasped, released, upright
+from atg_maniskill.envs.table_top import TableTopEnv
 
 
 @register_env("ATG-MousePlacement-v1", max_episode_steps=load_spec("mouse_placement").max_episode_steps)

@@ -5,9 +5,10 @@ from __future__ import annotations
 import torch
 
 from atg_maniskill.envs.objects import meta
+from atg_maniskill.envs.predicates import grasped, positions_in_frame
 from atg_maniskill.envs.registration import register_env
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.envs.table_top import TableTopEnv, grasped, positions_in_frame
+from atg_maniskill.envs.table_top import TableTopEnv
 
 BOX = "storage_box"
 

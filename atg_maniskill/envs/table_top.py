@@ -12,12 +12,13 @@ import torch
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
-from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
 from mani_skill.utils.structs.articulation import Articulation
 from mani_skill.utils.structs.pose import Pose
 from mani_skill.utils.structs.types import SimConfig
 
 from atg_maniskill.agents.ur10_robotiq import UR10Robotiq
+from atg_maniskill.envs.contacts import ContactIndex
+from atg_maniskill.envs.dynamics import RandomizedDynamics
 from atg_maniskill.envs.limits import TABLE_SIZE, check_reset_options
 from atg_maniskill.envs.mesh_assets import add_mesh_body, load_mesh_asset
 from atg_maniskill.envs.objects import build_actor
@@ -52,42 +53,7 @@ def yaw_quat(yaw_rad: torch.Tensor) -> torch.Tensor:
     return torch.stack([torch.cos(half), zeros, zeros, torch.sin(half)], dim=-1)
 
 
-def upright(actor, max_tilt_deg: float) -> torch.Tensor:
-    """The actor's z axis is within ``max_tilt_deg`` of the world's: (B,) bool."""
-    z_axis = actor.pose.to_transformation_matrix()[:, :3, 2]
-    return z_axis[:, 2] >= np.cos(np.deg2rad(max_tilt_deg))
-
-
-def positions_in_frame(frame, points: torch.Tensor) -> torch.Tensor:
-    """World points (B, N, 3) in the frame of the batched pose ``frame``, all in one product.
-    Per-actor ``Pose`` products cost about 0.5 ms each on the CPU, and ``evaluate`` runs every step."""
-    inv = frame.inv()
-    return inv.p[:, None] + quaternion_apply(inv.q[:, None], points)
-
-
-def finger_contact(env: TableTopEnv, body, min_force: float = 1e-3) -> torch.Tensor:
-    """A finger touches ``body`` (an actor or an articulation's link): (B,) bool."""
-    agent = env.agent
-    touch = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
-    for finger in (agent.finger1_link, agent.finger2_link):
-        touch |= torch.linalg.norm(env.contact_force(finger, body), dim=1) > min_force
-    return touch
-
-
-def released(env: TableTopEnv, actor) -> torch.Tensor:
-    """Neither finger touches the actor: (B,) bool."""
-    return ~finger_contact(env, actor)
-
-
-def grasped(env: TableTopEnv, actor) -> torch.Tensor:
-    """The gripper holds the actor between both pads: (B,) bool."""
-    agent = env.agent
-    if not all(env.may_touch(finger, actor) for finger in (agent.finger1_link, agent.finger2_link)):
-        return torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)  # the common case, cheap
-    return agent.is_grasping(actor, contact_force=env.contact_force)
-
-
-class TableTopEnv(BaseEnv):
+class TableTopEnv(ContactIndex, RandomizedDynamics, BaseEnv):
     """Base of every task: the table, the mounted ``ur10_robotiq``, the cameras, and the objects of
     ``tasks/<TASK>.yaml`` placed and (optionally) given random dynamics at every reset.
 
@@ -308,111 +274,12 @@ class TableTopEnv(BaseEnv):
                     obj.set_linear_velocity(torch.zeros((len(env_idx), 3)))
                     obj.set_angular_velocity(torch.zeros((len(env_idx), 3)))
 
-    def _randomizable_bodies(self):
-        """(name, spec, actor) of every dynamic actor whose spec gives friction or mass ranges."""
-        for name in self._movable_objects():
-            o = self.task_spec.objects[name]
-            if o.friction or o.mass_scale:
-                yield name, o, self.objects[name]
-
-    def _apply_dynamics(self, name: str, body, values: dict[str, float]) -> None:
-        """Set one simulator body's mass (``mass_scale`` times the nominal) and friction."""
-        if name not in self._nominal_mass:  # every build of the object (any env, any rebuild) has the same
-            self._nominal_mass[name] = (body.mass, np.array(body.inertia))
-        mass, inertia = self._nominal_mass[name]
-        scale = values.get("mass_scale", 1.0)
-        body.mass, body.inertia = mass * scale, inertia * scale
-        if "friction" in values:
-            f = values["friction"]
-            for shape in body.get_collision_shapes():
-                shape.set_physical_material(sapien.physx.PhysxMaterial(f, f, 0.0))
-
-    def _draw_dynamics_per_env(self) -> None:
-        """GPU simulation: PhysX fixes masses and materials once the GPU simulation starts, so each
-        parallel env's body gets its own draw while the scene is built (at every reconfiguration),
-        from ManiSkill's batched episode RNG (so the draw per env does not depend on ``num_envs``).
-        ``self.dynamics`` then holds one value per env."""
-        self.dynamics = {}
-        for name, o, obj in self._randomizable_bodies():
-            values = {
-                key: self._batched_episode_rng.uniform(bounds[0], bounds[1])
-                for key, bounds in (("friction", o.friction), ("mass_scale", o.mass_scale))
-                if bounds
-            }
-            for i, body in enumerate(obj._bodies):
-                self._apply_dynamics(name, body, {key: float(v[i]) for key, v in values.items()})
-            self.dynamics[name] = {key: [float(x) for x in v] for key, v in values.items()}
-
-    def _set_dynamics(self, env_idx: torch.Tensor, given: dict | None) -> None:
-        """CPU simulation: per-episode friction and mass of the objects whose spec gives ranges, or
-        those given in the reset options. (On the GPU they are drawn per env at reconfiguration.)"""
-        if self.gpu_sim_enabled:
-            if given:
-                raise ValueError(
-                    "reset option 'dynamics' needs the CPU simulator (physx_cpu); on the GPU, "
-                    "randomize_dynamics=True draws them per env when the scene is built"
-                )
-            return
-        if not self.randomize_dynamics and not given:
-            return
-        given = given or {}
-        self.dynamics = {}
-        for name in self._movable_objects():
-            o = self.task_spec.objects[name]
-            values = dict(given.get(name, {}))
-            if self.randomize_dynamics:  # torch's generator: reset(seed) makes it reproducible
-                for key, bounds in (("friction", o.friction), ("mass_scale", o.mass_scale)):
-                    if bounds and key not in values:
-                        values[key] = float(bounds[0] + (bounds[1] - bounds[0]) * torch.rand(()))
-            self._apply_dynamics(name, self.objects[name]._bodies[0], values)  # CPU simulation: one sub-scene
-            self.dynamics[name] = values
-
     def _get_obs_extra(self, info: dict):
         obs = dict(tcp_pose=self.agent.tcp_pose.raw_pose, gripper_opening=self.agent.gripper_opening[:, None])
         if self.object_poses_in_obs or self.obs_mode_struct.use_state:
             for name, obj in self.task_objects.items():
                 obs[f"{name}_pose"] = obj.pose.raw_pose
         return obs
-
-    def contact_force(self, a, b) -> torch.Tensor:
-        """Net contact force on ``a`` from ``b`` (N): (B, 3). On the CPU a step's contacts are indexed
-        once by body pair and a pair's force is summed only when asked: tea's particles alone make
-        hundreds of contacts a step, and ``evaluate`` asks about a few pairs."""
-        if self.gpu_sim_enabled:
-            return self.scene.get_pairwise_contact_forces(a, b)
-        impulses = [
-            sign * np.sum([p.impulse for p in points], axis=0)
-            for contact, sign in self._contacts().get((a._bodies[0], b._bodies[0]), ())
-            if (points := contact.points)
-        ]
-        if not impulses:
-            return torch.zeros(1, 3, device=self.device)
-        return torch.as_tensor(sum(impulses) / self.scene.px.timestep, dtype=torch.float32, device=self.device)[None]
-
-    def may_touch(self, a, b) -> bool:
-        """False only when ``a`` and ``b`` are surely apart in every sub-scene (on the CPU: no contact
-        between them this step), so that callers can skip the force maths."""
-        return self.gpu_sim_enabled or (a._bodies[0], b._bodies[0]) in self._contacts()
-
-    def _contacts(self) -> dict[tuple, list]:
-        """CPU: this step's contacts by (body, body) pair, with the sign of the impulse on the first.
-        The contacts live in the simulator until its next step, so the index is dropped after every
-        step and at every evaluation (which a reset runs after rebuilding the scene)."""
-        if self._contact_table is None:
-            table: dict[tuple, list] = {}
-            for contact in self.scene.px.get_contacts():
-                b0, b1 = contact.bodies
-                table.setdefault((b0, b1), []).append((contact, 1.0))
-                table.setdefault((b1, b0), []).append((contact, -1.0))
-            self._contact_table = table
-        return self._contact_table
-
-    def _after_simulation_step(self):
-        self._contact_table = None
-
-    def evaluate(self) -> dict[str, torch.Tensor]:
-        self._contact_table = None
-        return self._evaluate()
 
     def _evaluate(self) -> dict[str, torch.Tensor]:
         """``success`` and one ``subtask_<k>_<name>`` flag per subtask, from physics state only."""

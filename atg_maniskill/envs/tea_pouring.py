@@ -8,9 +8,10 @@ import torch
 from mani_skill.utils.structs.pose import Pose
 
 from atg_maniskill.envs.objects import meta
+from atg_maniskill.envs.predicates import grasped, positions_in_frame, released, upright
 from atg_maniskill.envs.registration import register_env
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.envs.table_top import TableTopEnv, grasped, positions_in_frame, released, upright
+from atg_maniskill.envs.table_top import TableTopEnv
 
 NUM_PARTICLES = 25
 """Rigid spheres standing in for tea; kept low for the CPU simulator (see `make bench`)."""

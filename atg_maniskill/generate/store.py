@@ -26,7 +26,8 @@ from typing import Any
 import h5py
 import numpy as np
 
-from atg_maniskill.demos.dataset import Episode, publish_dataset, upgrade_episode_meta, write_dataset
+from atg_maniskill.demos.dataset import Episode, publish_dataset, write_dataset
+from atg_maniskill.demos.dataset_reader import upgrade_episode_meta
 from atg_maniskill.generate.attempt import Outcome
 from atg_maniskill.inputs import InputError, read_json, require
 from atg_maniskill.stats import mean_interval, wilson_interval

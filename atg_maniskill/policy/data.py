@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from atg_maniskill.demos.dataset import read_dataset
+from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.geometry import pose_features, relative_features
 from atg_maniskill.inputs import InputError
 

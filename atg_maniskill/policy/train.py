@@ -13,7 +13,7 @@ from diffusers.optimization import get_cosine_schedule_with_warmup
 from diffusers.training_utils import EMAModel
 from tqdm import tqdm
 
-from atg_maniskill.demos.dataset import read_dataset_info
+from atg_maniskill.demos.dataset_reader import read_dataset_info
 from atg_maniskill.envs.spec import spec_for_env
 from atg_maniskill.inputs import UsageError, output_folder
 from atg_maniskill.policy.checkpoint import CONFIG_FILE, save_checkpoint

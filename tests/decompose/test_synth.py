@@ -8,7 +8,7 @@ import pytest
 from atg_maniskill.decompose.pipeline import segment_demos
 from atg_maniskill.decompose.synth import load_demo_states
 from atg_maniskill.demos.collect import collect_retargeted
-from atg_maniskill.demos.dataset import read_dataset
+from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.envs.spec import load_spec, task_names
 from atg_maniskill.geometry import pose_to_matrix
 

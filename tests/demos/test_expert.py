@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from atg_maniskill.demos.collect import collect_retargeted, demo_env_kwargs
-from atg_maniskill.demos.dataset import read_dataset
+from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.demos.expert import ExecutionFailure, TcpDriver, run_expert
 from atg_maniskill.envs.spec import load_spec, task_names
 

@@ -9,7 +9,7 @@ import h5py
 import numpy as np
 import pytest
 
-from atg_maniskill.demos.dataset import read_dataset
+from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.demos.export import export_robomimic, low_dim_observations
 
 robomimic_dataset = pytest.importorskip("robomimic.utils.dataset", reason="robomimic is installed by make install")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from atg_maniskill.demos.collect import collect_source
-from atg_maniskill.demos.dataset import read_dataset
+from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.demos.teleop_log import LogError, import_logs, log_from_dataset, read_log, write_log
 from atg_maniskill.envs.spec import load_spec
 
