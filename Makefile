@@ -16,14 +16,14 @@ install: $(STAMP)
 ROBOMIMIC := robomimic==0.3.0 termcolor
 
 # torch==2.13.0 first: it is the CPU build on local disk; the package's torch range then needs nothing more.
-$(STAMP): pyproject.toml scripts/ensure_vulkan.sh scripts/ensure_bubblewrap.sh Makefile
+$(STAMP): pyproject.toml scripts/install/ensure_vulkan.sh scripts/install/ensure_bubblewrap.sh Makefile
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q torch==2.13.0
 	$(PY) -m pip install -q -e ".[dev,cluster]"
 	$(PY) -m pip install -q --no-deps $(ROBOMIMIC)
-	bash scripts/ensure_vulkan.sh $(PY)
-	bash scripts/ensure_bubblewrap.sh
+	bash scripts/install/ensure_vulkan.sh $(PY)
+	bash scripts/install/ensure_bubblewrap.sh
 	@touch $(STAMP)
 
 # ruff's lint and format check (settings in pyproject.toml), seconds; `make test` runs it first.
@@ -49,11 +49,11 @@ bench-learning: install
 	$(PY) bench/learning.py
 
 assets: install
-	$(PY) scripts/build_robot.py
-	$(PY) scripts/build_objects.py
+	$(PY) scripts/assets/build_robot.py
+	$(PY) scripts/assets/build_objects.py
 
 docs: install
-	$(PY) scripts/render_docs.py
+	$(PY) scripts/docs/render_docs.py
 
 # demos -> (decompose ->) generate, each only when its output is missing or older than its inputs.
 runs/%/source/trajectory.h5: tasks/%.yaml $(STAMP)

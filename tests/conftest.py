@@ -2,12 +2,22 @@
 
 from __future__ import annotations
 
-import gymnasium as gym
+import os
+
+# Each pytest-xdist worker gets its share of the cores for torch's OpenMP threads (and so does every
+# process a test starts, which inherits it). Uncapped, every worker's torch takes all cores and the
+# threads spin waiting for each other: a smoke training under `-n 2` took 116 s against 6 s alone.
+# Set before torch is first imported, which is what reads it.
+os.environ.setdefault(
+    "OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))))
+)
+
+import gymnasium as gym  # noqa: E402
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-import atg_maniskill  # noqa: F401  (registers the agent and envs)
+import atg_maniskill  # noqa: F401  (registers the envs)
 from atg_maniskill.agents import kinematics as kin
 
 

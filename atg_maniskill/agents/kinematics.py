@@ -5,7 +5,7 @@ Frames follow the standard DH convention of Universal Robots (``T_i = Rz(q_i) Tz
 Rx(alpha_i)``); frame 0 is the robot base (the URDF's ``base_link``), frame 6 the tool flange. The
 tcp is the flange frame moved ``TCP_OFFSET`` metres along its z axis (the approach direction, midway
 between the gripper pads). The URDF in ``assets/robots/ur10_robotiq`` is generated from these same
-constants (``scripts/build_robot.py``), so this module and the simulated robot agree by construction;
+constants (``scripts/assets/build_robot.py``), so this module and the simulated robot agree by construction;
 ``tests/agents/test_kinematics.py`` checks it against SAPIEN.
 
 Every function takes arrays with arbitrary leading (batch) dimensions: ``q: (..., 6)``,

@@ -1,5 +1,5 @@
 """Building task objects from ``assets/objects/<object>/object.json`` (written by
-``scripts/build_objects.py``): compound box/cylinder collisions, a GLB visual, the nominal mass."""
+``scripts/assets/build_objects.py``): compound box/cylinder collisions, a GLB visual, the nominal mass."""
 
 from __future__ import annotations
 

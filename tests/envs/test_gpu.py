@@ -1,7 +1,7 @@
 """GPU-batched envs (``sim_backend="physx_cuda"``, ``num_envs`` > 1), over every task: reset, step,
 partial reset, per-env layouts and per-env dynamics, tea particles included.
 
-They need CUDA and skip without it. `scripts/device_check.sh` runs them (and bench/gpu.py) on a lent
+They need CUDA and skip without it. `scripts/install/device_check.sh` runs them (and bench/gpu.py) on a lent
 GPU machine; docs/tasks.md records what they gave.
 """
 

@@ -12,7 +12,7 @@ from PIL import Image
 import atg_maniskill  # noqa: F401
 from atg_maniskill.envs.spec import load_spec, task_names
 
-DOCS = Path(__file__).resolve().parents[1] / "docs"
+DOCS = Path(__file__).resolve().parents[2] / "docs"
 
 
 def render(env_id: str, out: Path, options: dict | None = None) -> None:

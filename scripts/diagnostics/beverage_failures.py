@@ -9,7 +9,7 @@ can down within millimetres of a slot's centre. This plays the evaluation's epis
 - the outcome class: success, no grasp, held to the end above the rack (the arm hovers),
   dropped or knocked off (can tilted over or off the table), other.
 
-    python scripts/beverage_failures.py CKPT --episodes 30 --out results/beverage_failures.json
+    python scripts/diagnostics/beverage_failures.py CKPT --episodes 30 --out results/beverage_failures.json
 
 ``--inference-steps`` and ``--action-horizon`` replay the same checkpoint with other sampler
 settings (evaluation-time levers).

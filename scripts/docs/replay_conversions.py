@@ -2,7 +2,7 @@
 (``reset_kwargs`` without the rebuild), and write the success rates to a JSON file (docs/replay.md);
 for each episode a conversion loses, how many steps after its end success would have come.
 
-    python scripts/replay_conversions.py runs/mouse_placement/weighted --out bench/replay_mouse.json
+    python scripts/docs/replay_conversions.py runs/mouse_placement/weighted --out bench/replay_mouse.json
 
 The dataset is copied to a temporary folder first, so it is left as it is.
 """

@@ -6,7 +6,7 @@ segment's start). Pooling the attempts of several runs of one task (e.g. every T
 bins attempts by their largest transition rotation and, separately, translation, and gives each bin's
 success rate with its 95 % Wilson interval and its failure reasons.
 
-    python scripts/failure_by_transition.py results/cache/generate/<key> ... --out results/cup_transitions.md
+    python scripts/diagnostics/failure_by_transition.py RUN_DIR [RUN_DIR ...] --out results/cup_transitions.md
 """
 
 from __future__ import annotations

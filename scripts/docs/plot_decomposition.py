@@ -1,6 +1,6 @@
 """Plot one source demo's signals with the boundaries `atg decompose` found (docs/decomposition.png).
 
-Run: ``python scripts/plot_decomposition.py TASK SOURCE_DIR SKILLS_DIR OUT.png [DEMO]``.
+Run: ``python scripts/docs/plot_decomposition.py TASK SOURCE_DIR SKILLS_DIR OUT.png [DEMO]``.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ from the states the run actually met (the tcp and objects wherever the earlier s
 This prints, per subtask, each candidate's share and the share of selections in which every
 candidate was reachable.
 
-    python scripts/segment_feasibility.py RUN_DIR [RUN_DIR ...] [--out results/feasibility.md]
+    python scripts/diagnostics/segment_feasibility.py RUN_DIR [RUN_DIR ...] [--out results/feasibility.md]
 """
 
 from __future__ import annotations

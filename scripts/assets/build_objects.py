@@ -3,7 +3,7 @@ with each body's collision shapes (boxes and cylinders: compound, convex, cheap 
 and the dimensions the env and its success checks use (``meta``).
 
 Frames: every body's origin is at the centre of its bottom face, z up, resting on the table at z = 0.
-Run: ``python scripts/build_objects.py`` (``make assets`` does it).
+Run: ``python scripts/assets/build_objects.py`` (``make assets`` does it).
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ import json
 from pathlib import Path
 
 import numpy as np
-from geometry import Shape, box, box_at, cyl, export_visual, rot_z
+from shapes import Shape, box, box_at, cyl, export_visual, rot_z
 
-OUT = Path(__file__).resolve().parents[1] / "assets" / "objects"
+OUT = Path(__file__).resolve().parents[2] / "assets" / "objects"
 
 RED, WHITE, NAVY, CREAM, STEEL, GREEN, WOOD = (
     (200, 40, 40, 255),

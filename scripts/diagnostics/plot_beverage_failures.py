@@ -1,7 +1,7 @@
-"""Plot ``scripts/beverage_failures.py`` results side by side: each policy's descent offsets against the
+"""Plot ``scripts/diagnostics/beverage_failures.py`` results side by side: each policy's descent offsets against the
 slot's 3 mm clearance, and its episodes' outcomes (docs/policy.md).
 
-    python scripts/plot_beverage_failures.py A.json B.json --labels "8000 it" "16000 it" \
+    python scripts/diagnostics/plot_beverage_failures.py A.json B.json --labels "8000 it" "16000 it" \
         --out docs/img/policy/beverage_descent.png
 """
 
@@ -35,7 +35,7 @@ def main() -> None:
                 raise KeyError("summary.descent_max_axis_off_mm")
             results.append(result)
         except (OSError, ValueError, KeyError, TypeError) as e:
-            parser.error(f"{path}: not a scripts/beverage_failures.py result ({type(e).__name__}: {e})")
+            parser.error(f"{path}: not a scripts/diagnostics/beverage_failures.py result ({type(e).__name__}: {e})")
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.6))
     for i, r in enumerate(results):
         offsets = r["summary"]["descent_max_axis_off_mm"]
