@@ -25,6 +25,7 @@ import numpy as np
 from atg_maniskill.harness.config import HarnessConfig
 from atg_maniskill.harness.jobs import TRAIN_RESULT, cached_result, commit_result, generation_job, train_job
 from atg_maniskill.harness.launch import run_jobs
+from atg_maniskill.harness.ledger import machine, record_job
 from atg_maniskill.policy.checkpoint import load_checkpoint
 from atg_maniskill.policy.config import PRESETS, EvaluateConfig, OpenLoopConfig, TrainConfig
 from atg_maniskill.policy.diagnose import open_loop_error
@@ -67,12 +68,14 @@ def evaluated(cfg: EvaluateConfig) -> dict:
 
 def bench_task(task: str, args: argparse.Namespace) -> dict:
     gen = generation_job(task, "weighted", args.demos)
-    run_jobs([gen], HarnessConfig(tasks=[task], workers=args.workers, cache=args.cache), f"{task}: generate")
+    harness = HarnessConfig(tasks=[task], workers=args.workers, cache=args.cache, ledger=args.ledger)
+    run_jobs([gen], harness, f"{task}: generate")
     dataset = gen.folder(args.cache)
     training = train_job(gen, args.preset, args.demos, seed=0, iters=args.iters)
     ckpt = training.folder(args.cache)
     iters = args.iters or PRESETS[args.preset].iters
     if cached_result(training, args.cache) is None:
+        load, start = os.getloadavg(), time.perf_counter()
         summary = train(
             TrainConfig(
                 dataset,
@@ -88,6 +91,7 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
             )
         )
         commit_result(training, args.cache, {k: summary[k] for k in TRAIN_RESULT})
+        record_job(training, args.cache, args.ledger, machine(time.perf_counter() - start, load, 1))
     elif not (ckpt / "snapshots").is_dir():
         print(
             f"{task}: its training was cached without snapshots (by another harness run): the curve has "
@@ -187,6 +191,7 @@ def main() -> None:
     parser.add_argument("--videos", type=int, default=4, help="episodes of the final evaluation filmed")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--cache", type=Path, default=Path("results/cache"))
+    parser.add_argument("--ledger", type=Path, default=Path("results/ledger"), help="results ledger (committed)")
     parser.add_argument("--out", type=Path, default=Path("bench/learning.json"))
     parser.add_argument("--note", default="", help="what else ran on the machine, recorded beside these tasks' numbers")
     args = parser.parse_args()

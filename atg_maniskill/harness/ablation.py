@@ -26,15 +26,9 @@ import pandas as pd
 
 from atg_maniskill.generate.methods import METHODS, mixed
 from atg_maniskill.harness.config import AblationConfig
-from atg_maniskill.harness.jobs import (
-    Job,
-    cached_result,
-    episode_outcomes,
-    episode_smoothness,
-    generation_job,
-    policy_jobs,
-)
+from atg_maniskill.harness.jobs import Job, generation_job, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
+from atg_maniskill.harness.ledger import episode_outcomes, episode_smoothness, job_result
 from atg_maniskill.report import save_figure, write_tables
 from atg_maniskill.stats import bootstrap_difference_p, fisher_p, mean_interval, welch_p, wilson_interval
 
@@ -80,7 +74,7 @@ def ablation_jobs(cfg: AblationConfig) -> dict[tuple[str, str, str], tuple[Job, 
 def run_ablation(cfg: AblationConfig) -> pd.DataFrame:
     plan = ablation_jobs(cfg)
     run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg, "ablation jobs")
-    table, per_episode = ablation_frame(plan, cfg.cache)
+    table, per_episode = ablation_frame(plan, cfg.ledger)
     scale = f"{cfg.attempts} attempts per cell" if cfg.attempts else f"preset {cfg.preset}"
     write_tables(table, Path(cfg.out), "ablation", f"Selection x pipeline ({scale}, seed 0)")
     plot_smoothness(per_episode, Path(cfg.out) / "ablation_smoothness.png")
@@ -94,13 +88,13 @@ def _name(selection: str, pipeline: str) -> str:
     return ""
 
 
-def ablation_frame(plan, cache: Path) -> tuple[pd.DataFrame, dict[tuple[str, str, str], list[float]]]:
+def ablation_frame(plan, ledger: Path) -> tuple[pd.DataFrame, dict[tuple[str, str, str], list[float]]]:
     """The table (one row per task and cell) and each cell's per-episode smoothness."""
     cells, smooth, policy = {}, {}, {}
     for key, (gen, evals) in plan.items():
-        cells[key] = cached_result(gen, cache)
-        smooth[key] = episode_smoothness(gen, cache)
-        policy[key] = episode_outcomes(evals, cache) if evals else None
+        cells[key] = job_result(gen, ledger)
+        smooth[key] = episode_smoothness(gen, ledger)
+        policy[key] = episode_outcomes(evals, ledger) if evals else None
     rows = []
     for (task, selection, pipeline), r in cells.items():
         k, n = r["successes"], r["attempts"]

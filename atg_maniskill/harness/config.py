@@ -6,7 +6,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
+
+import tyro
 
 from atg_maniskill.envs.spec import SpecError, task_names
 from atg_maniskill.generate.config import DEFAULT_MANIP_PENALTY, TABLE3_RATIOS, ManipPenalty
@@ -53,7 +55,10 @@ class HarnessConfig:
     ray_address: str | None = None
     """Run the jobs as Ray tasks on the cluster at this address; every node must see the cache folder."""
     cache: Path = Path("results/cache")
-    """Job cache (content-hashed; safe to keep between runs)."""
+    """Job cache: each job's artifacts (datasets, checkpoints, videos), content-hashed; not committed."""
+    ledger: Path = Path("results/ledger")
+    """Results ledger: one small JSON record per finished job, committed (docs/reproducing.md). Tables
+    read it first, and a job with a record is not run again to print one."""
     out: Path = Path("results")
     """Where the tables (csv, md) and plots go."""
 
@@ -136,3 +141,35 @@ class AblationConfig(HarnessConfig):
 
     attempts: int | None = None
     """Generation side only: every cell runs exactly this many attempts (seed 0), and no policy is trained."""
+
+
+@dataclass
+class LedgerMergeConfig:
+    """Add the records of other ledgers (other machines, a cluster's nodes) to this one."""
+
+    sources: Annotated[tuple[Path, ...], tyro.conf.Positional, tyro.conf.arg(metavar="LEDGER_DIR")]
+    """Ledger folders to take records from."""
+    ledger: Path = Path("results/ledger")
+    """The ledger that receives them."""
+
+
+@dataclass
+class LedgerVerifyConfig:
+    """Rerun a random sample of recorded jobs from nothing and compare them with their records."""
+
+    sample: int = 3
+    """Records to rerun (with their inputs)."""
+    budget_min: float = 10.0
+    """Sample only among records whose recorded cost, inputs included, is at most this many minutes."""
+    seed: int = 0
+    """Seed of the draw."""
+    workers: int = 2
+    """Worker processes inside each rerun generation or evaluation."""
+    ledger: Path = Path("results/ledger")
+
+
+LedgerConfig = (
+    Annotated[LedgerMergeConfig, tyro.conf.subcommand("merge")]
+    | Annotated[LedgerVerifyConfig, tyro.conf.subcommand("verify")]
+)
+"""``atg ledger merge|verify``."""

@@ -16,8 +16,9 @@ import numpy as np
 import pandas as pd
 
 from atg_maniskill.harness.config import Fig5Config
-from atg_maniskill.harness.jobs import Job, episode_outcomes, generation_job, policy_jobs, success_percent
+from atg_maniskill.harness.jobs import Job, generation_job, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
+from atg_maniskill.harness.ledger import episode_outcomes, success_percent
 from atg_maniskill.harness.table1 import method_job
 from atg_maniskill.report import save_figure, write_tables
 from atg_maniskill.stats import wilson_interval
@@ -48,8 +49,8 @@ def run_fig5(cfg: Fig5Config) -> pd.DataFrame:
     run_jobs([e for evals in plan.values() for e in evals], cfg, "fig5 jobs")
     rows = []
     for (task, source, n), evals in plan.items():
-        success = success_percent(evals, cfg.cache)
-        episodes = episode_outcomes(evals, cfg.cache)
+        success = success_percent(evals, cfg.ledger)
+        episodes = episode_outcomes(evals, cfg.ledger)
         k, total = sum(map(sum, episodes)), sum(map(len, episodes))
         low, high = wilson_interval(k, total)
         rows.append(

@@ -33,7 +33,12 @@ class Job:
 
     @property
     def key(self) -> str:
-        blob = json.dumps(dict(kind=self.kind, params=self.params, needs=[j.key for j in self.needs]), sort_keys=True)
+        return Job.key_of(self.kind, self.params, [j.key for j in self.needs])
+
+    @staticmethod
+    def key_of(kind: str, params: dict[str, Any], need_keys: list[str]) -> str:
+        """The content hash naming a job: its kind, parameters and its inputs' keys."""
+        blob = json.dumps(dict(kind=kind, params=params, needs=need_keys), sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
     def folder(self, cache: Path) -> Path:
@@ -186,26 +191,6 @@ def train_job(dataset: Job, preset: str, demos: int, seed: int, iters: int | Non
     if iters is not None:
         params["iters"] = iters
     return Job("train", params, (dataset,))
-
-
-def success_percent(evals: list[Job], cache: Path) -> list[float]:
-    """success_once (%) of each finished evaluation job."""
-    return [100 * cached_result(e, cache)["success_once"] for e in evals]
-
-
-def episode_smoothness(gen: Job, cache: Path) -> list[float]:
-    """Smoothness (``generate/store.smoothness``) of each successful episode of a finished generation job,
-    from its attempts (stats.json written before per-episode smoothness existed lacks it)."""
-    from atg_maniskill.generate import store
-
-    return store.episode_smoothness(
-        store.committed_outcomes(gen.folder(cache))[: cached_result(gen, cache)["attempts"]]
-    )
-
-
-def episode_outcomes(evals: list[Job], cache: Path) -> list[list[bool]]:
-    """Per evaluation job (one per policy seed), each episode's ``success_once``."""
-    return [[bool(e["success_once"]) for e in read_json(e.folder(cache) / "eval.json")["per_episode"]] for e in evals]
 
 
 def generation_job(

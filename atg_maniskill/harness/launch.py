@@ -17,14 +17,17 @@ from tqdm import tqdm
 
 from atg_maniskill.harness.config import HarnessConfig
 from atg_maniskill.harness.jobs import Job, JobError, cached_result, run_job
+from atg_maniskill.harness.ledger import find_record, machine, record_job
 from atg_maniskill.process_pool import connect_ray
 
 
-def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str) -> None:
-    """Run every job not cached yet, each after the jobs it needs, ``cfg.parallel`` at a time (each in
-    its own process when more than one, or as a Ray task with ``cfg.ray_address``), with a jobs-done bar."""
-    cache, workers = Path(cfg.cache), cfg.workers
-    order, seen = [], set()
+def plan(jobs: list[Job], cache: Path, ledger: Path | None) -> tuple[list[Job], list[Job]]:
+    """(every job and input in dependency order, the ones that must run). A job runs when it has no
+    record in the ledger (nor, without a ledger, a cache entry), or when a job that runs needs its
+    artifacts and the cache lacks them: a recorded job is then rebuilt from its key and its new
+    measurements are held against its record."""
+    order: list[Job] = []
+    seen: set[str] = set()
 
     def visit(job: Job) -> None:
         for need in job.needs:
@@ -35,17 +38,46 @@ def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str) -> None:
 
     for job in jobs:
         visit(job)
-    todo = [j for j in order if cached_result(j, cache) is None]
+    cached = {j.key for j in order if cached_result(j, cache) is not None}
+    recorded = {j.key for j in order if ledger is not None and find_record(ledger, j) is not None}
+    must: set[str] = set()
+
+    def require(job: Job, artifacts: bool) -> None:
+        if job.key in must or job.key in cached or (job.key in recorded and not artifacts):
+            return
+        must.add(job.key)
+        for need in job.needs:
+            require(need, artifacts=True)
+
+    for job in order:
+        require(job, artifacts=False)
+    return order, [j for j in order if j.key in must]
+
+
+def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str) -> None:
+    """Run every job the ledger and cache do not hold yet (``plan``), each after the jobs it needs,
+    ``cfg.parallel`` at a time (each in its own process when more than one, or as a Ray task with
+    ``cfg.ray_address``), with a jobs-done bar; every finished job gets its ledger record (and a
+    cached job without one gets it from its cache entry)."""
+    cache, ledger, workers = Path(cfg.cache), cfg.ledger, cfg.workers
+    order, todo = plan(jobs, cache, ledger)
+    if ledger is not None:
+        for job in order:
+            if job not in todo and cached_result(job, cache) is not None and find_record(ledger, job) is None:
+                record_job(job, cache, ledger, made=dict(note="recorded from a cache entry made without the ledger"))
     with tqdm(total=len(order), initial=len(order) - len(todo), desc=desc, unit="job") as bar:
         if cfg.parallel <= 1 and cfg.ray_address is None:
             for job in todo:
                 bar.set_postfix_str(f"{job.kind} {job.params.get('task', '')}".strip())
+                load, start = os.getloadavg(), time.perf_counter()
                 run_job(job, cache, workers)
+                if ledger is not None:
+                    record_job(job, cache, ledger, machine(time.perf_counter() - start, load, 1))
                 bar.update()
             return
         parallel = max(cfg.parallel, 1)
         launcher = RayLauncher(cfg.ray_address) if cfg.ray_address else LocalLauncher(parallel)
-        _run_launched(todo, cache, workers, parallel, launcher, bar)
+        _run_launched(todo, cache, ledger, workers, parallel, launcher, bar)
 
 
 def _job_command(cache: Path, workers: int, job: Job) -> list[str]:
@@ -61,6 +93,10 @@ class LocalLauncher:
 
     def __init__(self, parallel: int):
         self._env = dict(os.environ, OMP_NUM_THREADS=str(max(1, (os.cpu_count() or 1) // parallel)))
+
+    def threads(self, job: Job) -> int:
+        """Torch's threads in the job's process."""
+        return int(self._env["OMP_NUM_THREADS"])
 
     def start(self, job: Job, cache: Path, workers: int, log: Path) -> subprocess.Popen:
         with log.open("w") as f:
@@ -89,6 +125,10 @@ class RayLauncher:
         self._ray = connect_ray(address)
         self._remote = self._ray.remote(max_retries=0)(_job_process_on_node)
 
+    def threads(self, job: Job) -> None:
+        """Torch's threads on the node: its own default, not known here."""
+        return None
+
     def start(self, job: Job, cache: Path, workers: int, log: Path):
         cpus = workers if job.kind in ("generate", "evaluate") else 1
         return self._remote.options(num_cpus=cpus).remote(Path(cache).resolve(), workers, job, log.resolve())
@@ -101,8 +141,10 @@ class RayLauncher:
         self._ray.cancel(ref, force=True)
 
 
-def _run_launched(todo: list[Job], cache: Path, workers: int, parallel: int, launcher, bar: tqdm) -> None:
-    running: dict[str, tuple[Job, Any, Path]] = {}
+def _run_launched(
+    todo: list[Job], cache: Path, ledger: Path | None, workers: int, parallel: int, launcher, bar: tqdm
+) -> None:
+    running: dict[str, tuple[Job, Any, Path, tuple[float, ...], float]] = {}
     pending = list(todo)
     try:
         while pending or running:
@@ -112,11 +154,12 @@ def _run_launched(todo: list[Job], cache: Path, workers: int, parallel: int, lau
                 pending.remove(job)
                 log = job.folder(cache).with_suffix(".log")  # the job's own output, beside its folder
                 log.parent.mkdir(parents=True, exist_ok=True)
-                running[job.key] = (job, launcher.start(job, cache, workers, log), log)
+                load, start = os.getloadavg(), time.perf_counter()
+                running[job.key] = (job, launcher.start(job, cache, workers, log), log, load, start)
             if not running:
                 raise JobError("jobs left whose inputs can never be ready: " + ", ".join(j.kind for j in pending))
             time.sleep(0.2)
-            for key, (job, handle, log) in list(running.items()):
+            for key, (job, handle, log, load, start) in list(running.items()):
                 code = launcher.exit_code(handle)
                 if code is None:
                     continue
@@ -127,10 +170,13 @@ def _run_launched(todo: list[Job], cache: Path, workers: int, parallel: int, lau
                         f"{job.kind} job {job.key} failed (exit {code}; log {log}): "
                         f"{lines[-1] if lines else 'no output'}"
                     )
+                if ledger is not None:
+                    made = machine(time.perf_counter() - start, load, parallel)
+                    record_job(job, cache, ledger, dict(made, threads=launcher.threads(job)))
                 bar.update()
     finally:
-        for _, handle, _ in running.values():
-            launcher.stop(handle)
+        for running_job in running.values():
+            launcher.stop(running_job[1])
 
 
 if __name__ == "__main__":  # one job in its own process: python -m atg_maniskill.harness.launch CACHE WORKERS JOB_JSON

@@ -4,7 +4,8 @@ paper's numbers.
 
 Per task: one skills job; per method one generation run of ``demos`` successes (seed 0); per
 policy seed one training run and one evaluation of ``episodes`` episodes. Jobs run in dependency
-order and are cached (``harness/jobs.py``), so a rerun only computes what is missing.
+order; each leaves a record in the results ledger (``harness/ledger.py``), so a rerun only computes
+what is missing.
 """
 
 from __future__ import annotations
@@ -16,16 +17,9 @@ import pandas as pd
 
 from atg_maniskill.generate.methods import METHODS as PROFILES
 from atg_maniskill.harness.config import Table1Config
-from atg_maniskill.harness.jobs import (
-    Job,
-    cached_result,
-    episode_outcomes,
-    episode_smoothness,
-    generation_job,
-    policy_jobs,
-    success_percent,
-)
+from atg_maniskill.harness.jobs import Job, generation_job, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
+from atg_maniskill.harness.ledger import episode_outcomes, episode_smoothness, job_result, success_percent
 from atg_maniskill.report import with_averaged_row, write_tables
 from atg_maniskill.stats import bootstrap_difference_p, fisher_p, mean_interval, welch_p, wilson_interval
 
@@ -54,7 +48,7 @@ def table1_jobs(cfg: Table1Config) -> dict[tuple[str, str], tuple[Job, list[Job]
 def run_table1(cfg: Table1Config) -> pd.DataFrame:
     plan = table1_jobs(cfg)
     run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg, "table1 jobs")
-    table = table1_frame(plan, cfg.cache)
+    table = table1_frame(plan, cfg.ledger)
     write_tables(table, Path(cfg.out), "table1")
     return table
 
@@ -76,7 +70,7 @@ PER_TASK_ONLY = (
 """Intervals and tests: given per task, left empty in the averaged rows."""
 
 
-def table1_frame(plan, cache: Path) -> pd.DataFrame:
+def table1_frame(plan, ledger: Path) -> pd.DataFrame:
     """Per task and method: policy success (mean and std over seeds; pooled over every episode with its
     95 % Wilson interval), generation success with its interval, smoothness per successful episode
     (mean, 95 % t-interval). On the AutoTrialGen row, the differences from MimicGen's with two-sided
@@ -86,14 +80,14 @@ def table1_frame(plan, cache: Path) -> pd.DataFrame:
     ref = ref[ref.table == "I"].set_index(["task", "method", "metric"])["value"]
     rows, outcomes, generated, smooth = [], {}, {}, {}
     for (task, method), (gen, evals) in plan.items():
-        g = cached_result(gen, cache)
-        success = success_percent(evals, cache)
-        episodes = outcomes[(task, method)] = episode_outcomes(evals, cache)
+        g = job_result(gen, ledger)
+        success = success_percent(evals, ledger)
+        episodes = outcomes[(task, method)] = episode_outcomes(evals, ledger)
         generated[(task, method)] = (g["successes"], g["attempts"])
         k, n = sum(map(sum, episodes)), sum(map(len, episodes))
         p_low, p_high = wilson_interval(k, n)
         g_low, g_high = wilson_interval(g["successes"], g["attempts"])
-        smooth[(task, method)] = episode_smoothness(gen, cache)
+        smooth[(task, method)] = episode_smoothness(gen, ledger)
         s_mean, s_low, s_high = mean_interval(smooth[(task, method)])
         row = dict(
             task=task,
@@ -112,7 +106,7 @@ def table1_frame(plan, cache: Path) -> pd.DataFrame:
             smoothness_ci95_low=s_low,
             smoothness_ci95_high=s_high,
             # evaluations cached before crashes were counted carry no "crashed"
-            crashed_episodes=sum(cached_result(e, cache).get("crashed", 0) for e in evals),
+            crashed_episodes=sum(job_result(e, ledger).get("crashed", 0) for e in evals),
             paper_policy_success=ref.get((task, method, "policy_success"), np.nan),
             paper_generation_success=ref.get((task, method, "generation_success"), np.nan),
             policy_diff_pts=np.nan,

@@ -11,8 +11,9 @@ import numpy as np
 import pandas as pd
 
 from atg_maniskill.harness.config import Table2Config
-from atg_maniskill.harness.jobs import policy_jobs, success_percent
+from atg_maniskill.harness.jobs import policy_jobs
 from atg_maniskill.harness.launch import run_jobs
+from atg_maniskill.harness.ledger import success_percent
 from atg_maniskill.harness.table1 import METHODS, REFERENCE, method_job
 from atg_maniskill.report import with_averaged_row, write_tables
 
@@ -41,7 +42,7 @@ def run_table2(cfg: Table2Config) -> pd.DataFrame:
     ref = ref[ref.table == "II"].set_index(["task", "method"])["value"]
     rows = []
     for (task, method), evals in plan.items():
-        success = success_percent(evals, cfg.cache)
+        success = success_percent(evals, cfg.ledger)
         rows.append(
             dict(
                 task=task,

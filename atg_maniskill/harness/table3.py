@@ -16,8 +16,9 @@ import pandas as pd
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.generate.config import TABLE3_RATIOS
 from atg_maniskill.harness.config import Table3Config
-from atg_maniskill.harness.jobs import cached_result, generation_job, policy_jobs, success_percent
+from atg_maniskill.harness.jobs import generation_job, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
+from atg_maniskill.harness.ledger import job_result, success_percent
 from atg_maniskill.harness.table1 import REFERENCE
 from atg_maniskill.report import save_figure, write_tables
 from atg_maniskill.stats import fisher_p, wilson_interval
@@ -45,21 +46,21 @@ def run_table3(cfg: Table3Config) -> pd.DataFrame:
     plan = table3_jobs(cfg)
     run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg, "table3 jobs")
     if cfg.attempts:
-        table = table3_generation_frame(plan, cfg.cache)
+        table = table3_generation_frame(plan, cfg.ledger)
         title = f"Table III, generation side: {cfg.attempts} attempts per cell, seed 0, eq. 1 {cfg.manip_penalty}"
         write_tables(table, Path(cfg.out), "table3", title)
         plot_table3_generation(table, title, Path(cfg.out) / "table3.png")
         return table
-    table = table3_frame(plan, cfg.cache)
+    table = table3_frame(plan, cfg.ledger)
     write_tables(table, Path(cfg.out), "table3", f"Table III, policy success (%), eq. 1 {cfg.manip_penalty}")
     plot_table3(table, Path(cfg.out) / "table3.png")
     return table
 
 
-def table3_generation_frame(plan, cache: Path) -> pd.DataFrame:
+def table3_generation_frame(plan, ledger: Path) -> pd.DataFrame:
     """Per task and ratio: generation success (%) with its 95 % Wilson interval, Fisher's two-sided p
     against the task's 1:1 cell (when it ran), smoothness and failures by reason."""
-    results = {cell: cached_result(gen, cache) for cell, (gen, _) in plan.items()}
+    results = {cell: job_result(gen, ledger) for cell, (gen, _) in plan.items()}
     rows = []
     for (task, ratio), r in results.items():
         low, high = wilson_interval(r["successes"], r["attempts"])
@@ -111,14 +112,14 @@ def plot_table3_generation(table: pd.DataFrame, title: str, path: Path) -> None:
     save_figure(fig, path)
 
 
-def table3_frame(plan, cache: Path) -> pd.DataFrame:
+def table3_frame(plan, ledger: Path) -> pd.DataFrame:
     """Rows: short_horizon / long_horizon / all (only groups with tasks); columns: ours and the paper's per ratio."""
     ref = pd.read_csv(REFERENCE, comment="#")
     ref = ref[ref.table == "III"].set_index(["task", "metric"])["value"]
     per_task = pd.DataFrame(
         [
             dict(
-                task=task, ratio=ratio, horizon=load_spec(task).horizon, success=np.mean(success_percent(evals, cache))
+                task=task, ratio=ratio, horizon=load_spec(task).horizon, success=np.mean(success_percent(evals, ledger))
             )
             for (task, ratio), (_, evals) in plan.items()
         ]

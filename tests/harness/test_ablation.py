@@ -33,6 +33,8 @@ def run_ablation(tmp_path, *args):
         "smoke",
         "--cache",
         str(tmp_path / "cache"),
+        "--ledger",
+        str(tmp_path / "ledger"),
         "--out",
         str(tmp_path / "results"),
         *args,

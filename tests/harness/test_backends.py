@@ -25,7 +25,7 @@ def in_process(tmp_path_factory):
     """A cache with the task's skills job and a 3-demo generation job, both run in this process."""
     cache = tmp_path_factory.mktemp("cache_in_process")
     gen = generation_job(TASK, "random", 3)
-    run_jobs([gen], HarnessConfig(cache=cache, workers=1), "jobs")
+    run_jobs([gen], HarnessConfig(cache=cache, ledger=cache / "ledger", workers=1), "jobs")
     return cache, gen
 
 
@@ -39,7 +39,9 @@ def test_a_generation_job_on_ray_gives_the_same_result_as_in_process(in_process,
     for name in ("RAY_AUTH_MODE", "RAY_AUTH_TOKEN"):
         monkeypatch.setenv(name, env[name])
     try:
-        run_jobs([gen], HarnessConfig(cache=tmp_path, workers=1, ray_address=address), "jobs")
+        run_jobs(
+            [gen], HarnessConfig(cache=tmp_path, ledger=tmp_path / "ledger", workers=1, ray_address=address), "jobs"
+        )
     finally:
         ray.shutdown()
     assert cached_result(gen, tmp_path) == cached_result(gen, cache)
@@ -58,7 +60,7 @@ def test_a_failing_job_in_its_own_process_is_one_error_naming_it(tmp_path):
     with pytest.raises(
         JobError, match=rf"evaluate job {broken.key} failed \(exit 1; log .*\): .*config.json: empty file"
     ):
-        run_jobs([broken], HarnessConfig(cache=tmp_path, parallel=2), "jobs")
+        run_jobs([broken], HarnessConfig(cache=tmp_path, ledger=tmp_path / "ledger", parallel=2), "jobs")
 
 
 @pytest.mark.parametrize("parallel", [1, 2])

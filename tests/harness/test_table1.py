@@ -25,6 +25,7 @@ def test_job_keys_follow_their_inputs_and_everything_upstream():
     assert Job("train", evals[0].needs[0].params, (changed,)).key != evals[0].needs[0].key
 
 
+@pytest.mark.slow
 def test_smoke_table1_runs_end_to_end_with_real_numbers_and_a_rerun_computes_nothing(tmp_path):
     cmd = [
         sys.executable,
@@ -41,6 +42,8 @@ def test_smoke_table1_runs_end_to_end_with_real_numbers_and_a_rerun_computes_not
         "2",
         "--cache",
         str(tmp_path / "cache"),
+        "--ledger",
+        str(tmp_path / "ledger"),
         "--out",
         str(tmp_path / "results"),
     ]

@@ -1,6 +1,7 @@
 """Table III's grouping into short-horizon, long-horizon and all tasks, from cached evaluation results."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
@@ -9,11 +10,12 @@ import pytest
 from atg_maniskill.generate.config import TABLE3_RATIOS
 from atg_maniskill.harness.config import Table3Config
 from atg_maniskill.harness.jobs import cached_result
+from atg_maniskill.harness.ledger import make_record, write_record
 from atg_maniskill.harness.table3 import plot_table3, run_table3, table3_frame, table3_jobs
 
 
 def test_table3_averages_each_ratio_over_short_long_and_all_tasks(tmp_path):
-    cfg = Table3Config(tasks=["button_pressing", "cup_hanging", "storage_box_t0"], seeds=[0, 1], cache=tmp_path)
+    cfg = Table3Config(tasks=["button_pressing", "cup_hanging", "storage_box_t0"], seeds=[0, 1], ledger=tmp_path)
     plan = table3_jobs(cfg)
     assert len(plan) == 3 * len(TABLE3_RATIOS)
     assert len({gen.key for gen, _ in plan.values()}) == len(plan)  # every ratio generates its own data
@@ -22,11 +24,7 @@ def test_table3_averages_each_ratio_over_short_long_and_all_tasks(tmp_path):
         values = np.random.default_rng(len(success)).uniform(0, 1, len(evals))
         success[(task, ratio)] = 100 * values.mean()
         for job, value in zip(evals, values):
-            job.folder(tmp_path).mkdir(parents=True)
-            (job.folder(tmp_path) / "eval.json").touch()
-            (job.folder(tmp_path) / "job.json").write_text(
-                json.dumps(dict(kind=job.kind, params=job.params, result=dict(success_once=value)))
-            )
+            write_record(tmp_path, make_record(job, dict(success_once=value), None, made={}))
     table = table3_frame(plan, tmp_path).set_index("group")
     assert list(table.index) == ["short_horizon", "long_horizon", "all"]
     for a, b in TABLE3_RATIOS:
@@ -55,6 +53,8 @@ def test_the_generation_side_runs_end_to_end_with_intervals_and_p_values(tmp_pat
         "button_pressing",
         "--cache",
         str(tmp_path / "cache"),
+        "--ledger",
+        str(tmp_path / "ledger"),
         "--out",
         str(tmp_path / "results"),
     ]
@@ -89,12 +89,17 @@ def test_an_unknown_ratio_is_one_clear_error():
 
 def test_a_damaged_cache_entry_is_recomputed_into_the_same_result(tmp_path, caplog):
     cfg = Table3Config(
-        tasks=["button_pressing"], attempts=3, ratios=["1:1"], cache=tmp_path / "cache", out=tmp_path / "results"
+        tasks=["button_pressing"],
+        attempts=3,
+        ratios=["1:1"],
+        cache=tmp_path / "cache",
+        ledger=tmp_path / "ledger",
+        out=tmp_path / "results",
     )
     first = run_table3(cfg)
     entry = next((tmp_path / "cache").glob("generate/*/job.json"))
     entry.write_text(entry.read_text()[:30])  # torn
-    second = run_table3(cfg)
+    second = run_table3(replace(cfg, ledger=tmp_path / "fresh_ledger"))  # no record: the job must run
     assert "damaged cache entry, recomputed" in caplog.text and str(entry) in caplog.text
     pd.testing.assert_frame_equal(first, second)
     assert json.loads(entry.read_text())["result"]["attempts"] == 3

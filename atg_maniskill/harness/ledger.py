@@ -1,0 +1,244 @@
+"""The results ledger: one small JSON record per finished harness job, kept under ``results/ledger/``
+and committed, so that a table can be printed, checked and extended on any clone.
+
+A record is ``<ledger>/<kind>/<key>.json``: the job's kind, key, parameters and the keys of its
+inputs; what it measured (``result``, and per attempt or per episode ``outcomes``, enough to
+recompute every interval and test); and how it was made (``made``: commit, threads, wall time, what
+ran beside it). It names inputs by key, never by a path of the machine that made it. Heavy artifacts
+(datasets, checkpoints, videos) stay in the cache and are rebuilt from their key when a job needs
+them; generation and evaluation are deterministic, so a rebuilt job that measures something else
+than its record is a reproducibility failure (``ReproducibilityError``), and the record is never
+overwritten.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from atg_maniskill.harness.jobs import Job, JobError, cached_result
+from atg_maniskill.inputs import InputError, read_json, require
+
+LEDGER_FORMAT = 1
+"""``format`` of every record; a reader refuses another."""
+VOLATILE = ("train_s", "wall_s")
+"""Result fields that measure the machine, not the job: left out when records are compared."""
+MACHINE_FIELDS = ("commit", "dirty", "threads", "cpus", "wall_s", "parallel", "load_before", "load_after")
+"""What ``made`` holds."""
+
+
+class LedgerError(InputError):
+    """A record that is unreadable, malformed, or not the record of the job it is filed under."""
+
+
+class ReproducibilityError(JobError):
+    """The same job measured two different things: a rerun against its record, or two ledgers merged."""
+
+
+def record_path(ledger: Path, job: Job) -> Path:
+    return Path(ledger) / job.kind / f"{job.key}.json"
+
+
+def measured(record: dict) -> dict:
+    """What a record says the job measured (result without wall times, and the outcomes): the part two
+    runs of one job must agree on."""
+    result = {k: v for k, v in record["result"].items() if k not in VOLATILE}
+    return dict(result=result, outcomes=record.get("outcomes"))
+
+
+def differences(a: dict, b: dict) -> list[str]:
+    """Where two records of one job disagree on what they measured (empty when they agree)."""
+    ma, mb = measured(a), measured(b)
+    out = [
+        f"result.{k}: {ma['result'].get(k)!r} against {mb['result'].get(k)!r}"
+        for k in sorted(set(ma["result"]) | set(mb["result"]))
+        if ma["result"].get(k) != mb["result"].get(k)
+    ]
+    oa, ob = ma["outcomes"] or [], mb["outcomes"] or []
+    if len(oa) != len(ob):
+        out.append(f"outcomes: {len(oa)} against {len(ob)}")
+    else:
+        out += [f"outcomes[{i}]: {x} against {y}" for i, (x, y) in enumerate(zip(oa, ob)) if x != y][:5]
+    return out
+
+
+def read_record(path: Path) -> dict:
+    """One record, checked: format, fields and types, and that its key is its job's."""
+    record = read_json(path, LedgerError)
+    require(
+        record,
+        path,
+        {"format": int, "kind": str, "key": str, "params": dict, "needs": list, "result": dict, "made": dict},
+        LedgerError,
+    )
+    if record["format"] != LEDGER_FORMAT:
+        raise LedgerError(f"{path}: ledger format {record['format']}, this version reads {LEDGER_FORMAT}")
+    if Job.key_of(record["kind"], record["params"], [n.split("/")[-1] for n in record["needs"]]) != record["key"]:
+        raise LedgerError(f"{path}: its key does not match its kind, params and inputs (edited by hand?)")
+    if path.stem != record["key"] or path.parent.name != record["kind"]:
+        raise LedgerError(f"{path}: filed under another job's name (it is {record['kind']}/{record['key']})")
+    return record
+
+
+def find_record(ledger: Path, job: Job) -> dict | None:
+    """The job's record, or None when the ledger has none."""
+    path = record_path(ledger, job)
+    return read_record(path) if path.is_file() else None
+
+
+def _git(*args: str) -> str | None:
+    try:
+        done = subprocess.run(
+            ["git", *args], cwd=Path(__file__).resolve().parent, capture_output=True, text=True, timeout=10
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return done.stdout.strip() if done.returncode == 0 else None
+
+
+def machine(wall_s: float, load_before: tuple[float, ...], parallel: int) -> dict[str, Any]:
+    """``made``: the commit (and whether the checkout had uncommitted changes), torch's threads, the
+    cores, the wall time, how many harness jobs ran at once, and the load average before and after
+    (what else the machine was doing)."""
+    import torch
+
+    status = _git("status", "--porcelain", "--untracked-files=no")
+    return dict(
+        commit=_git("rev-parse", "HEAD"),
+        dirty=bool(status) if status is not None else None,
+        threads=torch.get_num_threads(),
+        cpus=os.cpu_count(),
+        wall_s=round(wall_s, 1),
+        parallel=parallel,
+        load_before=[round(x, 2) for x in load_before],
+        load_after=[round(x, 2) for x in os.getloadavg()],
+    )
+
+
+def make_record(job: Job, result: dict, outcomes: list[dict] | None, made: dict) -> dict:
+    return dict(
+        format=LEDGER_FORMAT,
+        kind=job.kind,
+        key=job.key,
+        params=job.params,
+        needs=[f"{n.kind}/{n.key}" for n in job.needs],
+        result=result,
+        outcomes=outcomes,
+        made=made,
+    )
+
+
+def write_record(ledger: Path, record: dict) -> Path:
+    """File ``record`` (atomically). A record already there for the same job must measure the same: if
+    it does, it is kept as it is (its ``made`` says where it was first measured); if not, nothing is
+    written and ``ReproducibilityError`` names the differences."""
+    path = Path(ledger) / record["kind"] / f"{record['key']}.json"
+    if path.is_file():
+        old = read_record(path)
+        if diff := differences(old, record):
+            raise ReproducibilityError(
+                f"{record['kind']} job {record['key']} measured something else than its record {path} "
+                f"(made at commit {old['made'].get('commit')}): " + "; ".join(diff)
+            )
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def all_records(ledger: Path) -> list[Path]:
+    return sorted(p for p in Path(ledger).glob("*/*.json") if not p.name.startswith("."))
+
+
+def merge(ledger: Path, sources: list[Path]) -> dict[str, list[str]]:
+    """Add the records of other ledgers (other machines, a Ray cluster's nodes) to ``ledger``. Returns
+    the records added, those already there and equal, and the conflicts: the same job with other
+    measurements, which are reported and never written."""
+    report: dict[str, list[str]] = dict(added=[], same=[], conflicts=[])
+    for source in sources:
+        if not Path(source).is_dir():
+            raise LedgerError(f"{source}: not a ledger folder")
+        for path in all_records(source):
+            record = read_record(path)
+            name = f"{record['kind']}/{record['key']}"
+            existed = (Path(ledger) / record["kind"] / path.name).is_file()
+            try:
+                write_record(ledger, record)
+            except ReproducibilityError as e:
+                report["conflicts"].append(f"{name} (from {path}): {e}")
+                continue
+            report["same" if existed else "added"].append(name)
+    return report
+
+
+def outcomes_from_cache(job: Job, cache: Path, result: dict) -> list[dict] | None:
+    """What a finished job measured case by case, from its cache entry: per generation attempt its
+    seed, success, failure reason, steps, skills and smoothness (``generate/store.smoothness``, full
+    precision); per evaluation episode its seed, success_once, success_at_end and steps."""
+    folder = job.folder(cache)
+    if job.kind == "generate":
+        from atg_maniskill.generate import store
+
+        rows = []
+        for o in store.committed_outcomes(folder)[: result["attempts"]]:
+            changes = np.asarray(o.get("vel_change_deg_s") or [], dtype=float)
+            rows.append(
+                dict(
+                    index=o["index"],
+                    seed=o["seed"],
+                    success=bool(o["success"]),
+                    reason=o["reason"],
+                    steps=o.get("steps"),
+                    skills=o.get("skills"),
+                    smoothness=store.smoothness(np.asarray(changes, dtype=float))
+                    if o["success"] and len(changes)
+                    else None,
+                )
+            )
+        return rows
+    if job.kind == "evaluate":
+        keep = ("episode", "seed", "success_once", "success_at_end", "steps")
+        return [{k: e[k] for k in keep} for e in read_json(folder / "eval.json")["per_episode"]]
+    return None
+
+
+def record_job(job: Job, cache: Path, ledger: Path, made: dict) -> Path:
+    """The ledger record of a job just finished (or found in the cache), from its cache entry."""
+    result = cached_result(job, cache)
+    if result is None:
+        raise JobError(f"{job.kind} job {job.key}: no cache entry to record")
+    return write_record(ledger, make_record(job, result, outcomes_from_cache(job, cache, result), made))
+
+
+def recorded(job: Job, ledger: Path) -> dict:
+    """The record of a job the harness has run (``run_jobs`` leaves one for every job it plans)."""
+    record = find_record(ledger, job)
+    if record is None:
+        raise LedgerError(f"{record_path(ledger, job)}: no record of this {job.kind} job")
+    return record
+
+
+def job_result(job: Job, ledger: Path) -> dict:
+    return recorded(job, ledger)["result"]
+
+
+def success_percent(evals: list[Job], ledger: Path) -> list[float]:
+    """success_once (%) of each evaluation job."""
+    return [100 * job_result(e, ledger)["success_once"] for e in evals]
+
+
+def episode_smoothness(gen: Job, ledger: Path) -> list[float]:
+    """Smoothness of each successful episode of a generation job, in attempt order."""
+    return [o["smoothness"] for o in recorded(gen, ledger)["outcomes"] if o["success"] and o["smoothness"] is not None]
+
+
+def episode_outcomes(evals: list[Job], ledger: Path) -> list[list[bool]]:
+    """Per evaluation job (one per policy seed), each episode's ``success_once``."""
+    return [[bool(o["success_once"]) for o in recorded(e, ledger)["outcomes"]] for e in evals]

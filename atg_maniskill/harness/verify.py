@@ -1,0 +1,71 @@
+"""``atg ledger verify``: rerun a sample of recorded jobs from nothing and hold what they measure
+against their records. Generation and evaluation are deterministic, so any difference is a
+reproducibility failure. Only records whose recorded cost, inputs included, fits the time budget are
+sampled, so the check runs on a fresh clone in minutes."""
+
+from __future__ import annotations
+
+import random
+import tempfile
+from pathlib import Path
+
+from atg_maniskill.harness.config import HarnessConfig, LedgerVerifyConfig
+from atg_maniskill.harness.jobs import Job
+from atg_maniskill.harness.launch import run_jobs
+from atg_maniskill.harness.ledger import LedgerError, all_records, differences, find_record, read_record
+
+
+def _job(name: str, records: dict[str, dict]) -> Job:
+    """The job a record describes, its inputs rebuilt from their own records."""
+    record = records.get(name)
+    if record is None:
+        raise LedgerError(f"the ledger has no record of {name}, an input of another record")
+    job = Job(record["kind"], record["params"], tuple(_job(n, records) for n in record["needs"]))
+    if job.key != record["key"]:
+        raise LedgerError(f"{name}: its inputs' records do not rebuild its key")
+    return job
+
+
+def _inputs(name: str, records: dict[str, dict]) -> set[str]:
+    """The record's own name and those of everything it was made from."""
+    out = {name}
+    for need in records[name]["needs"]:
+        out |= _inputs(need, records)
+    return out
+
+
+def recorded_cost_s(name: str, records: dict[str, dict]) -> float | None:
+    """Seconds the record and its inputs took when they were made; None when one lacks its wall time."""
+    try:
+        times = [records[n]["made"].get("wall_s") for n in _inputs(name, records)]
+    except KeyError:
+        return None
+    return None if None in times else float(sum(times))
+
+
+def verify(cfg: LedgerVerifyConfig) -> dict:
+    """Rerun ``cfg.sample`` records (drawn with ``cfg.seed`` among those that fit ``cfg.budget_min``)
+    and their inputs in an empty cache; returns the picks and, per rerun record, its differences."""
+    records = {f"{p.parent.name}/{p.stem}": read_record(p) for p in all_records(cfg.ledger)}
+    if not records:
+        raise LedgerError(f"{cfg.ledger}: no records to verify")
+    costs = {name: recorded_cost_s(name, records) for name in records}
+    fits = sorted(n for n, c in costs.items() if c is not None and c <= 60 * cfg.budget_min)
+    picks = random.Random(cfg.seed).sample(fits, min(cfg.sample, len(fits)))
+    checked: dict[str, list[str]] = {}
+    with tempfile.TemporaryDirectory(prefix="atg-verify-") as tmp:
+        fresh = HarnessConfig(cache=Path(tmp) / "cache", ledger=Path(tmp) / "ledger", workers=cfg.workers)
+        for name in picks:
+            job = _job(name, records)
+            run_jobs([job], fresh, f"verify {name}")
+            for rerun in sorted(_inputs(name, records)):
+                new = find_record(fresh.ledger, _job(rerun, records))
+                checked[rerun] = differences(records[rerun], new) if new else ["not rerun"]
+    return dict(
+        records=len(records),
+        within_budget=len(fits),
+        picks=picks,
+        cost_s={n: costs[n] for n in picks},
+        checked=checked,
+        failed=sorted(n for n, d in checked.items() if d),
+    )

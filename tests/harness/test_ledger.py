@@ -1,0 +1,121 @@
+"""The results ledger: every finished job leaves a small record; tables read records first; a rebuilt
+job is held against its record; merging refuses conflicts; verify reruns a sample from nothing."""
+
+import json
+import shutil
+
+import pytest
+
+from atg_maniskill.cli import main as atg
+from atg_maniskill.harness.config import HarnessConfig, LedgerVerifyConfig
+from atg_maniskill.harness.jobs import generation_job
+from atg_maniskill.harness.launch import plan, run_jobs
+from atg_maniskill.harness.ledger import (
+    LedgerError,
+    ReproducibilityError,
+    all_records,
+    episode_smoothness,
+    find_record,
+    merge,
+    read_record,
+    record_path,
+)
+from atg_maniskill.harness.verify import verify
+
+TASK = "button_pressing"
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """A 3-attempt generation job and its skills job, run once: (job, cache, ledger)."""
+    root = tmp_path_factory.mktemp("ledger_run")
+    gen = generation_job(TASK, "weighted", 2, max_attempts=3)
+    cfg = HarnessConfig(cache=root / "cache", ledger=root / "ledger", workers=1)
+    run_jobs([gen], cfg, "jobs")
+    return gen, cfg.cache, cfg.ledger
+
+
+def test_every_finished_job_leaves_a_small_record_that_names_no_machine_path(recorded):
+    gen, cache, ledger = recorded
+    paths = all_records(ledger)
+    assert [p.relative_to(ledger).as_posix() for p in paths] == sorted(
+        [f"generate/{gen.key}.json", f"skills/{gen.needs[0].key}.json"]
+    )
+    record = read_record(record_path(ledger, gen))
+    assert record["needs"] == [f"skills/{gen.needs[0].key}"]
+    assert record["result"]["attempts"] == len(record["outcomes"]) <= 3
+    assert record["result"]["successes"] == sum(o["success"] for o in record["outcomes"])
+    assert record["made"]["commit"] and record["made"]["wall_s"] > 0 and record["made"]["threads"] >= 1
+    assert len(episode_smoothness(gen, ledger)) == record["result"]["successes"]
+    for path in paths:
+        text = path.read_text()
+        assert str(cache.parent) not in text and "/tmp" not in text
+        assert len(text) < 8_000  # a few attempts: hundreds of bytes each
+
+
+def test_a_recorded_job_is_not_run_again_even_without_its_cache(recorded, tmp_path):
+    gen, _, ledger = recorded
+    _, todo = plan([gen], tmp_path / "empty_cache", ledger)
+    assert todo == []
+    cfg = HarnessConfig(cache=tmp_path / "empty_cache", ledger=ledger)
+    run_jobs([gen], cfg, "jobs")
+    assert not (tmp_path / "empty_cache").exists()  # nothing ran, nothing was built
+
+
+def test_a_job_that_needs_a_recorded_jobs_artifacts_rebuilds_it(recorded, tmp_path):
+    gen, _, ledger = recorded
+    downstream = generation_job(TASK, "weighted", 1, max_attempts=2)
+    assert downstream.needs == gen.needs  # the same skills job, recorded but not in this cache
+    _, todo = plan([downstream], tmp_path / "cache", ledger)
+    assert [j.kind for j in todo] == ["skills", "generate"]
+
+
+def test_a_tampered_record_is_caught(recorded, tmp_path):
+    gen, _, ledger = recorded
+    tampered = tmp_path / "ledger"
+    shutil.copytree(ledger, tampered)
+    path = record_path(tampered, gen)
+    record = json.loads(path.read_text())
+    record["result"]["successes"] += 1  # what the job measured, changed by hand
+    path.write_text(json.dumps(record))
+    report = verify(LedgerVerifyConfig(sample=2, budget_min=60, workers=1, ledger=tampered))
+    assert f"generate/{gen.key}" in report["failed"]
+    assert any("result.successes" in d for d in report["checked"][f"generate/{gen.key}"])
+    assert report["checked"][f"skills/{gen.needs[0].key}"] == []  # the untouched one reruns the same
+    record["params"]["num"] = 5  # and a job's parameters changed by hand no longer match its key
+    path.write_text(json.dumps(record))
+    with pytest.raises(LedgerError, match="key does not match"):
+        read_record(path)
+
+
+def test_merging_adds_new_records_and_refuses_conflicts(recorded, tmp_path, capsys):
+    gen, _, ledger = recorded
+    other = tmp_path / "other"
+    shutil.copytree(ledger, other)
+    into = tmp_path / "into"
+    assert merge(into, [other])["added"] == sorted(f"{p.parent.name}/{p.stem}" for p in all_records(other))
+    assert merge(into, [other])["added"] == []  # the same records again: already there and equal
+    path = record_path(other, gen)
+    record = json.loads(path.read_text())
+    record["outcomes"][0]["success"] = not record["outcomes"][0]["success"]
+    path.write_text(json.dumps(record))
+    before = record_path(into, gen).read_text()
+    assert atg(["ledger", "merge", str(other), "--ledger", str(into)]) == 1
+    err = capsys.readouterr().err
+    assert f"conflict: generate/{gen.key}" in err and "outcomes[0]" in err
+    assert record_path(into, gen).read_text() == before  # never overwritten
+    assert find_record(into, gen)["outcomes"][0]["success"] != record["outcomes"][0]["success"]
+
+
+def test_a_rerun_that_measures_something_else_stops_the_harness(recorded, tmp_path):
+    gen, _, ledger = recorded
+    tampered = tmp_path / "ledger"
+    shutil.copytree(ledger, tampered)
+    path = record_path(tampered, gen.needs[0])
+    record = json.loads(path.read_text())
+    record["result"]["skills"] += 1
+    path.write_text(json.dumps(record))
+    downstream = generation_job(TASK, "weighted", 1, max_attempts=2)
+    with pytest.raises(ReproducibilityError, match="result.skills"):
+        run_jobs([downstream], HarnessConfig(cache=tmp_path / "cache", ledger=tampered, workers=1), "jobs")
+    assert json.loads(path.read_text()) == record  # the record is kept as it was
