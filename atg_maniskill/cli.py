@@ -62,9 +62,7 @@ def _summary(config: Any, run: Callable[[Any], int]) -> str:
 
 def _usage() -> str:
     width = max(map(len, COMMANDS))
-    lines = [
-        f"  {name:{width}s}  {(config.__doc__ or '').strip().splitlines()[0]}" for name, (config, _) in COMMANDS.items()
-    ]
+    lines = [f"  {name:{width}s}  {_summary(config, run)}" for name, (config, run) in COMMANDS.items()]
     lines.append(f"  {'replay':{width}s}  {REPLAY_HELP}")
     first = (__doc__ or "").strip().splitlines()[0]
     return f"usage: atg COMMAND [FLAGS]   (atg COMMAND --help: its flags)\n\n{first}\n\ncommands:\n" + "\n".join(lines)

@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from dataclasses import is_dataclass
 from typing import get_args
 
 import pytest
@@ -32,7 +33,8 @@ def test_every_command_is_registered_with_a_typed_config_and_listed(capsys):
     listing = capsys.readouterr().out
     for name, (config, run) in COMMANDS.items():
         assert f"  {name} " in listing
-        assert config.__dataclass_fields__ is not None and callable(run)
+        configs = [a for a in get_args(config) if is_dataclass(get_args(a)[0] if get_args(a) else a)] or [config]
+        assert all(is_dataclass(get_args(c)[0] if get_args(c) else c) for c in configs) and callable(run)
     assert "  replay " in listing
 
 
