@@ -4,21 +4,26 @@ from __future__ import annotations
 
 import os
 
-# Each pytest-xdist worker gets its share of the cores for torch's OpenMP threads (and so does every
-# process a test starts, which inherits it). Uncapped, every worker's torch takes all cores and the
-# threads spin waiting for each other: a smoke training under `-n 2` took 116 s against 6 s alone.
-# Set before torch is first imported, which is what reads it.
-os.environ.setdefault(
-    "OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))))
-)
-
-import gymnasium as gym  # noqa: E402
+import gymnasium as gym
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
 import atg_maniskill  # noqa: F401  (registers the envs)
 from atg_maniskill.agents import kinematics as kin
+
+
+def pytest_configure(config):
+    """Under pytest-xdist the workers share the cores: each worker's torch gets its share of them for
+    its OpenMP threads, and idle OpenMP threads sleep instead of spinning (OMP_WAIT_POLICY=PASSIVE), as
+    do those of every process a test starts, which inherits both. With spinning threads, three
+    evaluation and training tests took 197 s on two workers here against 44 s passive. (Alone, passive
+    threads halve a training's speed, so this is the tests' setting, not the package's.) This runs
+    before any test module imports torch, which is what reads them."""
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    if workers > 1:
+        os.environ.setdefault("OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // workers)))
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
 def pose_matrix(pose) -> np.ndarray:

@@ -770,7 +770,7 @@ def test_export_and_train_refuse_a_folder_of_other_data(dataset, tmp_path, capsy
     "command, hint",
     [
         ("generate", "every attempt committed so far is kept: run the same command again to resume"),
-        pytest.param("train", "run the same command again with --resume", marks=pytest.mark.slow),
+        ("train", "run the same command again with --resume"),
     ],
 )
 def test_ctrl_c_is_one_line_saying_how_to_resume(skills, dataset, tmp_path, command, hint):

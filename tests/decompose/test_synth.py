@@ -13,6 +13,8 @@ from atg_maniskill.envs.spec import load_spec, task_names
 from atg_maniskill.geometry import pose_to_matrix
 
 TASKS = task_names()
+LARGE_STORAGE = ("storage_box_t1", "storage_box_t2")
+"""T0 with 7 and 10 objects: T0 covers the storage box in the default run, these two in the slow one."""
 TOLERANCE = 3  # control steps
 
 
@@ -21,7 +23,9 @@ def _assert_close(found: list[list[int]], truth: list[list[int]], what: str):
         assert np.abs(np.array(f) - np.array(t)).max() <= TOLERANCE, f"{what} demo {i}: found {f}, truth {t}"
 
 
-@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize(
+    "task", [t if t not in LARGE_STORAGE else pytest.param(t, marks=pytest.mark.slow) for t in TASKS]
+)
 def test_synth_recovers_the_recorded_boundaries_on_source_demos(source, skills, task):
     segmentation = json.loads((skills[task] / "segmentation.json").read_text())
     info = json.loads((source[task] / "trajectory.json").read_text())

@@ -16,9 +16,13 @@ from atg_maniskill.demos.expert import ExecutionFailure, TcpDriver, run_expert
 from atg_maniskill.envs.spec import load_spec, task_names
 
 TASKS = task_names()
+LARGE_STORAGE = ("storage_box_t1", "storage_box_t2")
+"""T0 with 7 and 10 objects: T0 covers the storage box in the default run, these two in the slow one."""
 
 
-@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize(
+    "task", [t if t not in LARGE_STORAGE else pytest.param(t, marks=pytest.mark.slow) for t in TASKS]
+)
 def test_source_demos_succeed_with_subtasks_in_order(source, task):
     spec = load_spec(task)
     info, episodes = read_dataset(source[task])

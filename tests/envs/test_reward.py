@@ -11,6 +11,9 @@ import pytest
 import atg_maniskill  # noqa: F401
 from atg_maniskill.envs.spec import load_spec, task_names
 
+LARGE_STORAGE = ("storage_box_t1", "storage_box_t2")
+"""T0 with 7 and 10 objects: T0 covers the storage box in the default run, these two in the slow one."""
+
 
 def replay_rewards(folder, episode=0):
     """Normalized dense rewards and success along one source demo, replayed from its first state."""
@@ -29,7 +32,9 @@ def replay_rewards(folder, episode=0):
     return np.array(rewards), np.array(success)
 
 
-@pytest.mark.parametrize("task", task_names())
+@pytest.mark.parametrize(
+    "task", [t if t not in LARGE_STORAGE else pytest.param(t, marks=pytest.mark.slow) for t in task_names()]
+)
 def test_the_reward_rises_along_a_source_demo_and_peaks_at_success(source, task):
     rewards, success = replay_rewards(source[task])
     assert np.isfinite(rewards).all() and (rewards >= 0).all() and (rewards <= 1).all()

@@ -25,7 +25,6 @@ def test_job_keys_follow_their_inputs_and_everything_upstream():
     assert Job("train", evals[0].needs[0].params, (changed,)).key != evals[0].needs[0].key
 
 
-@pytest.mark.slow
 def test_smoke_table1_runs_end_to_end_with_real_numbers_and_a_rerun_computes_nothing(tmp_path):
     cmd = [
         sys.executable,

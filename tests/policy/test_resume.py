@@ -21,7 +21,6 @@ def weights(folder):
     return load_file(str(folder / "policy.safetensors"))
 
 
-@pytest.mark.slow
 def test_a_killed_run_resumes_to_the_weights_of_an_uninterrupted_one(source, tmp_path):
     """The uninterrupted run also saves snapshots; the resumed one doesn't, so their equality also
     shows that taking a snapshot leaves training untouched."""

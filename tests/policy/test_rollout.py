@@ -87,7 +87,6 @@ def test_zero_workers_is_one_clear_error(smoke_checkpoint):
         evaluate(EvaluateConfig(smoke_checkpoint[0], episodes=1, workers=0, progress=False))
 
 
-@pytest.mark.slow
 def test_a_corrupted_episode_log_line_is_dropped_and_its_episode_run_again(smoke_checkpoint, tmp_path, caplog):
     out, _ = smoke_checkpoint
     clean = evaluate(EvaluateConfig(out, episodes=3, seed=2, out=tmp_path / "clean.json", progress=False))
@@ -102,7 +101,6 @@ def test_a_corrupted_episode_log_line_is_dropped_and_its_episode_run_again(smoke
     assert report["per_episode"] == clean["per_episode"]
 
 
-@pytest.mark.slow
 def test_videos_film_the_first_episodes_labelled_by_outcome(smoke_checkpoint, tmp_path):
     import imageio.v2 as imageio
 
