@@ -32,14 +32,15 @@ lint: install
 	$(VENV)/bin/ruff check $(LINTED)
 	$(VENV)/bin/ruff format --check $(LINTED)
 
-# Two pytest workers (pytest-xdist): on this 2-core machine tests/envs + tests/agents took 5.2 min
-# against 9.1 min in one process (measured 2026-12-18; each worker builds its own session fixtures).
+# Two pytest workers (pytest-xdist; tests/conftest.py gives each its share of the cores and makes idle
+# OpenMP threads sleep): the default suite took 451 s on a fresh clone of this 2-core machine, and
+# `make test` 530 s with the install (2026-12-18). `make test-slow` runs the long checks, also on two.
 TEST_WORKERS ?= 2
 test: install lint
 	$(PY) -m pytest -q -n $(TEST_WORKERS)
 
 test-slow: install
-	$(PY) -m pytest -q -m slow
+	$(PY) -m pytest -q -m slow -n $(TEST_WORKERS)
 
 bench: install
 	$(PY) bench/run.py --out bench/results.json

@@ -39,6 +39,8 @@ def test_the_learning_bench_writes_its_curve_and_resumes(tmp_path):
         "1",
         "--cache",
         str(tmp_path / "cache"),
+        "--ledger",
+        str(tmp_path / "ledger"),
         "--out",
         str(out),
     ]
