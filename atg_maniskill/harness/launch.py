@@ -17,7 +17,7 @@ from tqdm import tqdm
 
 from atg_maniskill.harness.config import HarnessConfig
 from atg_maniskill.harness.jobs import Job, JobError, cached_result, run_job
-from atg_maniskill.harness.ledger import find_record, machine, record_job
+from atg_maniskill.harness.ledger import checkout_state, find_record, machine, record_job
 from atg_maniskill.process_pool import connect_ray
 
 
@@ -60,6 +60,7 @@ def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str) -> None:
     ``cfg.ray_address``), with a jobs-done bar; every finished job gets its ledger record (and a
     cached job without one gets it from its cache entry)."""
     cache, ledger, workers = Path(cfg.cache), cfg.ledger, cfg.workers
+    checkout_state()  # the commit the records will name: this process's, read before any job runs
     order, todo = plan(jobs, cache, ledger)
     if ledger is not None:
         for job in order:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import subprocess
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -101,16 +102,25 @@ def _git(*args: str) -> str | None:
     return done.stdout.strip() if done.returncode == 0 else None
 
 
+@cache
+def checkout_state() -> tuple[str | None, bool | None]:
+    """(HEAD, whether tracked files differ from it) of the checkout this package runs from, read once
+    per process, when its first job starts (``run_jobs`` asks): the code a process runs is the code it
+    loaded, whatever is committed while it runs."""
+    status = _git("status", "--porcelain", "--untracked-files=no")
+    return _git("rev-parse", "HEAD"), (bool(status) if status is not None else None)
+
+
 def machine(wall_s: float, load_before: tuple[float, ...], parallel: int) -> dict[str, Any]:
     """``made``: the commit (and whether the checkout had uncommitted changes), torch's threads, the
     cores, the wall time, how many harness jobs ran at once, and the load average before and after
     (what else the machine was doing)."""
     import torch
 
-    status = _git("status", "--porcelain", "--untracked-files=no")
+    commit, dirty = checkout_state()
     return dict(
-        commit=_git("rev-parse", "HEAD"),
-        dirty=bool(status) if status is not None else None,
+        commit=commit,
+        dirty=dirty,
         threads=torch.get_num_threads(),
         cpus=os.cpu_count(),
         wall_s=round(wall_s, 1),
