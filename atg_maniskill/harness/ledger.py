@@ -143,6 +143,19 @@ def make_record(job: Job, result: dict, outcomes: list[dict] | None, made: dict)
     )
 
 
+def dumps(record: dict) -> str:
+    """A record as text: indented JSON with sorted keys, and one line per outcome (a diff shows
+    which attempts or episodes changed; a 120-attempt generation record takes 19 KB)."""
+    outcomes = record.get("outcomes")
+    text = json.dumps({**record, "outcomes": "\0"}, indent=1, sort_keys=True)
+    rows = (
+        "null"
+        if outcomes is None
+        else "[\n" + ",\n".join("  " + json.dumps(o, sort_keys=True) for o in outcomes) + "\n ]"
+    )
+    return text.replace('"\\u0000"', rows) + "\n"
+
+
 def write_record(ledger: Path, record: dict) -> Path:
     """File ``record`` (atomically). A record already there for the same job must measure the same: if
     it does, it is kept as it is (its ``made`` says where it was first measured); if not, nothing is
@@ -158,7 +171,7 @@ def write_record(ledger: Path, record: dict) -> Path:
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
+    tmp.write_text(dumps(record))
     os.replace(tmp, path)
     return path
 
