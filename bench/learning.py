@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from atg_maniskill.harness.config import HarnessConfig
 from atg_maniskill.harness.jobs import TRAIN_RESULT, cached_result, commit_result, generation_job, train_job
@@ -91,7 +92,8 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
             )
         )
         commit_result(training, args.cache, {k: summary[k] for k in TRAIN_RESULT})
-        record_job(training, args.cache, args.ledger, machine(time.perf_counter() - start, load, 1))
+        made = machine(time.perf_counter() - start, load, 1, torch.get_num_threads())
+        record_job(training, args.cache, args.ledger, made)
     elif not (ckpt / "snapshots").is_dir():
         print(
             f"{task}: its training was cached without snapshots (by another harness run): the curve has "

@@ -28,13 +28,18 @@ def test_help_loads_no_heavy_module(argv):
     assert done.stdout.strip().splitlines()[-1] == "HEAVY", done.stdout.splitlines()[-1]
 
 
+def _config_classes(config) -> list:
+    """A command's config classes: the class itself, or each subcommand's of a Union of
+    ``Annotated[Config, tyro.conf.subcommand(...)]``."""
+    return [get_args(option)[0] for option in get_args(config)] or [config]
+
+
 def test_every_command_is_registered_with_a_typed_config_and_listed(capsys):
     assert main(["--help"]) == 0
     listing = capsys.readouterr().out
     for name, (config, run) in COMMANDS.items():
         assert f"  {name} " in listing
-        configs = [a for a in get_args(config) if is_dataclass(get_args(a)[0] if get_args(a) else a)] or [config]
-        assert all(is_dataclass(get_args(c)[0] if get_args(c) else c) for c in configs) and callable(run)
+        assert all(is_dataclass(c) for c in _config_classes(config)) and callable(run)
     assert "  replay " in listing
 
 

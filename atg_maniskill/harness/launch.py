@@ -10,6 +10,7 @@ import os
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,11 +22,20 @@ from atg_maniskill.harness.ledger import checkout_state, find_record, machine, r
 from atg_maniskill.process_pool import connect_ray
 
 
-def plan(jobs: list[Job], cache: Path, ledger: Path | None) -> tuple[list[Job], list[Job]]:
-    """(every job and input in dependency order, the ones that must run). A job runs when it has no
-    record in the ledger (nor, without a ledger, a cache entry), or when a job that runs needs its
-    artifacts and the cache lacks them: a recorded job is then rebuilt from its key and its new
-    measurements are held against its record."""
+@dataclass(frozen=True)
+class Plan:
+    order: list[Job]
+    """Every job and input, in dependency order."""
+    run: list[Job]
+    """The jobs that must run."""
+    unrecorded: list[Job]
+    """Jobs that will not run, whose cache entry has no record yet (made without the ledger)."""
+
+
+def plan(jobs: list[Job], cache: Path, ledger: Path) -> Plan:
+    """What running ``jobs`` takes. A job runs when it has no record in the ledger, or when a job that
+    runs needs its artifacts and the cache lacks them: a recorded job is then rebuilt from its key
+    and its new measurements are held against its record."""
     order: list[Job] = []
     seen: set[str] = set()
 
@@ -39,7 +49,7 @@ def plan(jobs: list[Job], cache: Path, ledger: Path | None) -> tuple[list[Job], 
     for job in jobs:
         visit(job)
     cached = {j.key for j in order if cached_result(j, cache) is not None}
-    recorded = {j.key for j in order if ledger is not None and find_record(ledger, j) is not None}
+    recorded = {j.key for j in order if find_record(ledger, j) is not None}
     must: set[str] = set()
 
     def require(job: Job, artifacts: bool) -> None:
@@ -51,7 +61,11 @@ def plan(jobs: list[Job], cache: Path, ledger: Path | None) -> tuple[list[Job], 
 
     for job in order:
         require(job, artifacts=False)
-    return order, [j for j in order if j.key in must]
+    return Plan(
+        order,
+        [j for j in order if j.key in must],
+        [j for j in order if j.key in cached and j.key not in recorded and j.key not in must],
+    )
 
 
 def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str) -> None:
@@ -61,24 +75,24 @@ def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str) -> None:
     cached job without one gets it from its cache entry)."""
     cache, ledger, workers = Path(cfg.cache), cfg.ledger, cfg.workers
     checkout_state()  # the commit the records will name: this process's, read before any job runs
-    order, todo = plan(jobs, cache, ledger)
-    if ledger is not None:
-        for job in order:
-            if job not in todo and cached_result(job, cache) is not None and find_record(ledger, job) is None:
-                record_job(job, cache, ledger, made=dict(note="recorded from a cache entry made without the ledger"))
-    with tqdm(total=len(order), initial=len(order) - len(todo), desc=desc, unit="job") as bar:
+    todo = plan(jobs, cache, ledger)
+    for job in todo.unrecorded:
+        record_job(job, cache, ledger, made=dict(note="recorded from a cache entry made without the ledger"))
+    with tqdm(total=len(todo.order), initial=len(todo.order) - len(todo.run), desc=desc, unit="job") as bar:
         if cfg.parallel <= 1 and cfg.ray_address is None:
-            for job in todo:
+            import torch  # the jobs run in this process: their threads are its own
+
+            for job in todo.run:
                 bar.set_postfix_str(f"{job.kind} {job.params.get('task', '')}".strip())
                 load, start = os.getloadavg(), time.perf_counter()
                 run_job(job, cache, workers)
-                if ledger is not None:
-                    record_job(job, cache, ledger, machine(time.perf_counter() - start, load, 1))
+                made = machine(time.perf_counter() - start, load, 1, torch.get_num_threads())
+                record_job(job, cache, ledger, made)
                 bar.update()
             return
         parallel = max(cfg.parallel, 1)
         launcher = RayLauncher(cfg.ray_address) if cfg.ray_address else LocalLauncher(parallel)
-        _run_launched(todo, cache, ledger, workers, parallel, launcher, bar)
+        _run_launched(todo.run, cache, ledger, workers, parallel, launcher, bar)
 
 
 def _job_command(cache: Path, workers: int, job: Job) -> list[str]:
@@ -142,9 +156,7 @@ class RayLauncher:
         self._ray.cancel(ref, force=True)
 
 
-def _run_launched(
-    todo: list[Job], cache: Path, ledger: Path | None, workers: int, parallel: int, launcher, bar: tqdm
-) -> None:
+def _run_launched(todo: list[Job], cache: Path, ledger: Path, workers: int, parallel: int, launcher, bar: tqdm) -> None:
     running: dict[str, tuple[Job, Any, Path, tuple[float, ...], float]] = {}
     pending = list(todo)
     try:
@@ -171,9 +183,8 @@ def _run_launched(
                         f"{job.kind} job {job.key} failed (exit {code}; log {log}): "
                         f"{lines[-1] if lines else 'no output'}"
                     )
-                if ledger is not None:
-                    made = machine(time.perf_counter() - start, load, parallel)
-                    record_job(job, cache, ledger, dict(made, threads=launcher.threads(job)))
+                made = machine(time.perf_counter() - start, load, parallel, launcher.threads(job))
+                record_job(job, cache, ledger, made)
                 bar.update()
     finally:
         for running_job in running.values():

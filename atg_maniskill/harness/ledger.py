@@ -111,17 +111,15 @@ def checkout_state() -> tuple[str | None, bool | None]:
     return _git("rev-parse", "HEAD"), (bool(status) if status is not None else None)
 
 
-def machine(wall_s: float, load_before: tuple[float, ...], parallel: int) -> dict[str, Any]:
-    """``made``: the commit (and whether the checkout had uncommitted changes), torch's threads, the
-    cores, the wall time, how many harness jobs ran at once, and the load average before and after
-    (what else the machine was doing)."""
-    import torch
-
+def machine(wall_s: float, load_before: tuple[float, ...], parallel: int, threads: int | None) -> dict[str, Any]:
+    """``made``: the commit (and whether the checkout had uncommitted changes), torch's threads in the
+    job's process (None where the runner cannot know, a Ray node), the cores, the wall time, how many
+    harness jobs ran at once, and the load average before and after (what else the machine was doing)."""
     commit, dirty = checkout_state()
     return dict(
         commit=commit,
         dirty=dirty,
-        threads=torch.get_num_threads(),
+        threads=threads,
         cpus=os.cpu_count(),
         wall_s=round(wall_s, 1),
         parallel=parallel,

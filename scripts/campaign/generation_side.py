@@ -73,8 +73,7 @@ def main() -> None:
     )
     for task in short_first:
         jobs = datasets(args.preset, [task])
-        _, todo = plan(jobs, args.cache, args.ledger)
-        print(f"{task}: {len(jobs)} data jobs, {len(todo)} to run")
+        print(f"{task}: {len(jobs)} data jobs, {len(plan(jobs, args.cache, args.ledger).run)} to run")
         if not args.dry_run:
             for job in jobs:  # one at a time, so that each record lands as soon as its job is done
                 run_jobs([job], cfg, f"{task} {job.kind}")

@@ -55,8 +55,7 @@ def test_every_finished_job_leaves_a_small_record_that_names_no_machine_path(rec
 
 def test_a_recorded_job_is_not_run_again_even_without_its_cache(recorded, tmp_path):
     gen, _, ledger = recorded
-    _, todo = plan([gen], tmp_path / "empty_cache", ledger)
-    assert todo == []
+    assert plan([gen], tmp_path / "empty_cache", ledger).run == []
     cfg = HarnessConfig(cache=tmp_path / "empty_cache", ledger=ledger)
     run_jobs([gen], cfg, "jobs")
     assert not (tmp_path / "empty_cache").exists()  # nothing ran, nothing was built
@@ -66,8 +65,7 @@ def test_a_job_that_needs_a_recorded_jobs_artifacts_rebuilds_it(recorded, tmp_pa
     gen, _, ledger = recorded
     downstream = generation_job(TASK, "weighted", 1, max_attempts=2)
     assert downstream.needs == gen.needs  # the same skills job, recorded but not in this cache
-    _, todo = plan([downstream], tmp_path / "cache", ledger)
-    assert [j.kind for j in todo] == ["skills", "generate"]
+    assert [j.kind for j in plan([downstream], tmp_path / "cache", ledger).run] == ["skills", "generate"]
 
 
 def test_a_tampered_record_is_caught(recorded, tmp_path):
