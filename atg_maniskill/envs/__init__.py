@@ -8,23 +8,12 @@ from __future__ import annotations
 
 import importlib
 
-_CLASSES = {
-    "BeveragePlacementEnv": "beverage_placement",
-    "ButtonPressingEnv": "button_pressing",
-    "CupHangingEnv": "cup_hanging",
-    "MousePlacementEnv": "mouse_placement",
-    "StorageBoxT0Env": "storage_box",
-    "StorageBoxT1Env": "storage_box",
-    "StorageBoxT2Env": "storage_box",
-    "TeaPouringEnv": "tea_pouring",
-    "EmptyTableEnv": "table_top",
-    "TableTopEnv": "table_top",
-}
+from atg_maniskill.envs.registration import ENV_CLASSES
 
-__all__ = list(_CLASSES)
+__all__ = list(ENV_CLASSES)
 
 
 def __getattr__(name: str):
-    if name in _CLASSES:
-        return getattr(importlib.import_module(f"atg_maniskill.envs.{_CLASSES[name]}"), name)
+    if name in ENV_CLASSES:
+        return getattr(importlib.import_module(f"atg_maniskill.envs.{ENV_CLASSES[name]}"), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -16,16 +16,21 @@ from typing import Any
 import gymnasium as gym
 from gymnasium.envs.registration import WrapperSpec
 
-ENV_MODULES = (
-    "table_top",
-    "button_pressing",
-    "mouse_placement",
-    "cup_hanging",
-    "beverage_placement",
-    "storage_box",
-    "tea_pouring",
-)
-"""The modules under ``atg_maniskill/envs/`` whose classes carry ``@register_env`` (a new task adds its file here)."""
+ENV_CLASSES = {
+    "BeveragePlacementEnv": "beverage_placement",
+    "ButtonPressingEnv": "button_pressing",
+    "CupHangingEnv": "cup_hanging",
+    "MousePlacementEnv": "mouse_placement",
+    "StorageBoxT0Env": "storage_box",
+    "StorageBoxT1Env": "storage_box",
+    "StorageBoxT2Env": "storage_box",
+    "TeaPouringEnv": "tea_pouring",
+    "EmptyTableEnv": "table_top",
+    "TableTopEnv": "table_top",
+}
+"""Each env class -> its module under ``atg_maniskill/envs/`` (a new task adds its class here)."""
+ENV_MODULES = tuple(dict.fromkeys(ENV_CLASSES.values()))
+"""The modules whose classes carry ``@register_env``."""
 EMPTY_TABLE = ("ATG-EmptyTable-v1", 200)
 """The one env without a task spec: its id and episode length."""
 
