@@ -11,23 +11,36 @@ from pathlib import Path
 
 import pandas as pd
 
+CSV_ONLY = ("records",)
+"""Columns the csv keeps and the markdown leaves out (a row's ledger records, by kind/key)."""
+
 
 def with_averaged_row(table: pd.DataFrame, per_task_only: tuple[str, ...] = ()) -> pd.DataFrame:
     """The table with one "averaged" row per method appended; the ``per_task_only`` columns
-    (intervals, p-values: meaningless as means) are left empty there."""
-    averaged = table.groupby("method", sort=False).mean(numeric_only=True).reset_index().assign(task="averaged")
+    (intervals, p-values: meaningless as means) are left empty there, and so is a column that some
+    task lacks (a partial campaign's mean would be over other tasks than the paper's)."""
+    numeric = [c for c in table.select_dtypes("number").columns]
+    averaged = (table.groupby("method", sort=False)[numeric].agg(lambda x: x.mean(skipna=False)).reset_index()).assign(
+        task="averaged"
+    )
     for column in per_task_only:
         averaged[column] = float("nan")
-    return pd.concat([table, averaged[table.columns]], ignore_index=True)
+    return pd.concat([table, averaged.reindex(columns=table.columns)], ignore_index=True)
+
+
+def markdown_table(table: pd.DataFrame) -> str:
+    """A table as markdown: one decimal, p-values (``p_*`` columns) to three significant digits, empty
+    cells where there is no value, without the ``CSV_ONLY`` columns."""
+    shown = table.drop(columns=[c for c in CSV_ONLY if c in table.columns])
+    shown = shown.round({c: 1 for c in shown.columns if not c.startswith("p_")}).astype(object)
+    shown = shown.assign(**{c: table[c].map(lambda v: f"{v:.3g}") for c in shown.columns if c.startswith("p_")})
+    return shown.where(pd.notna(shown) & (shown.astype(str) != "nan"), "").to_markdown(index=False)
 
 
 def write_tables(table: pd.DataFrame, out: Path, name: str, title: str = "") -> None:
-    """``name``.csv and ``name``.md (ours beside the paper's; ``title`` heads the markdown), atomically.
-    The markdown rounds to one decimal, p-values (``p_*`` columns) to three significant digits."""
+    """``name``.csv and ``name``.md (ours beside the paper's; ``title`` heads the markdown), atomically."""
     out.mkdir(parents=True, exist_ok=True)
-    shown = table.round({c: 1 for c in table.columns if not c.startswith("p_")})  # p-values keep 3 digits
-    shown = shown.assign(**{c: table[c].map(lambda v: f"{v:.3g}") for c in table.columns if c.startswith("p_")})
-    markdown = (f"{title}\n\n" if title else "") + shown.to_markdown(index=False) + "\n"
+    markdown = (f"{title}\n\n" if title else "") + markdown_table(table) + "\n"
     for suffix, text in ((".csv", table.to_csv(index=False)), (".md", markdown)):
         tmp = out / f".{name}{suffix}.tmp"
         tmp.write_text(text)

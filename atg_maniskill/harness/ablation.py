@@ -28,7 +28,14 @@ from atg_maniskill.generate.methods import METHODS, mixed
 from atg_maniskill.harness.config import AblationConfig
 from atg_maniskill.harness.jobs import Job, generation_job, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
-from atg_maniskill.harness.ledger import episode_outcomes, episode_smoothness, job_result
+from atg_maniskill.harness.ledger import (
+    episode_outcomes,
+    episode_smoothness,
+    has_record,
+    job_result,
+    record_names,
+    with_records,
+)
 from atg_maniskill.report import save_figure, write_tables
 from atg_maniskill.stats import bootstrap_difference_p, fisher_p, mean_interval, welch_p, wilson_interval
 
@@ -89,12 +96,18 @@ def _name(selection: str, pipeline: str) -> str:
 
 
 def ablation_frame(plan, ledger: Path) -> tuple[pd.DataFrame, dict[tuple[str, str, str], list[float]]]:
-    """The table (one row per task and cell) and each cell's per-episode smoothness."""
-    cells, smooth, policy = {}, {}, {}
+    """The table (one row per task and cell) and each cell's per-episode smoothness, from the records
+    there are: a cell without its generation record has no row, one without evaluation records no
+    policy numbers, and an effect needs both of its cells."""
+    cells, smooth, policy, records = {}, {}, {}, {}
     for key, (gen, evals) in plan.items():
+        if not has_record(gen, ledger):
+            continue
+        evals = with_records(evals, ledger)
         cells[key] = job_result(gen, ledger)
         smooth[key] = episode_smoothness(gen, ledger)
         policy[key] = episode_outcomes(evals, ledger) if evals else None
+        records[key] = " ".join(record_names([gen, *evals], ledger))
     rows = []
     for (task, selection, pipeline), r in cells.items():
         k, n = r["successes"], r["attempts"]
@@ -117,7 +130,8 @@ def ablation_frame(plan, ledger: Path) -> tuple[pd.DataFrame, dict[tuple[str, st
         other_selection = (task, "random", pipeline) if selection == "weighted" else None
         other_pipeline = (task, selection, "MimicGen's") if pipeline == "ours" else None
         for effect, other in (("selection", other_selection), ("pipeline", other_pipeline)):
-            row.update(_effects(effect, cells, smooth, policy, other, (task, selection, pipeline)))
+            base = other if other in cells else None
+            row.update(_effects(effect, cells, smooth, policy, base, (task, selection, pipeline)))
         if policy[(task, selection, pipeline)] is not None:
             episodes = policy[(task, selection, pipeline)]
             pk, pn = sum(map(sum, episodes)), sum(map(len, episodes))
@@ -128,7 +142,7 @@ def ablation_frame(plan, ledger: Path) -> tuple[pd.DataFrame, dict[tuple[str, st
                 policy_ci95_high=100 * p_high,
                 policy_episodes=pn,
             )
-        rows.append(row)
+        rows.append({**row, "records": records[(task, selection, pipeline)]})
     return pd.DataFrame(rows), smooth
 
 
@@ -151,7 +165,7 @@ def _effects(effect: str, cells, smooth, policy, base_key, key) -> dict[str, flo
     if smooth[key] and smooth[base_key]:
         out[f"{effect}_effect_smoothness"] = float(np.mean(smooth[key]) - np.mean(smooth[base_key]))
         out[f"p_{effect}_smoothness"] = welch_p(smooth[key], smooth[base_key])
-    if policy[key] is not None:
+    if policy[key] is not None and policy[base_key] is not None:
         diff, p = bootstrap_difference_p(policy[base_key], policy[key])
         out.update({f"{effect}_effect_policy_pts": 100 * diff, f"p_{effect}_policy": p})
     return out

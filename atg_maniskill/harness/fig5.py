@@ -18,7 +18,7 @@ import pandas as pd
 from atg_maniskill.harness.config import Fig5Config
 from atg_maniskill.harness.jobs import Job, generation_job, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
-from atg_maniskill.harness.ledger import episode_outcomes, success_percent
+from atg_maniskill.harness.ledger import episode_outcomes, record_names, success_percent, with_records
 from atg_maniskill.harness.table1 import method_job
 from atg_maniskill.report import save_figure, write_tables
 from atg_maniskill.stats import wilson_interval
@@ -47,10 +47,21 @@ def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:
 def run_fig5(cfg: Fig5Config) -> pd.DataFrame:
     plan = fig5_jobs(cfg)
     run_jobs([e for evals in plan.values() for e in evals], cfg, "fig5 jobs")
+    table = fig5_frame(plan, cfg.ledger)
+    write_tables(table, Path(cfg.out), "fig5")
+    plot_fig5(table, Path(cfg.out) / "fig5.png")
+    return table
+
+
+def fig5_frame(plan, ledger: Path) -> pd.DataFrame:
+    """Per task, source and size: policy success (mean and std over seeds; pooled 95 % Wilson interval),
+    for the cells with evaluation records."""
     rows = []
     for (task, source, n), evals in plan.items():
-        success = success_percent(evals, cfg.ledger)
-        episodes = episode_outcomes(evals, cfg.ledger)
+        if not (evals := with_records(evals, ledger)):
+            continue
+        success = success_percent(evals, ledger)
+        episodes = episode_outcomes(evals, ledger)
         k, total = sum(map(sum, episodes)), sum(map(len, episodes))
         low, high = wilson_interval(k, total)
         rows.append(
@@ -63,12 +74,11 @@ def run_fig5(cfg: Fig5Config) -> pd.DataFrame:
                 episodes=total,
                 ci95_low=100 * low,
                 ci95_high=100 * high,
+                records=" ".join(record_names(evals, ledger)),
             )
         )
-    table = pd.DataFrame(rows)
-    write_tables(table, Path(cfg.out), "fig5")
-    plot_fig5(table, Path(cfg.out) / "fig5.png")
-    return table
+    columns = ["task", "source", "demos", "success", "success_std", "episodes", "ci95_low", "ci95_high", "records"]
+    return pd.DataFrame(rows, columns=columns)
 
 
 def plot_fig5(table: pd.DataFrame, path: Path) -> None:

@@ -250,6 +250,33 @@ def job_result(job: Job, ledger: Path) -> dict:
     return recorded(job, ledger)["result"]
 
 
+def has_record(job: Job, ledger: Path) -> bool:
+    return record_path(ledger, job).is_file()
+
+
+def with_records(jobs: list[Job], ledger: Path) -> list[Job]:
+    """The jobs that have a record. A table command runs every job it plans, so there these are all of
+    them; a page or a docs table built from the ledger alone (a campaign still running) shows these."""
+    return [j for j in jobs if has_record(j, ledger)]
+
+
+def record_names(jobs: list[Job], ledger: Path) -> list[str]:
+    """``kind/key`` of each recorded job among ``jobs`` and of everything they read, inputs first: the
+    records a table row stands on."""
+    names: list[str] = []
+
+    def visit(job: Job) -> None:
+        for need in job.needs:
+            visit(need)
+        name = f"{job.kind}/{job.key}"
+        if name not in names and has_record(job, ledger):
+            names.append(name)
+
+    for job in jobs:
+        visit(job)
+    return names
+
+
 def success_percent(evals: list[Job], ledger: Path) -> list[float]:
     """success_once (%) of each evaluation job."""
     return [100 * job_result(e, ledger)["success_once"] for e in evals]

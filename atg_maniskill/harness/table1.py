@@ -19,7 +19,15 @@ from atg_maniskill.generate.methods import METHODS as PROFILES
 from atg_maniskill.harness.config import Table1Config
 from atg_maniskill.harness.jobs import Job, generation_job, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
-from atg_maniskill.harness.ledger import episode_outcomes, episode_smoothness, job_result, success_percent
+from atg_maniskill.harness.ledger import (
+    episode_outcomes,
+    episode_smoothness,
+    has_record,
+    job_result,
+    record_names,
+    success_percent,
+    with_records,
+)
 from atg_maniskill.report import with_averaged_row, write_tables
 from atg_maniskill.stats import bootstrap_difference_p, fisher_p, mean_interval, welch_p, wilson_interval
 
@@ -75,11 +83,15 @@ def table1_frame(plan, ledger: Path) -> pd.DataFrame:
     95 % Wilson interval), generation success with its interval, smoothness per successful episode
     (mean, 95 % t-interval). On the AutoTrialGen row, the differences from MimicGen's with two-sided
     p-values: a hierarchical bootstrap over seeds and episodes for policy success, Fisher's exact test
-    for generation success, Welch's t-test for smoothness."""
+    for generation success, Welch's t-test for smoothness. From the records there are: a cell without
+    its generation record has no row, one without evaluation records no policy numbers."""
     ref = pd.read_csv(REFERENCE, comment="#")
     ref = ref[ref.table == "I"].set_index(["task", "method", "metric"])["value"]
     rows, outcomes, generated, smooth = [], {}, {}, {}
     for (task, method), (gen, evals) in plan.items():
+        if not has_record(gen, ledger):
+            continue
+        evals = with_records(evals, ledger)
         g = job_result(gen, ledger)
         success = success_percent(evals, ledger)
         episodes = outcomes[(task, method)] = episode_outcomes(evals, ledger)
@@ -92,8 +104,8 @@ def table1_frame(plan, ledger: Path) -> pd.DataFrame:
         row = dict(
             task=task,
             method=METHODS[method],
-            policy_success=np.mean(success),
-            policy_success_std=np.std(success),
+            policy_success=np.mean(success) if success else np.nan,
+            policy_success_std=np.std(success) if success else np.nan,
             seeds=len(evals),
             episodes=n,
             policy_ci95_low=100 * p_low,
@@ -115,13 +127,14 @@ def table1_frame(plan, ledger: Path) -> pd.DataFrame:
             p_generation=np.nan,
             smoothness_diff=np.nan,
             p_smoothness=np.nan,
+            records=" ".join(record_names([gen, *evals], ledger)),
         )
         if method == "autotrialgen" and (task, "mimicgen") in outcomes:
-            diff, p = bootstrap_difference_p(outcomes[(task, "mimicgen")], episodes)
+            if episodes and outcomes[(task, "mimicgen")]:
+                diff, p = bootstrap_difference_p(outcomes[(task, "mimicgen")], episodes)
+                row.update(policy_diff_pts=100 * diff, p_policy=p)
             (ka, na), (kb, nb) = generated[(task, "mimicgen")], generated[(task, "autotrialgen")]
             row.update(
-                policy_diff_pts=100 * diff,
-                p_policy=p,
                 generation_diff_pts=100 * (kb / nb - ka / na),
                 p_generation=fisher_p(kb, nb, ka, na),
                 smoothness_diff=s_mean - float(np.mean(smooth[(task, "mimicgen")] or [np.nan])),

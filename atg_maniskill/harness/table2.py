@@ -13,7 +13,7 @@ import pandas as pd
 from atg_maniskill.harness.config import Table2Config
 from atg_maniskill.harness.jobs import policy_jobs
 from atg_maniskill.harness.launch import run_jobs
-from atg_maniskill.harness.ledger import success_percent
+from atg_maniskill.harness.ledger import record_names, success_percent, with_records
 from atg_maniskill.harness.table1 import METHODS, REFERENCE, method_job
 from atg_maniskill.report import with_averaged_row, write_tables
 
@@ -38,21 +38,7 @@ def table2_jobs(cfg: Table2Config) -> dict:
 def run_table2(cfg: Table2Config) -> pd.DataFrame:
     plan = table2_jobs(cfg)
     run_jobs([e for evals in plan.values() for e in evals], cfg, "table2 jobs")
-    ref = pd.read_csv(REFERENCE, comment="#")
-    ref = ref[ref.table == "II"].set_index(["task", "method"])["value"]
-    rows = []
-    for (task, method), evals in plan.items():
-        success = success_percent(evals, cfg.ledger)
-        rows.append(
-            dict(
-                task=task,
-                method=METHODS[method],
-                sim_proxy_success=np.mean(success),
-                sim_proxy_success_std=np.std(success),
-                paper_real_success=ref.get((task, method), np.nan),
-            )
-        )
-    table = with_averaged_row(pd.DataFrame(rows))
+    table = table2_frame(plan, cfg.ledger)
     write_tables(
         table,
         Path(cfg.out),
@@ -61,3 +47,27 @@ def run_table2(cfg: Table2Config) -> pd.DataFrame:
         f"pose noise {cfg.obs_noise_m * 1000:g} mm / {cfg.obs_noise_deg:g} deg; the paper's column is its real UR10.",
     )
     return table
+
+
+def table2_frame(plan, ledger: Path) -> pd.DataFrame:
+    """Per task and method: the proxy's policy success (mean and std over seeds) beside the paper's real
+    robot, for the cells with evaluation records."""
+    ref = pd.read_csv(REFERENCE, comment="#")
+    ref = ref[ref.table == "II"].set_index(["task", "method"])["value"]
+    rows = []
+    for (task, method), evals in plan.items():
+        if not (evals := with_records(evals, ledger)):
+            continue
+        success = success_percent(evals, ledger)
+        rows.append(
+            dict(
+                task=task,
+                method=METHODS[method],
+                sim_proxy_success=np.mean(success),
+                sim_proxy_success_std=np.std(success),
+                paper_real_success=ref.get((task, method), np.nan),
+                records=" ".join(record_names(evals, ledger)),
+            )
+        )
+    columns = ["task", "method", "sim_proxy_success", "sim_proxy_success_std", "paper_real_success", "records"]
+    return with_averaged_row(pd.DataFrame(rows, columns=columns))

@@ -18,7 +18,7 @@ from atg_maniskill.generate.config import TABLE3_RATIOS
 from atg_maniskill.harness.config import Table3Config
 from atg_maniskill.harness.jobs import generation_job, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
-from atg_maniskill.harness.ledger import job_result, success_percent
+from atg_maniskill.harness.ledger import has_record, job_result, record_names, success_percent, with_records
 from atg_maniskill.harness.table1 import REFERENCE
 from atg_maniskill.report import save_figure, write_tables
 from atg_maniskill.stats import fisher_p, wilson_interval
@@ -60,7 +60,7 @@ def run_table3(cfg: Table3Config) -> pd.DataFrame:
 def table3_generation_frame(plan, ledger: Path) -> pd.DataFrame:
     """Per task and ratio: generation success (%) with its 95 % Wilson interval, Fisher's two-sided p
     against the task's 1:1 cell (when it ran), smoothness and failures by reason."""
-    results = {cell: job_result(gen, ledger) for cell, (gen, _) in plan.items()}
+    results = {cell: job_result(gen, ledger) for cell, (gen, _) in plan.items() if has_record(gen, ledger)}
     rows = []
     for (task, ratio), r in results.items():
         low, high = wilson_interval(r["successes"], r["attempts"])
@@ -79,6 +79,7 @@ def table3_generation_frame(plan, ledger: Path) -> pd.DataFrame:
                 else fisher_p(r["successes"], r["attempts"], base["successes"], base["attempts"]),
                 smoothness_deg_s=r["smoothness_deg_s"],
                 failures=", ".join(f"{k} {v}" for k, v in r["failures"].items()) or "none",
+                records=" ".join(record_names([plan[(task, ratio)][0]], ledger)),
             )
         )
     return pd.DataFrame(rows)
@@ -113,16 +114,23 @@ def plot_table3_generation(table: pd.DataFrame, title: str, path: Path) -> None:
 
 
 def table3_frame(plan, ledger: Path) -> pd.DataFrame:
-    """Rows: short_horizon / long_horizon / all (only groups with tasks); columns: ours and the paper's per ratio."""
+    """Rows: short_horizon / long_horizon / all (only groups with tasks); columns: ours and the paper's per
+    ratio. From the records there are: a group's mean at a ratio is left empty unless every task of
+    the group has evaluation records there."""
     ref = pd.read_csv(REFERENCE, comment="#")
     ref = ref[ref.table == "III"].set_index(["task", "metric"])["value"]
     per_task = pd.DataFrame(
         [
             dict(
-                task=task, ratio=ratio, horizon=load_spec(task).horizon, success=np.mean(success_percent(evals, ledger))
+                task=task,
+                ratio=ratio,
+                horizon=load_spec(task).horizon,
+                success=np.mean(success_percent(done, ledger)) if (done := with_records(evals, ledger)) else np.nan,
+                records=" ".join(record_names([gen, *evals], ledger)),
             )
-            for (task, ratio), (_, evals) in plan.items()
-        ]
+            for (task, ratio), (gen, evals) in plan.items()
+        ],
+        columns=["task", "ratio", "horizon", "success", "records"],
     )
     rows = []
     for group, members in (
@@ -131,13 +139,14 @@ def table3_frame(plan, ledger: Path) -> pd.DataFrame:
         ("all", per_task),
     ):
         if len(members):
-            means = members.groupby("ratio", sort=False).success.mean()
+            means = members.groupby("ratio", sort=False).success.agg(lambda x: x.mean(skipna=False))
             rows.append(
                 dict(
                     group=group,
                     tasks=members.task.nunique(),
                     **{r: means[r] for r in means.index},
                     **{f"paper {r}": ref.get((group, f"lambda_{r}"), np.nan) for r in means.index},
+                    records=" ".join(dict.fromkeys(" ".join(members.records).split())),
                 )
             )
     return pd.DataFrame(rows)
