@@ -5,7 +5,10 @@ Per subtask kind, the evidence used:
 - grasp(obj): the gripper is closed and the object has risen above its resting height;
 - place(target) / hang(target): the carried object (the previous grasp's) sits, in the target's
   frame, inside the region where the demos let go of it, the gripper has opened past its grip on
-  the object, and the object is still;
+  the object, and the object is still. A target that takes several objects is a container: there an
+  object counts as placed within its own footprint radius of where the demos placed any of them,
+  since an object held off its centre pivots in the grasp, and a round one rolls, and lands off the
+  demos' spot;
 - press(obj): the tcp, in the object's frame, is as low as the demos pushed it, over its axis;
 - pour(target): the fraction of particles inside the region where the demos' tea ended, in the
   target's frame, reaches the fraction the task states.
@@ -70,6 +73,32 @@ def _close_step(states: list[dict], after: int) -> int | None:
     return None
 
 
+def _landing_regions(spec: TaskSpec, demos: list[list[dict]]) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """Per place/hang subtask: the box (lo, hi), in its target's frame, where the demos' carried object
+    went after the fingers let go of it (until the next grasp, or 2 s, or the end), widened by 2 cm
+    across and 1.5 cm up and down."""
+    regions, cursor, carried = {}, [0] * len(demos), None
+    for k, sub in enumerate(spec.subtasks):
+        if sub.kind == "grasp":
+            carried = sub.object
+            cursor = [_close_step(d, c) or c for d, c in zip(demos, cursor)]
+        elif sub.kind in ("place", "hang"):
+            if carried is None:
+                raise ValueError(f"{spec.name}: {sub.kind} subtask {sub.name!r} has no grasp before it")
+            points = []
+            for i, d in enumerate(demos):
+                release = _release_steps(d, cursor[i])
+                if release is None:
+                    raise ValueError(f"{spec.name}: demo {i} never lets go of the {carried} for {sub.name!r}")
+                stop = min(_close_step(d, release) or len(d), release + 40, len(d))
+                points += [_local(s[f"{sub.object}_pose"], s[f"{carried}_pose"][:3]) for s in d[release:stop]]
+                cursor[i] = release
+            margin = np.array([0.02, 0.02, 0.015])
+            regions[k] = (np.min(points, axis=0) - margin, np.max(points, axis=0) + margin)
+            carried = None
+    return regions
+
+
 def synthesize(spec: TaskSpec, demos: list[list[dict]]) -> str:
     """Python source with one ``subtask_<k>_<name>(state) -> bool`` per subtask."""
     out = [
@@ -78,6 +107,7 @@ def synthesize(spec: TaskSpec, demos: list[list[dict]]) -> str:
         HELPERS,
     ]
     cursor = [0] * len(demos)  # per demo: where the previous subtask's evidence was found
+    regions = _landing_regions(spec, demos)
     carried: str | None = None
     for k, sub in enumerate(spec.subtasks):
         name = f"subtask_{k}_{sub.name}"
@@ -101,21 +131,21 @@ def synthesize(spec: TaskSpec, demos: list[list[dict]]) -> str:
         elif sub.kind in ("place", "hang"):
             if carried is None:
                 raise ValueError(f"{spec.name}: {sub.kind} subtask {sub.name!r} has no grasp before it")
-            locals_, grips, spins = [], [], []
+            grips, spins = [], []
             for i, d in enumerate(demos):
                 release = _release_steps(d, cursor[i])
-                if release is None:
-                    raise ValueError(f"{spec.name}: demo {i} never lets go of the {carried} for {sub.name!r}")
-                # where the object went after the fingers let go: until the next grasp (or 2 s, or the end)
-                stop = min(_close_step(d, release) or len(d), release + 40, len(d))
-                locals_ += [_local(s[f"{ref}_pose"], s[f"{carried}_pose"][:3]) for s in d[release:stop]]
                 grips.append(
                     float(np.median([s["gripper_opening"] for s in d[max(cursor[i], release - 10) : release]]))
                 )
                 spins.append(float(d[-1][f"{carried}_angvel"]))
                 cursor[i] = release
-            lo = np.min(locals_, axis=0) - [0.02, 0.02, 0.015]
-            hi = np.max(locals_, axis=0) + [0.02, 0.02, 0.015]
+            lo, hi = regions[k]
+            where = "where the demos let go of it"
+            pooled = [regions[j] for j, other in enumerate(spec.subtasks) if other.object == ref and j in regions]
+            if len(pooled) > 1:  # a container
+                pivot = np.array([1, 1, 0]) * max(0.0, spec.objects[carried].footprint - 0.02)
+                lo, hi = np.min([r[0] for r in pooled], axis=0) - pivot, np.max([r[1] for r in pooled], axis=0) + pivot
+                where = "within its footprint radius of anywhere\n    the demos put an object"
             opening = max(grips) + 0.003
             vmax = 0.05  # settled, not frozen (contact jitter and small bounces stay under it)
             still = f'np.linalg.norm(state["{carried}_vel"]) < {_fmt(vmax)}'
@@ -123,7 +153,7 @@ def synthesize(spec: TaskSpec, demos: list[list[dict]]) -> str:
             spin = np.clip(2 * max(spins) + 0.05, 0.1, 0.3) if sub.kind == "hang" else 0.5
             still += f' and state["{carried}_angvel"] < {_fmt(spin)}'
             body = (
-                f'    """{sub.kind}({ref}): the {carried} is where the demos let go of it in the {ref}\'s frame,\n'
+                f'    """{sub.kind}({ref}): the {carried} is {where} in the {ref}\'s frame,\n'
                 f'    the fingers have opened past their grip on it ({max(grips) * 1000:.0f} mm) and it is still."""\n'
                 f'    local = in_frame(state["{ref}_pose"], state["{carried}_pose"][:3])\n'
                 f"    inside = bool(np.all(local >= {_vec(lo)}) and np.all(local <= {_vec(hi)}))\n"
