@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 TASK ?= button_pressing
 
-.PHONY: install lint test test-slow bench bench-learning assets docs generate clean
+.PHONY: install lint test test-slow bench bench-learning assets docs docs-tables generate clean
 .SECONDARY:
 
 install: $(STAMP)
@@ -53,8 +53,11 @@ assets: install
 	$(PY) scripts/assets/build_robot.py
 	$(PY) scripts/assets/build_objects.py
 
-docs: install
+docs: install docs-tables
 	$(PY) scripts/docs/render_docs.py
+
+docs-tables: install
+	$(VENV)/bin/atg report --tables-to docs/results
 
 # demos -> (decompose ->) generate, each only when its output is missing or older than its inputs.
 runs/%/source/trajectory.h5: tasks/%.yaml $(STAMP)

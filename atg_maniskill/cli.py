@@ -21,6 +21,7 @@ from atg_maniskill.harness.config import (
     AblationConfig,
     Fig5Config,
     LedgerConfig,
+    ReportConfig,
     Table1Config,
     Table2Config,
     Table3Config,
@@ -46,6 +47,7 @@ COMMANDS: dict[str, tuple[Any, Callable[[Any], int]]] = {
     "fig5": (Fig5Config, commands.harness("fig5", "atg_maniskill.harness.fig5:run_fig5")),
     "ablation": (AblationConfig, commands.harness("ablation", "atg_maniskill.harness.ablation:run_ablation")),
     "ledger": (LedgerConfig, commands.ledger),
+    "report": (ReportConfig, commands.report),
 }
 """Subcommand -> (its typed config, the function that runs it and returns the exit status)."""
 REPLAY_HELP = (

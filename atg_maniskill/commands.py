@@ -13,7 +13,7 @@ from typing import Any
 from atg_maniskill.decompose.config import DecomposeConfig
 from atg_maniskill.demos.config import DemosConfig, ExportConfig, ImportDemosConfig
 from atg_maniskill.generate.config import GenerateConfig, SelectionReportConfig
-from atg_maniskill.harness.config import LedgerMergeConfig
+from atg_maniskill.harness.config import LedgerMergeConfig, ReportConfig
 from atg_maniskill.policy.config import ConvertCheckpointConfig, EvaluateConfig, OpenLoopConfig, TrainConfig
 
 
@@ -230,6 +230,16 @@ def ledger(cfg: Any) -> int:
         f"of {report['records']} within the budget; {len(report['failed'])} differ"
     )
     return 1 if report["failed"] else 0
+
+
+def report(cfg: ReportConfig) -> int:
+    from atg_maniskill.harness.results_page import write_docs_tables, write_report
+
+    if cfg.tables_to is not None:
+        print(f"{len(write_docs_tables(cfg.ledger, cfg.tables_to))} tables written to {cfg.tables_to}")
+    else:
+        print(f"written to {write_report(cfg)}")
+    return 0
 
 
 def replay(argv: list[str]) -> int:

@@ -19,6 +19,8 @@ def with_averaged_row(table: pd.DataFrame, per_task_only: tuple[str, ...] = ()) 
     """The table with one "averaged" row per method appended; the ``per_task_only`` columns
     (intervals, p-values: meaningless as means) are left empty there, and so is a column that some
     task lacks (a partial campaign's mean would be over other tasks than the paper's)."""
+    if table.empty:
+        return table
     numeric = [c for c in table.select_dtypes("number").columns]
     averaged = (table.groupby("method", sort=False)[numeric].agg(lambda x: x.mean(skipna=False)).reset_index()).assign(
         task="averaged"
@@ -55,3 +57,27 @@ def save_figure(fig, path: Path) -> None:
     fig.savefig(tmp, dpi=120)
     plt.close(fig)
     tmp.replace(path)
+
+
+def histogram_grid(values: dict[tuple[str, str], list[float]], path: Path, xlabel: str, colors=None) -> None:
+    """One histogram per (row, column) key: rows and columns in first-seen order, each titled with its
+    key and count; ``colors`` maps a column to its colour."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = list(dict.fromkeys(r for r, _ in values))
+    columns = list(dict.fromkeys(c for _, c in values))
+    fig, axes = plt.subplots(
+        len(rows), len(columns), figsize=(3.2 * len(columns), 2.4 * len(rows)), squeeze=False, sharex="row"
+    )
+    for i, row in enumerate(rows):
+        for j, column in enumerate(columns):
+            ax, cell = axes[i, j], values.get((row, column), [])
+            if cell:
+                ax.hist(cell, bins=20, color=(colors or {}).get(column, "tab:blue"))
+            ax.set_title(f"{row}\n{column}, n = {len(cell)}", fontsize=8)
+            ax.set_xlabel(xlabel, fontsize=8)
+    fig.tight_layout()
+    save_figure(fig, path)

@@ -36,7 +36,7 @@ from atg_maniskill.harness.ledger import (
     record_names,
     with_records,
 )
-from atg_maniskill.report import save_figure, write_tables
+from atg_maniskill.report import histogram_grid, write_tables
 from atg_maniskill.stats import bootstrap_difference_p, fisher_p, mean_interval, welch_p, wilson_interval
 
 SELECTIONS = {"random": "mimicgen", "weighted": "autotrialgen"}
@@ -173,26 +173,10 @@ def _effects(effect: str, cells, smooth, policy, base_key, key) -> dict[str, flo
 
 def plot_smoothness(per_episode: dict[tuple[str, str, str], list[float]], path: Path) -> None:
     """One histogram of per-episode smoothness per task (row) and cell (column)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    tasks = list(dict.fromkeys(t for t, _, _ in per_episode))
-    columns = list(dict.fromkeys((s, p) for _, s, p in per_episode))
-    fig, axes = plt.subplots(
-        len(tasks), len(columns), figsize=(3.2 * len(columns), 2.4 * len(tasks)), squeeze=False, sharex="row"
-    )
-    for i, task in enumerate(tasks):
-        for j, (selection, pipeline) in enumerate(columns):
-            ax, values = axes[i, j], per_episode.get((task, selection, pipeline), [])
-            if values:
-                ax.hist(values, bins=20, color="tab:blue" if pipeline == "ours" else "tab:orange")
-            name = _name(selection, pipeline)
-            ax.set_title(
-                f"{task}\n{selection} x {pipeline}" + (f" ({name})" if name else "") + f", n = {len(values)}",
-                fontsize=8,
-            )
-            ax.set_xlabel("smoothness (deg/s), per episode", fontsize=8)
-    fig.tight_layout()
-    save_figure(fig, path)
+    values, colors = {}, {}
+    for (task, selection, pipeline), v in per_episode.items():
+        name = _name(selection, pipeline)
+        column = f"{selection} x {pipeline}" + (f" ({name})" if name else "")
+        values[(task, column)] = v
+        colors[column] = "tab:blue" if pipeline == "ours" else "tab:orange"
+    histogram_grid(values, path, "smoothness (deg/s), per episode", colors)

@@ -173,3 +173,21 @@ LedgerConfig = (
     | Annotated[LedgerVerifyConfig, tyro.conf.subcommand("verify")]
 )
 """``atg ledger merge|verify``."""
+
+
+@dataclass
+class ReportConfig:
+    """Write the results page (results/report/index.html) from the ledger: every table of the campaign,
+    its figures and the videos there are; static, opens without a server or network."""
+
+    ledger: Path = Path("results/ledger")
+    """The results ledger the tables are read from."""
+    cache: Path = Path("results/cache")
+    """Job cache, read only for what the ledger does not hold: learning curves and rollout videos."""
+    docs: Path = Path("docs")
+    """The committed figures and videos shown beside the tables."""
+    out: Path = Path("results/report")
+    """Folder of the page (index.html, img/, media/)."""
+    tables_to: Path | None = None
+    """Instead of the page, write every table as markdown into this folder (``make docs``: docs/results,
+    which a test holds equal to a regeneration from the committed ledger)."""

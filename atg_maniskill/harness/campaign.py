@@ -1,0 +1,140 @@
+"""The results campaign (issue 31): every table and figure at the scope the committed ledger is filled
+for, planned in one place, so that the script that runs the campaign
+(``scripts/campaign/generation_side.py``), the results page (``atg report``) and the docs tables
+(``make docs``) name the same jobs.
+
+Policy tables at the ``cpu`` preset, policy seeds 0 and 1, 50 evaluation episodes (30 on the two
+largest storage boxes); the generation side of the ablation and of Table III at 100 attempts per cell.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from atg_maniskill.envs.spec import task_names
+from atg_maniskill.harness.ablation import ablation_jobs
+from atg_maniskill.harness.config import (
+    FIG5_TASKS,
+    TABLE2_TASKS,
+    AblationConfig,
+    Fig5Config,
+    HarnessConfig,
+    Table1Config,
+    Table2Config,
+    Table3Config,
+)
+from atg_maniskill.harness.fig5 import fig5_jobs
+from atg_maniskill.harness.jobs import Job
+from atg_maniskill.harness.table1 import table1_jobs
+from atg_maniskill.harness.table2 import table2_jobs
+from atg_maniskill.harness.table3 import table3_jobs
+
+PRESET = "cpu"
+SEEDS = [0, 1]
+DEFAULT_EPISODES = 50
+EPISODES = {"storage_box_t1": 30, "storage_box_t2": 30}
+"""Evaluation episodes per seed where not ``DEFAULT_EPISODES``."""
+ABLATION_POLICY_TASKS = ["mouse_placement", "cup_hanging"]
+TABLE3_POLICY_TASKS = ["button_pressing", "mouse_placement", "cup_hanging", "storage_box_t0"]
+TABLE3_POLICY_RATIOS = ["0:1", "1:1", "1:0"]
+FIG5_SIZES = [50, 100, 300]
+GENERATION_ATTEMPTS = 100
+"""Attempts per cell of the generation-side ablation and Table III."""
+READINGS = ("normalized", "printed")
+"""Table III's generation side runs in both readings of eq. 1."""
+
+
+def _merged(make, config: type, tasks: list[str], **settings: Any) -> dict:
+    """``make``'s plan over ``tasks``, one config per evaluation-episode count."""
+    plan: dict = {}
+    for episodes in sorted({EPISODES.get(t, DEFAULT_EPISODES) for t in tasks}):
+        group = [t for t in tasks if EPISODES.get(t, DEFAULT_EPISODES) == episodes]
+        plan.update(make(config(preset=PRESET, tasks=group, seeds=SEEDS, episodes=episodes, **settings)))
+    return plan
+
+
+def policy_tasks(table: str) -> list[str]:
+    """The tasks of a policy table or figure of the campaign."""
+    return dict(
+        table1=task_names(),
+        table2=list(TABLE2_TASKS),
+        table3=TABLE3_POLICY_TASKS,
+        ablation=ABLATION_POLICY_TASKS,
+        fig5=list(FIG5_TASKS),
+    )[table]
+
+
+def table1_plan(tasks: list[str] | None = None) -> dict:
+    return _merged(table1_jobs, Table1Config, tasks or task_names())
+
+
+def table2_plan(tasks: list[str] | None = None) -> dict:
+    return _merged(table2_jobs, Table2Config, [t for t in tasks or task_names() if t in TABLE2_TASKS])
+
+
+def ablation_policy_plan(tasks: list[str] | None = None) -> dict:
+    return _merged(ablation_jobs, AblationConfig, [t for t in tasks or task_names() if t in ABLATION_POLICY_TASKS])
+
+
+def ablation_generation_plan(tasks: list[str] | None = None) -> dict:
+    return ablation_jobs(AblationConfig(preset=PRESET, tasks=tasks or task_names(), attempts=GENERATION_ATTEMPTS))
+
+
+def table3_policy_plan(tasks: list[str] | None = None) -> dict:
+    return _merged(
+        table3_jobs,
+        Table3Config,
+        [t for t in tasks or task_names() if t in TABLE3_POLICY_TASKS],
+        ratios=TABLE3_POLICY_RATIOS,
+    )
+
+
+def table3_generation_plan(reading: str, tasks: list[str] | None = None) -> dict:
+    cfg = Table3Config(preset=PRESET, tasks=tasks or task_names(), attempts=GENERATION_ATTEMPTS, manip_penalty=reading)
+    return table3_jobs(cfg)
+
+
+def fig5_plan(tasks: list[str] | None = None) -> dict:
+    return _merged(fig5_jobs, Fig5Config, [t for t in tasks or task_names() if t in FIG5_TASKS], sizes=FIG5_SIZES)
+
+
+def _evaluations(plan: dict) -> list[Job]:
+    out = []
+    for value in plan.values():
+        gen, evals = value if isinstance(value, tuple) else (None, value)
+        out += [gen] if gen is not None else []
+        out += evals
+    return out
+
+
+def policy_side_jobs(tasks: list[str]) -> list[Job]:
+    """The jobs of every policy table and figure of the campaign on ``tasks``."""
+    plans = (table1_plan, ablation_policy_plan, table3_policy_plan, fig5_plan, table2_plan)
+    return [j for make in plans for j in _evaluations(make(tasks))]
+
+
+def data_jobs(tasks: list[str]) -> list[Job]:
+    """The skills, generate and expert jobs the campaign's policy tables read, each once, inputs first."""
+    seen, out = set(), []
+
+    def visit(job: Job) -> None:
+        for need in job.needs:
+            visit(need)
+        if job.kind in ("skills", "generate", "expert") and job.key not in seen:
+            seen.add(job.key)
+            out.append(job)
+
+    for job in policy_side_jobs(tasks):
+        visit(job)
+    return out
+
+
+def generation_side_jobs(tasks: list[str]) -> list[Job]:
+    """The generation-side tables' jobs (ablation and Table III at ``GENERATION_ATTEMPTS``)."""
+    plans = [ablation_generation_plan(tasks)] + [table3_generation_plan(r, tasks) for r in READINGS]
+    return list({j.key: j for plan in plans for j in _evaluations(plan)}.values())
+
+
+def harness_config(tasks: list[str], workers: int, cache: Path, ledger: Path) -> HarnessConfig:
+    return HarnessConfig(preset=PRESET, tasks=tasks, workers=workers, cache=cache, ledger=ledger)
