@@ -64,7 +64,7 @@ def collect_source(task: str, out: Path, style: str = "scripted", seed: int = 0)
         raise ValueError(f"unknown demo style {style!r}; use scripted or teleop")
     spec = load_spec(task)
     kwargs = demo_env_kwargs()
-    env = gym.make(spec.env_id, **kwargs)
+    env = gym.make(spec.env_id, camera="paper", **kwargs)  # the scene image is the paper's camera view
     episodes = []
     for i, demo in enumerate(tqdm(spec.source_demos, desc=f"{task} source demos", unit="demo")):
         options = {"object_poses": {n: list(p) for n, p in demo.object_poses.items()}}

@@ -11,12 +11,12 @@ import sapien
 import torch
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
-from mani_skill.utils import sapien_utils
 from mani_skill.utils.structs.articulation import Articulation
 from mani_skill.utils.structs.pose import Pose
 from mani_skill.utils.structs.types import SimConfig
 
 from atg_maniskill.agents.ur10_robotiq import UR10Robotiq
+from atg_maniskill.envs.cameras import check_camera, global_camera, render_camera
 from atg_maniskill.envs.contacts import ContactIndex
 from atg_maniskill.envs.dynamics import RandomizedDynamics
 from atg_maniskill.envs.limits import TABLE_SIZE, check_reset_options
@@ -31,9 +31,6 @@ ROBOT_MOUNT = sapien.Pose(p=[-0.75, 0.0, 0.0])
 origin (x in [-0.35, 0.15]), i.e. 0.4-0.9 m in front of the base: inside the UR10's 1.3 m reach, in
 the part of the workspace where the tool can point down without nearing the elbow or wrist
 singularities (the re-targeted expert tests exercise the whole randomization range)."""
-
-D435I_FOVY = 2 * np.arctan(np.tan(np.deg2rad(69.0) / 2) * 480 / 640)
-"""Vertical field of view giving a RealSense D435i's ~69 deg horizontal view at 640x480."""
 
 MAX_LAYOUT_TRIES = 200
 """Redraws of one object, in the envs where it overlaps an object already placed."""
@@ -76,13 +73,16 @@ class TableTopEnv(ContactIndex, RandomizedDynamics, BaseEnv):
         randomize_dynamics: bool = False,
         task_spec: str | None = None,
         object_poses_in_obs: bool = False,
+        camera: str = "maniskill",
         **kwargs,
     ):
         """``task_spec``: path of a spec file to use instead of ``tasks/<TASK>.yaml`` (same objects,
         e.g. with a scanned mesh swapped in). ``object_poses_in_obs``: put the objects' poses in the
         observation's ``extra`` in every obs mode (the paper feeds estimated poses to its policy);
-        by default, as in ManiSkill's tasks, only in the state modes. Without CUDA the renderer
-        defaults to the CPU one (ManiSkill would ask for sapien_cuda and warn on falling back)."""
+        by default, as in ManiSkill's tasks, only in the state modes. ``camera``: the global camera,
+        ``maniskill`` (128 x 128) or ``paper`` (the D435i's 640 x 480; ``CAMERAS``). Without CUDA the
+        renderer defaults to the CPU one (ManiSkill would ask for sapien_cuda and warn on falling back)."""
+        self.camera = check_camera(camera)
         self.robot_init_qpos_noise = robot_init_qpos_noise
         self.object_poses_in_obs = object_poses_in_obs
         if "render_backend" not in kwargs and not torch.cuda.is_available():
@@ -119,13 +119,11 @@ class TableTopEnv(ContactIndex, RandomizedDynamics, BaseEnv):
 
     @property
     def _default_sensor_configs(self) -> list[CameraConfig]:
-        pose = sapien_utils.look_at(eye=[0.45, 0.0, 0.85], target=[-0.15, 0.0, 0.0])
-        return [CameraConfig("global_camera", pose, width=640, height=480, fov=D435I_FOVY, near=0.05, far=5.0)]
+        return [global_camera(self.camera)]
 
     @property
     def _default_human_render_camera_configs(self) -> CameraConfig:
-        pose = sapien_utils.look_at(eye=[0.3, -0.7, 0.6], target=[-0.15, 0.0, 0.1])
-        return CameraConfig("render_camera", pose, width=640, height=480, fov=1.0, near=0.05, far=10.0)
+        return render_camera()
 
     def _load_agent(self, options: dict):
         super()._load_agent(options, ROBOT_MOUNT)

@@ -34,11 +34,23 @@ def test_obs_modes(make_env, task, obs_mode):
             assert extra[f"{name}_pose"].shape == (1, 7)
     elif obs_mode == "rgbd":
         cam = obs["sensor_data"]["global_camera"]
-        assert cam["rgb"].shape == (1, 480, 640, 3) and cam["depth"].shape == (1, 480, 640, 1)
+        assert cam["rgb"].shape == (1, 128, 128, 3) and cam["depth"].shape == (1, 128, 128, 1)  # ManiSkill's size
         assert cam["rgb"].float().std() > 5  # a real picture, not a blank frame
         assert not any(k.endswith("_pose") and k != "tcp_pose" for k in obs["extra"])  # as in ManiSkill's tasks
     else:
         assert obs["pointcloud"]["xyzw"].shape[-1] == 4
+
+
+def test_the_paper_camera_is_the_d435is_640_by_480_view_and_an_unknown_camera_is_refused(make_env):
+    env = make_env("ATG-ButtonPressing-v1", obs_mode="rgb", camera="paper")
+    obs, _ = env.reset(seed=0)
+    rgb = obs["sensor_data"]["global_camera"]["rgb"]
+    assert rgb.shape == (1, 480, 640, 3) and rgb.float().std() > 5
+    intrinsic = obs["sensor_param"]["global_camera"]["intrinsic_cv"][0]
+    horizontal_fov = 2 * np.degrees(np.arctan(320 / float(intrinsic[0, 0])))
+    assert abs(horizontal_fov - 69.0) < 0.1
+    with pytest.raises(ValueError, match="unknown camera 'd455'; choose from maniskill, paper"):
+        make_env("ATG-ButtonPressing-v1", camera="d455")
 
 
 def test_object_poses_enter_visual_observations_only_when_asked_and_no_render_warning(make_env):
