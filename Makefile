@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 TASK ?= button_pressing
 
-.PHONY: install lint test test-slow bench bench-learning assets docs docs-tables generate clean
+.PHONY: install lint test test-slow bench bench-learning assets docs docs-tables lerobot-check generate clean
 .SECONDARY:
 
 install: $(STAMP)
@@ -55,6 +55,11 @@ assets: install
 
 docs: install docs-tables
 	$(PY) scripts/docs/render_docs.py
+
+lerobot-check: install
+	bash scripts/install/ensure_lerobot_venv.sh .lerobot-venv
+	$(PY) scripts/lerobot/prepare_check.py runs/lerobot-check
+	HF_HUB_OFFLINE=1 .lerobot-venv/bin/python scripts/lerobot/check_export.py runs/lerobot-check
 
 docs-tables: install
 	$(VENV)/bin/atg report --tables-to docs/results

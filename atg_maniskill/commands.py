@@ -111,7 +111,7 @@ def decompose(cfg: DecomposeConfig) -> int:
 def export(cfg: ExportConfig) -> int:
     from atg_maniskill.demos.export import export_dataset
 
-    print(f"wrote {export_dataset(cfg.dataset, cfg.to, cfg.out)}")
+    print(f"wrote {export_dataset(cfg.dataset, cfg.to, cfg.out, video=cfg.video, camera=cfg.camera)}")
     return 0
 
 

@@ -46,14 +46,19 @@ def attempt(
     return Episode(seed, options, variant, run_expert(env, spec, variant, style, rng), dynamics)
 
 
-def save_scene_image(env, path: Path) -> None:
-    """The global camera's RGB view of the current scene (the image the decomposition prompt sends)."""
+def global_camera_rgb(env) -> np.ndarray:
+    """The global camera's (H, W, 3) uint8 RGB view of the current scene, in any obs mode."""
     unwrapped = env.unwrapped
     unwrapped.scene.update_render()
     camera = unwrapped.scene.sensors["global_camera"]
     camera.capture()
     rgb = camera.get_obs(rgb=True, depth=False, position=False, segmentation=False)["rgb"]
-    Image.fromarray(rgb[0].cpu().numpy().astype(np.uint8)).save(path)
+    return rgb[0].cpu().numpy().astype(np.uint8)
+
+
+def save_scene_image(env, path: Path) -> None:
+    """The global camera's view of the current scene (the image the decomposition prompt sends)."""
+    Image.fromarray(global_camera_rgb(env)).save(path)
 
 
 def collect_source(task: str, out: Path, style: str = "scripted", seed: int = 0) -> list[Episode]:

@@ -9,7 +9,7 @@ from typing import Annotated, Literal, get_args
 
 import tyro
 
-ExportFormat = Literal["robomimic"]
+ExportFormat = Literal["robomimic", "lerobot"]
 """Dataset layouts ``atg export`` writes (``demos/export.py``)."""
 EXPORT_FORMATS: tuple[ExportFormat, ...] = get_args(ExportFormat)
 
@@ -47,11 +47,16 @@ class ImportDemosConfig:
 
 @dataclass
 class ExportConfig:
-    """Export a dataset for another library's loaders (robomimic's HDF5 layout)."""
+    """Export a dataset for another library's loaders (robomimic's HDF5 layout, or a LeRobot v3.0 dataset)."""
 
     dataset: Annotated[Path, tyro.conf.Positional, tyro.conf.arg(metavar="DATASET_DIR")]
     """Dataset folder (trajectory.h5 + trajectory.json from atg demos, generate or import-demos)."""
     to: ExportFormat
-    """robomimic: data/demo_<i> with obs, next_obs, actions, rewards, dones (docs/envs.md)."""
+    """robomimic: data/demo_<i> with obs, next_obs, actions, rewards, dones; lerobot: LeRobot's v3.0
+    layout (meta/, data/, videos/), states, object poses, the tcp action and the env action (docs/envs.md)."""
     out: Path
-    """Output folder (gets dataset.hdf5)."""
+    """Output folder (robomimic: gets dataset.hdf5; lerobot: becomes the dataset's root)."""
+    video: bool = False
+    """lerobot: render the global camera at every frame (from the recorded env states) as a video feature."""
+    camera: Literal["maniskill", "paper"] = "maniskill"
+    """lerobot --video: the global camera, ManiSkill's 128 x 128 or the paper's 640 x 480."""

@@ -7,8 +7,7 @@ that replay the episode exactly); ``actions_tcp`` beside them is the paper's act
 world-frame tcp pose (p, wxyz) and the gripper command, for policies trained on that instead. Each
 demo's ``episode_seed`` and ``reset_kwargs`` (JSON) say how to reset our env to its first state.
 
-LeRobot's writer is not used here: docs/envs.md says why it cannot be installed beside this
-project's torch.
+LeRobot's layout is written by ``demos/export_lerobot.py``.
 """
 
 from __future__ import annotations
@@ -73,8 +72,13 @@ def export_robomimic(dataset: Path, out: Path) -> Path:
     return path
 
 
-def export_dataset(dataset: Path, to: ExportFormat, out: Path) -> Path:
-    """Export the dataset folder ``dataset`` as ``to`` into ``out``; returns the file written."""
+def export_dataset(dataset: Path, to: ExportFormat, out: Path, video: bool = False, camera: str = "maniskill") -> Path:
+    """Export the dataset folder ``dataset`` as ``to`` into ``out``; returns the file written (robomimic)
+    or the export's ``meta/info.json`` (lerobot)."""
     if to not in EXPORT_FORMATS:
         raise ValueError(f"unknown export format {to!r}; choose from {', '.join(EXPORT_FORMATS)}")
+    if to == "lerobot":
+        from atg_maniskill.demos.export_lerobot import export_lerobot
+
+        return export_lerobot(dataset, out, video=video, camera=camera)
     return export_robomimic(dataset, out)

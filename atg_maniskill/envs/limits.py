@@ -14,6 +14,9 @@ from typing import Any
 
 from atg_maniskill.inputs import nearest
 
+SIM_FREQ = 100
+CONTROL_FREQ = 20
+"""Physics steps and control steps per second of every table-top env (a dataset's frames per second)."""
 TABLE_SIZE = (1.8, 1.2, 0.05)
 """x, y, thickness of the table (m); its top is the plane z = 0, centred on the world origin."""
 FRICTION_MAX = 5.0

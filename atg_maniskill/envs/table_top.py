@@ -19,7 +19,7 @@ from atg_maniskill.agents.ur10_robotiq import UR10Robotiq
 from atg_maniskill.envs.cameras import check_camera, global_camera, render_camera
 from atg_maniskill.envs.contacts import ContactIndex
 from atg_maniskill.envs.dynamics import RandomizedDynamics
-from atg_maniskill.envs.limits import TABLE_SIZE, check_reset_options
+from atg_maniskill.envs.limits import CONTROL_FREQ, SIM_FREQ, TABLE_SIZE, check_reset_options
 from atg_maniskill.envs.mesh_assets import add_mesh_body, load_mesh_asset
 from atg_maniskill.envs.objects import build_actor
 from atg_maniskill.envs.registration import EMPTY_TABLE, register_env
@@ -115,7 +115,7 @@ class TableTopEnv(ContactIndex, RandomizedDynamics, BaseEnv):
 
     @property
     def _default_sim_config(self) -> SimConfig:
-        return SimConfig(sim_freq=100, control_freq=20)
+        return SimConfig(sim_freq=SIM_FREQ, control_freq=CONTROL_FREQ)
 
     @property
     def _default_sensor_configs(self) -> list[CameraConfig]:
