@@ -781,7 +781,7 @@ def test_ctrl_c_is_one_line_saying_how_to_resume(skills, dataset, tmp_path, comm
 
     out = tmp_path / "out"
     args = (
-        ["generate", TASK, "--num", "50", "--skills", str(skills[TASK])]
+        ["generate", TASK, "--num", "1000", "--skills", str(skills[TASK])]  # cannot finish before the signal
         if command == "generate"
         else ["train", str(dataset), "--preset", "smoke", "--iters", "100000", "--checkpoint-every", "50"]
     )

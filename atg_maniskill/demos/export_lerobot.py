@@ -42,28 +42,51 @@ QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
 POSE = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 
 
-def _frames(info: dict, episodes: list[dict], objects: list[str]) -> dict[str, np.ndarray]:
-    """Every per-frame column, all episodes concatenated."""
-    columns: dict[str, list] = {k: [] for k in ("state", "env_state", "action", "env_action", "success", "done")}
-    columns |= {k: [] for k in ("timestamp", "frame_index", "episode_index")}
+def _frames(episodes: list[dict], objects: list[str]) -> dict[str, np.ndarray]:
+    """Every per-frame column by its LeRobot feature name, all episodes concatenated."""
+    columns: dict[str, list] = {}
+
+    def add(key: str, values) -> None:
+        columns.setdefault(key, []).append(np.asarray(values))
+
     for i, arrays in enumerate(episodes):
         T = len(arrays["actions"])
-        columns["state"].append(np.concatenate([arrays["qpos"][:T], arrays["tcp_pose"][:T]], axis=1))
-        columns["env_state"].append(np.concatenate([arrays["object_poses"][o][:T] for o in objects], axis=1))
-        columns["action"].append(np.concatenate([arrays["tcp_cmd"], arrays["gripper_cmd"][:, None]], axis=1))
-        columns["env_action"].append(arrays["actions"])
         success = np.asarray(arrays["success"], dtype=bool)
-        columns["success"].append(success[1 : T + 1] if len(success) > T else success[:T])
-        columns["done"].append(np.arange(T) == T - 1)
-        columns["timestamp"].append(np.arange(T) / CONTROL_FREQ)
-        columns["frame_index"].append(np.arange(T))
-        columns["episode_index"].append(np.full(T, i))
+        add("observation.state", np.concatenate([arrays["qpos"][:T], arrays["tcp_pose"][:T]], axis=1))
+        add("observation.environment_state", np.concatenate([arrays["object_poses"][o][:T] for o in objects], 1))
+        add("action", np.concatenate([arrays["tcp_cmd"], arrays["gripper_cmd"][:, None]], axis=1))
+        add("env_action", arrays["actions"])
+        add("next.success", success[1 : T + 1] if len(success) > T else success[:T])
+        add("next.done", np.arange(T) == T - 1)
+        add("timestamp", np.arange(T) / CONTROL_FREQ)
+        add("frame_index", np.arange(T))
+        add("episode_index", np.full(T, i))
     out = {k: np.concatenate(v) for k, v in columns.items()}
-    for key in ("state", "env_state", "action", "env_action", "timestamp"):
-        out[key] = out[key].astype(np.float32)
-    for key in ("frame_index", "episode_index"):
-        out[key] = out[key].astype(np.int64)
+    out = {
+        k: v.astype(np.float32) if v.dtype.kind == "f" else v.astype(np.int64) if v.dtype.kind in "iu" else v
+        for k, v in out.items()
+    }
+    out["index"] = np.arange(len(out["timestamp"]), dtype=np.int64)
+    out["task_index"] = np.zeros(len(out["timestamp"]), dtype=np.int64)
     return out
+
+
+def _features(frames: dict[str, np.ndarray], objects: list[str]) -> dict[str, dict]:
+    """``info.json``'s features: dtype, shape and names of every column."""
+    names = {
+        "observation.state": [f"q{i}" for i in range(8)] + [f"tcp.{k}" for k in POSE],
+        "observation.environment_state": [f"{o}.{k}" for o in objects for k in POSE],
+        "action": [f"tcp_cmd.{k}" for k in POSE] + ["gripper"],
+        "env_action": [f"target_{i}" for i in range(frames["env_action"].shape[1])],
+    }
+    return {
+        key: dict(
+            dtype="bool" if v.dtype == bool else str(v.dtype),
+            shape=[v.shape[1]] if v.ndim == 2 else [1],
+            names=names.get(key),
+        )
+        for key, v in frames.items()
+    }
 
 
 def _stats(values: np.ndarray) -> dict[str, list]:
@@ -141,8 +164,37 @@ def _write_video(frames: np.ndarray, path: Path) -> dict[str, Any]:
     }
 
 
-def _feature(dtype: str, names: list[str] | None, shape: tuple[int, ...] | None = None) -> dict:
-    return dict(dtype=dtype, shape=list(shape or (len(names),)), names=names)
+def _episode_rows(info: dict, goal: str, frames: dict[str, np.ndarray], video: bool) -> list[dict]:
+    """``meta/episodes``: per episode its index range, task, per-feature stats, the video's time range
+    and our extras (``atg/episode_seed``, ``atg/reset_kwargs``, ``atg/source_episode_id``)."""
+    rows, start = [], 0
+    lengths = np.bincount(frames["episode_index"])
+    for i, (meta, length) in enumerate(zip(info["episodes"], lengths)):
+        length = int(length)
+        row = {
+            "episode_index": i,
+            "tasks": [goal],
+            "length": length,
+            "data/chunk_index": 0,
+            "data/file_index": 0,
+            "dataset_from_index": start,
+            "dataset_to_index": start + length,
+            "meta/episodes/chunk_index": 0,
+            "meta/episodes/file_index": 0,
+            "atg/episode_seed": int(meta["episode_seed"]),
+            "atg/reset_kwargs": json.dumps(meta["reset_kwargs"]),
+            "atg/source_episode_id": int(meta["episode_id"]),
+        }
+        if video:
+            prefix = f"videos/{CAMERA_KEY}"
+            row |= {f"{prefix}/chunk_index": 0, f"{prefix}/file_index": 0}
+            row |= {f"{prefix}/from_timestamp": start / CONTROL_FREQ}
+            row |= {f"{prefix}/to_timestamp": (start + length) / CONTROL_FREQ}
+        for key, values in frames.items():
+            row |= {f"stats/{key}/{k}": v for k, v in _stats(values[start : start + length]).items()}
+        rows.append(row)
+        start += length
+    return rows
 
 
 def export_lerobot(dataset: Path, out: Path, video: bool = False, camera: str = "maniskill") -> Path:
@@ -155,99 +207,39 @@ def export_lerobot(dataset: Path, out: Path, video: bool = False, camera: str = 
     info, episodes = read_dataset(Path(dataset))
     out = output_folder(Path(out), "--out", ("meta/info.json",))
     spec = spec_for_env(info["env_info"]["env_id"])
-    objects = list(spec.objects)
-    frames = _frames(info, episodes, objects)
-    n_frames, lengths = len(frames["timestamp"]), [len(a["actions"]) for a in episodes]
-    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int)
+    frames = _frames(episodes, list(spec.objects))
+    features = _features(frames, list(spec.objects))
+    stats = {key: _stats(values) for key, values in frames.items()}
     tmp = out.parent / f".{out.name}.lerobot.tmp"
     shutil.rmtree(tmp, ignore_errors=True)
     (tmp / "meta" / "episodes" / "chunk-000").mkdir(parents=True)
-
-    env_action_dim = frames["env_action"].shape[1]
-    features = {
-        "observation.state": _feature("float32", [f"q{i}" for i in range(8)] + [f"tcp.{k}" for k in POSE]),
-        "observation.environment_state": _feature("float32", [f"{o}.{k}" for o in objects for k in POSE]),
-        "action": _feature("float32", [f"tcp_cmd.{k}" for k in POSE] + ["gripper"]),
-        "env_action": _feature("float32", [f"target_{i}" for i in range(env_action_dim)]),
-        "next.success": _feature("bool", None, (1,)),
-        "next.done": _feature("bool", None, (1,)),
-        "timestamp": _feature("float32", None, (1,)),
-        "frame_index": _feature("int64", None, (1,)),
-        "episode_index": _feature("int64", None, (1,)),
-        "index": _feature("int64", None, (1,)),
-        "task_index": _feature("int64", None, (1,)),
-    }
-    vector = {"observation.state": "state", "observation.environment_state": "env_state", "action": "action"}
-    vector["env_action"] = "env_action"
-    table = {
-        key: pa.FixedSizeListArray.from_arrays(frames[col].ravel(), frames[col].shape[1]) for key, col in vector.items()
-    }
-    table |= {
-        "next.success": pa.array(frames["success"]),
-        "next.done": pa.array(frames["done"]),
-        "timestamp": pa.array(frames["timestamp"]),
-        "frame_index": pa.array(frames["frame_index"]),
-        "episode_index": pa.array(frames["episode_index"]),
-        "index": pa.array(np.arange(n_frames, dtype=np.int64)),
-        "task_index": pa.array(np.zeros(n_frames, dtype=np.int64)),
-    }
     data_path = tmp / DATA_PATH.format(chunk_index=0, file_index=0)
     data_path.parent.mkdir(parents=True)
-    pq.write_table(pa.table(table), data_path)
-
-    stats = {key: _stats(frames[col]) for key, col in vector.items()}
-    stats |= {k: _stats(frames[c]) for k, c in (("next.success", "success"), ("next.done", "done"))}
-    stats |= {k: _stats(frames[k]) for k in ("timestamp", "frame_index", "episode_index")}
-    stats |= {"index": _stats(np.arange(n_frames)), "task_index": _stats(np.zeros(n_frames))}
+    columns = {
+        key: pa.FixedSizeListArray.from_arrays(v.ravel(), v.shape[1]) if v.ndim == 2 else pa.array(v)
+        for key, v in frames.items()
+    }
+    pq.write_table(pa.table(columns), data_path)
     if video:
-        rendered = render_frames(Path(dataset), camera)
-        all_frames = np.concatenate(rendered)
-        video_info = _write_video(
-            all_frames, tmp / VIDEO_PATH.format(video_key=CAMERA_KEY, chunk_index=0, file_index=0)
-        )
-        shape = all_frames.shape[1:]
+        images = np.concatenate(render_frames(Path(dataset), camera))
+        path = tmp / VIDEO_PATH.format(video_key=CAMERA_KEY, chunk_index=0, file_index=0)
         features[CAMERA_KEY] = dict(
-            dtype="video", shape=list(shape), names=["height", "width", "channels"], info=video_info
+            dtype="video",
+            shape=list(images.shape[1:]),
+            names=["height", "width", "channels"],
+            info=_write_video(images, path),
         )
-        stats[CAMERA_KEY] = _image_stats(all_frames[:: max(1, len(all_frames) // 500)])
-
-    rows = []
-    for i, (meta, start, length) in enumerate(zip(info["episodes"], starts, lengths)):
-        row = {
-            "episode_index": i,
-            "tasks": [spec.goal],
-            "length": length,
-            "data/chunk_index": 0,
-            "data/file_index": 0,
-            "dataset_from_index": int(start),
-            "dataset_to_index": int(start + length),
-            "meta/episodes/chunk_index": 0,
-            "meta/episodes/file_index": 0,
-            "atg/episode_seed": int(meta["episode_seed"]),
-            "atg/reset_kwargs": json.dumps(meta["reset_kwargs"]),
-            "atg/source_episode_id": int(meta["episode_id"]),
-        }
-        if video:
-            prefix = f"videos/{CAMERA_KEY}"
-            row |= {f"{prefix}/chunk_index": 0, f"{prefix}/file_index": 0}
-            row |= {
-                f"{prefix}/from_timestamp": start / CONTROL_FREQ,
-                f"{prefix}/to_timestamp": (start + length) / CONTROL_FREQ,
-            }
-        episode = slice(int(start), int(start + length))
-        for key, col in {**vector, "next.success": "success", "next.done": "done", "timestamp": "timestamp"}.items():
-            row |= {f"stats/{key}/{k}": v for k, v in _stats(frames[col][episode]).items()}
-        rows.append(row)
+        stats[CAMERA_KEY] = _image_stats(images[:: max(1, len(images) // 500)])
+    rows = _episode_rows(info, spec.goal, frames, video)
     pd.DataFrame(rows).to_parquet(tmp / "meta" / "episodes" / "chunk-000" / "file-000.parquet", index=False)
-    pd.DataFrame({"task_index": [0]}, index=pd.Index([spec.goal], name="task")).to_parquet(
-        tmp / "meta" / "tasks.parquet"
-    )
+    tasks = pd.DataFrame({"task_index": [0]}, index=pd.Index([spec.goal], name="task"))
+    tasks.to_parquet(tmp / "meta" / "tasks.parquet")
     (tmp / "meta" / "stats.json").write_text(json.dumps(stats, indent=1))
     meta_info = dict(
         codebase_version=CODEBASE_VERSION,
         robot_type="ur10_robotiq",
         total_episodes=len(episodes),
-        total_frames=n_frames,
+        total_frames=len(frames["index"]),
         total_tasks=1,
         chunks_size=CHUNKS_SIZE,
         data_files_size_in_mb=100,

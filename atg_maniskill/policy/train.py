@@ -154,8 +154,11 @@ def fit(
                     ema.copy_to(policy.net.parameters())
                     run.snapshot(it + 1, policy)
                     ema.restore(policy.net.parameters())
-    finally:
+    except KeyboardInterrupt:
         if run is not None:
-            run.close()
+            run.abandon()
+        raise
+    if run is not None:
+        run.close()
     ema.copy_to(policy.net.parameters())
     return policy, losses, len(obs_w)

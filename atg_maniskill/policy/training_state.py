@@ -138,6 +138,13 @@ class TrainingRun:
         if self.writer is not None:
             self.writer.close()
 
+    def abandon(self) -> None:
+        """Ctrl-C: leave the TensorBoard writer's thread (a daemon) unjoined. The interrupt may have
+        landed inside the writer's queue bookkeeping, and joining its queue could then wait forever;
+        the events up to the last checkpoint are already flushed (``save``), and a resumed run purges
+        those after it."""
+        self.writer = None
+
     def finish(self) -> None:
         """The run is done and its checkpoint written: its training state is no longer needed."""
         for name in (self.STATE, self.TENSORS):
