@@ -33,6 +33,7 @@ from atg_maniskill.harness.ledger import (
     episode_smoothness,
     has_record,
     job_result,
+    pooled_percent,
     record_names,
     with_records,
 )
@@ -99,7 +100,7 @@ def ablation_frame(plan, ledger: Path) -> tuple[pd.DataFrame, dict[tuple[str, st
     """The table (one row per task and cell) and each cell's per-episode smoothness, from the records
     there are: a cell without its generation record has no row, one without evaluation records no
     policy numbers, and an effect needs both of its cells."""
-    cells, smooth, policy, records = {}, {}, {}, {}
+    cells, smooth, policy, at_end, records = {}, {}, {}, {}, {}
     for key, (gen, evals) in plan.items():
         if not has_record(gen, ledger):
             continue
@@ -107,6 +108,7 @@ def ablation_frame(plan, ledger: Path) -> tuple[pd.DataFrame, dict[tuple[str, st
         cells[key] = job_result(gen, ledger)
         smooth[key] = episode_smoothness(gen, ledger)
         policy[key] = episode_outcomes(evals, ledger) if evals else None
+        at_end[key] = episode_outcomes(evals, ledger, "success_at_end")
         records[key] = " ".join(record_names([gen, *evals], ledger))
     rows = []
     for (task, selection, pipeline), r in cells.items():
@@ -141,6 +143,7 @@ def ablation_frame(plan, ledger: Path) -> tuple[pd.DataFrame, dict[tuple[str, st
                 policy_ci95_low=100 * p_low,
                 policy_ci95_high=100 * p_high,
                 policy_episodes=pn,
+                policy_success_at_end=pooled_percent(at_end[(task, selection, pipeline)]),
             )
         rows.append({**row, "records": records[(task, selection, pipeline)]})
     return pd.DataFrame(rows), smooth

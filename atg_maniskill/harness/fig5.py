@@ -18,7 +18,7 @@ import pandas as pd
 from atg_maniskill.harness.config import Fig5Config
 from atg_maniskill.harness.jobs import Job, generation_job, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
-from atg_maniskill.harness.ledger import episode_outcomes, record_names, success_percent, with_records
+from atg_maniskill.harness.ledger import episode_outcomes, pooled_percent, record_names, success_percent, with_records
 from atg_maniskill.harness.table1 import method_job
 from atg_maniskill.report import save_figure, write_tables
 from atg_maniskill.stats import wilson_interval
@@ -74,10 +74,12 @@ def fig5_frame(plan, ledger: Path) -> pd.DataFrame:
                 episodes=total,
                 ci95_low=100 * low,
                 ci95_high=100 * high,
+                success_at_end=pooled_percent(episode_outcomes(evals, ledger, "success_at_end")),
                 records=" ".join(record_names(evals, ledger)),
             )
         )
-    columns = ["task", "source", "demos", "success", "success_std", "episodes", "ci95_low", "ci95_high", "records"]
+    columns = ["task", "source", "demos", "success", "success_std", "episodes", "ci95_low", "ci95_high"]
+    columns += ["success_at_end", "records"]
     return pd.DataFrame(rows, columns=columns)
 
 

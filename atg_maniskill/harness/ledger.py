@@ -287,6 +287,13 @@ def episode_smoothness(gen: Job, ledger: Path) -> list[float]:
     return [o["smoothness"] for o in recorded(gen, ledger)["outcomes"] if o["success"] and o["smoothness"] is not None]
 
 
-def episode_outcomes(evals: list[Job], ledger: Path) -> list[list[bool]]:
-    """Per evaluation job (one per policy seed), each episode's ``success_once``."""
-    return [[bool(o["success_once"]) for o in recorded(e, ledger)["outcomes"]] for e in evals]
+def episode_outcomes(evals: list[Job], ledger: Path, metric: str = "success_once") -> list[list[bool]]:
+    """Per evaluation job (one per policy seed), each episode's ``success_once`` (succeeded at some
+    step) or ``success_at_end`` (still a success at the episode's last step: the object stayed placed)."""
+    return [[bool(o[metric]) for o in recorded(e, ledger)["outcomes"]] for e in evals]
+
+
+def pooled_percent(outcomes: list[list[bool]]) -> float:
+    """Successes over every episode of every seed, in %; nan with none."""
+    n = sum(map(len, outcomes))
+    return 100 * sum(map(sum, outcomes)) / n if n else float("nan")

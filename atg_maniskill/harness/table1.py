@@ -24,6 +24,7 @@ from atg_maniskill.harness.ledger import (
     episode_smoothness,
     has_record,
     job_result,
+    pooled_percent,
     record_names,
     success_percent,
     with_records,
@@ -80,11 +81,12 @@ PER_TASK_ONLY = (
 
 def table1_frame(plan, ledger: Path) -> pd.DataFrame:
     """Per task and method: policy success (mean and std over seeds; pooled over every episode with its
-    95 % Wilson interval), generation success with its interval, smoothness per successful episode
-    (mean, 95 % t-interval). On the AutoTrialGen row, the differences from MimicGen's with two-sided
-    p-values: a hierarchical bootstrap over seeds and episodes for policy success, Fisher's exact test
-    for generation success, Welch's t-test for smoothness. From the records there are: a cell without
-    its generation record has no row, one without evaluation records no policy numbers."""
+    95 % Wilson interval; and pooled ``success_at_end``, the object still placed at the last step),
+    generation success with its interval, smoothness per successful episode (mean, 95 % t-interval).
+    On the AutoTrialGen row, the differences from MimicGen's with two-sided p-values: a hierarchical
+    bootstrap over seeds and episodes for policy success, Fisher's exact test for generation success,
+    Welch's t-test for smoothness. From the records there are: a cell without its generation record
+    has no row, one without evaluation records no policy numbers."""
     ref = pd.read_csv(REFERENCE, comment="#")
     ref = ref[ref.table == "I"].set_index(["task", "method", "metric"])["value"]
     rows, outcomes, generated, smooth = [], {}, {}, {}
@@ -110,6 +112,7 @@ def table1_frame(plan, ledger: Path) -> pd.DataFrame:
             episodes=n,
             policy_ci95_low=100 * p_low,
             policy_ci95_high=100 * p_high,
+            policy_success_at_end=pooled_percent(episode_outcomes(evals, ledger, "success_at_end")),
             generation_success=100 * g["success_rate"],
             attempts=g["attempts"],
             generation_ci95_low=100 * g_low,

@@ -13,7 +13,7 @@ import pandas as pd
 from atg_maniskill.harness.config import Table2Config
 from atg_maniskill.harness.jobs import policy_jobs
 from atg_maniskill.harness.launch import run_jobs
-from atg_maniskill.harness.ledger import record_names, success_percent, with_records
+from atg_maniskill.harness.ledger import episode_outcomes, pooled_percent, record_names, success_percent, with_records
 from atg_maniskill.harness.table1 import METHODS, REFERENCE, method_job
 from atg_maniskill.report import with_averaged_row, write_tables
 
@@ -65,9 +65,11 @@ def table2_frame(plan, ledger: Path) -> pd.DataFrame:
                 method=METHODS[method],
                 sim_proxy_success=np.mean(success),
                 sim_proxy_success_std=np.std(success),
+                sim_proxy_success_at_end=pooled_percent(episode_outcomes(evals, ledger, "success_at_end")),
                 paper_real_success=ref.get((task, method), np.nan),
                 records=" ".join(record_names(evals, ledger)),
             )
         )
-    columns = ["task", "method", "sim_proxy_success", "sim_proxy_success_std", "paper_real_success", "records"]
+    columns = ["task", "method", "sim_proxy_success", "sim_proxy_success_std", "sim_proxy_success_at_end"]
+    columns += ["paper_real_success", "records"]
     return with_averaged_row(pd.DataFrame(rows, columns=columns))
