@@ -785,12 +785,20 @@ def test_ctrl_c_is_one_line_saying_how_to_resume(skills, dataset, tmp_path, comm
         if command == "generate"
         else ["train", str(dataset), "--preset", "smoke", "--iters", "100000", "--checkpoint-every", "50"]
     )
+
+    def as_a_shell_starts_it():
+        """SIGINT at its default and unblocked in the child, whatever the test worker's state is."""
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
     proc = subprocess.Popen(
         [sys.executable, "-m", "atg_maniskill.cli", *args, "--out", str(out)],
+        stdin=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         stdout=subprocess.DEVNULL,
         text=True,
         start_new_session=True,
+        preexec_fn=as_a_shell_starts_it,
     )
     started = out / ("attempts" if command == "generate" else "train_state.json")
     deadline = time.monotonic() + 240
@@ -800,7 +808,12 @@ def test_ctrl_c_is_one_line_saying_how_to_resume(skills, dataset, tmp_path, comm
         time.sleep(0.2)
     assert proc.poll() is None, proc.stderr.read()[-2000:]
     os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C does: the whole process group
-    _, err = proc.communicate(timeout=120)
+    try:
+        _, err = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        state = Path(f"/proc/{proc.pid}/status").read_text()
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail("no exit 120 s after SIGINT; " + " ".join(x for x in state.splitlines() if x.startswith("Sig")))
     assert proc.returncode == 130, err[-2000:]
     assert "Traceback" not in err, err[-3000:]
     assert err.strip().splitlines()[-1].startswith(f"interrupted; {hint}")
