@@ -28,7 +28,7 @@ from atg_maniskill.harness.jobs import TRAIN_RESULT, cached_result, commit_resul
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import machine, record_job
 from atg_maniskill.policy.checkpoint import load_checkpoint
-from atg_maniskill.policy.config import PRESETS, EvaluateConfig, OpenLoopConfig, TrainConfig
+from atg_maniskill.policy.config import PRESETS, EvaluateConfig, OpenLoopConfig, PolicyConfig, TrainConfig
 from atg_maniskill.policy.diagnose import open_loop_error
 from atg_maniskill.policy.rollout import evaluate, report_path
 from atg_maniskill.policy.train import train
@@ -74,22 +74,22 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
     dataset = gen.folder(args.cache)
     training = train_job(gen, args.preset, args.demos, seed=0, iters=args.iters)
     ckpt = training.folder(args.cache)
-    iters = args.iters or PRESETS[args.preset].iters
+    policy = PolicyConfig(**training.params["policy"])
+    iters = policy.iters
     if cached_result(training, args.cache) is None:
         load, start = os.getloadavg(), time.perf_counter()
         summary = train(
             TrainConfig(
                 dataset,
                 ckpt,
-                preset=args.preset,
-                iters=args.iters,
                 seed=0,
                 demos=args.demos,
                 snapshot_every=iters // args.curve_points,
                 eval_episodes=args.curve_episodes,
                 eval_workers=args.workers,
                 resume=(ckpt / "train_state.json").is_file(),
-            )
+            ),
+            policy,
         )
         commit_result(training, args.cache, {k: summary[k] for k in TRAIN_RESULT})
         made = machine(time.perf_counter() - start, load, 1, torch.get_num_threads())

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from atg_maniskill.envs.spec import task_names
-from atg_maniskill.harness.ablation import ablation_jobs
+from atg_maniskill.harness.ablation import PIPELINES, SELECTIONS, ablation_job, ablation_jobs
 from atg_maniskill.harness.config import (
     FIG5_TASKS,
     TABLE2_TASKS,
@@ -24,8 +24,9 @@ from atg_maniskill.harness.config import (
     Table2Config,
     Table3Config,
 )
+from atg_maniskill.harness.config import PRESETS as HARNESS_PRESETS
 from atg_maniskill.harness.fig5 import fig5_jobs
-from atg_maniskill.harness.jobs import Job
+from atg_maniskill.harness.jobs import Job, generation_job, policy_jobs
 from atg_maniskill.harness.table1 import table1_jobs
 from atg_maniskill.harness.table2 import table2_jobs
 from atg_maniskill.harness.table3 import table3_jobs
@@ -39,6 +40,9 @@ ABLATION_POLICY_TASKS = ["mouse_placement", "cup_hanging"]
 TABLE3_POLICY_TASKS = ["button_pressing", "mouse_placement", "cup_hanging", "storage_box_t0"]
 TABLE3_POLICY_RATIOS = ["0:1", "1:1", "1:0"]
 FIG5_SIZES = [50, 100, 300]
+TRAINABILITY_TASKS = ["mouse_placement", "cup_hanging"]
+MIMICGEN_NOISE = {"action_noise": 0.05}
+"""``autotrialgen`` with MimicGen's action noise: the data-trainability table's fifth source."""
 GENERATION_ATTEMPTS = 100
 """Attempts per cell of the generation-side ablation and Table III."""
 READINGS = ("normalized", "printed")
@@ -97,6 +101,28 @@ def table3_generation_plan(reading: str, tasks: list[str] | None = None) -> dict
 
 def fig5_plan(tasks: list[str] | None = None) -> dict:
     return _merged(fig5_jobs, Fig5Config, [t for t in tasks or task_names() if t in FIG5_TASKS], sizes=FIG5_SIZES)
+
+
+def trainability_plan(tasks: list[str] | None = None) -> dict[tuple[str, str], tuple[Job, list[Job]]]:
+    """(task, data source) -> (its generation job, its evaluations at policy seeds 0 and 1): what makes
+    generated data trainable (issue 30). The sources are the 2 x 2 ablation's cells ("weighted x
+    ours" is ``autotrialgen``, "random x MimicGen's" is ``mimicgen``), the jobs Table I and the
+    ablation's policy cells train on, and ``autotrialgen`` with MimicGen's action noise."""
+    preset = HARNESS_PRESETS[PRESET]
+    plan = {}
+    for task in tasks or TRAINABILITY_TASKS:
+        sources = {
+            f"{selection} x {pipeline}": ablation_job(task, selection, pipeline, preset.demos)
+            for pipeline in PIPELINES
+            for selection in SELECTIONS
+        }
+        sources["weighted x ours + noise 0.05"] = generation_job(
+            task, "weighted", preset.demos, settings=MIMICGEN_NOISE
+        )
+        for name, gen in sources.items():
+            episodes = EPISODES.get(task, DEFAULT_EPISODES)
+            plan[(task, name)] = (gen, policy_jobs(gen, preset, SEEDS, episodes))
+    return plan
 
 
 def _evaluations(plan: dict) -> list[Job]:

@@ -14,13 +14,14 @@ import json
 import logging
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from atg_maniskill.generate.config import DEFAULT_MANIP_PENALTY
 from atg_maniskill.harness.config import HarnessPreset
 from atg_maniskill.inputs import InputError, read_json, require
+from atg_maniskill.policy.config import recipe
 
 log = logging.getLogger(__name__)
 
@@ -136,19 +137,12 @@ def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
         )
         result = {k: stats[k] for k in ("attempts", "successes", "success_rate", "smoothness_deg_s", "failures")}
     elif job.kind == "train":
-        from atg_maniskill.policy.config import TrainConfig
+        from atg_maniskill.policy.config import PolicyConfig, TrainConfig
         from atg_maniskill.policy.train import train
 
         summary = train(
-            TrainConfig(
-                job.needs[0].folder(cache),
-                out,
-                preset=p["preset"],
-                demos=p["demos"],
-                seed=p["seed"],
-                iters=p.get("iters"),
-                progress=False,
-            )
+            TrainConfig(job.needs[0].folder(cache), out, demos=p["demos"], seed=p["seed"], progress=False),
+            PolicyConfig(**p["policy"]),
         )
         result = {k: summary[k] for k in TRAIN_RESULT}
     elif job.kind == "evaluate":
@@ -183,14 +177,12 @@ def commit_result(job: Job, cache: Path, result: dict) -> None:
     os.replace(tmp, out / "job.json")
 
 
-def train_job(dataset: Job, preset: str, demos: int, seed: int, iters: int | None = None) -> Job:
-    """Training the ``preset`` policy on the first ``demos`` episodes of ``dataset``; ``iters``
-    overrides the preset's iteration count and is in the params only when set, so the harness's
-    trainings keep their keys."""
-    params = dict(preset=preset, demos=demos, seed=seed)
-    if iters is not None:
-        params["iters"] = iters
-    return Job("train", params, (dataset,))
+def train_job(dataset: Job, preset: str, demos: int, seed: int, **changes: Any) -> Job:
+    """Training the ``preset`` policy, with ``changes`` to its settings (``iters``, a feature flag), on
+    the first ``demos`` episodes of ``dataset``. The params hold the whole recipe, not the preset's
+    name: a preset whose settings change gives new keys, and equal settings share one training
+    whatever they are called."""
+    return Job("train", dict(policy=asdict(recipe(preset, **changes)), demos=demos, seed=seed), (dataset,))
 
 
 def generation_job(

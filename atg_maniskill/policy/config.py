@@ -4,9 +4,9 @@ whose ``--help`` is read without loading torch or the simulator."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import tyro
 
@@ -42,6 +42,17 @@ PRESETS: dict[PolicyPreset, PolicyConfig] = {
     "cpu": PolicyConfig(network="cpu", iters=8000, batch_size=64, lr=1e-3, warmup_steps=50),
     "paper": PolicyConfig(network="paper", iters=100_000, batch_size=256, warmup_steps=500),
 }
+
+
+def recipe(preset: PolicyPreset, **changes: Any) -> PolicyConfig:
+    """The preset's settings with ``changes`` (those that are not None) in their place: what one
+    training runs with, whoever asks for it (``atg train``'s flags, a harness job's params)."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown policy preset {preset!r}; use one of {', '.join(PRESETS)}")
+    unknown = set(changes) - {f.name for f in fields(PolicyConfig)}
+    if unknown:
+        raise ValueError(f"unknown policy settings {', '.join(sorted(unknown))}")
+    return replace(PRESETS[preset], **{k: v for k, v in changes.items() if v is not None})
 
 
 @dataclass

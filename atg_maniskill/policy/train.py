@@ -4,7 +4,7 @@ logs and optional snapshots; the checkpoint (``checkpoint.py``) holds everything
 
 from __future__ import annotations
 
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +17,7 @@ from atg_maniskill.demos.dataset_reader import read_dataset_info
 from atg_maniskill.envs.spec import spec_for_env
 from atg_maniskill.inputs import UsageError, output_folder
 from atg_maniskill.policy.checkpoint import CONFIG_FILE, save_checkpoint
-from atg_maniskill.policy.config import PRESETS, PolicyConfig, TrainConfig
+from atg_maniskill.policy.config import PolicyConfig, TrainConfig, recipe
 from atg_maniskill.policy.data import ACTION_DIM, Demos, gripper_levels, load_demos, windows
 from atg_maniskill.policy.model import DiffusionPolicy, ddpm
 from atg_maniskill.policy.training_state import TrainingRun, restore, training_tensors
@@ -31,15 +31,14 @@ def _device(name: str) -> torch.device:
     return torch.device(name)
 
 
-def train(cfg: TrainConfig) -> dict:
+def train(cfg: TrainConfig, policy: PolicyConfig | None = None) -> dict:
     """Train and write the checkpoint into ``cfg.out``; returns the training summary (also in
-    config.json)."""
+    config.json). ``policy``: the settings to train with, in place of ``cfg``'s preset and flags (a
+    harness job names its whole recipe)."""
     env_id = read_dataset_info(cfg.dataset)["env_info"]["env_id"]
     spec = spec_for_env(env_id)  # one of ours: read_dataset_info checked it
     task = spec.name
-    pcfg = PRESETS[cfg.preset] if cfg.iters is None else replace(PRESETS[cfg.preset], iters=cfg.iters)
-    if cfg.tcp_in_object_frames:
-        pcfg = replace(pcfg, tcp_in_object_frames=True)
+    pcfg = policy or recipe(cfg.preset, iters=cfg.iters, tcp_in_object_frames=cfg.tcp_in_object_frames or None)
     demos = load_demos(cfg.dataset, list(spec.objects), cfg.demos, pcfg.tcp_in_object_frames)
     for name, value in (
         ("--checkpoint-every", cfg.checkpoint_every),

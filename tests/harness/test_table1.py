@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from dataclasses import asdict
 
 import pandas as pd
 import pytest
@@ -10,6 +11,7 @@ from atg_maniskill.harness import jobs
 from atg_maniskill.harness.config import PRESETS, Table1Config
 from atg_maniskill.harness.jobs import Job
 from atg_maniskill.harness.table1 import table1_jobs
+from atg_maniskill.policy.config import PRESETS as POLICY_PRESETS
 
 
 def test_job_keys_follow_their_inputs_and_everything_upstream():
@@ -86,5 +88,6 @@ def test_the_learning_bench_trains_the_policy_table1_evaluates():
     gen = jobs.generation_job("cup_hanging", "weighted", 100)
     table1_training = jobs.policy_jobs(gen, PRESETS["cpu"], [0], 20)[0].needs[0]
     assert jobs.train_job(gen, "cpu", 100, seed=0) == table1_training
-    assert "iters" not in table1_training.params
+    assert jobs.train_job(gen, "cpu", 100, seed=0, iters=POLICY_PRESETS["cpu"].iters) == table1_training
     assert jobs.train_job(gen, "cpu", 100, seed=0, iters=50).key != table1_training.key
+    assert table1_training.params["policy"] == asdict(POLICY_PRESETS["cpu"])
