@@ -13,6 +13,7 @@ import hashlib
 import json
 import logging
 import os
+import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -139,9 +140,18 @@ def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
     elif job.kind == "train":
         from atg_maniskill.policy.config import PolicyConfig, TrainConfig
         from atg_maniskill.policy.train import train
+        from atg_maniskill.policy.training_state import TrainingRun
 
+        # An interrupted training goes on from its last saved state; one stopped before it saved any
+        # has only left logs, which start over with it.
+        resume = (out / TrainingRun.STATE).is_file()
+        if not resume:
+            shutil.rmtree(out)
+            out.mkdir()
         summary = train(
-            TrainConfig(job.needs[0].folder(cache), out, demos=p["demos"], seed=p["seed"], progress=False),
+            TrainConfig(
+                job.needs[0].folder(cache), out, demos=p["demos"], seed=p["seed"], resume=resume, progress=False
+            ),
             PolicyConfig(**p["policy"]),
         )
         result = {k: summary[k] for k in TRAIN_RESULT}
