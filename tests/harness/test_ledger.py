@@ -8,7 +8,7 @@ import pytest
 
 from atg_maniskill.cli import main as atg
 from atg_maniskill.harness.config import HarnessConfig, LedgerVerifyConfig
-from atg_maniskill.harness.jobs import generation_job
+from atg_maniskill.harness.jobs import generation_job, train_job
 from atg_maniskill.harness.launch import plan, run_jobs
 from atg_maniskill.harness.ledger import (
     LedgerError,
@@ -117,3 +117,17 @@ def test_a_rerun_that_measures_something_else_stops_the_harness(recorded, tmp_pa
     with pytest.raises(ReproducibilityError, match="result.skills"):
         run_jobs([downstream], HarnessConfig(cache=tmp_path / "cache", ledger=tampered, workers=1), "jobs")
     assert json.loads(path.read_text()) == record  # the record is kept as it was
+
+
+def test_a_train_job_stopped_before_it_saved_a_state_starts_over(recorded, tmp_path):
+    """A training killed before its first checkpoint leaves only a TensorBoard log in its folder; the
+    harness trains again there instead of refusing the folder as another command's data."""
+    gen, cache, ledger = recorded
+    shutil.copytree(ledger, tmp_path / "ledger")
+    training = train_job(gen, "smoke", 2, seed=0, iters=10)
+    leftover = training.folder(cache) / "events.out.tfevents.1.killed"
+    leftover.parent.mkdir(parents=True)
+    leftover.write_bytes(b"")
+    run_jobs([training], HarnessConfig(cache=cache, ledger=tmp_path / "ledger", workers=1), "jobs")
+    assert find_record(tmp_path / "ledger", training)["result"]["episodes"] == 2
+    assert not leftover.exists()
