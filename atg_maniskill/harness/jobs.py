@@ -150,7 +150,13 @@ def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
             out.mkdir()
         summary = train(
             TrainConfig(
-                job.needs[0].folder(cache), out, demos=p["demos"], seed=p["seed"], resume=resume, progress=False
+                job.needs[0].folder(cache),
+                out,
+                demos=p["demos"],
+                seed=p["seed"],
+                resume=resume,
+                skills=job.needs[1].folder(cache) / "skills" if len(job.needs) > 1 else None,
+                progress=False,
             ),
             PolicyConfig(**p["policy"]),
         )
@@ -191,8 +197,13 @@ def train_job(dataset: Job, preset: str, demos: int, seed: int, **changes: Any) 
     """Training the ``preset`` policy, with ``changes`` to its settings (``iters``, a feature flag), on
     the first ``demos`` episodes of ``dataset``. The params hold the whole recipe, not the preset's
     name: a preset whose settings change gives new keys, and equal settings share one training
-    whatever they are called."""
-    return Job("train", dict(policy=asdict(recipe(preset, **changes)), demos=demos, seed=seed), (dataset,))
+    whatever they are called. A recipe that uses the subtask in progress also needs the task's skills
+    job, whose discriminators give it."""
+    policy = recipe(preset, **changes)
+    needs = (dataset,)
+    if policy.phase_cue or policy.action_frame == "object":  # the phase comes from the task's discriminators
+        needs += (Job("skills", dict(task=dataset.params["task"])),)
+    return Job("train", dict(policy=asdict(policy), demos=demos, seed=seed), needs)
 
 
 def generation_job(

@@ -14,11 +14,13 @@ from pathlib import Path
 
 import torch
 
+from atg_maniskill.decompose.allow_list import SandboxError, function_names
 from atg_maniskill.inputs import nearest, read_json, require
-from atg_maniskill.policy.config import PolicyConfig
+from atg_maniskill.policy.config import ACTION_FRAMES, PolicyConfig
 from atg_maniskill.policy.data import PolicyDataError
 from atg_maniskill.policy.model import DiffusionPolicy
 from atg_maniskill.policy.network import NETWORK_PRESETS
+from atg_maniskill.policy.phase import PhaseSource
 
 WEIGHTS_FILE = "policy.safetensors"
 CONFIG_FILE = "config.json"
@@ -86,11 +88,30 @@ def check_policy_config(summary: dict, where: Path) -> PolicyConfig:
             f"{where}: obs_horizon {cfg.obs_horizon} - 1 + action_horizon {cfg.action_horizon} "
             f"is more than pred_horizon {cfg.pred_horizon}"
         )
+    if cfg.action_frame not in ACTION_FRAMES:
+        raise CheckpointError(
+            f"{where}: policy.action_frame is {cfg.action_frame!r}, expected one of {', '.join(ACTION_FRAMES)}"
+        )
     if cfg.inference_steps > cfg.train_timesteps:
         raise CheckpointError(
             f"{where}: inference_steps {cfg.inference_steps} is more than train_timesteps {cfg.train_timesteps}"
         )
     return cfg
+
+
+def _phase_source(summary: dict, cfg: PolicyConfig, where: Path) -> PhaseSource | None:
+    """The discriminators a policy with the phase cue or object-frame actions computes its phase with,
+    once the sandbox's allow-list has passed them: the code only ever runs in the sandbox."""
+    if not cfg.phase_cue and cfg.action_frame == "world":
+        return None
+    given = summary.get("phase_source")
+    if not isinstance(given, dict) or not all(isinstance(given.get(k), str) for k in ("code", "library")):
+        raise CheckpointError(f"{where}: the policy uses the subtask in progress but phase_source is {given!r}")
+    try:
+        function_names(given["code"])
+    except SandboxError as e:
+        raise CheckpointError(f"{where}: phase_source.code is refused by the sandbox: {e}") from None
+    return PhaseSource(given["code"], given["library"])
 
 
 def _policy_from(summary: dict, state: dict[str, torch.Tensor], where: Path) -> DiffusionPolicy:
@@ -103,6 +124,7 @@ def _policy_from(summary: dict, state: dict[str, torch.Tensor], where: Path) -> 
         ):
             raise TypeError(f"gripper_levels must be a list of numbers, got {levels!r}")
         policy.gripper_levels = None if levels is None else [float(v) for v in levels]
+        policy.phase_source = _phase_source(summary, pcfg, where / CONFIG_FILE)
     except (TypeError, ValueError) as e:
         raise CheckpointError(f"{where / CONFIG_FILE}: not a policy config ({e})") from None
     try:

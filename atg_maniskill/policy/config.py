@@ -11,6 +11,8 @@ from typing import Annotated, Any, Literal
 import tyro
 
 PolicyPreset = Literal["smoke", "cpu", "paper"]
+ActionFrame = Literal["world", "object"]
+ACTION_FRAMES: tuple[ActionFrame, ...] = ("world", "object")
 """The keys of ``PRESETS``."""
 
 
@@ -33,6 +35,11 @@ class PolicyConfig:
     ema_power: float = 0.75
     tcp_in_object_frames: bool = False
     """Add the tcp pose in each object's frame to the observation (data.observation)."""
+    phase_cue: bool = False
+    """Add the subtask in progress, one-hot, from the task's discriminators (policy/phase.py)."""
+    action_frame: str = "world"
+    """world: absolute tcp poses; object: tcp poses in the frame of the reference object of the
+    subtask in progress (policy/phase.py), as observed when the chunk is planned."""
 
 
 PRESETS: dict[PolicyPreset, PolicyConfig] = {
@@ -82,6 +89,15 @@ class TrainConfig:
     """Write TensorBoard event files (loss, learning rate) into OUT: ``tensorboard --logdir OUT``."""
     tcp_in_object_frames: bool = False
     """Add the tcp pose in each object's frame to the observation (every preset leaves it off)."""
+    phase_cue: bool = False
+    """Add the subtask in progress (one-hot), computed from the task's discriminators on the observed
+    state as generation checks subtasks; needs --skills."""
+    action_frame: ActionFrame | None = None
+    """Predict tcp poses in the world frame, or in the frame of the subtask in progress' reference
+    object (needs --skills); default: the preset's (world)."""
+    skills: Path | None = None
+    """The skill library whose discriminators give the subtask in progress (--phase-cue, --action-frame
+    object): the one the dataset was generated from."""
     snapshot_every: int = 0
     """Also save the EMA policy every this many iterations as OUT/snapshots/<iteration>/, a
     checkpoint `atg evaluate` takes (for learning curves); 0: never."""

@@ -4,9 +4,12 @@ normalizer, and the training windows.
 Observation per step (O = 8 + 9 + 1 + 9 * objects, + 9 * objects with ``tcp_in_object_frames``):
 joint positions (8: arm + fingers), tcp pose (position + 6-D rotation), gripper opening, per task
 object (spec order) its pose (position + 6-D rotation), and optionally the tcp pose in each object's
-frame (MimicGen's object-centric view of the same state). Action per step (A = 10): the commanded
-absolute tcp pose (position + 6-D rotation) and the gripper command. The 6-D rotation is the
-matrix's first two columns (Zhou et al.): continuous, unlike quaternions or Euler angles.
+frame (MimicGen's object-centric view of the same state), and with the phase cue the subtask in
+progress, one-hot (K + 1; ``policy/phase.py``). Action per step (A = 10): the commanded absolute tcp
+pose (position + 6-D rotation) and the gripper command; with object-frame actions, each window's
+poses are in the frame of its phase's reference object as observed at the window's last observation.
+The 6-D rotation is the matrix's first two columns (Zhou et al.): continuous, unlike quaternions or
+Euler angles.
 """
 
 from __future__ import annotations
@@ -19,8 +22,10 @@ import numpy as np
 import torch
 
 from atg_maniskill.demos.dataset_reader import read_dataset
-from atg_maniskill.geometry import pose_features, relative_features
+from atg_maniskill.envs.spec import TaskSpec
+from atg_maniskill.geometry import pose_features, pose_to_matrix, relative_features
 from atg_maniskill.inputs import InputError
+from atg_maniskill.policy.phase import PhaseSource, episode_phases, one_hot, reference_object, to_object_frame
 
 ACTION_DIM = 10
 
@@ -30,15 +35,33 @@ class PolicyDataError(InputError):
 
 
 def observation(
-    qpos: np.ndarray, tcp_pose: np.ndarray, objects: list[np.ndarray], tcp_in_object_frames: bool = False
+    qpos: np.ndarray,
+    tcp_pose: np.ndarray,
+    objects: list[np.ndarray],
+    tcp_in_object_frames: bool = False,
+    phase: np.ndarray | None = None,
 ) -> np.ndarray:
     """One step's observation vector (O,) from raw state: qpos (8,), tcp pose (7,), object poses (7,)
-    each; with ``tcp_in_object_frames``, also the tcp pose in each object's frame (9 per object)."""
+    each; with ``tcp_in_object_frames``, also the tcp pose in each object's frame (9 per object); and
+    ``phase``, the phase cue (``phase.one_hot``), last."""
     qpos = np.asarray(qpos, dtype=np.float64)
     relative = [relative_features(tcp_pose, p) for p in objects] if tcp_in_object_frames else []
+    cue = [] if phase is None else [phase]
     return np.concatenate(
-        [qpos, pose_features(tcp_pose), [qpos[-2:].sum()], *[pose_features(p) for p in objects], *relative]
+        [qpos, pose_features(tcp_pose), [qpos[-2:].sum()], *[pose_features(p) for p in objects], *relative, *cue]
     )
+
+
+@dataclass(frozen=True)
+class PhaseUse:
+    """What a policy takes from the phase (``policy/phase.py``), and where the phase comes from."""
+
+    spec: TaskSpec
+    source: PhaseSource
+    cue: bool
+    """The phase, one-hot, joins every observation step."""
+    object_frame: bool
+    """Actions are tcp poses in the frame of the phase's reference object."""
 
 
 @dataclass
@@ -50,43 +73,63 @@ class Demos:
     objects: list[str]
     env_id: str
     digest: str
+    frames: list[np.ndarray] | None = None
+    """With object-frame actions: per episode (T, 4, 4), the world pose of the reference object of
+    each observation's phase."""
 
     @property
     def mean_length(self) -> float:
         return float(np.mean([len(a) for a in self.actions]))
 
 
-def load_demos(folder: Path, objects: list[str], limit: int | None = None, tcp_in_object_frames: bool = False) -> Demos:
+def load_demos(
+    folder: Path,
+    objects: list[str],
+    limit: int | None = None,
+    tcp_in_object_frames: bool = False,
+    phase: PhaseUse | None = None,
+) -> Demos:
     """The first ``limit`` episodes of ``folder``'s dataset as policy arrays (``observation``'s
-    features); raises ``PolicyDataError``."""
-    info, episodes = read_dataset(Path(folder))
+    features, and what ``phase`` asks for); raises ``PolicyDataError``."""
+    info, episodes = read_dataset(Path(folder), body_states=phase is not None)
     episodes = episodes[:limit] if limit else episodes
     if not episodes:
         raise PolicyDataError(f"{folder}: the dataset holds no episodes")
-    obs, actions = [], []
-    for ep in episodes:
-        missing = [n for n in objects if n not in ep["object_poses"]]
-        if missing:
-            raise PolicyDataError(f"{folder}: episodes lack the poses of {', '.join(missing)}")
-        T = len(ep["tcp_cmd"])
-        obs.append(
-            np.stack(
-                [
-                    observation(
-                        ep["qpos"][t],
-                        ep["tcp_pose"][t],
-                        [ep["object_poses"][n][t] for n in objects],
-                        tcp_in_object_frames,
-                    )
-                    for t in range(T)
-                ]
-            ).astype(np.float32)
-        )
-        actions.append(
-            np.concatenate([pose_features(ep["tcp_cmd"]), ep["gripper_cmd"][:, None]], axis=1).astype(np.float32)
-        )
+    obs, actions, frames = [], [], []
+    sandbox = phase.source.sandbox(phase.spec) if phase else None
+    try:
+        for ep in episodes:
+            missing = [n for n in objects if n not in ep["object_poses"]]
+            if missing:
+                raise PolicyDataError(f"{folder}: episodes lack the poses of {', '.join(missing)}")
+            T = len(ep["tcp_cmd"])
+            phases = episode_phases(sandbox, ep) if sandbox else None
+            cues = [one_hot(p, len(phase.spec.subtasks)) if phase.cue else None for p in phases] if phase else None
+            obs.append(
+                np.stack(
+                    [
+                        observation(
+                            ep["qpos"][t],
+                            ep["tcp_pose"][t],
+                            [ep["object_poses"][n][t] for n in objects],
+                            tcp_in_object_frames,
+                            None if cues is None else cues[t],
+                        )
+                        for t in range(T)
+                    ]
+                ).astype(np.float32)
+            )
+            actions.append(
+                np.concatenate([pose_features(ep["tcp_cmd"]), ep["gripper_cmd"][:, None]], axis=1).astype(np.float32)
+            )
+            if phase and phase.object_frame:
+                poses = [ep["object_poses"][reference_object(phase.spec, p)][t] for t, p in enumerate(phases)]
+                frames.append(np.stack([pose_to_matrix(p) for p in poses]))
+    finally:
+        if sandbox:
+            sandbox.close()
     digest = hashlib.sha256((Path(folder) / "trajectory.h5").read_bytes()).hexdigest()[:16]
-    return Demos(obs, actions, objects, info["env_info"]["env_id"], digest)
+    return Demos(obs, actions, objects, info["env_info"]["env_id"], digest, frames or None)
 
 
 MAX_GRIPPER_LEVELS = 16
@@ -128,13 +171,14 @@ class Normalizer(torch.nn.Module):
 
 def windows(demos: Demos, obs_horizon: int, pred_horizon: int) -> tuple[np.ndarray, np.ndarray]:
     """Every training sample: obs windows (N, T_obs, O) ending at step t and action windows
-    (N, T_pred, A) starting at t - T_obs + 1, padded by repeating the first/last step."""
+    (N, T_pred, A) starting at t - T_obs + 1, padded by repeating the first/last step; with
+    ``demos.frames``, each action window in the frame of step t's reference object."""
     obs_w, act_w = [], []
-    for obs, act in zip(demos.obs, demos.actions):
+    for e, (obs, act) in enumerate(zip(demos.obs, demos.actions)):
         T = len(act)
         for t in range(T):
             oi = np.clip(np.arange(t - obs_horizon + 1, t + 1), 0, T - 1)
             ai = np.clip(np.arange(t - obs_horizon + 1, t - obs_horizon + 1 + pred_horizon), 0, T - 1)
             obs_w.append(obs[oi])
-            act_w.append(act[ai])
-    return np.stack(obs_w), np.stack(act_w)
+            act_w.append(act[ai] if demos.frames is None else to_object_frame(act[ai], demos.frames[e][t]))
+    return np.stack(obs_w), np.stack(act_w).astype(np.float32)

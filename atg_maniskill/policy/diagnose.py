@@ -18,10 +18,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.geometry import rotation_from_6d
 from atg_maniskill.policy.checkpoint import load_checkpoint
 from atg_maniskill.policy.config import OpenLoopConfig
-from atg_maniskill.policy.data import PolicyDataError, load_demos
+from atg_maniskill.policy.data import PhaseUse, PolicyDataError, load_demos
+from atg_maniskill.policy.phase import to_object_frame
 
 BATCH = 512
 """Windows denoised at once."""
@@ -54,18 +56,24 @@ def open_loop_error(cfg: OpenLoopConfig) -> dict:
     stride = cfg.stride or pcfg.action_horizon
     if stride < 1:
         raise ValueError(f"--stride must be at least 1, got {stride}")
-    demos = load_demos(cfg.dataset, summary["objects"], cfg.episodes, pcfg.tcp_in_object_frames)
+    phase = None
+    if policy.phase_source is not None:
+        spec = load_spec(summary["task"])
+        phase = PhaseUse(spec, policy.phase_source, pcfg.phase_cue, pcfg.action_frame == "object")
+    demos = load_demos(cfg.dataset, summary["objects"], cfg.episodes, pcfg.tcp_in_object_frames, phase)
     if demos.obs[0].shape[1] != policy.obs_dim:
         raise PolicyDataError(
             f"{cfg.dataset}: observations of size {demos.obs[0].shape[1]}; the policy in "
             f"{cfg.checkpoint} takes {policy.obs_dim} (another task?)"
         )
     obs_w, act_w = [], []
-    for obs, act in zip(demos.obs, demos.actions):
+    for e, (obs, act) in enumerate(zip(demos.obs, demos.actions)):
         T = len(act)
         for t in range(0, T, stride):
             obs_w.append(obs[np.clip(np.arange(t - pcfg.obs_horizon + 1, t + 1), 0, T - 1)])
-            act_w.append(act[np.clip(np.arange(t, t + pcfg.action_horizon), 0, T - 1)])
+            chunk = act[np.clip(np.arange(t, t + pcfg.action_horizon), 0, T - 1)]
+            # object-frame actions: errors in the frame, which leaves distances and angles as they are
+            act_w.append(chunk if demos.frames is None else to_object_frame(chunk, demos.frames[e][t]))
     obs_w, recorded = torch.as_tensor(np.stack(obs_w)), np.stack(act_w)
     draws = []
     for d in range(cfg.draws):

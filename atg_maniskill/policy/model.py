@@ -12,6 +12,7 @@ from diffusers import DDIMScheduler, DDPMScheduler
 from atg_maniskill.policy.config import PolicyConfig
 from atg_maniskill.policy.data import ACTION_DIM, Normalizer, PolicyDataError
 from atg_maniskill.policy.network import build_network
+from atg_maniskill.policy.phase import PhaseSource
 
 
 def ddpm(cfg: PolicyConfig) -> DDPMScheduler:
@@ -46,6 +47,8 @@ class DiffusionPolicy(torch.nn.Module):
         self._traced: dict[tuple, torch.jit.ScriptModule] = {}
         self.gripper_levels: list[float] | None = None
         """The demos' gripper commands (``data.gripper_levels``): ``act`` snaps its prediction to the nearest."""
+        self.phase_source: PhaseSource | None = None
+        """The discriminators the phase comes from, for ``cfg.phase_cue`` and object-frame actions."""
 
     def train(self, mode: bool = True) -> DiffusionPolicy:
         self._traced = {}  # weights may change from here on

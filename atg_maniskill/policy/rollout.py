@@ -27,12 +27,14 @@ from mani_skill.utils.visualization.misc import images_to_video, put_info_on_ima
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
+from atg_maniskill.demos.sim_state import StateReader
 from atg_maniskill.envs.registration import load_envs
 from atg_maniskill.geometry import features_to_matrix, matrix_to_ee_pose_action, matrix_to_pose, pose_to_matrix
 from atg_maniskill.inputs import cap_workers
 from atg_maniskill.policy.checkpoint import WEIGHTS_FILE, load_checkpoint
 from atg_maniskill.policy.config import EvaluateConfig
 from atg_maniskill.policy.data import observation
+from atg_maniskill.policy.phase import PhaseTracker, frame_of, one_hot, to_world_frame
 from atg_maniskill.process_pool import LocalPool
 from atg_maniskill.stats import wilson_interval
 
@@ -110,6 +112,8 @@ class Rollout:
         )
         self.T_base_world = np.linalg.inv(pose_to_matrix(self.env.unwrapped.agent.robot.pose.raw_pose[0]))
         self.max_steps = episode_limit(self.summary)
+        source = self.policy.phase_source
+        self.tracker = PhaseTracker(source, self.spec) if source is not None else None
 
     def run(self, index: int, seed: int) -> dict:
         cfg, u, objects = self.cfg, self.env.unwrapped, self.summary["objects"]
@@ -121,37 +125,65 @@ class Rollout:
         self.env.reset(seed=seed, options=options)
         dynamics = {k: dict(v) for k, v in u.dynamics.items()}
 
+        pcfg, tracker, seen = self.policy.cfg, self.tracker, {}
+        reader = StateReader(self.env) if tracker else None
+        if tracker:
+            tracker.reset()
+
         def observe() -> np.ndarray:
-            poses = [
-                _noisy(u.objects[n].pose.raw_pose[0].numpy(), rng, cfg.obs_noise_m, cfg.obs_noise_deg) for n in objects
-            ]
+            """The observation without the phase cue; ``seen`` keeps the object poses it shows."""
+            seen.update(
+                {
+                    n: _noisy(u.objects[n].pose.raw_pose[0].numpy(), rng, cfg.obs_noise_m, cfg.obs_noise_deg)
+                    for n in objects
+                }
+            )
             return observation(
                 u.agent.robot.get_qpos()[0].numpy(),
                 u.agent.tcp_pose.raw_pose[0].numpy(),
-                poses,
-                self.policy.cfg.tcp_in_object_frames,
+                [seen[n] for n in objects],
+                pcfg.tcp_in_object_frames,
             )
 
-        # history: (obs_horizon, obs_dim), the newest last
-        history = deque([observe()] * self.policy.cfg.obs_horizon, maxlen=self.policy.cfg.obs_horizon)
+        def window() -> torch.Tensor:
+            steps_ = [
+                np.r_[o, one_hot(p, len(self.spec.subtasks))] if pcfg.phase_cue else o for o, p in zip(history, phases)
+            ]
+            return torch.as_tensor(np.stack(steps_), dtype=torch.float32)[None]  # (1, obs_horizon, obs_dim)
+
+        # history and phases: one entry per observation (obs_horizon of them), the newest last
+        history = deque([observe()] * pcfg.obs_horizon, maxlen=pcfg.obs_horizon)
+        phases = deque([0] * pcfg.obs_horizon, maxlen=pcfg.obs_horizon)
         success_once, success, steps, subtasks = False, False, 0, {}
         frames = [self._frame(0, False)] if index < cfg.videos else None
         while steps < self.max_steps:
-            obs = torch.as_tensor(np.stack(history), dtype=torch.float32)[None]  # (1, obs_horizon, obs_dim)
-            for a in self.policy.act(obs, generator)[0].numpy():  # action_horizon actions of (10,)
+            chunk = self.policy.act(window(), generator)[0].numpy()  # action_horizon actions of (10,)
+            if pcfg.action_frame == "object":
+                chunk = to_world_frame(chunk, frame_of(self.spec, phases[-1], seen))
+            for a in chunk:
                 T = self.T_base_world @ features_to_matrix(a[:9])
-                action = np.r_[matrix_to_ee_pose_action(T), np.clip(a[9], -1, 1)]
-                *_, info = self.env.step(action.astype(np.float32))
+                gripper = float(np.clip(a[9], -1, 1))
+                *_, info = self.env.step(np.r_[matrix_to_ee_pose_action(T), gripper].astype(np.float32))
                 steps += 1
                 success = bool(info["success"][0])
                 success_once |= success
                 for key in (k for k in info if k.startswith("subtask_")):
                     subtasks[key] = subtasks.get(key, False) or bool(info[key][0])
                 history.append(observe())
+                if tracker:
+                    tracker.observe(
+                        steps - 1,
+                        reader.tcp_pose(),
+                        gripper,
+                        u.agent.robot.get_qpos()[0].numpy(),
+                        _bodies(reader, seen),
+                    )
                 if frames is not None:
                     frames.append(self._frame(steps, success_once))
                 if steps >= self.max_steps:
                     break
+            if tracker:
+                phases.extend(tracker.catch_up())
         record = dict(
             episode=index,
             seed=seed,
@@ -161,6 +193,8 @@ class Rollout:
             subtask_once=subtasks,
             dynamics=dynamics,
         )
+        if tracker:
+            record["phase_reached"] = tracker.phase
         if frames is not None:
             record["video"] = self._write_video(frames, index, success_once)
         return record
@@ -182,7 +216,17 @@ class Rollout:
         return f"{name}.mp4"
 
     def close(self) -> None:
+        if self.tracker:
+            self.tracker.close()
         self.env.close()
+
+
+def _bodies(reader: StateReader, observed: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The simulator states (13,) of the scene's bodies, the task objects at their observed poses."""
+    state = reader.read()
+    bodies = dict(state.get("actors", {}))
+    bodies.update({n: a[:13] for n, a in state.get("articulations", {}).items()})
+    return {n: np.r_[observed[n], b[7:]] if n in observed else b for n, b in bodies.items()}
 
 
 def _json_line(line: str):

@@ -18,8 +18,9 @@ from atg_maniskill.envs.spec import spec_for_env
 from atg_maniskill.inputs import UsageError, output_folder
 from atg_maniskill.policy.checkpoint import CONFIG_FILE, save_checkpoint
 from atg_maniskill.policy.config import PolicyConfig, TrainConfig, recipe
-from atg_maniskill.policy.data import ACTION_DIM, Demos, gripper_levels, load_demos, windows
+from atg_maniskill.policy.data import ACTION_DIM, Demos, PhaseUse, gripper_levels, load_demos, windows
 from atg_maniskill.policy.model import DiffusionPolicy, ddpm
+from atg_maniskill.policy.phase import PhaseSource
 from atg_maniskill.policy.training_state import TrainingRun, restore, training_tensors
 
 
@@ -38,8 +39,24 @@ def train(cfg: TrainConfig, policy: PolicyConfig | None = None) -> dict:
     env_id = read_dataset_info(cfg.dataset)["env_info"]["env_id"]
     spec = spec_for_env(env_id)  # one of ours: read_dataset_info checked it
     task = spec.name
-    pcfg = policy or recipe(cfg.preset, iters=cfg.iters, tcp_in_object_frames=cfg.tcp_in_object_frames or None)
-    demos = load_demos(cfg.dataset, list(spec.objects), cfg.demos, pcfg.tcp_in_object_frames)
+    pcfg = policy or recipe(
+        cfg.preset,
+        iters=cfg.iters,
+        tcp_in_object_frames=cfg.tcp_in_object_frames or None,
+        phase_cue=cfg.phase_cue or None,
+        action_frame=cfg.action_frame,
+    )
+    phase = None
+    if pcfg.phase_cue or pcfg.action_frame == "object":
+        if cfg.skills is None:
+            raise UsageError(
+                "--phase-cue and --action-frame object take the subtask in progress from the task's "
+                "discriminators: give --skills SKILLS_DIR, the library the dataset was generated from"
+            )
+        phase = PhaseUse(
+            spec, PhaseSource.from_library(cfg.skills, spec), pcfg.phase_cue, pcfg.action_frame == "object"
+        )
+    demos = load_demos(cfg.dataset, list(spec.objects), cfg.demos, pcfg.tcp_in_object_frames, phase)
     for name, value in (
         ("--checkpoint-every", cfg.checkpoint_every),
         ("--snapshot-every", cfg.snapshot_every),
@@ -65,6 +82,8 @@ def train(cfg: TrainConfig, policy: PolicyConfig | None = None) -> dict:
         seed=cfg.seed,
         device=str(device),
     )
+    if phase is not None:
+        described["phase_source"] = asdict(phase.source)
     run = TrainingRun(
         Path(cfg.out),
         dict(dataset_hash=demos.digest, policy=asdict(pcfg), seed=cfg.seed),
@@ -76,6 +95,7 @@ def train(cfg: TrainConfig, policy: PolicyConfig | None = None) -> dict:
         (cfg.eval_episodes, cfg.eval_workers),
     )
     policy, losses, _ = fit(demos, pcfg, cfg.seed, device, cfg.progress, run)
+    policy.phase_source = None if phase is None else phase.source
     wall = run.train_s()
     summary = dict(
         described,
