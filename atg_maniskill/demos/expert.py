@@ -105,7 +105,21 @@ class TcpDriver:
         if stop == "jump":
             raise ExecutionFailure("ik", "joint jump (IK branch change) on the path")
 
+    def follow_on(self, T_world_cmds: np.ndarray, gripper: float) -> None:
+        """``follow`` after the task has succeeded, to record what follows success: every pose runs
+        whether the task still holds or not, and the episode's step limit or a pose without IK ends
+        it early without failing anything."""
+        qs, _ = kin.ik_path(self.T_base_world @ T_world_cmds, self.q, MAX_JOINT_STEP)
+        for q, T in zip(qs, T_world_cmds):
+            if self._step(q, T, gripper):
+                return
+
     def _apply(self, q: np.ndarray, T_world_cmd: np.ndarray, gripper: float) -> None:
+        if self._step(q, T_world_cmd, gripper) and not self.done:
+            raise ExecutionFailure("timeout", "episode step limit reached")
+
+    def _step(self, q: np.ndarray, T_world_cmd: np.ndarray, gripper: float) -> bool:
+        """One recorded control step; whether it reached the episode's step limit."""
         self.q, self.T_cmd = q, T_world_cmd
         action = np.r_[q, gripper].astype(np.float32)
         _, _, terminated, truncated, info = self.env.step(action)
@@ -116,12 +130,15 @@ class TcpDriver:
         self.rec.success.append(bool(info["success"][0]))
         self._snapshot()
         self.done = bool(info["success"][0])
-        if bool(truncated[0]) and not self.done:
-            raise ExecutionFailure("timeout", "episode step limit reached")
+        return bool(truncated[0])
 
     def move(self, T_world_goal: np.ndarray, gripper: float, speed: float, rot_speed: float, hold: int = 0) -> None:
         """Straight line + slerp to the goal, minimum-jerk timed under the speed limits (m/s, rad/s),
         then hold."""
+        self.follow(self.line(T_world_goal, speed, rot_speed, hold), gripper)
+
+    def line(self, T_world_goal: np.ndarray, speed: float, rot_speed: float, hold: int = 0) -> np.ndarray:
+        """``move``'s path from the commanded pose: (steps + hold, 4, 4)."""
         start = self.T_cmd
         dist = np.linalg.norm(T_world_goal[:3, 3] - start[:3, 3])
         rots = Rotation.from_matrix(np.stack([start[:3, :3], T_world_goal[:3, :3]]))
@@ -135,7 +152,7 @@ class TcpDriver:
         path[:steps, :3, :3] = slerp(s).as_matrix()
         path[:steps, :3, 3] = (1 - s)[:, None] * start[:3, 3] + s[:, None] * T_world_goal[:3, 3]
         path[steps:] = T_world_goal
-        self.follow(path, gripper)
+        return path
 
 
 @dataclass(frozen=True)

@@ -41,6 +41,8 @@ load_envs()  # here, so that the worker processes forked from this module's impo
 
 SUBTASK_BUDGET_STEPS = 20
 """Control steps (1 s) the subtask's discriminator may still take to fire after its segment ends."""
+RETREAT_SPEED = 0.1
+"""m/s (and rad/s) of the recorded rise after success (``AttemptOptions.retreat_after_success_m``)."""
 SUCCESS_BUDGET_STEPS = 40
 """Control steps (2 s) the task may take to succeed after the last subtask (objects settling). Our
 source demos end at their first successful step, where a teleoperated demo runs on a little; both
@@ -83,6 +85,11 @@ class AttemptOptions:
     speed_scale: float = 0.5
     """ruckig transitions: fraction of the UR10's joint speed (and its square/cube of acceleration/jerk)."""
     randomize_dynamics: bool = True
+    hold_after_success: int = 0
+    """Control steps recorded after the task first succeeds, the last commanded pose and gripper held,
+    so that a policy sees what follows success (0: the demo ends at its first successful step)."""
+    retreat_after_success_m: float = 0.0
+    """Then the tcp rises this far (m) at ``RETREAT_SPEED``, recorded too."""
 
 
 @dataclass
@@ -104,6 +111,8 @@ class Outcome:
     chosen segment's adapted start (``trans_m``, ``rot_deg``)."""
     vel_change_deg_s: list[float] = field(default_factory=list)
     """|qdot_{t+1} - qdot_t| of the arm joints per step (deg/s), for the smoothness metric."""
+    held: bool | None = None
+    """A success with a recorded after-success: whether the task still held at the demo's last step."""
 
 
 def check_library(spec: TaskSpec, library: SkillLibrary, options: AttemptOptions) -> None:
@@ -209,23 +218,34 @@ class Attempter:
                 driver.track(poses, grip, noise)
             gripper, T_last_target = float(grip[-1]), poses[-1]
             if driver.done:
-                outcome.success = True
-                return
+                return self._succeeded(driver, outcome)
             if opts.checks and not self._fired(driver, k, start, poses[-1], gripper):
                 raise ExecutionFailure(
                     f"subtask:{sub.name}",
                     f"its discriminator did not fire within {SUBTASK_BUDGET_STEPS} steps of the segment's end",
                 )
             if driver.done:
-                outcome.success = True
-                return
+                return self._succeeded(driver, outcome)
         driver.track(np.repeat(T_last_target[None], SUCCESS_BUDGET_STEPS, axis=0), gripper)
         if driver.done:
-            outcome.success = True
-            return
+            return self._succeeded(driver, outcome)
         if not opts.checks and (unmet := self._first_unmet(driver)) is not None:
             raise ExecutionFailure(f"subtask:{unmet}", "its discriminator never fired in the episode")
         raise ExecutionFailure("timeout", f"no task success within {SUCCESS_BUDGET_STEPS} steps of the last subtask")
+
+    def _succeeded(self, driver: Executor, outcome: Outcome) -> None:
+        """The task has succeeded: record what the options say follows (a hold, a rise), then stop."""
+        outcome.success = True
+        opts, gripper = self.options, driver.rec.gripper_cmd[-1]
+        if not opts.hold_after_success and not opts.retreat_after_success_m:
+            return
+        if opts.hold_after_success:
+            driver.follow_on(np.repeat(driver.T_cmd[None], opts.hold_after_success, axis=0), gripper)
+        if opts.retreat_after_success_m:
+            goal = driver.T_cmd.copy()
+            goal[2, 3] += opts.retreat_after_success_m
+            driver.follow_on(driver.line(goal, RETREAT_SPEED, RETREAT_SPEED), gripper)
+        outcome.held = bool(driver.rec.success[-1])
 
     def _fired(self, driver: Executor, k: int, start: int, T_hold: np.ndarray, gripper: float) -> bool:
         """Subtask ``k``'s discriminator fires on a state of its segment, or while holding the last pose."""

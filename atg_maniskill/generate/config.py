@@ -84,6 +84,11 @@ class GenerateConfig:
     action_noise: float | None = None
     """Std of Gaussian noise on every segment step's command in MimicGen's normalized units (x 0.05 m,
     x 0.5 rad per axis), never in transitions (autotrialgen 0, mimicgen 0.05)."""
+    hold_after_success: int | None = None
+    """Control steps recorded after the task first succeeds, the last pose held, so that a policy sees
+    what follows success (default 0: a demo ends at its first successful step; the paper does not say)."""
+    retreat_after_success_m: float | None = None
+    """Then the tcp rises this far (m), recorded too (default 0)."""
     speed_scale: float | None = None
     """ruckig transitions: fraction of the UR10's joint speed (and its square/cube of acceleration/jerk)
     (default 0.5)."""

@@ -44,6 +44,8 @@ def generation_options(cfg: GenerateConfig) -> AttemptOptions:
         checks=cfg.checks,
         speed_scale=cfg.speed_scale,
         randomize_dynamics=cfg.dynamics,
+        hold_after_success=cfg.hold_after_success,
+        retreat_after_success_m=cfg.retreat_after_success_m,
     )
 
 
@@ -68,8 +70,18 @@ def generate(cfg: GenerateConfig) -> dict:
         raise UsageError("--lambda-manip, --lambda-prox, --alpha and --beta must not be negative")
     if cfg.term_offset is not None and not 0 <= cfg.term_offset[0] <= cfg.term_offset[1]:
         raise UsageError(f"--term-offset needs 0 <= low <= high, got {cfg.term_offset[0]} {cfg.term_offset[1]}")
-    if min(cfg.interpolation_steps or 0, cfg.fixed_steps or 0, cfg.action_noise or 0) < 0:
-        raise UsageError("--interpolation-steps, --fixed-steps and --action-noise must not be negative")
+    given = (
+        cfg.interpolation_steps,
+        cfg.fixed_steps,
+        cfg.action_noise,
+        cfg.hold_after_success,
+        cfg.retreat_after_success_m,
+    )
+    if min(v or 0 for v in given) < 0:
+        raise UsageError(
+            "--interpolation-steps, --fixed-steps, --action-noise, --hold-after-success and "
+            "--retreat-after-success-m must not be negative"
+        )
     library = load_library(cfg.skills or Path(f"runs/{cfg.task}/skills"), spec)
     options = generation_options(cfg)
     check_library(spec, library, options)
@@ -120,6 +132,9 @@ def generate(cfg: GenerateConfig) -> dict:
         skills_used=dict(sorted(used.items())),
         options=json.loads(json.dumps(asdict(options))),
     )  # as stats.json holds them (tuples as lists)
+    if options.hold_after_success or options.retreat_after_success_m:
+        # of the kept demos, those whose task still held at their last step
+        stats["held_after_success"] = sum(bool(outcomes[i].get("held")) for i in chosen)
     store.write_stats(stats)
     if cfg.videos:
         from atg_maniskill.generate.video import render_videos

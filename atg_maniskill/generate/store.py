@@ -52,6 +52,8 @@ SETTINGS_ADDED_LATER = {
     ("fixed_steps",): 0,
     ("executor",): "ik",
     ("checks",): True,
+    ("hold_after_success",): 0,
+    ("retreat_after_success_m",): 0.0,
 }
 """Settings that ``run.json`` files written before they existed lack, with the value every such run had."""
 

@@ -221,6 +221,7 @@ def outcomes_from_cache(job: Job, cache: Path, result: dict) -> list[dict] | Non
                     smoothness=store.smoothness(np.asarray(changes, dtype=float))
                     if o["success"] and len(changes)
                     else None,
+                    **({} if o.get("held") is None else dict(held=o["held"])),  # with a recorded after-success
                 )
             )
         return rows

@@ -238,3 +238,36 @@ def test_generate_prints_the_folder_it_wrote(skills, tmp_path):
     assert out.returncode == 0, out.stderr[-2000:]
     written = Path(out.stdout.strip().splitlines()[-1].rsplit("written to ", 1)[1])
     assert written == Path(f"runs/{TASK}/weighted") and (tmp_path / written / "trajectory.h5").is_file()
+
+
+def test_what_follows_success_is_recorded_when_asked(skills, generated, tmp_path):
+    """With a hold and a rise after success, each demo is its default self up to its first successful
+    step, then the hold (pose and gripper kept) and the rise, and stats count the demos still placed."""
+    from atg_maniskill.demos.dataset_reader import read_dataset
+
+    task, hold, rise = "mouse_placement", 6, 0.05
+    out = tmp_path / "after"
+    stats = generate(
+        GenerateConfig(
+            task,
+            num=2,
+            seed=0,
+            skills=skills[task],
+            out=out,
+            hold_after_success=hold,
+            retreat_after_success_m=rise,
+            progress=False,
+        )
+    )
+    _, plain = read_dataset(generated[task])
+    _, after = read_dataset(out)
+    assert "held_after_success" not in json.loads((generated[task] / "stats.json").read_text())
+    assert 0 <= stats["held_after_success"] <= 2
+    for a, b in zip(plain, after):
+        T = len(a["actions"])
+        np.testing.assert_array_equal(b["actions"][:T], a["actions"])
+        assert len(b["actions"]) > T + hold  # the rise takes steps too
+        np.testing.assert_allclose(b["tcp_cmd"][T : T + hold], np.repeat(a["tcp_cmd"][-1:], hold, axis=0))
+        assert set(b["gripper_cmd"][T:]) == {a["gripper_cmd"][-1]}
+        np.testing.assert_allclose(b["tcp_cmd"][-1, 2] - a["tcp_cmd"][-1, 2], rise, atol=1e-4)
+        np.testing.assert_allclose(b["tcp_cmd"][-1, :2], a["tcp_cmd"][-1, :2], atol=1e-6)
