@@ -18,15 +18,15 @@ from atg_maniskill.harness.launch import plan, run_jobs
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", nargs="+", default=campaign.TRAINABILITY_TASKS)
-    parser.add_argument("--sources", nargs="+", help="only these data sources (default: all five)")
+    parser.add_argument("--sources", nargs="+", help="only these data sources, in this order (default: all five)")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--cache", type=Path, default=Path("results/cache"))
     parser.add_argument("--ledger", type=Path, default=Path("results/ledger"))
     parser.add_argument("--dry-run", action="store_true", help="list the jobs left, run nothing")
     args = parser.parse_args()
-    cells = {
-        k: v for k, v in campaign.trainability_plan(args.tasks).items() if not args.sources or k[1] in args.sources
-    }
+    cells = campaign.trainability_plan(args.tasks)
+    if args.sources:  # in the order given
+        cells = {(t, s): cells[(t, s)] for s in args.sources for t in args.tasks if (t, s) in cells}
     cfg = campaign.harness_config(args.tasks, args.workers, args.cache, args.ledger)
     for i in range(len(campaign.SEEDS)):
         for (task, source), (_, evals) in cells.items():
