@@ -193,17 +193,24 @@ def commit_result(job: Job, cache: Path, result: dict) -> None:
     os.replace(tmp, out / "job.json")
 
 
+POLICY_SETTINGS_ADDED_LATER = {"phase_cue": False, "action_frame": "world"}
+"""Policy settings added after the first trainings had keys, with the value those had: a train job's
+params name them only when they differ, so adding a setting leaves every key as it was."""
+
+
 def train_job(dataset: Job, preset: str, demos: int, seed: int, **changes: Any) -> Job:
     """Training the ``preset`` policy, with ``changes`` to its settings (``iters``, a feature flag), on
     the first ``demos`` episodes of ``dataset``. The params hold the whole recipe, not the preset's
     name: a preset whose settings change gives new keys, and equal settings share one training
-    whatever they are called. A recipe that uses the subtask in progress also needs the task's skills
+    whatever they are called (settings added later only where they differ from what trainings had
+    before them). A recipe that uses the subtask in progress also needs the task's skills
     job, whose discriminators give it."""
     policy = recipe(preset, **changes)
     needs = (dataset,)
     if policy.phase_cue or policy.action_frame == "object":  # the phase comes from the task's discriminators
         needs += (Job("skills", dict(task=dataset.params["task"])),)
-    return Job("train", dict(policy=asdict(policy), demos=demos, seed=seed), needs)
+    named = {k: v for k, v in asdict(policy).items() if POLICY_SETTINGS_ADDED_LATER.get(k, ...) != v}
+    return Job("train", dict(policy=named, demos=demos, seed=seed), needs)
 
 
 def generation_job(

@@ -2,7 +2,6 @@
 
 import subprocess
 import sys
-from dataclasses import asdict
 
 import pandas as pd
 import pytest
@@ -12,6 +11,7 @@ from atg_maniskill.harness.config import PRESETS, Table1Config
 from atg_maniskill.harness.jobs import Job
 from atg_maniskill.harness.table1 import table1_jobs
 from atg_maniskill.policy.config import PRESETS as POLICY_PRESETS
+from atg_maniskill.policy.config import PolicyConfig
 
 
 def test_job_keys_follow_their_inputs_and_everything_upstream():
@@ -90,4 +90,7 @@ def test_the_learning_bench_trains_the_policy_table1_evaluates():
     assert jobs.train_job(gen, "cpu", 100, seed=0) == table1_training
     assert jobs.train_job(gen, "cpu", 100, seed=0, iters=POLICY_PRESETS["cpu"].iters) == table1_training
     assert jobs.train_job(gen, "cpu", 100, seed=0, iters=50).key != table1_training.key
-    assert table1_training.params["policy"] == asdict(POLICY_PRESETS["cpu"])
+    assert PolicyConfig(**table1_training.params["policy"]) == POLICY_PRESETS["cpu"]
+    assert "phase_cue" not in table1_training.params["policy"]  # a setting added later, at its old value
+    cued = jobs.train_job(gen, "cpu", 100, seed=0, phase_cue=True)
+    assert cued.params["policy"]["phase_cue"] and cued.needs == (gen, gen.needs[0])  # the skills job too
