@@ -28,6 +28,7 @@ from atg_maniskill.harness.page_html import Section, page_html
 from atg_maniskill.harness.table1 import table1_frame
 from atg_maniskill.harness.table2 import table2_frame
 from atg_maniskill.harness.table3 import plot_table3, plot_table3_generation, table3_frame, table3_generation_frame
+from atg_maniskill.harness.trainability import BASELINE, trainability_frame
 from atg_maniskill.report import histogram_grid, markdown_table, save_figure
 
 
@@ -123,6 +124,19 @@ def sections(ledger: Path, img: Path | None = None) -> list[Section]:
         figures = _draw(img, f"{name}_smoothness.png", partial(plot_smoothness, smooth)) if len(frame) else []
         tasks = campaign.policy_tasks("ablation") if name == "ablation" else task_names()
         out.append(Section(name, title, note, command, frame, tasks, figures=figures))
+    out.append(
+        Section(
+            "trainability",
+            "What makes generated data trainable: one policy per data source",
+            f"Policy success pooled over seeds and episodes (Wilson 95 % interval); the difference from "
+            f"'{BASELINE}' (AutoTrialGen's own data) on the same task with a two-sided p (hierarchical "
+            "bootstrap); and the data's generation success, smoothness and mean demo length.",
+            "python scripts/campaign/trainability.py",
+            trainability_frame(campaign.trainability_plan(), ledger),
+            campaign.TRAINABILITY_TASKS,
+            policy_only=True,
+        )
+    )
     f5 = fig5_frame(campaign.fig5_plan(), ledger)
     out.append(
         Section(

@@ -1,0 +1,74 @@
+"""What makes generated data trainable (issue 30): one policy per data source and policy seed, the
+sources being the 2 x 2 ablation's cells and ``autotrialgen`` with MimicGen's action noise
+(``campaign.trainability_plan``). Each source's row sets its policy success beside the properties of
+its data that could explain it: the generation success, the smoothness, and the demo length."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from atg_maniskill.harness.ledger import (
+    episode_outcomes,
+    episode_smoothness,
+    has_record,
+    job_result,
+    pooled_percent,
+    read_record,
+    record_names,
+    record_path,
+    with_records,
+)
+from atg_maniskill.stats import bootstrap_difference_p, mean_interval, wilson_interval
+
+BASELINE = "weighted x ours"
+"""The source every other is compared with: ``autotrialgen``'s own data."""
+
+
+def _mean_demo_steps(gen, ledger: Path) -> float:
+    steps = [o["steps"] for o in read_record(record_path(ledger, gen))["outcomes"] if o["success"]]
+    return float(np.mean(steps)) if steps else np.nan
+
+
+def trainability_frame(plan, ledger: Path) -> pd.DataFrame:
+    """Per task and data source: policy success pooled over seeds and episodes (Wilson 95 %) and
+    ``success_at_end``; its difference from ``BASELINE``'s on the same task with a two-sided p
+    (hierarchical bootstrap over seeds and episodes); and the data's generation success, smoothness
+    (mean, t-interval) and mean demo length. From the records there are."""
+    rows, outcomes = [], {}
+    for (task, source), (gen, evals) in plan.items():
+        if not has_record(gen, ledger):
+            continue
+        evals = with_records(evals, ledger)
+        episodes = outcomes[(task, source)] = episode_outcomes(evals, ledger)
+        k, n = sum(map(sum, episodes)), sum(map(len, episodes))
+        low, high = wilson_interval(k, n) if n else (np.nan, np.nan)
+        s_mean, _, _ = mean_interval(episode_smoothness(gen, ledger))
+        g = job_result(gen, ledger)
+        rows.append(
+            dict(
+                task=task,
+                source=source,
+                seeds=len(evals),
+                episodes=n,
+                policy_success=100 * k / n if n else np.nan,
+                policy_ci95_low=100 * low,
+                policy_ci95_high=100 * high,
+                policy_success_at_end=pooled_percent(episode_outcomes(evals, ledger, "success_at_end")),
+                diff_vs_baseline_pts=np.nan,
+                p_vs_baseline=np.nan,
+                generation_success=100 * g["success_rate"],
+                smoothness_deg_s=s_mean,
+                mean_demo_steps=_mean_demo_steps(gen, ledger),
+                records=" ".join(record_names([gen, *evals], ledger)),
+            )
+        )
+    for row in rows:
+        base = outcomes.get((row["task"], BASELINE))
+        mine = outcomes[(row["task"], row["source"])]
+        if row["source"] != BASELINE and base and mine:
+            diff, p = bootstrap_difference_p(base, mine)
+            row.update(diff_vs_baseline_pts=100 * diff, p_vs_baseline=p)
+    return pd.DataFrame(rows)

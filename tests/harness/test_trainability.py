@@ -1,0 +1,53 @@
+"""The data-trainability table, from synthetic records: pooled rates, the difference from
+AutoTrialGen's own data with its p, and the data's properties beside them."""
+
+import numpy as np
+import pytest
+
+from atg_maniskill.harness.campaign import trainability_plan
+from atg_maniskill.harness.ledger import make_record, write_record
+from atg_maniskill.harness.trainability import BASELINE, trainability_frame
+from atg_maniskill.stats import bootstrap_difference_p
+
+TASK = "mouse_placement"
+
+
+def _generation(ledger, gen, steps):
+    outcomes = [
+        dict(index=i, seed=i, success=True, reason=None, steps=s, skills=[], smoothness=4.0)
+        for i, s in enumerate(steps)
+    ]
+    result = dict(attempts=len(steps), successes=len(steps), success_rate=1.0)
+    write_record(ledger, make_record(gen, result, outcomes, made={}))
+
+
+def _evaluation(ledger, job, wins):
+    outcomes = [
+        dict(episode=i, seed=i, success_once=w, success_at_end=w and i % 2 == 0, steps=9) for i, w in enumerate(wins)
+    ]
+    write_record(ledger, make_record(job, dict(success_once=float(np.mean(wins))), outcomes, made={}))
+
+
+def test_each_source_is_pooled_and_compared_with_autotrialgens_own_data(tmp_path):
+    plan = {k: v for k, v in trainability_plan([TASK]).items() if k[1] in (BASELINE, "random x MimicGen's")}
+    wins = {
+        BASELINE: [[True] * 30 + [False] * 20, [True] * 40 + [False] * 10],
+        "random x MimicGen's": [[True] * 48 + [False] * 2, [True] * 45 + [False] * 5],
+    }
+    for (_, source), (gen, evals) in plan.items():
+        _generation(tmp_path, gen, [100, 120])
+        for job, w in zip(evals, wins[source]):
+            _evaluation(tmp_path, job, w)
+    table = trainability_frame(plan, tmp_path).set_index("source")
+    base, mimic = table.loc[BASELINE], table.loc["random x MimicGen's"]
+    assert base.policy_success == 70.0 and mimic.policy_success == 93.0 and mimic.episodes == 100 and mimic.seeds == 2
+    assert base.policy_ci95_low < 70 < base.policy_ci95_high
+    diff, p = bootstrap_difference_p(wins[BASELINE], wins["random x MimicGen's"])
+    assert mimic.diff_vs_baseline_pts == pytest.approx(100 * diff) == pytest.approx(23.0)
+    assert mimic.p_vs_baseline == p < 0.05 and np.isnan(base.p_vs_baseline)
+    assert mimic.mean_demo_steps == 110.0 and mimic.smoothness_deg_s == 4.0
+    assert "evaluate/" in mimic.records and "generate/" in mimic.records
+
+
+def test_a_source_without_records_has_no_row(tmp_path):
+    assert trainability_frame(trainability_plan([TASK]), tmp_path).empty
