@@ -41,6 +41,22 @@ TABLE3_POLICY_TASKS = ["button_pressing", "mouse_placement", "cup_hanging", "sto
 TABLE3_POLICY_RATIOS = ["0:1", "1:1", "1:0"]
 FIG5_SIZES = [50, 100, 300]
 TRAINABILITY_TASKS = ["mouse_placement", "cup_hanging"]
+TRAINABILITY_BASELINE = "weighted x ours"
+"""The data source every other is compared with: ``autotrialgen``'s own data."""
+LEVER_BASELINE = "current recipe"
+LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
+    "phase cue": ("storage_box_t0", {}, dict(phase_cue=True)),
+    "object-frame actions": ("beverage_placement", {}, dict(action_frame="object")),
+    "phase cue + object-frame actions": ("cup_hanging", {}, dict(phase_cue=True, action_frame="object")),
+    "hold 10 steps and rise 5 cm after success": (
+        "mouse_placement",
+        dict(hold_after_success=10, retreat_after_success_m=0.05),
+        {},
+    ),
+}
+"""Lever -> (the task where it should matter, its generation settings, its policy settings), each
+measured against the current recipe on that task (issue 30's lever table)."""
+LEVER_SEEDS = [0]
 MIMICGEN_NOISE = {"action_noise": 0.05}
 """``autotrialgen`` with MimicGen's action noise: the data-trainability table's fifth source."""
 GENERATION_ATTEMPTS = 100
@@ -122,6 +138,22 @@ def trainability_plan(tasks: list[str] | None = None) -> dict[tuple[str, str], t
         for name, gen in sources.items():
             episodes = EPISODES.get(task, DEFAULT_EPISODES)
             plan[(task, name)] = (gen, policy_jobs(gen, preset, SEEDS, episodes))
+    return plan
+
+
+def lever_plan(levers: list[str] | None = None) -> dict[tuple[str, str], tuple[Job, list[Job]]]:
+    """(task, lever or ``LEVER_BASELINE``) -> (its generation job, its evaluations at ``LEVER_SEEDS``):
+    each lever of ``LEVERS`` on its task, and the current ``cpu`` recipe on the same data (Table I's
+    ``autotrialgen`` jobs) beside it."""
+    preset = HARNESS_PRESETS[PRESET]
+    plan = {}
+    for name in levers or LEVERS:
+        task, data, policy = LEVERS[name]
+        episodes = EPISODES.get(task, DEFAULT_EPISODES)
+        base = generation_job(task, "weighted", preset.demos)
+        plan[(task, LEVER_BASELINE)] = (base, policy_jobs(base, preset, LEVER_SEEDS, episodes))
+        gen = generation_job(task, "weighted", preset.demos, settings=data) if data else base
+        plan[(task, name)] = (gen, policy_jobs(gen, preset, LEVER_SEEDS, episodes, recipe=policy))
     return plan
 
 

@@ -245,12 +245,19 @@ def generation_job(
 
 
 def policy_jobs(
-    dataset: Job, preset: HarnessPreset, seeds: list[int], episodes: int, demos: int | None = None, **conditions: Any
+    dataset: Job,
+    preset: HarnessPreset,
+    seeds: list[int],
+    episodes: int,
+    demos: int | None = None,
+    recipe: dict[str, Any] | None = None,
+    **conditions: Any,
 ) -> list[Job]:
-    """One evaluation (after its training on the first ``demos`` episodes, default the preset's) per
-    policy seed; ``conditions`` (obs_noise_m, obs_noise_deg, dynamics) evaluate in another twin."""
+    """One evaluation (after its training on the first ``demos`` episodes, default the preset's, with
+    the ``recipe`` changes to the preset's policy settings) per policy seed; ``conditions``
+    (obs_noise_m, obs_noise_deg, dynamics) evaluate in another twin."""
     evals = []
     for seed in seeds:
-        training = train_job(dataset, preset.policy, demos or preset.demos, seed)
+        training = train_job(dataset, preset.policy, demos or preset.demos, seed, **(recipe or {}))
         evals.append(Job("evaluate", dict(episodes=episodes, seed=seed, **conditions), (training,)))
     return evals

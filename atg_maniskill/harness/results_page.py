@@ -21,6 +21,7 @@ import numpy as np
 from atg_maniskill.envs.spec import task_names
 from atg_maniskill.harness import campaign
 from atg_maniskill.harness.ablation import ablation_frame, plot_smoothness
+from atg_maniskill.harness.comparison import comparison_frame
 from atg_maniskill.harness.config import ReportConfig
 from atg_maniskill.harness.fig5 import fig5_frame, plot_fig5
 from atg_maniskill.harness.ledger import all_records, episode_smoothness, find_record, has_record
@@ -28,7 +29,6 @@ from atg_maniskill.harness.page_html import Section, page_html
 from atg_maniskill.harness.table1 import table1_frame
 from atg_maniskill.harness.table2 import table2_frame
 from atg_maniskill.harness.table3 import plot_table3, plot_table3_generation, table3_frame, table3_generation_frame
-from atg_maniskill.harness.trainability import BASELINE, trainability_frame
 from atg_maniskill.report import histogram_grid, markdown_table, save_figure
 
 
@@ -124,19 +124,30 @@ def sections(ledger: Path, img: Path | None = None) -> list[Section]:
         figures = _draw(img, f"{name}_smoothness.png", partial(plot_smoothness, smooth)) if len(frame) else []
         tasks = campaign.policy_tasks("ablation") if name == "ablation" else task_names()
         out.append(Section(name, title, note, command, frame, tasks, figures=figures))
-    out.append(
-        Section(
+    note = (
+        "Policy success pooled over seeds and episodes (Wilson 95 % interval); the difference from '{}' on "
+        "the same task with a two-sided p (hierarchical bootstrap); and the data's generation success, "
+        "smoothness and mean demo length."
+    )
+    for name, title, baseline, plan, tasks in (
+        (
             "trainability",
             "What makes generated data trainable: one policy per data source",
-            f"Policy success pooled over seeds and episodes (Wilson 95 % interval); the difference from "
-            f"'{BASELINE}' (AutoTrialGen's own data) on the same task with a two-sided p (hierarchical "
-            "bootstrap); and the data's generation success, smoothness and mean demo length.",
-            "python scripts/campaign/trainability.py",
-            trainability_frame(campaign.trainability_plan(), ledger),
+            campaign.TRAINABILITY_BASELINE,
+            campaign.trainability_plan(),
             campaign.TRAINABILITY_TASKS,
-            policy_only=True,
-        )
-    )
+        ),
+        (
+            "levers",
+            "Levers of the policy recipe, each on the task where it should matter",
+            campaign.LEVER_BASELINE,
+            campaign.lever_plan(),
+            sorted({task for task, _, _ in campaign.LEVERS.values()}),
+        ),
+    ):
+        frame = comparison_frame(plan, ledger, baseline)
+        command = f"python scripts/campaign/policy_comparisons.py {name}"
+        out.append(Section(name, title, note.format(baseline), command, frame, tasks, policy_only=True))
     f5 = fig5_frame(campaign.fig5_plan(), ledger)
     out.append(
         Section(

@@ -1,12 +1,13 @@
-"""The data-trainability table, from synthetic records: pooled rates, the difference from
-AutoTrialGen's own data with its p, and the data's properties beside them."""
+"""Policy comparisons with a baseline (the data-trainability and lever tables), from synthetic records:
+pooled rates, the difference from the baseline with its p, and the data's properties beside them."""
 
 import numpy as np
 import pytest
 
-from atg_maniskill.harness.campaign import trainability_plan
+from atg_maniskill.harness.campaign import LEVER_BASELINE, LEVERS, lever_plan, trainability_plan
+from atg_maniskill.harness.campaign import TRAINABILITY_BASELINE as BASELINE
+from atg_maniskill.harness.comparison import comparison_frame
 from atg_maniskill.harness.ledger import make_record, write_record
-from atg_maniskill.harness.trainability import BASELINE, trainability_frame
 from atg_maniskill.stats import bootstrap_difference_p
 
 TASK = "mouse_placement"
@@ -38,7 +39,7 @@ def test_each_source_is_pooled_and_compared_with_autotrialgens_own_data(tmp_path
         _generation(tmp_path, gen, [100, 120])
         for job, w in zip(evals, wins[source]):
             _evaluation(tmp_path, job, w)
-    table = trainability_frame(plan, tmp_path).set_index("source")
+    table = comparison_frame(plan, tmp_path, BASELINE).set_index("variant")
     base, mimic = table.loc[BASELINE], table.loc["random x MimicGen's"]
     assert base.policy_success == 70.0 and mimic.policy_success == 93.0 and mimic.episodes == 100 and mimic.seeds == 2
     assert base.policy_ci95_low < 70 < base.policy_ci95_high
@@ -50,4 +51,17 @@ def test_each_source_is_pooled_and_compared_with_autotrialgens_own_data(tmp_path
 
 
 def test_a_source_without_records_has_no_row(tmp_path):
-    assert trainability_frame(trainability_plan([TASK]), tmp_path).empty
+    assert comparison_frame(trainability_plan([TASK]), tmp_path, BASELINE).empty
+
+
+def test_each_lever_changes_only_its_own_setting_against_the_current_recipe():
+    from atg_maniskill.harness.table1 import method_job
+
+    plan = lever_plan()
+    for name, (task, data, policy) in LEVERS.items():
+        base_gen, (base_eval,) = plan[(task, LEVER_BASELINE)]
+        gen, (evaluation,) = plan[(task, name)]
+        assert base_gen == method_job(task, "autotrialgen", 100)  # Table I's data
+        assert (gen == base_gen) == (not data) and gen.params.get("settings", {}) == data
+        base_recipe, recipe = base_eval.needs[0].params["policy"], evaluation.needs[0].params["policy"]
+        assert {k: v for k, v in recipe.items() if base_recipe.get(k) != v} == policy

@@ -1,7 +1,9 @@
-"""What makes generated data trainable (issue 30): one policy per data source and policy seed, the
-sources being the 2 x 2 ablation's cells and ``autotrialgen`` with MimicGen's action noise
-(``campaign.trainability_plan``). Each source's row sets its policy success beside the properties of
-its data that could explain it: the generation success, the smoothness, and the demo length."""
+"""Policies compared with one baseline variant on the same task (issue 30): the data sources of "what
+makes generated data trainable" (``campaign.trainability_plan``: the 2 x 2 ablation's cells and
+``autotrialgen`` with MimicGen's action noise, against ``autotrialgen``'s own data), and the levers of
+the policy recipe (``campaign.lever_plan``, against the current recipe). Each variant's row sets its
+policy success beside the properties of its data that could explain it: the generation success, the
+smoothness, and the demo length."""
 
 from __future__ import annotations
 
@@ -23,26 +25,24 @@ from atg_maniskill.harness.ledger import (
 )
 from atg_maniskill.stats import bootstrap_difference_p, mean_interval, wilson_interval
 
-BASELINE = "weighted x ours"
-"""The source every other is compared with: ``autotrialgen``'s own data."""
-
 
 def _mean_demo_steps(gen, ledger: Path) -> float:
     steps = [o["steps"] for o in read_record(record_path(ledger, gen))["outcomes"] if o["success"]]
     return float(np.mean(steps)) if steps else np.nan
 
 
-def trainability_frame(plan, ledger: Path) -> pd.DataFrame:
-    """Per task and data source: policy success pooled over seeds and episodes (Wilson 95 %) and
-    ``success_at_end``; its difference from ``BASELINE``'s on the same task with a two-sided p
-    (hierarchical bootstrap over seeds and episodes); and the data's generation success, smoothness
-    (mean, t-interval) and mean demo length. From the records there are."""
+def comparison_frame(plan, ledger: Path, baseline: str) -> pd.DataFrame:
+    """Per task and variant (``plan``: (task, variant) -> (generation job, evaluation jobs)): policy
+    success pooled over seeds and episodes (Wilson 95 %) and ``success_at_end``; its difference from
+    the ``baseline`` variant's on the same task with a two-sided p (hierarchical bootstrap over seeds
+    and episodes); and the data's generation success, smoothness and mean demo length. From the
+    records there are."""
     rows, outcomes = [], {}
-    for (task, source), (gen, evals) in plan.items():
+    for (task, variant), (gen, evals) in plan.items():
         if not has_record(gen, ledger):
             continue
         evals = with_records(evals, ledger)
-        episodes = outcomes[(task, source)] = episode_outcomes(evals, ledger)
+        episodes = outcomes[(task, variant)] = episode_outcomes(evals, ledger)
         k, n = sum(map(sum, episodes)), sum(map(len, episodes))
         low, high = wilson_interval(k, n) if n else (np.nan, np.nan)
         s_mean, _, _ = mean_interval(episode_smoothness(gen, ledger))
@@ -50,7 +50,7 @@ def trainability_frame(plan, ledger: Path) -> pd.DataFrame:
         rows.append(
             dict(
                 task=task,
-                source=source,
+                variant=variant,
                 seeds=len(evals),
                 episodes=n,
                 policy_success=100 * k / n if n else np.nan,
@@ -66,9 +66,9 @@ def trainability_frame(plan, ledger: Path) -> pd.DataFrame:
             )
         )
     for row in rows:
-        base = outcomes.get((row["task"], BASELINE))
-        mine = outcomes[(row["task"], row["source"])]
-        if row["source"] != BASELINE and base and mine:
+        base = outcomes.get((row["task"], baseline))
+        mine = outcomes[(row["task"], row["variant"])]
+        if row["variant"] != baseline and base and mine:
             diff, p = bootstrap_difference_p(base, mine)
             row.update(diff_vs_baseline_pts=100 * diff, p_vs_baseline=p)
     return pd.DataFrame(rows)

@@ -1,0 +1,47 @@
+"""Issue 30's policy comparisons, job by job, each leaving its ledger record as soon as it is done
+(``git add results/ledger`` and commit as they land): ``trainability``, one policy per data source on
+mouse placement and cup hanging (``campaign.trainability_plan``); ``levers``, each lever of the
+policy recipe against the current recipe on its task (``campaign.lever_plan``). Seed 0 of every
+variant runs before seed 1.
+
+    python scripts/campaign/policy_comparisons.py trainability|levers [--tasks ...] [--variants NAME ...] [--dry-run]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from atg_maniskill.harness import campaign
+from atg_maniskill.harness.launch import plan, run_jobs
+
+PLANS = {"trainability": campaign.trainability_plan, "levers": campaign.lever_plan}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("table", choices=sorted(PLANS))
+    parser.add_argument("--tasks", nargs="+", help="only these tasks")
+    parser.add_argument("--variants", nargs="+", help="only these data sources or levers, in this order")
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--cache", type=Path, default=Path("results/cache"))
+    parser.add_argument("--ledger", type=Path, default=Path("results/ledger"))
+    parser.add_argument("--dry-run", action="store_true", help="list the jobs left, run nothing")
+    args = parser.parse_args()
+    cells = {k: v for k, v in PLANS[args.table]().items() if not args.tasks or k[0] in args.tasks}
+    if args.variants:
+        cells = {k: cells[k] for name in args.variants for k in cells if k[1] == name}
+    cfg = campaign.harness_config(sorted({t for t, _ in cells}), args.workers, args.cache, args.ledger)
+    for i in range(max(len(evals) for _, evals in cells.values())):
+        for (task, variant), (_, evals) in cells.items():
+            if i >= len(evals):
+                continue
+            job = evals[i]
+            left = len(plan([job], args.cache, args.ledger).run)
+            print(f"{task} / {variant} / policy seed {job.params['seed']}: {left} jobs to run")
+            if left and not args.dry_run:
+                run_jobs([job], cfg, f"{task} {variant} seed {job.params['seed']}")
+
+
+if __name__ == "__main__":
+    main()
