@@ -16,14 +16,14 @@ install: $(STAMP)
 ROBOMIMIC := robomimic==0.3.0 termcolor
 
 # torch==2.13.0 first: it is the CPU build on local disk; the package's torch range then needs nothing more.
-$(STAMP): pyproject.toml scripts/install/ensure_vulkan.sh scripts/install/ensure_bubblewrap.sh Makefile
+$(STAMP): pyproject.toml scripts/install/ensure_vulkan.sh scripts/install/ensure_debian_package.sh Makefile
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q torch==2.13.0
 	$(PY) -m pip install -q -e ".[dev,cluster]"
 	$(PY) -m pip install -q --no-deps $(ROBOMIMIC)
 	bash scripts/install/ensure_vulkan.sh $(PY)
-	bash scripts/install/ensure_bubblewrap.sh
+	bash scripts/install/ensure_debian_package.sh bubblewrap bwrap "the discriminator sandbox"
 	@touch $(STAMP)
 
 # ruff's lint and format check (settings in pyproject.toml), seconds; `make test` runs it first.

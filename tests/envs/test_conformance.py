@@ -14,6 +14,7 @@ from mani_skill.utils.registration import REGISTERED_ENVS
 from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
 import atg_maniskill
+from tests.envs.observations import leaves
 
 atg_maniskill.load_envs()  # ManiSkill's registry holds our envs once their modules are loaded
 
@@ -39,17 +40,8 @@ def _control_modes() -> list[str]:
 CONTROL_MODES = _control_modes()
 
 
-def _leaves(obs):
-    """Every tensor of a (nested) observation."""
-    if isinstance(obs, dict):
-        for v in obs.values():
-            yield from _leaves(v)
-    else:
-        yield obs
-
-
 def _as_numpy(obs) -> list[np.ndarray]:
-    return [np.asarray(t.cpu() if isinstance(t, torch.Tensor) else t) for t in _leaves(obs)]
+    return [np.asarray(t.cpu() if isinstance(t, torch.Tensor) else t) for t in leaves(obs)]
 
 
 def _assert_obs_equal(a, b, atol=0.0):
@@ -75,7 +67,7 @@ def test_every_obs_mode_and_control_mode_takes_random_steps(make_env, env_id, ob
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
         assert torch.isfinite(torch.as_tensor(reward)).all()
         assert "success" in info and info["success"].dtype == torch.bool
-        for leaf in _leaves(obs):
+        for leaf in leaves(obs):
             if isinstance(leaf, torch.Tensor) and leaf.is_floating_point():
                 assert torch.isfinite(leaf).all()
     if obs_mode == "state":

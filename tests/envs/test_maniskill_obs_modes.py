@@ -11,21 +11,14 @@ from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
 import atg_maniskill  # noqa: F401
 from atg_maniskill.envs.spec import load_spec, task_names
+from tests.envs.observations import leaves
 
 ENV_IDS = [load_spec(t).env_id for t in task_names()]
 OBS_MODES = ["state", "state_dict", "rgb", "rgbd", "depth+segmentation", "pointcloud"]
 
 
-def _leaves(x):
-    if isinstance(x, dict):
-        for v in x.values():
-            yield from _leaves(v)
-    else:
-        yield x
-
-
 def _all_of(x, types) -> bool:
-    return all(isinstance(leaf, tuple(types)) for leaf in _leaves(x))
+    return all(isinstance(leaf, tuple(types)) for leaf in leaves(x))
 
 
 def _check_sensors(obs, struct, batch: tuple[int, ...], int16) -> None:

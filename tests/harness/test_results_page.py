@@ -82,7 +82,10 @@ def test_a_page_from_an_empty_ledger_names_what_fills_each_table(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(shutil.which("chromium") is None, reason="no chromium (scripts/install/ensure_chromium.sh)")
+@pytest.mark.skipif(
+    shutil.which("chromium") is None,
+    reason="no chromium (scripts/install/ensure_debian_package.sh chromium chromium report)",
+)
 def test_the_page_renders_in_headless_chromium(page, tmp_path):
     browser = ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=10000"]
     url = page.resolve().as_uri()
