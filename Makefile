@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 TASK ?= button_pressing
 
-.PHONY: install lint test test-slow bench bench-learning assets docs docs-tables lerobot-check generate clean
+.PHONY: install lint test test-slow bench bench-learning bench-learning-bar assets docs docs-tables lerobot-check generate clean
 .SECONDARY:
 
 install: $(STAMP)
@@ -48,6 +48,11 @@ bench: install
 # hours on 2 cores: generation, a training run and its evaluations per task (bench/learning.py --help)
 bench-learning: install
 	$(PY) bench/learning.py
+
+# issue 30's learning bar: a cpu mouse policy from demos at a random unused generation seed, 30 episodes
+# at a random unused evaluation seed, >= 80 % (about an hour on 2 cores; bench/learning_bar.py --help)
+bench-learning-bar: install
+	$(PY) bench/learning_bar.py
 
 assets: install
 	$(PY) scripts/assets/build_robot.py

@@ -223,8 +223,9 @@ def generation_job(
     max_attempts: int | None = None,
     method: str = "autotrialgen",
     settings: dict[str, Any] | None = None,
+    seed: int = 0,
 ) -> Job:
-    """``num`` generated successes (seed 0) from the task's source demos and synth decomposition, in
+    """``num`` generated successes (attempt i at reset seed ``seed`` + i) from the task's source demos and synth decomposition, in
     at most ``max_attempts`` attempts (default: generate's), with the ``method``'s settings
     (``generate/methods.py``), ``strategy`` and any other ``settings`` (``GenerateConfig`` fields) in
     their place.
@@ -232,7 +233,7 @@ def generation_job(
     The params name the reading of eq. 1 only when it is not ``printed`` (the reading of every job
     cached before the setting existed), and the attempt cap, the method and other settings only when
     set, so those jobs keep their keys."""
-    params = dict(task=task, strategy=strategy, num=num, seed=0, lambda_manip=lambda_manip, lambda_prox=lambda_prox)
+    params = dict(task=task, strategy=strategy, num=num, seed=seed, lambda_manip=lambda_manip, lambda_prox=lambda_prox)
     if manip_penalty != "printed":
         params["manip_penalty"] = manip_penalty
     if max_attempts is not None:

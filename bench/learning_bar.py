@@ -1,0 +1,124 @@
+"""Issue 30's learning bar: a ``cpu`` policy on mouse placement, trained on demos generated at a seed
+nobody chose and evaluated on 30 episodes at another, succeeds in at least 80 %.
+
+Both seeds are drawn at random when not given (from the operating system's entropy), so that no
+developer can have tuned anything on them, and written to the report. The generation seed's attempts
+(seed .. seed + 10 x demos + 20) lie in [100 000, 900 000), away from every seed the harness and the
+benches use (generation from 0, re-targeted experts from 1 000 000, evaluation from 2 000 000 + 10 000
+x its seed, evaluation seeds 0-2 taken). The jobs are the harness's, so each leaves its ledger record.
+The report, ``bench/learning_bar.json``, holds the seeds, the success with its 95 % interval, a
+one-sided binomial p against the bar, whether the bar is met, the training time, threads and what ran
+beside it (``--note``).
+
+    python bench/learning_bar.py [--generation-seed S] [--eval-seed E] [--setting KEY=VALUE ...]
+        [--recipe KEY=VALUE ...] [--note "..."]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import secrets
+import time
+from pathlib import Path
+
+import torch
+from scipy.stats import binomtest
+
+from atg_maniskill.harness.config import HarnessConfig
+from atg_maniskill.harness.jobs import Job, generation_job, train_job
+from atg_maniskill.harness.launch import run_jobs
+from atg_maniskill.harness.ledger import job_result
+from atg_maniskill.stats import wilson_interval
+
+BAR = 0.80
+GENERATION_SEEDS = (100_000, 900_000)
+EVAL_SEEDS = (3, 10_000)
+
+
+def _value(text: str):
+    """A KEY=VALUE's value as JSON (numbers, true/false), else as the string it is."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def _pairs(items: list[str], option: str) -> dict:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"error: {option} takes KEY=VALUE, got {item!r}")
+        out[key.replace("-", "_")] = _value(value)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--task", default="mouse_placement")
+    parser.add_argument("--generation-seed", type=int, help="default: drawn at random in [100 000, 900 000)")
+    parser.add_argument("--eval-seed", type=int, help="default: drawn at random in [3, 10 000)")
+    parser.add_argument("--demos", type=int, default=100)
+    parser.add_argument("--episodes", type=int, default=30)
+    parser.add_argument("--preset", default="cpu")
+    parser.add_argument("--setting", nargs="*", default=[], help="generation settings, e.g. action_noise=0.05")
+    parser.add_argument("--recipe", nargs="*", default=[], help="policy settings, e.g. phase_cue=true")
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--cache", type=Path, default=Path("results/cache"))
+    parser.add_argument("--ledger", type=Path, default=Path("results/ledger"))
+    parser.add_argument("--out", type=Path, default=Path("bench/learning_bar.json"))
+    parser.add_argument("--note", default="", help="what else ran on the machine")
+    args = parser.parse_args()
+    gen_seed = args.generation_seed
+    if gen_seed is None:
+        gen_seed = GENERATION_SEEDS[0] + secrets.randbelow(GENERATION_SEEDS[1] - GENERATION_SEEDS[0])
+    eval_seed = (
+        args.eval_seed
+        if args.eval_seed is not None
+        else EVAL_SEEDS[0] + secrets.randbelow(EVAL_SEEDS[1] - EVAL_SEEDS[0])
+    )
+    settings, recipe = _pairs(args.setting, "--setting"), _pairs(args.recipe, "--recipe")
+    gen = generation_job(args.task, "weighted", args.demos, settings=settings or None, seed=gen_seed)
+    training = train_job(gen, args.preset, args.demos, 0, **recipe)
+    evaluation = Job("evaluate", dict(episodes=args.episodes, seed=eval_seed), (training,))
+    print(f"{args.task}: generation seed {gen_seed}, evaluation seed {eval_seed}")
+    started = time.perf_counter()
+    run_jobs([evaluation], HarnessConfig(workers=args.workers, cache=args.cache, ledger=args.ledger), "learning bar")
+    result, trained = job_result(evaluation, args.ledger), job_result(training, args.ledger)
+    k, n = round(result["success_once"] * result["episodes"]), result["episodes"]
+    low, high = wilson_interval(k, n)
+    report = dict(
+        task=args.task,
+        generation_seed=gen_seed,
+        eval_seed=eval_seed,
+        demos=args.demos,
+        generation_settings=settings,
+        preset=args.preset,
+        recipe=training.params["policy"],
+        records=[f"{j.kind}/{j.key}" for j in (gen, training, evaluation)],
+        successes=k,
+        episodes=n,
+        success_once=k / n,
+        ci95=[low, high],
+        success_at_end=result["success_at_end"],
+        bar=BAR,
+        met=k / n >= BAR,
+        p_below_bar=binomtest(k, n, BAR, alternative="less").pvalue,
+        train_s=trained["train_s"],
+        threads=torch.get_num_threads(),
+        wall_s=round(time.perf_counter() - started, 1),
+        note=args.note,
+    )
+    tmp = args.out.with_name(f".{args.out.name}.tmp")
+    tmp.write_text(json.dumps(report, indent=1) + "\n")
+    os.replace(tmp, args.out)
+    print(
+        f"{args.task}: {k}/{n} = {100 * k / n:.0f} % [{100 * low:.0f}, {100 * high:.0f}]; bar {100 * BAR:.0f} %: "
+        f"{'met' if report['met'] else 'not met'}"
+    )
+
+
+if __name__ == "__main__":
+    main()
