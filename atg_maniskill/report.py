@@ -50,9 +50,10 @@ def write_tables(table: pd.DataFrame, out: Path, name: str, title: str = "") -> 
 
 
 def save_figure(fig, path: Path) -> None:
-    """Write a matplotlib figure atomically and close it."""
+    """Write a matplotlib figure atomically (its folder made if missing) and close it."""
     import matplotlib.pyplot as plt
 
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp.png")
     fig.savefig(tmp, dpi=120)
     plt.close(fig)

@@ -56,6 +56,42 @@ expert:
         - {xyz: [0, 0, 0.09], rpy: [0, 0, 0], gripper: -1}
         - {xyz: [0, 0, 0.012], rpy: [0, 0, 0], gripper: -1, speed: 0.1}
         - {xyz: [0, 0, 0.012], rpy: [0, 0, 0], gripper: 1, hold: 15}
+  # The paper-style grasps (`atg demos --style paper`): the same two grasps 180 deg apart about the
+  # vertical, but each tilted 35 deg about the mouse's width axis and approached along its own tool
+  # axis. A top-down grasp's flip changes the wrist's last joint only, so both grasps have the same
+  # manipulability; tilted, the flip moves the other joints too, and one of the two passes near a
+  # singularity (docs/generation.md, "When selection matters").
+  tilted_a:
+    - subtask: grasp
+      waypoints:
+        - {xyz: [0.0574, 0, 0.1359], rpy: [180, 35, 0], gripper: 1}
+        - {xyz: [0.0574, 0, 0.1059], rpy: [180, 35, 0], gripper: 1, speed: 0.12}
+        - {xyz: [0, 0, 0.024], rpy: [180, 35, 0], gripper: 1, speed: 0.08}
+        - {xyz: [0, 0, 0.024], rpy: [180, 35, 0], gripper: -1, hold: 8}
+        - {xyz: [0, 0, 0.10], rpy: [180, 35, 0], gripper: -1, speed: 0.15}
+    - subtask: place
+      carry: mouse
+      waypoints:
+        - {xyz: [0, 0, 0.09], rpy: [0, 0, 0], gripper: -1}
+        - {xyz: [0, 0, 0.012], rpy: [0, 0, 0], gripper: -1, speed: 0.1}
+        - {xyz: [0, 0, 0.012], rpy: [0, 0, 0], gripper: 1, hold: 15}
+  tilted_b:
+    - subtask: grasp
+      waypoints:
+        - {xyz: [-0.0574, 0, 0.1359], rpy: [180, 35, 180], gripper: 1}
+        - {xyz: [-0.0574, 0, 0.1059], rpy: [180, 35, 180], gripper: 1, speed: 0.12}
+        - {xyz: [0, 0, 0.024], rpy: [180, 35, 180], gripper: 1, speed: 0.08}
+        - {xyz: [0, 0, 0.024], rpy: [180, 35, 180], gripper: -1, hold: 8}
+        - {xyz: [0, 0, 0.10], rpy: [180, 35, 180], gripper: -1, speed: 0.15}
+    - subtask: place
+      carry: mouse
+      waypoints:
+        - {xyz: [0, 0, 0.09], rpy: [0, 0, 0], gripper: -1}
+        - {xyz: [0, 0, 0.012], rpy: [0, 0, 0], gripper: -1, speed: 0.1}
+        - {xyz: [0, 0, 0.012], rpy: [0, 0, 0], gripper: 1, hold: 15}
 source_demos:
   - {variant: grasp_a, object_poses: {mouse: [-0.25, -0.18, 20], mousepad: [-0.15, 0.17, 0]}}
   - {variant: grasp_b, object_poses: {mouse: [-0.18, -0.12, -35], mousepad: [-0.12, 0.15, 10]}}
+paper_source_demos:
+  - {variant: tilted_a, object_poses: {mouse: [-0.25, -0.18, 20], mousepad: [-0.15, 0.17, 0]}}
+  - {variant: tilted_b, object_poses: {mouse: [-0.3, -0.06, 0], mousepad: [-0.12, 0.15, 10]}}

@@ -13,6 +13,7 @@ from tqdm import tqdm
 from atg_maniskill.demos.dataset import Episode, reset_for_recording, write_dataset
 from atg_maniskill.demos.expert import ExecutionFailure, TeleopStyle, run_expert
 from atg_maniskill.envs.spec import TaskSpec, load_spec
+from atg_maniskill.inputs import UsageError
 
 RETARGET_SEED_OFFSET = 1_000_000
 """Re-targeted expert demos use seeds from here on, so they never share a layout with generation
@@ -27,6 +28,7 @@ def demo_env_kwargs(randomize_dynamics: bool = False) -> dict:
     return dict(control_mode="pd_joint_pos", obs_mode="state", randomize_dynamics=randomize_dynamics)
 
 
+DEMO_STYLES = ("scripted", "teleop", "paper")
 STYLE_TRIES = 10
 """Draws of the operator's style a teleop-style source demo may take to succeed."""
 
@@ -64,14 +66,20 @@ def save_scene_image(env, path: Path) -> None:
 def collect_source(task: str, out: Path, style: str = "scripted", seed: int = 0) -> list[Episode]:
     """The spec's source demonstrations (fixed layouts); every one must succeed. ``style`` teleop
     runs them as an operator would (``expert.TeleopStyle``, drawn from ``seed``), redrawing the
-    operator's choices up to ``STYLE_TRIES`` times per demo until it succeeds."""
-    if style not in ("scripted", "teleop"):
-        raise ValueError(f"unknown demo style {style!r}; use scripted or teleop")
+    operator's choices up to ``STYLE_TRIES`` times per demo until it succeeds; ``style`` paper runs
+    the spec's ``paper_source_demos`` instead, scripted."""
+    if style not in DEMO_STYLES:
+        raise ValueError(f"unknown demo style {style!r}; use one of {', '.join(DEMO_STYLES)}")
     spec = load_spec(task)
+    demos = spec.paper_source_demos if style == "paper" else spec.source_demos
+    if not demos:
+        raise UsageError(
+            f"--style paper: {task} has no paper-style source demos (no paper_source_demos in {spec.path})"
+        )
     kwargs = demo_env_kwargs()
     env = gym.make(spec.env_id, camera="paper", **kwargs)  # the scene image is the paper's camera view
     episodes = []
-    for i, demo in enumerate(tqdm(spec.source_demos, desc=f"{task} source demos", unit="demo")):
+    for i, demo in enumerate(tqdm(demos, desc=f"{task} source demos", unit="demo")):
         options = {"object_poses": {n: list(p) for n, p in demo.object_poses.items()}}
         for trial in range(1 if style == "scripted" else STYLE_TRIES):
             teleop = (TeleopStyle(), np.random.default_rng([seed, i, trial])) if style == "teleop" else (None, None)
@@ -105,14 +113,14 @@ def collect_retargeted(
     progress: bool = True,
 ) -> tuple[list[Episode], dict[str, int]]:
     """``num`` successful expert demos on random layouts (seeds ``RETARGET_SEED_OFFSET + seed + j``),
-    the expert variants taken in turn. Returns the episodes and failure counts by reason."""
+    the source demos' expert variants taken in turn. Returns the episodes and failure counts by reason."""
     if num < 1:
         raise ValueError(f"--num must be at least 1, got {num}")
     spec = load_spec(task)
     kwargs = demo_env_kwargs(randomize_dynamics)
     env = gym.make(spec.env_id, **kwargs)
     gc.freeze()  # every reset rebuilds the scene, and each rebuild's gc.collect would walk all of this
-    variants = sorted(spec.expert)
+    variants = sorted({d.variant for d in spec.source_demos})  # not the paper style's
     max_attempts = max_attempts or 3 * num + 10
     episodes, failures = [], {}
     bar = tqdm(total=num, desc=f"{task} expert demos", unit="demo", disable=not progress)

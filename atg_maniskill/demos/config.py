@@ -26,9 +26,10 @@ class DemosConfig:
     """Re-target the expert to N random layouts instead."""
     seed: int = 0
     """First seed of the random layouts, or of the teleop style's draws."""
-    style: Literal["scripted", "teleop"] = "scripted"
-    """Source demos: scripted (min-jerk moves), or teleop (uneven speed, hesitations, 1 mm tremor,
-    approaches from different sides; docs/architecture.md)."""
+    style: Literal["scripted", "teleop", "paper"] = "scripted"
+    """Source demos: scripted (min-jerk moves), teleop (uneven speed, hesitations, 1 mm tremor,
+    approaches from different sides; docs/architecture.md), or paper (the spec's paper_source_demos,
+    with the paper's diversity: e.g. mouse grasps of which one passes near a singularity)."""
     dynamics: bool = False
     """Randomize friction and mass per episode."""
 

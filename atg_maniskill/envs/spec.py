@@ -121,6 +121,9 @@ class TaskSpec:
     """Variant name -> one waypoint segment per subtask, in subtask order."""
     source_demos: tuple[SourceDemo, ...]
     max_episode_steps: int = 300
+    paper_source_demos: tuple[SourceDemo, ...] = ()
+    """Source demos with the paper's diversity (section V-A; ``atg demos --style paper``), where the
+    task has them: e.g. the mouse's two grasps tilted so that one passes near a singularity."""
     path: Path = field(default=Path(), compare=False)
 
 
@@ -256,17 +259,28 @@ def parse_spec(data: dict, path: Path) -> TaskSpec:
             )
             segs.append(_build(ExpertSegment, {**seg, "waypoints": wps}, loc))
         expert[variant] = tuple(segs)
-    demos = []
-    for i, d in enumerate(_sequence(data.pop("source_demos", None), f"{where}: source_demos")):
-        loc = f"{where}: source_demos[{i}]"
-        d = dict(_mapping(d, loc))
-        poses = _mapping(d.get("object_poses"), f"{loc}.object_poses")
-        d["object_poses"] = {
-            k: _typed(v, tuple[float, float, float], f"{loc}.object_poses.{k}") for k, v in poses.items()
-        }
-        demos.append(_build(SourceDemo, d, loc))
+    demos = {}
+    for key in ("source_demos", "paper_source_demos"):
+        demos[key] = []
+        given = data.pop(key, None if key == "source_demos" else [])
+        for i, d in enumerate(_sequence(given, f"{where}: {key}")):
+            loc = f"{where}: {key}[{i}]"
+            d = dict(_mapping(d, loc))
+            poses = _mapping(d.get("object_poses"), f"{loc}.object_poses")
+            d["object_poses"] = {
+                k: _typed(v, tuple[float, float, float], f"{loc}.object_poses.{k}") for k, v in poses.items()
+            }
+            demos[key].append(_build(SourceDemo, d, loc))
     spec = _build(
-        TaskSpec, data, where, objects=objects, subtasks=subtasks, expert=expert, source_demos=tuple(demos), path=path
+        TaskSpec,
+        data,
+        where,
+        objects=objects,
+        subtasks=subtasks,
+        expert=expert,
+        source_demos=tuple(demos["source_demos"]),
+        paper_source_demos=tuple(demos["paper_source_demos"]),
+        path=path,
     )
     _check_references(spec)
     return spec
@@ -297,12 +311,13 @@ def _check_references(spec: TaskSpec) -> None:
     for variant, segs in spec.expert.items():
         if [seg.subtask for seg in segs] != order:
             raise SpecError(f"{where}: expert variant {variant!r} must have one segment per subtask in order {order}")
-    for i, d in enumerate(spec.source_demos):
-        if d.variant not in spec.expert:
-            raise SpecError(f"{where}: source_demos[{i}] uses unknown expert variant {d.variant!r}")
-        for name, pose in d.object_poses.items():
-            if name not in spec.objects or len(pose) != 3:
-                raise SpecError(f"{where}: source_demos[{i}]: bad object pose {name}: {pose}")
+    for key in ("source_demos", "paper_source_demos"):
+        for i, d in enumerate(getattr(spec, key)):
+            if d.variant not in spec.expert:
+                raise SpecError(f"{where}: {key}[{i}] uses unknown expert variant {d.variant!r}")
+            for name, pose in d.object_poses.items():
+                if name not in spec.objects or len(pose) != 3:
+                    raise SpecError(f"{where}: {key}[{i}]: bad object pose {name}: {pose}")
 
 
 def task_names() -> list[str]:

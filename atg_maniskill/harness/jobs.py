@@ -225,8 +225,8 @@ def generation_job(
     settings: dict[str, Any] | None = None,
     seed: int = 0,
 ) -> Job:
-    """``num`` generated successes (attempt i at reset seed ``seed`` + i) from the task's source demos and synth decomposition, in
-    at most ``max_attempts`` attempts (default: generate's), with the ``method``'s settings
+    """``num`` generated successes (attempt i at reset seed ``seed`` + i) from the task's source demos
+    and synth decomposition, in at most ``max_attempts`` attempts (default: generate's), with the ``method``'s settings
     (``generate/methods.py``), ``strategy`` and any other ``settings`` (``GenerateConfig`` fields) in
     their place.
 
