@@ -15,6 +15,7 @@ objects:
     description: white computer mouse, 11 x 6.2 x 3.4 cm, 100 g, lying on the table
     xy: [-0.22, -0.15]
     xy_half_range: [0.1, 0.1]
+    wide_xy_half_range: [0.16, 0.12]
     yaw_range: [-180, 180]
     footprint: 0.065
     friction: [0.4, 1.0]

@@ -24,8 +24,11 @@ class DemoError(RuntimeError):
     """A source demonstration failed: the task, its spec or its expert is broken."""
 
 
-def demo_env_kwargs(randomize_dynamics: bool = False) -> dict:
-    return dict(control_mode="pd_joint_pos", obs_mode="state", randomize_dynamics=randomize_dynamics)
+def demo_env_kwargs(randomize_dynamics: bool = False, layout: str = "default") -> dict:
+    """The env settings demos are recorded in (and their datasets name); the layout range only where
+    it is not the default, so default datasets name what they always have."""
+    kwargs = dict(control_mode="pd_joint_pos", obs_mode="state", randomize_dynamics=randomize_dynamics)
+    return kwargs if layout == "default" else dict(kwargs, layout=layout)
 
 
 DEMO_STYLES = ("scripted", "teleop", "paper")

@@ -45,6 +45,9 @@ class ObjectSpec:
     """Uniform perturbation of x and y: +-half range (m); the paper uses 20-30 cm regions."""
     yaw_range: tuple[float, float] = (0.0, 0.0)
     """Uniform yaw perturbation range (deg), up to +-180."""
+    wide_xy_half_range: tuple[float, float] | None = None
+    """The ``wide`` layout range's +-half range of x and y (m; issue 35: the paper perturbs objects by
+    20-30 cm), out towards the workspace's edges; where not given, the wide range is the default one."""
     footprint: float = 0.05
     """Radius (m) of a disk that covers the object from above; used to reject overlapping layouts."""
     friction: tuple[float, float] | None = None
@@ -184,8 +187,9 @@ def _check_ranges(item: Any) -> None:
     """The physical ranges of one spec item (``limits``); ``LimitError('field: problem')``."""
     if isinstance(item, ObjectSpec):
         limits.on_table("xy", *item.xy)
-        for i, half in enumerate(item.xy_half_range):
-            limits.in_range(f"xy_half_range[{i}]", half, 0.0, limits.TABLE_SIZE[i] / 2 - abs(item.xy[i]))
+        for key in ("xy_half_range", "wide_xy_half_range"):
+            for i, half in enumerate(getattr(item, key) or ()):
+                limits.in_range(f"{key}[{i}]", half, 0.0, limits.TABLE_SIZE[i] / 2 - abs(item.xy[i]))
         for i, yaw in enumerate(item.yaw_range):
             limits.in_range(f"yaw_range[{i}]", yaw, -180.0, 180.0)
         if item.yaw_range[0] > item.yaw_range[1]:

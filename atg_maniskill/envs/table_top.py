@@ -32,6 +32,8 @@ origin (x in [-0.35, 0.15]), i.e. 0.4-0.9 m in front of the base: inside the UR1
 the part of the workspace where the tool can point down without nearing the elbow or wrist
 singularities (the re-targeted expert tests exercise the whole randomization range)."""
 
+LAYOUTS = ("default", "wide")
+"""Named ranges of the objects' initial poses (``layout``)."""
 MAX_LAYOUT_TRIES = 200
 """Redraws of one object, in the envs where it overlaps an object already placed."""
 MAX_LAYOUT_RESTARTS = 20
@@ -74,6 +76,7 @@ class TableTopEnv(ContactIndex, RandomizedDynamics, BaseEnv):
         task_spec: str | None = None,
         object_poses_in_obs: bool = False,
         camera: str = "maniskill",
+        layout: str = "default",
         **kwargs,
     ):
         """``task_spec``: path of a spec file to use instead of ``tasks/<TASK>.yaml`` (same objects,
@@ -81,7 +84,12 @@ class TableTopEnv(ContactIndex, RandomizedDynamics, BaseEnv):
         observation's ``extra`` in every obs mode (the paper feeds estimated poses to its policy);
         by default, as in ManiSkill's tasks, only in the state modes. ``camera``: the global camera,
         ``maniskill`` (128 x 128) or ``paper`` (the D435i's 640 x 480; ``CAMERAS``). Without CUDA the
-        renderer defaults to the CPU one (ManiSkill would ask for sapien_cuda and warn on falling back)."""
+        renderer defaults to the CPU one (ManiSkill would ask for sapien_cuda and warn on falling back).
+        ``layout``: the objects' randomization ranges, ``default`` or ``wide`` (each object's
+        ``wide_xy_half_range``, out towards the workspace's edges; issue 35)."""
+        if layout not in LAYOUTS:
+            raise ValueError(f"unknown layout {layout!r}; use one of {', '.join(LAYOUTS)}")
+        self.layout = layout
         self.camera = check_camera(camera)
         self.robot_init_qpos_noise = robot_init_qpos_noise
         self.object_poses_in_obs = object_poses_in_obs
@@ -208,12 +216,9 @@ class TableTopEnv(ContactIndex, RandomizedDynamics, BaseEnv):
             if o.name in fixed:
                 x, y, yaw = fixed[o.name]
                 return torch.tensor([[x, y, np.deg2rad(yaw)]], dtype=torch.float32).repeat(n, 1)
-            lo = torch.tensor(
-                [o.xy[0] - o.xy_half_range[0], o.xy[1] - o.xy_half_range[1], np.deg2rad(o.yaw + o.yaw_range[0])]
-            )
-            hi = torch.tensor(
-                [o.xy[0] + o.xy_half_range[0], o.xy[1] + o.xy_half_range[1], np.deg2rad(o.yaw + o.yaw_range[1])]
-            )
+            half = o.wide_xy_half_range if self.layout == "wide" and o.wide_xy_half_range else o.xy_half_range
+            lo = torch.tensor([o.xy[0] - half[0], o.xy[1] - half[1], np.deg2rad(o.yaw + o.yaw_range[0])])
+            hi = torch.tensor([o.xy[0] + half[0], o.xy[1] + half[1], np.deg2rad(o.yaw + o.yaw_range[1])])
             return lo + (hi - lo) * torch.rand((n, 3))
 
         # Objects are placed one after another; each is redrawn (in the envs where it clashes with

@@ -85,6 +85,8 @@ class AttemptOptions:
     speed_scale: float = 0.5
     """ruckig transitions: fraction of the UR10's joint speed (and its square/cube of acceleration/jerk)."""
     randomize_dynamics: bool = True
+    layout: str = "default"
+    """The objects' randomization ranges (``envs/table_top.LAYOUTS``): default, or wide (issue 35)."""
     hold_after_success: int = 0
     """Control steps recorded after the task first succeeds, the last commanded pose and gripper held,
     so that a policy sees what follows success (0: the demo ends at its first successful step)."""
@@ -133,7 +135,7 @@ class Attempter:
         # Generation records the simulator's state and never reads an observation or a reward, so
         # the env builds neither: that is a third of a button step. Neither mode touches the
         # physics, so the datasets still name the standard kwargs (obs_mode="state") for replay.
-        self.env = gym.make(spec.env_id, **lean_env_kwargs(options.randomize_dynamics))
+        self.env = gym.make(spec.env_id, **lean_env_kwargs(options.randomize_dynamics, options.layout))
         # Each reset rebuilds the scene, and ManiSkill's rebuild calls gc.collect, which walks every
         # object in the process: 0.25 s with torch and SAPIEN loaded, more than a short attempt's
         # physics. What exists now lives as long as this worker, so keep it out of that walk
@@ -272,9 +274,9 @@ class Attempter:
         return None
 
 
-def lean_env_kwargs(randomize_dynamics: bool) -> dict:
+def lean_env_kwargs(randomize_dynamics: bool, layout: str = "default") -> dict:
     """``demo_env_kwargs`` without observations or rewards: what attempts run in."""
-    return dict(demo_env_kwargs(randomize_dynamics), obs_mode="none", reward_mode="none")
+    return dict(demo_env_kwargs(randomize_dynamics, layout), obs_mode="none", reward_mode="none")
 
 
 def _velocity_changes(driver: Executor, env) -> np.ndarray:

@@ -84,6 +84,9 @@ class GenerateConfig:
     action_noise: float | None = None
     """Std of Gaussian noise on every segment step's command in MimicGen's normalized units (x 0.05 m,
     x 0.5 rad per axis), never in transitions (autotrialgen 0, mimicgen 0.05)."""
+    layout: Literal["default", "wide"] | None = None
+    """The objects' randomization ranges: default, or wide (each object's wide_xy_half_range, out
+    towards the workspace's edges, as the paper's 20-30 cm; issue 35)."""
     hold_after_success: int | None = None
     """Control steps recorded after the task first succeeds, the last pose held, so that a policy sees
     what follows success (default 0: a demo ends at its first successful step; the paper does not say)."""

@@ -44,6 +44,7 @@ def generation_options(cfg: GenerateConfig) -> AttemptOptions:
         checks=cfg.checks,
         speed_scale=cfg.speed_scale,
         randomize_dynamics=cfg.dynamics,
+        layout=cfg.layout,
         hold_after_success=cfg.hold_after_success,
         retreat_after_success_m=cfg.retreat_after_success_m,
     )
@@ -90,7 +91,7 @@ def generate(cfg: GenerateConfig) -> dict:
     store = RunStore(
         out, dict(task=cfg.task, env_id=spec.env_id, seed=cfg.seed, library=library.digest, **asdict(options))
     )
-    env_kwargs = demo_env_kwargs(cfg.dynamics)
+    env_kwargs = demo_env_kwargs(cfg.dynamics, options.layout)
     subtasks = [s.name for s in spec.subtasks]
     outcomes = store.done()
     if (

@@ -52,6 +52,7 @@ SETTINGS_ADDED_LATER = {
     ("fixed_steps",): 0,
     ("executor",): "ik",
     ("checks",): True,
+    ("layout",): "default",
     ("hold_after_success",): 0,
     ("retreat_after_success_m",): 0.0,
 }

@@ -46,9 +46,19 @@ PIPELINES = {"MimicGen's": "mimicgen", "ours": "autotrialgen"}
 """Pipeline -> the method whose other settings it is."""
 
 
-def ablation_job(task: str, selection: str, pipeline: str, num: int, max_attempts: int | None = None) -> Job:
+def ablation_job(
+    task: str,
+    selection: str,
+    pipeline: str,
+    num: int,
+    max_attempts: int | None = None,
+    demo_style: str = "scripted",
+    scene: dict | None = None,
+) -> Job:
     """The generation job of one cell: ``pipeline``'s method with ``selection``'s selection settings
-    (the two methods share their eq. 4 weights, so strategy and select_per_subtask are what differ)."""
+    (the two methods share their eq. 4 weights, so strategy and select_per_subtask are what differ),
+    from source demos in ``demo_style``, with the ``scene`` settings (e.g. the layout range) that
+    every cell shares."""
     base, cell = METHODS[PIPELINES[pipeline]], mixed(SELECTIONS[selection], PIPELINES[pipeline])
     settings = {
         f.name: getattr(cell, f.name)
@@ -58,7 +68,13 @@ def ablation_job(task: str, selection: str, pipeline: str, num: int, max_attempt
     if cell.weights != base.weights:
         raise ValueError("the methods' eq. 4 weights differ; generation_job would not carry them")
     return generation_job(
-        task, cell.strategy, num, max_attempts=max_attempts, method=PIPELINES[pipeline], settings=settings
+        task,
+        cell.strategy,
+        num,
+        max_attempts=max_attempts,
+        method=PIPELINES[pipeline],
+        settings={**settings, **(scene or {})},
+        demo_style=demo_style,
     )
 
 

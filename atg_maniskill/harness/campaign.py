@@ -59,6 +59,9 @@ measured against the current recipe on that task (issue 30's lever table)."""
 LEVER_SEEDS = [0]
 MIMICGEN_NOISE = {"action_noise": 0.05}
 """``autotrialgen`` with MimicGen's action noise: the data-trainability table's fifth source."""
+SELECTION_STUDY_TASKS = ["mouse_placement"]
+"""Issue 35's tasks with paper-style source demos and a wide layout range so far (mouse, cup and T0 asked)."""
+SELECTION_STUDY_SCENE = {"layout": "wide"}
 GENERATION_ATTEMPTS = 100
 """Attempts per cell of the generation-side ablation and Table III."""
 READINGS = ("normalized", "printed")
@@ -155,6 +158,29 @@ def lever_plan(levers: list[str] | None = None) -> dict[tuple[str, str], tuple[J
         gen = generation_job(task, "weighted", preset.demos, settings=data) if data else base
         plan[(task, name)] = (gen, policy_jobs(gen, preset, LEVER_SEEDS, episodes, recipe=policy))
     return plan
+
+
+def selection_study_plan(tasks: list[str] | None = None) -> dict[tuple[str, str, str], tuple[Job, list[Job]]]:
+    """When selection matters (issue 35): the 2 x 2 ablation's generation side at
+    ``GENERATION_ATTEMPTS`` attempts per cell, from paper-style source demos in the wide layout
+    range, keyed like ``ablation_jobs``' plan."""
+    return {
+        (task, selection, pipeline): (
+            ablation_job(
+                task,
+                selection,
+                pipeline,
+                GENERATION_ATTEMPTS,
+                GENERATION_ATTEMPTS,
+                demo_style="paper",
+                scene=SELECTION_STUDY_SCENE,
+            ),
+            [],
+        )
+        for task in tasks or SELECTION_STUDY_TASKS
+        for pipeline in PIPELINES
+        for selection in SELECTIONS
+    }
 
 
 def _evaluations(plan: dict) -> list[Job]:

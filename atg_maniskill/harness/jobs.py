@@ -103,7 +103,7 @@ def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
         from atg_maniskill.demos.collect import collect_source
         from atg_maniskill.envs.spec import load_spec
 
-        collect_source(p["task"], out / "source")
+        collect_source(p["task"], out / "source", style=p.get("style", "scripted"))
         result = {
             k: v
             for k, v in decompose(load_spec(p["task"]), out / "source", out / "skills").items()
@@ -208,7 +208,7 @@ def train_job(dataset: Job, preset: str, demos: int, seed: int, **changes: Any) 
     policy = recipe(preset, **changes)
     needs = (dataset,)
     if policy.phase_cue or policy.action_frame == "object":  # the phase comes from the task's discriminators
-        needs += (Job("skills", dict(task=dataset.params["task"])),)
+        needs += (dataset.needs[0] if dataset.kind == "generate" else skills_job(dataset.params["task"]),)
     named = {k: v for k, v in asdict(policy).items() if POLICY_SETTINGS_ADDED_LATER.get(k, ...) != v}
     return Job("train", dict(policy=named, demos=demos, seed=seed), needs)
 
@@ -224,11 +224,12 @@ def generation_job(
     method: str = "autotrialgen",
     settings: dict[str, Any] | None = None,
     seed: int = 0,
+    demo_style: str = "scripted",
 ) -> Job:
     """``num`` generated successes (attempt i at reset seed ``seed`` + i) from the task's source demos
-    and synth decomposition, in at most ``max_attempts`` attempts (default: generate's), with the ``method``'s settings
-    (``generate/methods.py``), ``strategy`` and any other ``settings`` (``GenerateConfig`` fields) in
-    their place.
+    (in ``demo_style``) and synth decomposition, in at most ``max_attempts`` attempts (default:
+    generate's), with the ``method``'s settings (``generate/methods.py``), ``strategy`` and any other
+    ``settings`` (``GenerateConfig`` fields) in their place.
 
     The params name the reading of eq. 1 only when it is not ``printed`` (the reading of every job
     cached before the setting existed), and the attempt cap, the method and other settings only when
@@ -242,7 +243,13 @@ def generation_job(
         params["method"] = method
     if settings:
         params["settings"] = dict(settings)
-    return Job("generate", params, (Job("skills", dict(task=task)),))
+    return Job("generate", params, (skills_job(task, demo_style),))
+
+
+def skills_job(task: str, demo_style: str = "scripted") -> Job:
+    """The task's source demos in ``demo_style`` (named in the params only when not the default
+    scripted one, so the jobs from before the styles keep their keys) and their decomposition."""
+    return Job("skills", dict(task=task) if demo_style == "scripted" else dict(task=task, style=demo_style))
 
 
 def policy_jobs(

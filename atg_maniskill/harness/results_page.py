@@ -118,11 +118,20 @@ def sections(ledger: Path, img: Path | None = None) -> list[Section]:
             f"Selection x pipeline, generation side ({campaign.GENERATION_ATTEMPTS} attempts per cell)",
             f"atg ablation --attempts {campaign.GENERATION_ATTEMPTS}",
         ),
+        (
+            "selection_study",
+            campaign.selection_study_plan(),
+            "When selection matters: selection x pipeline from paper-style source demos in the wide layout "
+            f"range ({campaign.GENERATION_ATTEMPTS} attempts per cell)",
+            "python scripts/campaign/generation_side.py --part selection",
+        ),
     ):
         frame, smooth = ablation_frame(plan, ledger)
         note = "Selection effect: weighted - random, same pipeline; pipeline effect: ours - MimicGen's, same selection."
         figures = _draw(img, f"{name}_smoothness.png", partial(plot_smoothness, smooth)) if len(frame) else []
-        tasks = campaign.policy_tasks("ablation") if name == "ablation" else task_names()
+        tasks = dict(ablation=campaign.policy_tasks("ablation"), selection_study=campaign.SELECTION_STUDY_TASKS).get(
+            name, task_names()
+        )
         out.append(Section(name, title, note, command, frame, tasks, figures=figures))
     note = (
         "Policy success pooled over seeds and episodes (Wilson 95 % interval); the difference from '{}' on "

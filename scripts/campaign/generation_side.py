@@ -1,12 +1,14 @@
 """The generation side of the results campaign (issue 31), job by job, short tasks first, each leaving
 its ledger record as soon as it is done (``git add results/ledger`` and commit as they land).
 
-``--part data``: the skills, generate and expert jobs that the campaign's policy tables read (Table I,
-the ablation's policy cells, Table III's policy ratios, Fig. 5, Table II); they do not depend on the
-policy recipe, so they can run before it is settled. ``--part tables``: the generation-side ablation
-and Table III (both readings) at 100 attempts per cell. The scope is ``atg_maniskill/harness/campaign.py``.
+``--part data``: the skills, generate and expert jobs that the campaign's policy tables read (Table
+I, the ablation's policy cells, Table III's policy ratios, Fig. 5, Table II); they do not depend on
+the policy recipe, so they can run before it is settled. ``--part tables``: the generation-side
+ablation and Table III (both readings) at 100 attempts per cell. ``--part selection``: issue 35's
+2 x 2 ablation from paper-style source demos in the wide layout range
+(``campaign.selection_study_plan``). The scope is ``atg_maniskill/harness/campaign.py``.
 
-    python scripts/campaign/generation_side.py [--part data|tables] [--tasks ...] [--dry-run]
+    python scripts/campaign/generation_side.py [--part data|tables|selection] [--tasks ...] [--dry-run]
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from atg_maniskill.harness.launch import plan, run_jobs
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--part", default="data", choices=["data", "tables"])
+    parser.add_argument("--part", default="data", choices=["data", "tables", "selection"])
     parser.add_argument("--tasks", nargs="+", default=task_names())
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--cache", type=Path, default=Path("results/cache"))
@@ -30,7 +32,11 @@ def main() -> None:
     args = parser.parse_args()
     short_first = sorted(args.tasks, key=lambda t: (load_spec(t).horizon != "short", t))
     cfg = campaign.harness_config(short_first, args.workers, args.cache, args.ledger)
-    jobs_of = campaign.data_jobs if args.part == "data" else campaign.generation_side_jobs
+    jobs_of = dict(
+        data=campaign.data_jobs,
+        tables=campaign.generation_side_jobs,
+        selection=lambda tasks: [gen for gen, _ in campaign.selection_study_plan(tasks).values()],
+    )[args.part]
     for task in short_first:
         jobs = jobs_of([task])
         print(f"{task}: {len(jobs)} jobs, {len(plan(jobs, args.cache, args.ledger).run)} to run")

@@ -271,3 +271,24 @@ def test_what_follows_success_is_recorded_when_asked(skills, generated, tmp_path
         assert set(b["gripper_cmd"][T:]) == {a["gripper_cmd"][-1]}
         np.testing.assert_allclose(b["tcp_cmd"][-1, 2] - a["tcp_cmd"][-1, 2], rise, atol=1e-4)
         np.testing.assert_allclose(b["tcp_cmd"][-1, :2], a["tcp_cmd"][-1, :2], atol=1e-6)
+
+
+def test_a_wide_layout_run_says_so_in_its_dataset(skills, generated, tmp_path):
+    """--layout wide reaches the attempts' env and is named in the dataset's env kwargs, so a reset with
+    an episode's reset kwargs rebuilds its layout; a default run's kwargs stay what they always were."""
+    import gymnasium as gym
+
+    task = "mouse_placement"
+    config = GenerateConfig(task, num=1, seed=0, skills=skills[task], out=tmp_path, layout="wide", progress=False)
+    assert generate(config)["options"]["layout"] == "wide"
+    info = json.loads((tmp_path / "trajectory.json").read_text())
+    assert info["env_info"]["env_kwargs"]["layout"] == "wide"
+    default = json.loads((generated[task] / "trajectory.json").read_text())["env_info"]["env_kwargs"]
+    assert "layout" not in default
+    episode = info["episodes"][0]
+    env = gym.make(info["env_info"]["env_id"], **dict(info["env_info"]["env_kwargs"], obs_mode="none"))
+    env.reset(**episode["reset_kwargs"])
+    with h5py.File(tmp_path / "trajectory.h5", "r") as f:
+        first = f[f"traj_{episode['episode_id']}"]["env_states"]["actors"]["mouse"][0, :3]
+    np.testing.assert_allclose(env.unwrapped.objects["mouse"].pose.raw_pose[0, :3].numpy(), first, atol=1e-5)
+    env.close()

@@ -70,3 +70,18 @@ def test_the_smoke_preset_trains_and_evaluates_every_cell(tmp_path):
     check_table(table, None)
     assert table.policy_success.between(0, 100).all() and (table.policy_episodes == 2).all()
     assert table[table.selection == "weighted"].p_selection_policy.between(0, 1).all()
+
+
+def test_the_selection_study_differs_from_the_ablation_only_in_its_demos_and_layouts():
+    from atg_maniskill.harness.campaign import SELECTION_STUDY_SCENE, selection_study_plan
+
+    study = selection_study_plan(["mouse_placement"])
+    default = ablation_jobs(AblationConfig(tasks=["mouse_placement"], attempts=100))
+    assert study.keys() == default.keys()
+    for key, (gen, evals) in study.items():
+        base = default[key][0]
+        assert evals == [] and gen.needs[0].params == dict(task="mouse_placement", style="paper")
+        assert gen.params["settings"] == {**base.params.get("settings", {}), **SELECTION_STUDY_SCENE}
+        assert {k: v for k, v in gen.params.items() if k != "settings"} == {
+            k: v for k, v in base.params.items() if k != "settings"
+        }
