@@ -6,11 +6,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from atg_maniskill.harness.ledger import read_record
 
 BENCH = Path(__file__).resolve().parents[2] / "bench" / "learning_bar.py"
 
 
+@pytest.mark.slow
 def test_the_bar_is_measured_at_the_seeds_it_reports(tmp_path):
     out = tmp_path / "bar.json"
     args = ["--task", "button_pressing", "--preset", "smoke", "--demos", "2", "--episodes", "2"]
