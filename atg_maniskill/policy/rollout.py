@@ -146,10 +146,10 @@ class Rollout:
             )
 
         def window() -> torch.Tensor:
-            steps_ = [
+            rows = [
                 np.r_[o, one_hot(p, len(self.spec.subtasks))] if pcfg.phase_cue else o for o, p in zip(history, phases)
             ]
-            return torch.as_tensor(np.stack(steps_), dtype=torch.float32)[None]  # (1, obs_horizon, obs_dim)
+            return torch.as_tensor(np.stack(rows), dtype=torch.float32)[None]  # (1, obs_horizon, obs_dim)
 
         # history and phases: one entry per observation (obs_horizon of them), the newest last
         history = deque([observe()] * pcfg.obs_horizon, maxlen=pcfg.obs_horizon)
