@@ -33,16 +33,17 @@ def _mean_demo_steps(gen, ledger: Path) -> float:
 
 def comparison_frame(plan, ledger: Path, baseline: str) -> pd.DataFrame:
     """Per task and variant (``plan``: (task, variant) -> (generation job, evaluation jobs)): policy
-    success pooled over seeds and episodes (Wilson 95 %) and ``success_at_end``; its difference from
-    the ``baseline`` variant's on the same task with a two-sided p (hierarchical bootstrap over seeds
-    and episodes); and the data's generation success, smoothness and mean demo length. From the
-    records there are."""
-    rows, outcomes = [], {}
+    success pooled over seeds and episodes (Wilson 95 %) and ``success_at_end``; the differences of
+    both from the ``baseline`` variant's on the same task with two-sided p-values (hierarchical
+    bootstrap over seeds and episodes, 10 000 resamples, so 0 means below 1e-4); and the data's
+    generation success, smoothness and mean demo length. From the records there are."""
+    rows, outcomes, at_end = [], {}, {}
     for (task, variant), (gen, evals) in plan.items():
         if not has_record(gen, ledger):
             continue
         evals = with_records(evals, ledger)
         episodes = outcomes[(task, variant)] = episode_outcomes(evals, ledger)
+        at_end[(task, variant)] = episode_outcomes(evals, ledger, "success_at_end")
         k, n = sum(map(sum, episodes)), sum(map(len, episodes))
         low, high = wilson_interval(k, n) if n else (np.nan, np.nan)
         s_mean, _, _ = mean_interval(episode_smoothness(gen, ledger))
@@ -56,9 +57,11 @@ def comparison_frame(plan, ledger: Path, baseline: str) -> pd.DataFrame:
                 policy_success=100 * k / n if n else np.nan,
                 policy_ci95_low=100 * low,
                 policy_ci95_high=100 * high,
-                policy_success_at_end=pooled_percent(episode_outcomes(evals, ledger, "success_at_end")),
+                policy_success_at_end=pooled_percent(at_end[(task, variant)]),
                 diff_vs_baseline_pts=np.nan,
                 p_vs_baseline=np.nan,
+                at_end_diff_vs_baseline_pts=np.nan,
+                p_at_end_vs_baseline=np.nan,
                 generation_success=100 * g["success_rate"],
                 smoothness_deg_s=s_mean,
                 mean_demo_steps=_mean_demo_steps(gen, ledger),
@@ -66,9 +69,11 @@ def comparison_frame(plan, ledger: Path, baseline: str) -> pd.DataFrame:
             )
         )
     for row in rows:
-        base = outcomes.get((row["task"], baseline))
-        mine = outcomes[(row["task"], row["variant"])]
-        if row["variant"] != baseline and base and mine:
-            diff, p = bootstrap_difference_p(base, mine)
-            row.update(diff_vs_baseline_pts=100 * diff, p_vs_baseline=p)
+        key, base_key = (row["task"], row["variant"]), (row["task"], baseline)
+        if row["variant"] == baseline or not outcomes.get(base_key) or not outcomes[key]:
+            continue
+        diff, p = bootstrap_difference_p(outcomes[base_key], outcomes[key])
+        row.update(diff_vs_baseline_pts=100 * diff, p_vs_baseline=p)
+        diff, p = bootstrap_difference_p(at_end[base_key], at_end[key])
+        row.update(at_end_diff_vs_baseline_pts=100 * diff, p_at_end_vs_baseline=p)
     return pd.DataFrame(rows)

@@ -134,9 +134,9 @@ def sections(ledger: Path, img: Path | None = None) -> list[Section]:
         )
         out.append(Section(name, title, note, command, frame, tasks, figures=figures))
     note = (
-        "Policy success pooled over seeds and episodes (Wilson 95 % interval); the difference from '{}' on "
-        "the same task with a two-sided p (hierarchical bootstrap); and the data's generation success, "
-        "smoothness and mean demo length."
+        "Policy success (success_once) pooled over seeds and episodes (Wilson 95 % interval) and success_at_end; "
+        "the differences of both from '{}' on the same task with two-sided p (hierarchical bootstrap, 10 000 "
+        "resamples: 0 means below 1e-4); and the data's generation success, smoothness and mean demo length."
     )
     for name, title, baseline, plan, tasks in (
         (

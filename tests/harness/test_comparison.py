@@ -46,6 +46,10 @@ def test_each_source_is_pooled_and_compared_with_autotrialgens_own_data(tmp_path
     diff, p = bootstrap_difference_p(wins[BASELINE], wins["random x MimicGen's"])
     assert mimic.diff_vs_baseline_pts == pytest.approx(100 * diff) == pytest.approx(23.0)
     assert mimic.p_vs_baseline == p < 0.05 and np.isnan(base.p_vs_baseline)
+    at_end = {v: [[w and i % 2 == 0 for i, w in enumerate(seed)] for seed in wins[v]] for v in wins}
+    diff, p = bootstrap_difference_p(at_end[BASELINE], at_end["random x MimicGen's"])
+    assert mimic.at_end_diff_vs_baseline_pts == pytest.approx(100 * diff) and mimic.p_at_end_vs_baseline == p
+    assert base.policy_success_at_end == pytest.approx(100 * sum(map(sum, at_end[BASELINE])) / 100)
     assert mimic.mean_demo_steps == 110.0 and mimic.smoothness_deg_s == 4.0
     assert "evaluate/" in mimic.records and "generate/" in mimic.records
 
