@@ -15,6 +15,8 @@ from atg_maniskill.harness import campaign
 
 POLICY_WORDS = ("policy", "seeds", "episodes", "crashed")
 """A column whose name has one of these comes from evaluation records; the others from generation's."""
+DATA_WORDS = ("generation", "smoothness", "demo_steps")
+"""In a policy table, the columns that describe the data: these come from generation records."""
 DISTINGUISHABLE = 0.05
 """A difference whose two-sided p is at or above this is marked not distinguishable."""
 
@@ -85,7 +87,10 @@ def table_html(section: Section, records_href: str) -> str:
         cells = []
         for c in columns:
             text = _cell(row[c], c)
-            kind = "evaluate" if section.policy_only or any(w in c for w in POLICY_WORDS) else "generate"
+            policy_column = (
+                any(w in c for w in POLICY_WORDS) or section.policy_only and not any(w in c for w in DATA_WORDS)
+            )
+            kind = "evaluate" if policy_column else "generate"
             target = _row_records(records, kind)
             numeric = isinstance(row[c], (int, float, np.integer, np.floating)) and not _is_paper(c)
             if text and numeric and target:
