@@ -81,7 +81,11 @@ def features_to_matrix(f: np.ndarray) -> np.ndarray:
     return T
 
 
+def matrix_features(T: np.ndarray) -> np.ndarray:
+    """(..., 4, 4) -> (..., 9) position + 6-D rotation: the inverse of ``features_to_matrix``."""
+    return np.concatenate([T[..., :3, 3], T[..., :3, 0], T[..., :3, 1]], axis=-1)
+
+
 def relative_features(pose: np.ndarray, frame: np.ndarray) -> np.ndarray:
     """(9,) features of ``pose`` expressed in the frame of the pose ``frame`` (both (7,))."""
-    T = np.linalg.inv(pose_to_matrix(frame)) @ pose_to_matrix(pose)
-    return np.concatenate([T[:3, 3], T[:3, 0], T[:3, 1]])
+    return matrix_features(np.linalg.inv(pose_to_matrix(frame)) @ pose_to_matrix(pose))

@@ -93,6 +93,10 @@ class AttemptOptions:
     retreat_after_success_m: float = 0.0
     """Then the tcp rises this far (m) at ``RETREAT_SPEED``, recorded too."""
 
+    @property
+    def records_after_success(self) -> bool:
+        return bool(self.hold_after_success or self.retreat_after_success_m)
+
 
 @dataclass
 class Outcome:
@@ -239,15 +243,14 @@ class Attempter:
         """The task has succeeded: record what the options say follows (a hold, a rise), then stop."""
         outcome.success = True
         opts, gripper = self.options, driver.rec.gripper_cmd[-1]
-        if not opts.hold_after_success and not opts.retreat_after_success_m:
-            return
         if opts.hold_after_success:
             driver.follow_on(np.repeat(driver.T_cmd[None], opts.hold_after_success, axis=0), gripper)
         if opts.retreat_after_success_m:
             goal = driver.T_cmd.copy()
             goal[2, 3] += opts.retreat_after_success_m
             driver.follow_on(driver.line(goal, RETREAT_SPEED, RETREAT_SPEED), gripper)
-        outcome.held = bool(driver.rec.success[-1])
+        if opts.records_after_success:
+            outcome.held = bool(driver.rec.success[-1])
 
     def _fired(self, driver: Executor, k: int, start: int, T_hold: np.ndarray, gripper: float) -> bool:
         """Subtask ``k``'s discriminator fires on a state of its segment, or while holding the last pose."""

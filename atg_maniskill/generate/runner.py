@@ -133,7 +133,7 @@ def generate(cfg: GenerateConfig) -> dict:
         skills_used=dict(sorted(used.items())),
         options=json.loads(json.dumps(asdict(options))),
     )  # as stats.json holds them (tuples as lists)
-    if options.hold_after_success or options.retreat_after_success_m:
+    if options.records_after_success:
         # of the kept demos, those whose task still held at their last step
         stats["held_after_success"] = sum(bool(outcomes[i].get("held")) for i in chosen)
     store.write_stats(stats)

@@ -207,7 +207,7 @@ def train_job(dataset: Job, preset: str, demos: int, seed: int, **changes: Any) 
     job, whose discriminators give it."""
     policy = recipe(preset, **changes)
     needs = (dataset,)
-    if policy.phase_cue or policy.action_frame == "object":  # the phase comes from the task's discriminators
+    if policy.uses_phase:  # the phase comes from the task's discriminators
         needs += (dataset.needs[0] if dataset.kind == "generate" else skills_job(dataset.params["task"]),)
     named = {k: v for k, v in asdict(policy).items() if POLICY_SETTINGS_ADDED_LATER.get(k, ...) != v}
     return Job("train", dict(policy=named, demos=demos, seed=seed), needs)

@@ -102,7 +102,7 @@ def check_policy_config(summary: dict, where: Path) -> PolicyConfig:
 def _phase_source(summary: dict, cfg: PolicyConfig, where: Path) -> PhaseSource | None:
     """The discriminators a policy with the phase cue or object-frame actions computes its phase with,
     once the sandbox's allow-list has passed them: the code only ever runs in the sandbox."""
-    if not cfg.phase_cue and cfg.action_frame == "world":
+    if not cfg.uses_phase:
         return None
     given = summary.get("phase_source")
     if not isinstance(given, dict) or not all(isinstance(given.get(k), str) for k in ("code", "library")):

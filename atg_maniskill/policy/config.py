@@ -41,6 +41,11 @@ class PolicyConfig:
     """world: absolute tcp poses; object: tcp poses in the frame of the reference object of the
     subtask in progress (policy/phase.py), as observed when the chunk is planned."""
 
+    @property
+    def uses_phase(self) -> bool:
+        """Whether the policy needs the subtask in progress (the phase cue or object-frame actions)."""
+        return self.phase_cue or self.action_frame == "object"
+
 
 PRESETS: dict[PolicyPreset, PolicyConfig] = {
     "smoke": PolicyConfig(network="smoke", iters=300, batch_size=64, lr=1e-3, warmup_steps=20),

@@ -104,7 +104,7 @@ def load_demos(
                 raise PolicyDataError(f"{folder}: episodes lack the poses of {', '.join(missing)}")
             T = len(ep["tcp_cmd"])
             phases = episode_phases(sandbox, ep) if sandbox else None
-            cues = [one_hot(p, len(phase.spec.subtasks)) if phase.cue else None for p in phases] if phase else None
+            cues = [one_hot(p, len(phase.spec.subtasks)) for p in phases] if phase and phase.cue else None
             obs.append(
                 np.stack(
                     [

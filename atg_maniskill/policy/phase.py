@@ -24,7 +24,7 @@ from atg_maniskill.decompose.pipeline import discriminator_names
 from atg_maniskill.decompose.sandbox import Sandbox
 from atg_maniskill.decompose.state import demo_states, step_state
 from atg_maniskill.envs.spec import TaskSpec
-from atg_maniskill.geometry import features_to_matrix, pose_to_matrix
+from atg_maniskill.geometry import features_to_matrix, matrix_features, pose_to_matrix
 
 
 @dataclass(frozen=True)
@@ -92,9 +92,8 @@ def to_world_frame(actions: np.ndarray, T_W_O: np.ndarray) -> np.ndarray:
 
 
 def _moved(actions: np.ndarray, T: np.ndarray) -> np.ndarray:
-    M = T @ features_to_matrix(actions[..., :9])
     out = np.array(actions, dtype=np.float64)
-    out[..., :3], out[..., 3:6], out[..., 6:9] = M[..., :3, 3], M[..., :3, 0], M[..., :3, 1]
+    out[..., :9] = matrix_features(T @ features_to_matrix(actions[..., :9]))
     return out
 
 

@@ -47,7 +47,7 @@ def train(cfg: TrainConfig, policy: PolicyConfig | None = None) -> dict:
         action_frame=cfg.action_frame,
     )
     phase = None
-    if pcfg.phase_cue or pcfg.action_frame == "object":
+    if pcfg.uses_phase:
         if cfg.skills is None:
             raise UsageError(
                 "--phase-cue and --action-frame object take the subtask in progress from the task's "
