@@ -4,7 +4,8 @@ mouse placement and cup hanging (``campaign.trainability_plan``); ``levers``, ea
 policy recipe against the current recipe on its task (``campaign.lever_plan``). Seed 0 of every
 variant runs before seed 1.
 
-    python scripts/campaign/policy_comparisons.py trainability|levers [--tasks ...] [--variants NAME ...] [--dry-run]
+    python scripts/campaign/policy_comparisons.py trainability|levers [--tasks ...] [--variants NAME ...] [--seeds N ...]
+        [--dry-run]
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ def main() -> None:
     parser.add_argument("table", choices=sorted(PLANS))
     parser.add_argument("--tasks", nargs="+", help="only these tasks")
     parser.add_argument("--variants", nargs="+", help="only these data sources or levers, in this order")
+    parser.add_argument("--seeds", nargs="+", type=int, help="only these policy seeds")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--cache", type=Path, default=Path("results/cache"))
     parser.add_argument("--ledger", type=Path, default=Path("results/ledger"))
@@ -37,6 +39,8 @@ def main() -> None:
             if i >= len(evals):
                 continue
             job = evals[i]
+            if args.seeds is not None and job.params["seed"] not in args.seeds:
+                continue
             left = len(plan([job], args.cache, args.ledger).run)
             print(f"{task} / {variant} / policy seed {job.params['seed']}: {left} jobs to run")
             if left and not args.dry_run:
