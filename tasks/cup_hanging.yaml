@@ -16,6 +16,7 @@ objects:
     description: cream mug, 7 cm diameter, 9 cm tall, 200 g, handle on its +x side with a 22 x 42 mm hole
     xy: [-0.2, -0.2]
     xy_half_range: [0.08, 0.08]
+    wide_xy_half_range: [0.16, 0.14]
     yaw_range: [-60, 60]
     footprint: 0.07
     friction: [0.5, 1.0]
@@ -24,6 +25,7 @@ objects:
     description: wooden mug holder, 14 cm base, 32 cm post, three steel hooks at 16, 21 and 26 cm
     xy: [0.0, 0.12]
     xy_half_range: [0.04, 0.04]
+    wide_xy_half_range: [0.12, 0.1]
     yaw_range: [-15, 15]
     footprint: 0.12
 subtasks:
@@ -82,7 +84,10 @@ expert:
         - {xyz: [-0.0065, -0.0794, 0.2000], rpy: [0, 0, 140], gripper: -1, speed: 0.03}
         - {xyz: [-0.0065, -0.0794, 0.2000], rpy: [0, 0, 140], gripper: -0.15, hold: 6}
         - {xyz: [0, 0, 0.08], rpy: [0, 0, 0], gripper: -0.15, relative: true, speed: 0.08, hold: 60}
-source_demos:
+# The paper's cup demos are "one for each of the three available hooks" (V-A), as the default ones
+# are: the paper style (`atg demos --style paper`) is the same three demos.
+source_demos: &one_per_hook
   - {variant: hook_low, object_poses: {cup: [-0.22, -0.2, 30], holder: [0.0, 0.12, 0]}}
   - {variant: hook_mid, object_poses: {cup: [-0.18, -0.22, 0], holder: [0.02, 0.12, 5]}}
   - {variant: hook_high, object_poses: {cup: [-0.2, -0.16, -20], holder: [-0.01, 0.14, -5]}}
+paper_source_demos: *one_per_hook

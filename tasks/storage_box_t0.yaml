@@ -61,18 +61,18 @@ expert:
   - subtask: grasp_soap
     waypoints:
     - xyz: [0, 0, 0.13]
-      rpy: &id001 [180, 0, 0]
+      rpy: [180, 0, 0]
       gripper: 1.0
     - xyz: [0, 0, 0.024]
-      rpy: *id001
+      rpy: [180, 0, 0]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.024]
-      rpy: *id001
+      rpy: [180, 0, 0]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.174]
-      rpy: *id001
+      rpy: [180, 0, 0]
       gripper: -1
       speed: 0.15
   - subtask: place_soap
@@ -97,18 +97,18 @@ expert:
   - subtask: grasp_tea_box
     waypoints:
     - xyz: [0, 0, 0.15]
-      rpy: &id002 [180, 0, 0]
+      rpy: [180, 0, 0]
       gripper: 1.0
     - xyz: [0, 0, 0.024]
-      rpy: *id002
+      rpy: [180, 0, 0]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.024]
-      rpy: *id002
+      rpy: [180, 0, 0]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.174]
-      rpy: *id002
+      rpy: [180, 0, 0]
       gripper: -1
       speed: 0.15
   - subtask: place_tea_box
@@ -133,18 +133,18 @@ expert:
   - subtask: grasp_jar
     waypoints:
     - xyz: [0, 0, 0.18]
-      rpy: &id003 [180, 0, 0]
+      rpy: [180, 0, 0]
       gripper: 1.0
     - xyz: [0, 0, 0.035]
-      rpy: *id003
+      rpy: [180, 0, 0]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.035]
-      rpy: *id003
+      rpy: [180, 0, 0]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.185]
-      rpy: *id003
+      rpy: [180, 0, 0]
       gripper: -1
       speed: 0.15
   - subtask: place_jar
@@ -169,18 +169,18 @@ expert:
   - subtask: grasp_spice
     waypoints:
     - xyz: [0, 0, 0.2]
-      rpy: &id004 [180, 0, 0]
+      rpy: [180, 0, 0]
       gripper: 0.768
     - xyz: [0, 0, 0.055]
-      rpy: *id004
+      rpy: [180, 0, 0]
       gripper: 0.768
       speed: 0.12
     - xyz: [0, 0, 0.055]
-      rpy: *id004
+      rpy: [180, 0, 0]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.205]
-      rpy: *id004
+      rpy: [180, 0, 0]
       gripper: -1
       speed: 0.15
   - subtask: place_spice
@@ -206,18 +206,18 @@ expert:
   - subtask: grasp_soap
     waypoints:
     - xyz: [0, 0, 0.13]
-      rpy: &id005 [180, 0, 180]
+      rpy: [180, 0, 180]
       gripper: 1.0
     - xyz: [0, 0, 0.024]
-      rpy: *id005
+      rpy: [180, 0, 180]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.024]
-      rpy: *id005
+      rpy: [180, 0, 180]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.174]
-      rpy: *id005
+      rpy: [180, 0, 180]
       gripper: -1
       speed: 0.15
   - subtask: place_soap
@@ -242,18 +242,18 @@ expert:
   - subtask: grasp_tea_box
     waypoints:
     - xyz: [0, 0, 0.15]
-      rpy: &id006 [180, 0, 180]
+      rpy: [180, 0, 180]
       gripper: 1.0
     - xyz: [0, 0, 0.024]
-      rpy: *id006
+      rpy: [180, 0, 180]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.024]
-      rpy: *id006
+      rpy: [180, 0, 180]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.174]
-      rpy: *id006
+      rpy: [180, 0, 180]
       gripper: -1
       speed: 0.15
   - subtask: place_tea_box
@@ -278,18 +278,18 @@ expert:
   - subtask: grasp_jar
     waypoints:
     - xyz: [0, 0, 0.18]
-      rpy: &id007 [180, 0, 180]
+      rpy: [180, 0, 180]
       gripper: 1.0
     - xyz: [0, 0, 0.035]
-      rpy: *id007
+      rpy: [180, 0, 180]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.035]
-      rpy: *id007
+      rpy: [180, 0, 180]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.185]
-      rpy: *id007
+      rpy: [180, 0, 180]
       gripper: -1
       speed: 0.15
   - subtask: place_jar
@@ -314,18 +314,340 @@ expert:
   - subtask: grasp_spice
     waypoints:
     - xyz: [0, 0, 0.2]
-      rpy: &id008 [180, 0, 180]
+      rpy: [180, 0, 180]
       gripper: 0.768
     - xyz: [0, 0, 0.055]
-      rpy: *id008
+      rpy: [180, 0, 180]
       gripper: 0.768
       speed: 0.12
     - xyz: [0, 0, 0.055]
-      rpy: *id008
+      rpy: [180, 0, 180]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.205]
-      rpy: *id008
+      rpy: [180, 0, 180]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_spice
+    carry: spice
+    waypoints:
+    - xyz: [0.1, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 0.768
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 0.768
+      relative: true
+      speed: 0.2
+  tilted_0:
+  - subtask: grasp_soap
+    waypoints:
+    - xyz: [0.0574, 0, 0.1359]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+    - xyz: [0.0574, 0, 0.1059]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 0]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.174]
+      rpy: [180, 35, 0]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_soap
+    carry: soap
+    waypoints:
+    - xyz: [-0.2, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [-0.2, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [-0.2, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  - subtask: grasp_tea_box
+    waypoints:
+    - xyz: [0.0574, 0, 0.1359]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+    - xyz: [0.0574, 0, 0.1059]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 0]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.174]
+      rpy: [180, 35, 0]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_tea_box
+    carry: tea_box
+    waypoints:
+    - xyz: [-0.1, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [-0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [-0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  - subtask: grasp_jar
+    waypoints:
+    - xyz: [0.0574, 0, 0.1469]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+    - xyz: [0.0574, 0, 0.1169]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.035]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.035]
+      rpy: [180, 35, 0]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.185]
+      rpy: [180, 35, 0]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_jar
+    carry: jar
+    waypoints:
+    - xyz: [0.0, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [0.0, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [0.0, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  - subtask: grasp_spice
+    waypoints:
+    - xyz: [0.0574, 0, 0.1669]
+      rpy: [180, 35, 0]
+      gripper: 0.768
+    - xyz: [0.0574, 0, 0.1369]
+      rpy: [180, 35, 0]
+      gripper: 0.768
+      speed: 0.12
+    - xyz: [0, 0, 0.055]
+      rpy: [180, 35, 0]
+      gripper: 0.768
+      speed: 0.08
+    - xyz: [0, 0, 0.055]
+      rpy: [180, 35, 0]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.205]
+      rpy: [180, 35, 0]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_spice
+    carry: spice
+    waypoints:
+    - xyz: [0.1, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 0.768
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 0.768
+      relative: true
+      speed: 0.2
+  tilted_180:
+  - subtask: grasp_soap
+    waypoints:
+    - xyz: [-0.0574, 0, 0.1359]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+    - xyz: [-0.0574, 0, 0.1059]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 180]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.174]
+      rpy: [180, 35, 180]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_soap
+    carry: soap
+    waypoints:
+    - xyz: [-0.2, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [-0.2, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [-0.2, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  - subtask: grasp_tea_box
+    waypoints:
+    - xyz: [-0.0574, 0, 0.1359]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+    - xyz: [-0.0574, 0, 0.1059]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 180]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.174]
+      rpy: [180, 35, 180]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_tea_box
+    carry: tea_box
+    waypoints:
+    - xyz: [-0.1, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [-0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [-0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  - subtask: grasp_jar
+    waypoints:
+    - xyz: [-0.0574, 0, 0.1469]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+    - xyz: [-0.0574, 0, 0.1169]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.035]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.035]
+      rpy: [180, 35, 180]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.185]
+      rpy: [180, 35, 180]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_jar
+    carry: jar
+    waypoints:
+    - xyz: [0.0, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [0.0, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [0.0, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  - subtask: grasp_spice
+    waypoints:
+    - xyz: [-0.0574, 0, 0.1669]
+      rpy: [180, 35, 180]
+      gripper: 0.768
+    - xyz: [-0.0574, 0, 0.1369]
+      rpy: [180, 35, 180]
+      gripper: 0.768
+      speed: 0.12
+    - xyz: [0, 0, 0.055]
+      rpy: [180, 35, 180]
+      gripper: 0.768
+      speed: 0.08
+    - xyz: [0, 0, 0.055]
+      rpy: [180, 35, 180]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.205]
+      rpy: [180, 35, 180]
       gripper: -1
       speed: 0.15
   - subtask: place_spice
@@ -350,3 +672,6 @@ expert:
 source_demos:
 - {variant: wrist_0}
 - {variant: wrist_180}
+paper_source_demos:
+- {variant: tilted_0}
+- {variant: tilted_180}

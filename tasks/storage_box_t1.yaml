@@ -91,18 +91,18 @@ expert:
   - subtask: grasp_soap
     waypoints:
     - xyz: [0, 0, 0.13]
-      rpy: &id001 [180, 0, 0]
+      rpy: [180, 0, 0]
       gripper: 1.0
     - xyz: [0, 0, 0.024]
-      rpy: *id001
+      rpy: [180, 0, 0]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.024]
-      rpy: *id001
+      rpy: [180, 0, 0]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.174]
-      rpy: *id001
+      rpy: [180, 0, 0]
       gripper: -1
       speed: 0.15
   - subtask: place_soap
@@ -127,18 +127,18 @@ expert:
   - subtask: grasp_tea_box
     waypoints:
     - xyz: [0, 0, 0.15]
-      rpy: &id002 [180, 0, 0]
+      rpy: [180, 0, 0]
       gripper: 1.0
     - xyz: [0, 0, 0.024]
-      rpy: *id002
+      rpy: [180, 0, 0]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.024]
-      rpy: *id002
+      rpy: [180, 0, 0]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.174]
-      rpy: *id002
+      rpy: [180, 0, 0]
       gripper: -1
       speed: 0.15
   - subtask: place_tea_box
@@ -163,18 +163,18 @@ expert:
   - subtask: grasp_jar
     waypoints:
     - xyz: [0, 0, 0.18]
-      rpy: &id003 [180, 0, 0]
+      rpy: [180, 0, 0]
       gripper: 1.0
     - xyz: [0, 0, 0.035]
-      rpy: *id003
+      rpy: [180, 0, 0]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.035]
-      rpy: *id003
+      rpy: [180, 0, 0]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.185]
-      rpy: *id003
+      rpy: [180, 0, 0]
       gripper: -1
       speed: 0.15
   - subtask: place_jar
@@ -199,18 +199,18 @@ expert:
   - subtask: grasp_spice
     waypoints:
     - xyz: [0, 0, 0.2]
-      rpy: &id004 [180, 0, 0]
+      rpy: [180, 0, 0]
       gripper: 0.768
     - xyz: [0, 0, 0.055]
-      rpy: *id004
+      rpy: [180, 0, 0]
       gripper: 0.768
       speed: 0.12
     - xyz: [0, 0, 0.055]
-      rpy: *id004
+      rpy: [180, 0, 0]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.205]
-      rpy: *id004
+      rpy: [180, 0, 0]
       gripper: -1
       speed: 0.15
   - subtask: place_spice
@@ -235,18 +235,18 @@ expert:
   - subtask: grasp_sponge
     waypoints:
     - xyz: [0, 0, 0.14]
-      rpy: &id005 [180, 0, 0]
+      rpy: [180, 0, 0]
       gripper: 1.0
     - xyz: [0, 0, 0.024]
-      rpy: *id005
+      rpy: [180, 0, 0]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.024]
-      rpy: *id005
+      rpy: [180, 0, 0]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.174]
-      rpy: *id005
+      rpy: [180, 0, 0]
       gripper: -1
       speed: 0.15
   - subtask: place_sponge
@@ -271,18 +271,18 @@ expert:
   - subtask: grasp_toothpaste
     waypoints:
     - xyz: [0, 0, 0.14]
-      rpy: &id006 [180, 0, 0]
+      rpy: [180, 0, 0]
       gripper: 0.684
     - xyz: [0, 0, 0.024]
-      rpy: *id006
+      rpy: [180, 0, 0]
       gripper: 0.684
       speed: 0.12
     - xyz: [0, 0, 0.024]
-      rpy: *id006
+      rpy: [180, 0, 0]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.174]
-      rpy: *id006
+      rpy: [180, 0, 0]
       gripper: -1
       speed: 0.15
   - subtask: place_toothpaste
@@ -307,18 +307,18 @@ expert:
   - subtask: grasp_tin
     waypoints:
     - xyz: [0, 0, 0.17]
-      rpy: &id007 [180, 0, 0]
+      rpy: [180, 0, 0]
       gripper: 1.0
     - xyz: [0, 0, 0.025]
-      rpy: *id007
+      rpy: [180, 0, 0]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.025]
-      rpy: *id007
+      rpy: [180, 0, 0]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.175]
-      rpy: *id007
+      rpy: [180, 0, 0]
       gripper: -1
       speed: 0.15
   - subtask: place_tin
@@ -344,18 +344,18 @@ expert:
   - subtask: grasp_soap
     waypoints:
     - xyz: [0, 0, 0.13]
-      rpy: &id008 [180, 0, 180]
+      rpy: [180, 0, 180]
       gripper: 1.0
     - xyz: [0, 0, 0.024]
-      rpy: *id008
+      rpy: [180, 0, 180]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.024]
-      rpy: *id008
+      rpy: [180, 0, 180]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.174]
-      rpy: *id008
+      rpy: [180, 0, 180]
       gripper: -1
       speed: 0.15
   - subtask: place_soap
@@ -380,18 +380,18 @@ expert:
   - subtask: grasp_tea_box
     waypoints:
     - xyz: [0, 0, 0.15]
-      rpy: &id009 [180, 0, 180]
+      rpy: [180, 0, 180]
       gripper: 1.0
     - xyz: [0, 0, 0.024]
-      rpy: *id009
+      rpy: [180, 0, 180]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.024]
-      rpy: *id009
+      rpy: [180, 0, 180]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.174]
-      rpy: *id009
+      rpy: [180, 0, 180]
       gripper: -1
       speed: 0.15
   - subtask: place_tea_box
@@ -416,18 +416,18 @@ expert:
   - subtask: grasp_jar
     waypoints:
     - xyz: [0, 0, 0.18]
-      rpy: &id010 [180, 0, 180]
+      rpy: [180, 0, 180]
       gripper: 1.0
     - xyz: [0, 0, 0.035]
-      rpy: *id010
+      rpy: [180, 0, 180]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.035]
-      rpy: *id010
+      rpy: [180, 0, 180]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.185]
-      rpy: *id010
+      rpy: [180, 0, 180]
       gripper: -1
       speed: 0.15
   - subtask: place_jar
@@ -452,18 +452,18 @@ expert:
   - subtask: grasp_spice
     waypoints:
     - xyz: [0, 0, 0.2]
-      rpy: &id011 [180, 0, 180]
+      rpy: [180, 0, 180]
       gripper: 0.768
     - xyz: [0, 0, 0.055]
-      rpy: *id011
+      rpy: [180, 0, 180]
       gripper: 0.768
       speed: 0.12
     - xyz: [0, 0, 0.055]
-      rpy: *id011
+      rpy: [180, 0, 180]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.205]
-      rpy: *id011
+      rpy: [180, 0, 180]
       gripper: -1
       speed: 0.15
   - subtask: place_spice
@@ -488,18 +488,18 @@ expert:
   - subtask: grasp_sponge
     waypoints:
     - xyz: [0, 0, 0.14]
-      rpy: &id012 [180, 0, 180]
+      rpy: [180, 0, 180]
       gripper: 1.0
     - xyz: [0, 0, 0.024]
-      rpy: *id012
+      rpy: [180, 0, 180]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.024]
-      rpy: *id012
+      rpy: [180, 0, 180]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.174]
-      rpy: *id012
+      rpy: [180, 0, 180]
       gripper: -1
       speed: 0.15
   - subtask: place_sponge
@@ -524,18 +524,18 @@ expert:
   - subtask: grasp_toothpaste
     waypoints:
     - xyz: [0, 0, 0.14]
-      rpy: &id013 [180, 0, 180]
+      rpy: [180, 0, 180]
       gripper: 0.684
     - xyz: [0, 0, 0.024]
-      rpy: *id013
+      rpy: [180, 0, 180]
       gripper: 0.684
       speed: 0.12
     - xyz: [0, 0, 0.024]
-      rpy: *id013
+      rpy: [180, 0, 180]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.174]
-      rpy: *id013
+      rpy: [180, 0, 180]
       gripper: -1
       speed: 0.15
   - subtask: place_toothpaste
@@ -560,18 +560,580 @@ expert:
   - subtask: grasp_tin
     waypoints:
     - xyz: [0, 0, 0.17]
-      rpy: &id014 [180, 0, 180]
+      rpy: [180, 0, 180]
       gripper: 1.0
     - xyz: [0, 0, 0.025]
-      rpy: *id014
+      rpy: [180, 0, 180]
       gripper: 1.0
       speed: 0.12
     - xyz: [0, 0, 0.025]
-      rpy: *id014
+      rpy: [180, 0, 180]
       gripper: -1
       hold: 8
     - xyz: [0, 0, 0.175]
-      rpy: *id014
+      rpy: [180, 0, 180]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_tin
+    carry: tin
+    waypoints:
+    - xyz: [-0.1, 0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [-0.1, 0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [-0.1, 0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  tilted_0:
+  - subtask: grasp_soap
+    waypoints:
+    - xyz: [0.0574, 0, 0.1359]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+    - xyz: [0.0574, 0, 0.1059]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 0]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.174]
+      rpy: [180, 35, 0]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_soap
+    carry: soap
+    waypoints:
+    - xyz: [-0.2, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [-0.2, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [-0.2, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  - subtask: grasp_tea_box
+    waypoints:
+    - xyz: [0.0574, 0, 0.1359]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+    - xyz: [0.0574, 0, 0.1059]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 0]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.174]
+      rpy: [180, 35, 0]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_tea_box
+    carry: tea_box
+    waypoints:
+    - xyz: [-0.1, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [-0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [-0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  - subtask: grasp_jar
+    waypoints:
+    - xyz: [0.0574, 0, 0.1469]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+    - xyz: [0.0574, 0, 0.1169]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.035]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.035]
+      rpy: [180, 35, 0]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.185]
+      rpy: [180, 35, 0]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_jar
+    carry: jar
+    waypoints:
+    - xyz: [0.0, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [0.0, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [0.0, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  - subtask: grasp_spice
+    waypoints:
+    - xyz: [0.0574, 0, 0.1669]
+      rpy: [180, 35, 0]
+      gripper: 0.768
+    - xyz: [0.0574, 0, 0.1369]
+      rpy: [180, 35, 0]
+      gripper: 0.768
+      speed: 0.12
+    - xyz: [0, 0, 0.055]
+      rpy: [180, 35, 0]
+      gripper: 0.768
+      speed: 0.08
+    - xyz: [0, 0, 0.055]
+      rpy: [180, 35, 0]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.205]
+      rpy: [180, 35, 0]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_spice
+    carry: spice
+    waypoints:
+    - xyz: [0.1, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 0.768
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 0.768
+      relative: true
+      speed: 0.2
+  - subtask: grasp_sponge
+    waypoints:
+    - xyz: [0.0574, 0, 0.1359]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+    - xyz: [0.0574, 0, 0.1059]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 0]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.174]
+      rpy: [180, 35, 0]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_sponge
+    carry: sponge
+    waypoints:
+    - xyz: [0.2, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [0.2, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [0.2, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  - subtask: grasp_toothpaste
+    waypoints:
+    - xyz: [0.0574, 0, 0.1359]
+      rpy: [180, 35, 0]
+      gripper: 0.684
+    - xyz: [0.0574, 0, 0.1059]
+      rpy: [180, 35, 0]
+      gripper: 0.684
+      speed: 0.12
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 0]
+      gripper: 0.684
+      speed: 0.08
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 0]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.174]
+      rpy: [180, 35, 0]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_toothpaste
+    carry: toothpaste
+    waypoints:
+    - xyz: [-0.2, 0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [-0.2, 0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [-0.2, 0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 0.684
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 0.684
+      relative: true
+      speed: 0.2
+  - subtask: grasp_tin
+    waypoints:
+    - xyz: [0.0574, 0, 0.1369]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+    - xyz: [0.0574, 0, 0.1069]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.025]
+      rpy: [180, 35, 0]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.025]
+      rpy: [180, 35, 0]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.175]
+      rpy: [180, 35, 0]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_tin
+    carry: tin
+    waypoints:
+    - xyz: [-0.1, 0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [-0.1, 0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [-0.1, 0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  tilted_180:
+  - subtask: grasp_soap
+    waypoints:
+    - xyz: [-0.0574, 0, 0.1359]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+    - xyz: [-0.0574, 0, 0.1059]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 180]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.174]
+      rpy: [180, 35, 180]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_soap
+    carry: soap
+    waypoints:
+    - xyz: [-0.2, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [-0.2, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [-0.2, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  - subtask: grasp_tea_box
+    waypoints:
+    - xyz: [-0.0574, 0, 0.1359]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+    - xyz: [-0.0574, 0, 0.1059]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 180]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.174]
+      rpy: [180, 35, 180]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_tea_box
+    carry: tea_box
+    waypoints:
+    - xyz: [-0.1, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [-0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [-0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  - subtask: grasp_jar
+    waypoints:
+    - xyz: [-0.0574, 0, 0.1469]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+    - xyz: [-0.0574, 0, 0.1169]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.035]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.035]
+      rpy: [180, 35, 180]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.185]
+      rpy: [180, 35, 180]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_jar
+    carry: jar
+    waypoints:
+    - xyz: [0.0, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [0.0, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [0.0, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  - subtask: grasp_spice
+    waypoints:
+    - xyz: [-0.0574, 0, 0.1669]
+      rpy: [180, 35, 180]
+      gripper: 0.768
+    - xyz: [-0.0574, 0, 0.1369]
+      rpy: [180, 35, 180]
+      gripper: 0.768
+      speed: 0.12
+    - xyz: [0, 0, 0.055]
+      rpy: [180, 35, 180]
+      gripper: 0.768
+      speed: 0.08
+    - xyz: [0, 0, 0.055]
+      rpy: [180, 35, 180]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.205]
+      rpy: [180, 35, 180]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_spice
+    carry: spice
+    waypoints:
+    - xyz: [0.1, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [0.1, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 0.768
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 0.768
+      relative: true
+      speed: 0.2
+  - subtask: grasp_sponge
+    waypoints:
+    - xyz: [-0.0574, 0, 0.1359]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+    - xyz: [-0.0574, 0, 0.1059]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 180]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.174]
+      rpy: [180, 35, 180]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_sponge
+    carry: sponge
+    waypoints:
+    - xyz: [0.2, -0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [0.2, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [0.2, -0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 1.0
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 1.0
+      relative: true
+      speed: 0.2
+  - subtask: grasp_toothpaste
+    waypoints:
+    - xyz: [-0.0574, 0, 0.1359]
+      rpy: [180, 35, 180]
+      gripper: 0.684
+    - xyz: [-0.0574, 0, 0.1059]
+      rpy: [180, 35, 180]
+      gripper: 0.684
+      speed: 0.12
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 180]
+      gripper: 0.684
+      speed: 0.08
+    - xyz: [0, 0, 0.024]
+      rpy: [180, 35, 180]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.174]
+      rpy: [180, 35, 180]
+      gripper: -1
+      speed: 0.15
+  - subtask: place_toothpaste
+    carry: toothpaste
+    waypoints:
+    - xyz: [-0.2, 0.075, 0.13]
+      rpy: [0, 0, 90]
+      gripper: -1
+    - xyz: [-0.2, 0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: -1
+      speed: 0.08
+    - xyz: [-0.2, 0.075, 0.018]
+      rpy: [0, 0, 90]
+      gripper: 0.684
+      hold: 6
+    - xyz: [0, 0, 0.12]
+      rpy: [0, 0, 0]
+      gripper: 0.684
+      relative: true
+      speed: 0.2
+  - subtask: grasp_tin
+    waypoints:
+    - xyz: [-0.0574, 0, 0.1369]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+    - xyz: [-0.0574, 0, 0.1069]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.12
+    - xyz: [0, 0, 0.025]
+      rpy: [180, 35, 180]
+      gripper: 1.0
+      speed: 0.08
+    - xyz: [0, 0, 0.025]
+      rpy: [180, 35, 180]
+      gripper: -1
+      hold: 8
+    - xyz: [0, 0, 0.175]
+      rpy: [180, 35, 180]
       gripper: -1
       speed: 0.15
   - subtask: place_tin
@@ -596,3 +1158,6 @@ expert:
 source_demos:
 - {variant: wrist_0}
 - {variant: wrist_180}
+paper_source_demos:
+- {variant: tilted_0}
+- {variant: tilted_180}

@@ -59,8 +59,9 @@ measured against the current recipe on that task (issue 30's lever table)."""
 LEVER_SEEDS = [0]
 MIMICGEN_NOISE = {"action_noise": 0.05}
 """``autotrialgen`` with MimicGen's action noise: the data-trainability table's fifth source."""
-SELECTION_STUDY_TASKS = ["mouse_placement"]
-"""Issue 35's tasks with paper-style source demos and a wide layout range so far (mouse, cup and T0 asked)."""
+SELECTION_STUDY_TASKS = ["mouse_placement", "cup_hanging", "storage_box_t0"]
+"""Issue 35's tasks, with paper-style source demos in the wide layout range (T0 has no wider range than its
+default one, which already moves objects by the paper's 20-30 cm)."""
 SELECTION_STUDY_SCENE = {"layout": "wide"}
 GENERATION_ATTEMPTS = 100
 """Attempts per cell of the generation-side ablation and Table III."""
