@@ -165,6 +165,32 @@ def ablation_frame(plan, ledger: Path) -> tuple[pd.DataFrame, dict[tuple[str, st
     return pd.DataFrame(rows), smooth
 
 
+DEFAULT_TWIN_COLUMNS = {
+    "generation_success": "default_twin_success",
+    "generation_ci95_low": "default_twin_ci95_low",
+    "generation_ci95_high": "default_twin_ci95_high",
+    "selection_effect_pts": "default_twin_selection_effect_pts",
+    "p_selection": "default_twin_p_selection",
+}
+
+
+def beside_default_twin(study: pd.DataFrame, default: pd.DataFrame) -> pd.DataFrame:
+    """``study``'s cells with the same cells of the default twin (default demos and layouts) beside
+    them, where it has them: its generation success, interval and selection effect, and its records."""
+    if study.empty or default.empty:
+        return study
+    keys = ["task", "selection", "pipeline"]
+    twin = default[keys + list(DEFAULT_TWIN_COLUMNS) + ["records"]].rename(
+        columns={**DEFAULT_TWIN_COLUMNS, "records": "default_twin_records"}
+    )
+    out = study.merge(twin, on=keys, how="left")
+    out["records"] = [
+        " ".join(r for r in (own, other) if isinstance(r, str))
+        for own, other in zip(out["records"], out.pop("default_twin_records"))
+    ]
+    return out[[c for c in out.columns if c != "records"] + ["records"]]
+
+
 def _effects(effect: str, cells, smooth, policy, base_key, key) -> dict[str, float]:
     """``key``'s cell minus ``base_key``'s: generation (points, Fisher's p), smoothness (deg/s, Welch's
     p) and policy success (points, bootstrap p) when trained; nan where there is no base cell."""

@@ -20,7 +20,7 @@ import numpy as np
 
 from atg_maniskill.envs.spec import task_names
 from atg_maniskill.harness import campaign
-from atg_maniskill.harness.ablation import ablation_frame, plot_smoothness
+from atg_maniskill.harness.ablation import ablation_frame, beside_default_twin, plot_smoothness
 from atg_maniskill.harness.comparison import comparison_frame
 from atg_maniskill.harness.config import ReportConfig
 from atg_maniskill.harness.fig5 import fig5_frame, plot_fig5
@@ -128,6 +128,9 @@ def sections(ledger: Path, img: Path | None = None) -> list[Section]:
     ):
         frame, smooth = ablation_frame(plan, ledger)
         note = "Selection effect: weighted - random, same pipeline; pipeline effect: ours - MimicGen's, same selection."
+        if name == "selection_study":
+            frame = beside_default_twin(frame, ablation_frame(campaign.ablation_generation_plan(), ledger)[0])
+            note += " The default_twin columns: the same cell from the default demos and layouts."
         figures = _draw(img, f"{name}_smoothness.png", partial(plot_smoothness, smooth)) if len(frame) else []
         tasks = dict(ablation=campaign.policy_tasks("ablation"), selection_study=campaign.SELECTION_STUDY_TASKS).get(
             name, task_names()

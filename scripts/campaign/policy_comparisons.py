@@ -4,8 +4,8 @@ mouse placement and cup hanging (``campaign.trainability_plan``); ``levers``, ea
 policy recipe against the current recipe on its task (``campaign.lever_plan``). Seed 0 of every
 variant runs before seed 1.
 
-    python scripts/campaign/policy_comparisons.py trainability|levers [--tasks ...] [--variants NAME ...] [--seeds N ...]
-        [--dry-run]
+    python scripts/campaign/policy_comparisons.py trainability|levers [--tasks ...] [--variants NAME ...]
+        [--seeds N ...] [--dry-run]
 """
 
 from __future__ import annotations

@@ -64,18 +64,24 @@ def main() -> None:
     runs = {v: [dict(seed=s, **one_run(env, spec, v, s)) for s in tqdm(seeds, desc=v)] for v in args.variants}
     env.close()
     feasible = [any(runs[v][i]["success"] for v in args.variants) for i in range(len(seeds))]
-    report = dict(task=args.task, layout=args.layout, seeds=[seeds[0], seeds[-1]], runs=runs, every_layout_feasible=all(feasible))
+    report = dict(
+        task=args.task, layout=args.layout, seeds=[seeds[0], seeds[-1]], runs=runs, every_layout_feasible=all(feasible)
+    )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_name(f".{args.out.name}.tmp")
     tmp.write_text(json.dumps(report, indent=1) + "\n")
     os.replace(tmp, args.out)
     for v, rs in runs.items():
         ok = [r for r in rs if r["success"]]
-        spread = ", ".join(
-            f"{s.name} {min(r['min_fraction_by_subtask'][s.name] for r in ok):.3f}-"
-            f"{max(r['min_fraction_by_subtask'][s.name] for r in ok):.3f}"
-            for s in spec.subtasks
-        ) if ok else ""
+        spread = (
+            ", ".join(
+                f"{s.name} {min(r['min_fraction_by_subtask'][s.name] for r in ok):.3f}-"
+                f"{max(r['min_fraction_by_subtask'][s.name] for r in ok):.3f}"
+                for s in spec.subtasks
+            )
+            if ok
+            else ""
+        )
         failures = sorted({r["reason"] for r in rs if not r["success"]})
         print(f"{v}: {len(ok)}/{len(rs)} succeeded; min manipulability / P_max by subtask: {spread} {failures or ''}")
     print(f"layouts with at least one feasible variant: {sum(feasible)}/{len(feasible)}")

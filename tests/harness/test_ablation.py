@@ -85,3 +85,29 @@ def test_the_selection_study_differs_from_the_ablation_only_in_its_demos_and_lay
         assert {k: v for k, v in gen.params.items() if k != "settings"} == {
             k: v for k, v in base.params.items() if k != "settings"
         }
+
+
+def test_the_selection_study_shows_the_default_twins_cells_beside_its_own():
+    from atg_maniskill.harness.ablation import beside_default_twin
+
+    def cell(selection, success, p, records):
+        return dict(
+            task="mouse_placement",
+            selection=selection,
+            pipeline="ours",
+            generation_success=success,
+            generation_ci95_low=success - 5,
+            generation_ci95_high=success + 1,
+            selection_effect_pts=p and 2.0,
+            p_selection=p,
+            records=records,
+        )
+
+    study = pd.DataFrame([cell("random", 98, None, "generate/a"), cell("weighted", 100, 0.5, "generate/b")])
+    default = pd.DataFrame([cell("weighted", 97, 1.0, "generate/c")])
+    out = beside_default_twin(study, default)
+    assert list(out.columns[-1:]) == ["records"] and len(out) == 2
+    assert out["default_twin_success"].tolist()[1] == 97 and pd.isna(out["default_twin_success"][0])
+    assert out["default_twin_p_selection"].tolist()[1] == 1.0
+    assert out["records"].tolist() == ["generate/a", "generate/b generate/c"]
+    assert beside_default_twin(study, pd.DataFrame()).equals(study)
