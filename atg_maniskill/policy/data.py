@@ -25,6 +25,7 @@ from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.envs.spec import TaskSpec
 from atg_maniskill.geometry import pose_features, pose_to_matrix, relative_features
 from atg_maniskill.inputs import InputError
+from atg_maniskill.policy.config import PolicyConfig
 from atg_maniskill.policy.phase import PhaseSource, episode_phases, one_hot, reference_object, to_object_frame
 
 ACTION_DIM = 10
@@ -62,6 +63,11 @@ class PhaseUse:
     """The phase, one-hot, joins every observation step."""
     object_frame: bool
     """Actions are tcp poses in the frame of the phase's reference object."""
+
+    @classmethod
+    def for_policy(cls, spec: TaskSpec, source: PhaseSource, pcfg: PolicyConfig) -> PhaseUse:
+        """The phase's uses that ``pcfg`` names."""
+        return cls(spec, source, pcfg.phase_cue, pcfg.action_frame == "object")
 
 
 @dataclass
@@ -176,9 +182,8 @@ def windows(demos: Demos, obs_horizon: int, pred_horizon: int) -> tuple[np.ndarr
     obs_w, act_w = [], []
     for e, (obs, act) in enumerate(zip(demos.obs, demos.actions)):
         T = len(act)
-        for t in range(T):
-            oi = np.clip(np.arange(t - obs_horizon + 1, t + 1), 0, T - 1)
-            ai = np.clip(np.arange(t - obs_horizon + 1, t - obs_horizon + 1 + pred_horizon), 0, T - 1)
-            obs_w.append(obs[oi])
-            act_w.append(act[ai] if demos.frames is None else to_object_frame(act[ai], demos.frames[e][t]))
-    return np.stack(obs_w), np.stack(act_w).astype(np.float32)
+        start = np.arange(T)[:, None] - obs_horizon + 1
+        obs_w.append(obs[np.clip(start + np.arange(obs_horizon), 0, T - 1)])
+        a = act[np.clip(start + np.arange(pred_horizon), 0, T - 1)]
+        act_w.append(a if demos.frames is None else to_object_frame(a, demos.frames[e][:, None]))
+    return np.concatenate(obs_w), np.concatenate(act_w).astype(np.float32)

@@ -59,7 +59,7 @@ def open_loop_error(cfg: OpenLoopConfig) -> dict:
     phase = None
     if policy.phase_source is not None:
         spec = load_spec(summary["task"])
-        phase = PhaseUse(spec, policy.phase_source, pcfg.phase_cue, pcfg.action_frame == "object")
+        phase = PhaseUse.for_policy(spec, policy.phase_source, pcfg)
     demos = load_demos(cfg.dataset, summary["objects"], cfg.episodes, pcfg.tcp_in_object_frames, phase)
     if demos.obs[0].shape[1] != policy.obs_dim:
         raise PolicyDataError(

@@ -82,7 +82,8 @@ def reference_object(spec: TaskSpec, phase: int) -> str:
 
 
 def to_object_frame(actions: np.ndarray, T_W_O: np.ndarray) -> np.ndarray:
-    """Actions (..., 10) with world tcp poses -> the same with the poses in the frame ``T_W_O`` (4, 4)."""
+    """Actions (..., 10) with world tcp poses -> the same with the poses in the frame ``T_W_O`` (4, 4), or
+    in frames (..., 4, 4) that broadcast against the actions' leading axes."""
     return _moved(actions, np.linalg.inv(T_W_O))
 
 

@@ -53,9 +53,7 @@ def train(cfg: TrainConfig, policy: PolicyConfig | None = None) -> dict:
                 "--phase-cue and --action-frame object take the subtask in progress from the task's "
                 "discriminators: give --skills SKILLS_DIR, the library the dataset was generated from"
             )
-        phase = PhaseUse(
-            spec, PhaseSource.from_library(cfg.skills, spec), pcfg.phase_cue, pcfg.action_frame == "object"
-        )
+        phase = PhaseUse.for_policy(spec, PhaseSource.from_library(cfg.skills, spec), pcfg)
     demos = load_demos(cfg.dataset, list(spec.objects), cfg.demos, pcfg.tcp_in_object_frames, phase)
     for name, value in (
         ("--checkpoint-every", cfg.checkpoint_every),
