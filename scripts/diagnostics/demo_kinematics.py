@@ -24,14 +24,19 @@ def plot(report: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(report), figsize=(5 * len(report), 3.6), squeeze=False, sharey=True)
-    for ax, (label, demos) in zip(axes[0], report.items()):
+    cols = min(3, len(report))
+    rows = -(-len(report) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3.6 * rows), squeeze=False, sharey=True)
+    for ax in axes.flat[len(report) :]:
+        ax.set_visible(False)
+    for ax, (label, demos) in zip(axes.flat, report.items()):
         for d in demos:
             w = [v / kin.MANIPULABILITY_MAX for v in d["manipulability"]]
             ax.plot(w, label=f"demo {d['episode']} ({d['variant']}): min {d['min_manipulability_fraction']:.2f}")
         ax.set(title=label, xlabel="control step", ylim=(0, 1))
         ax.legend(fontsize=8)
-    axes[0, 0].set_ylabel("manipulability / P_max")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("manipulability / P_max")
     fig.tight_layout()
     save_figure(fig, path)
 

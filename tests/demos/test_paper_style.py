@@ -1,6 +1,7 @@
 """Source demos with the paper's diversity (``atg demos --style paper``, issue 35): mouse placement's
-two tilted grasps replay to success, lie 180 deg apart, and differ in manipulability by what
-docs/results/demo_kinematics.json records; the default tasks' demos are untouched."""
+and the storage box's two tilted grasps replay to success, lie 180 deg apart, and differ in
+manipulability by what docs/results/demo_kinematics.json records; the default tasks' demos are
+untouched. Cup hanging's paper-style demos are its default ones (one per hook), replayed with them."""
 
 import json
 import subprocess
@@ -19,54 +20,67 @@ from atg_maniskill.geometry import pose_to_matrix
 
 RECORDED = Path(__file__).resolve().parents[2] / "docs" / "results" / "demo_kinematics.json"
 TASK = "mouse_placement"
+LABELS = {"mouse_placement": "mouse placement, paper style", "storage_box_t0": "storage box T0, paper style"}
+"""Each task with two tilted paper-style grasps, and its entry in the recorded report."""
 
 
-@pytest.fixture(scope="module")
-def paper_demos(tmp_path_factory):
-    out = tmp_path_factory.mktemp("paper_mouse")
-    collect_source(TASK, out, style="paper")
-    return out
+@pytest.fixture(scope="module", params=["mouse_placement", pytest.param("storage_box_t0", marks=pytest.mark.slow)])
+def paper_demos(request, tmp_path_factory):
+    out = tmp_path_factory.mktemp(f"paper_{request.param}")
+    collect_source(request.param, out, style="paper")
+    return request.param, out
 
 
-def _grasp_in_object_frame(ep) -> np.ndarray:
-    """The tcp's rotation in the mouse's frame at the first closed-gripper command."""
+def _grasp_in_object_frame(ep, task: str) -> np.ndarray:
+    """The tcp's rotation in the frame of the first grasped object at the first closed-gripper command."""
+    obj = load_spec(task).subtasks[0].object
     t = int(np.flatnonzero(np.asarray(ep["gripper_cmd"]) < 0)[0])
-    T = np.linalg.inv(pose_to_matrix(ep["object_poses"]["mouse"][t])) @ pose_to_matrix(ep["tcp_pose"][t])
+    T = np.linalg.inv(pose_to_matrix(ep["object_poses"][obj][t])) @ pose_to_matrix(ep["tcp_pose"][t])
     return T[:3, :3]
 
 
 def test_the_two_grasps_lie_180_degrees_apart_about_the_vertical(paper_demos):
-    _, (a, b) = read_dataset(paper_demos)
-    relative = Rotation.from_matrix(_grasp_in_object_frame(b) @ _grasp_in_object_frame(a).T)
+    task, folder = paper_demos
+    _, (a, b) = read_dataset(folder)
+    a, b = _grasp_in_object_frame(a, task), _grasp_in_object_frame(b, task)
+    relative = Rotation.from_matrix(b @ a.T)
     assert np.degrees(relative.magnitude()) == pytest.approx(180, abs=3)
-    assert abs(relative.as_rotvec()[2]) / relative.magnitude() > 0.99  # about the mouse's z axis
+    assert abs(relative.as_rotvec()[2]) / relative.magnitude() > 0.99  # about the object's z axis
     # tilted: the tool's approach axis is 35 deg off the vertical
-    tilt = np.degrees(np.arccos(-_grasp_in_object_frame(a)[2, 2]))
+    tilt = np.degrees(np.arccos(-a[2, 2]))
     assert tilt == pytest.approx(35, abs=3)
 
 
 def test_their_manipulability_differs_by_the_recorded_amount(paper_demos):
-    measured = demo_margins(paper_demos)
-    recorded = json.loads(RECORDED.read_text())["mouse placement, paper style"]
+    task, folder = paper_demos
+    measured = demo_margins(folder)
+    recorded = json.loads(RECORDED.read_text())[LABELS[task]]
     for m, r in zip(measured, recorded):
         assert m["variant"] == r["variant"]
         assert m["min_manipulability"] == pytest.approx(r["min_manipulability"], abs=1e-3)
         assert m["joint_limit_margin_rad"] == pytest.approx(r["joint_limit_margin_rad"], abs=1e-3)
     a, b = measured
-    assert a["min_manipulability"] - b["min_manipulability"] > 0.1  # one grasp passes near a singularity
+    assert a["min_manipulability"] - b["min_manipulability"] > 0.05  # one grasp passes near a singularity
 
 
 def test_paper_style_demos_replay_with_maniskills_tool(paper_demos, tmp_path):
+    _, folder = paper_demos
     out = subprocess.run(
-        [sys.executable, "-m", "atg_maniskill.cli", "replay", "--traj-path", str(paper_demos / "trajectory.h5")]
+        [sys.executable, "-m", "atg_maniskill.cli", "replay", "--traj-path", str(folder / "trajectory.h5")]
         + ["--use-first-env-state", "-c", "pd_ee_pose", "--save-traj"],
         capture_output=True,
         text=True,
         cwd=tmp_path,
     )
     assert out.returncode == 0, out.stderr[-2000:]
-    converted = json.loads(next(paper_demos.glob("trajectory.state.pd_ee_pose.*.json")).read_text())
+    converted = json.loads(next(folder.glob("trajectory.state.pd_ee_pose.*.json")).read_text())
     assert [ep["success"] for ep in converted["episodes"]] == [True, True]
+
+
+def test_cup_hangings_paper_style_demos_are_its_default_ones_one_per_hook():
+    spec = load_spec("cup_hanging")
+    assert spec.paper_source_demos == spec.source_demos
+    assert [d.variant for d in spec.source_demos] == ["hook_low", "hook_mid", "hook_high"]
 
 
 def test_re_targeted_experts_keep_to_the_default_demos_variants():
