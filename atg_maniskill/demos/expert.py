@@ -25,7 +25,7 @@ MAX_JOINT_STEP = 0.3
 
 
 class ExecutionFailure(RuntimeError):
-    """An attempt failed; ``reason`` is one of ik, subtask:<name>, timeout."""
+    """An attempt failed; ``reason`` is one of ik, singular, subtask:<name>, timeout."""
 
     def __init__(self, reason: str, detail: str = ""):
         super().__init__(f"{reason}: {detail}" if detail else reason)
@@ -52,10 +52,13 @@ class Recording:
 
 
 class TcpDriver:
-    """Drives an env's tcp through our IK and records every step."""
+    """Drives an env's tcp through our IK and records every step. ``protective_stop``: a fraction of
+    ``MANIPULABILITY_MAX``; a commanded configuration below it stops the motion as ``singular``, the way
+    a real UR10's controller stops near a singularity (0: never, the default; issue 35)."""
 
-    def __init__(self, env, flag_keys: list[str]):
+    def __init__(self, env, flag_keys: list[str], protective_stop: float = 0.0):
         self.env = env
+        self.protective_stop = protective_stop
         self.unwrapped = env.unwrapped
         self.flag_keys = flag_keys
         self.T_base_world = np.linalg.inv(pose_to_matrix(self.unwrapped.agent.robot.pose.raw_pose[0]))
@@ -115,6 +118,14 @@ class TcpDriver:
                 return
 
     def _apply(self, q: np.ndarray, T_world_cmd: np.ndarray, gripper: float) -> None:
+        if self.protective_stop:
+            w = float(kin.manipulability(q[None].astype(np.float64))[0])
+            if w < self.protective_stop * kin.MANIPULABILITY_MAX:
+                raise ExecutionFailure(
+                    "singular",
+                    f"protective stop: manipulability {w / kin.MANIPULABILITY_MAX:.3f} of P_max, "
+                    f"below {self.protective_stop}",
+                )
         if self._step(q, T_world_cmd, gripper) and not self.done:
             raise ExecutionFailure("timeout", "episode step limit reached")
 

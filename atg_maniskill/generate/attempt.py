@@ -9,7 +9,8 @@ the commanded absolute tcp pose, whatever the executor (``generate/executors.py`
 executor and transitions only), ``subtask:<name>`` (its discriminator did not fire within
 ``SUBTASK_BUDGET_STEPS`` after the segment; without checks, the first subtask whose discriminator never
 fired in the episode), ``timeout`` (the episode step limit, or no task success within
-``SUCCESS_BUDGET_STEPS`` after the last subtask).
+``SUCCESS_BUDGET_STEPS`` after the last subtask), ``singular`` (with ``protective_stop``: a commanded
+configuration too close to a singularity).
 """
 
 from __future__ import annotations
@@ -93,6 +94,11 @@ class AttemptOptions:
     retreat_after_success_m: float = 0.0
     """Then the tcp rises this far (m) at ``RETREAT_SPEED``, recorded too."""
 
+    protective_stop: float = 0.0
+    """A twin of a real UR10 controller's stop near a singularity: a commanded configuration whose
+    manipulability is below this fraction of P_max fails the attempt as ``singular``, in segments and
+    transitions alike, whatever the executor (0: off, the default; issue 35)."""
+
     @property
     def records_after_success(self) -> bool:
         return bool(self.hold_after_success or self.retreat_after_success_m)
@@ -157,7 +163,7 @@ class Attempter:
         """Attempt ``index`` of a run, on the scene of ``seed``; never raises ``ExecutionFailure``."""
         outcome = Outcome(index, seed, success=False)
         reset_options = reset_for_recording(self.env, seed)
-        driver = EXECUTORS[self.options.executor](self.env, self.flag_keys)
+        driver = EXECUTORS[self.options.executor](self.env, self.flag_keys, self.options.protective_stop)
         try:
             self._execute(driver, outcome, seed)
         except ExecutionFailure as e:

@@ -92,6 +92,9 @@ class GenerateConfig:
     what follows success (default 0: a demo ends at its first successful step; the paper does not say)."""
     retreat_after_success_m: float | None = None
     """Then the tcp rises this far (m), recorded too (default 0)."""
+    protective_stop: float | None = None
+    """A twin of a real UR10 controller's stop near a singularity: an attempt whose commanded joints'
+    manipulability falls below this fraction of P_max fails as `singular` (default 0: never; issue 35)."""
     speed_scale: float | None = None
     """ruckig transitions: fraction of the UR10's joint speed (and its square/cube of acceleration/jerk)
     (default 0.5)."""

@@ -47,6 +47,7 @@ def generation_options(cfg: GenerateConfig) -> AttemptOptions:
         layout=cfg.layout,
         hold_after_success=cfg.hold_after_success,
         retreat_after_success_m=cfg.retreat_after_success_m,
+        protective_stop=cfg.protective_stop,
     )
 
 
@@ -77,12 +78,15 @@ def generate(cfg: GenerateConfig) -> dict:
         cfg.action_noise,
         cfg.hold_after_success,
         cfg.retreat_after_success_m,
+        cfg.protective_stop,
     )
     if min(v or 0 for v in given) < 0:
         raise UsageError(
-            "--interpolation-steps, --fixed-steps, --action-noise, --hold-after-success and "
-            "--retreat-after-success-m must not be negative"
+            "--interpolation-steps, --fixed-steps, --action-noise, --hold-after-success, "
+            "--retreat-after-success-m and --protective-stop must not be negative"
         )
+    if (cfg.protective_stop or 0) >= 1:
+        raise UsageError(f"--protective-stop is a fraction of P_max below 1, got {cfg.protective_stop}")
     library = load_library(cfg.skills or Path(f"runs/{cfg.task}/skills"), spec)
     options = generation_options(cfg)
     check_library(spec, library, options)

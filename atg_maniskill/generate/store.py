@@ -55,6 +55,7 @@ SETTINGS_ADDED_LATER = {
     ("layout",): "default",
     ("hold_after_success",): 0,
     ("retreat_after_success_m",): 0.0,
+    ("protective_stop",): 0.0,
 }
 """Settings that ``run.json`` files written before they existed lack, with the value every such run had."""
 

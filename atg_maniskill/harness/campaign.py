@@ -63,6 +63,10 @@ SELECTION_STUDY_TASKS = ["mouse_placement", "cup_hanging", "storage_box_t0"]
 """Issue 35's tasks, with paper-style source demos in the wide layout range (T0 has no wider range than its
 default one, which already moves objects by the paper's 20-30 cm)."""
 SELECTION_STUDY_SCENE = {"layout": "wide"}
+PROTECTIVE_STOP = 0.1
+"""The selection study's second twin: a commanded configuration below this fraction of P_max stops the
+attempt as ``singular``, as a real UR10's controller stops near a singularity (``AttemptOptions.protective_stop``;
+chosen before any run with it: the paper gives no number)."""
 GENERATION_ATTEMPTS = 100
 """Attempts per cell of the generation-side ablation and Table III."""
 READINGS = ("normalized", "printed")
@@ -161,20 +165,18 @@ def lever_plan(levers: list[str] | None = None) -> dict[tuple[str, str], tuple[J
     return plan
 
 
-def selection_study_plan(tasks: list[str] | None = None) -> dict[tuple[str, str, str], tuple[Job, list[Job]]]:
+def selection_study_plan(
+    tasks: list[str] | None = None, protective_stop: bool = False
+) -> dict[tuple[str, str, str], tuple[Job, list[Job]]]:
     """When selection matters (issue 35): the 2 x 2 ablation's generation side at
     ``GENERATION_ATTEMPTS`` attempts per cell, from paper-style source demos in the wide layout
-    range, keyed like ``ablation_jobs``' plan."""
+    range, keyed like ``ablation_jobs``' plan; with ``protective_stop``, in the twin that stops near a
+    singularity (``PROTECTIVE_STOP``)."""
+    scene = dict(SELECTION_STUDY_SCENE, **({"protective_stop": PROTECTIVE_STOP} if protective_stop else {}))
     return {
         (task, selection, pipeline): (
             ablation_job(
-                task,
-                selection,
-                pipeline,
-                GENERATION_ATTEMPTS,
-                GENERATION_ATTEMPTS,
-                demo_style="paper",
-                scene=SELECTION_STUDY_SCENE,
+                task, selection, pipeline, GENERATION_ATTEMPTS, GENERATION_ATTEMPTS, demo_style="paper", scene=scene
             ),
             [],
         )

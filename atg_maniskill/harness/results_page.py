@@ -125,16 +125,26 @@ def sections(ledger: Path, img: Path | None = None) -> list[Section]:
             f"range ({campaign.GENERATION_ATTEMPTS} attempts per cell)",
             "python scripts/campaign/generation_side.py --part selection",
         ),
+        (
+            "selection_study_stop",
+            campaign.selection_study_plan(protective_stop=True),
+            "When selection matters, in a twin that stops near a singularity (protective stop below "
+            f"{campaign.PROTECTIVE_STOP:g} of P_max): selection x pipeline from paper-style source demos in the "
+            f"wide layout range ({campaign.GENERATION_ATTEMPTS} attempts per cell)",
+            "python scripts/campaign/generation_side.py --part selection-stop",
+        ),
     ):
         frame, smooth = ablation_frame(plan, ledger)
         note = "Selection effect: weighted - random, same pipeline; pipeline effect: ours - MimicGen's, same selection."
-        if name == "selection_study":
+        if name.startswith("selection_study"):
             frame = beside_default_twin(frame, ablation_frame(campaign.ablation_generation_plan(), ledger)[0])
             note += " The default_twin columns: the same cell from the default demos and layouts."
         figures = _draw(img, f"{name}_smoothness.png", partial(plot_smoothness, smooth)) if len(frame) else []
-        tasks = dict(ablation=campaign.policy_tasks("ablation"), selection_study=campaign.SELECTION_STUDY_TASKS).get(
-            name, task_names()
-        )
+        tasks = dict(
+            ablation=campaign.policy_tasks("ablation"),
+            selection_study=campaign.SELECTION_STUDY_TASKS,
+            selection_study_stop=campaign.SELECTION_STUDY_TASKS,
+        ).get(name, task_names())
         out.append(Section(name, title, note, command, frame, tasks, figures=figures))
     note = (
         "Policy success (success_once) pooled over seeds and episodes (Wilson 95 % interval) and success_at_end; "

@@ -6,9 +6,11 @@ I, the ablation's policy cells, Table III's policy ratios, Fig. 5, Table II); th
 the policy recipe, so they can run before it is settled. ``--part tables``: the generation-side
 ablation and Table III (both readings) at 100 attempts per cell. ``--part selection``: issue 35's
 2 x 2 ablation from paper-style source demos in the wide layout range
-(``campaign.selection_study_plan``). The scope is ``atg_maniskill/harness/campaign.py``.
+(``campaign.selection_study_plan``); ``--part selection-stop``: the same in the twin with a protective
+stop near singularities (``campaign.PROTECTIVE_STOP``). The scope is ``atg_maniskill/harness/campaign.py``.
 
-    python scripts/campaign/generation_side.py [--part data|tables|selection] [--tasks ...] [--dry-run]
+    python scripts/campaign/generation_side.py [--part data|tables|selection|selection-stop] [--tasks ...]
+        [--dry-run]
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from atg_maniskill.harness.launch import plan, run_jobs
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--part", default="data", choices=["data", "tables", "selection"])
+    parser.add_argument("--part", default="data", choices=["data", "tables", "selection", "selection-stop"])
     parser.add_argument("--tasks", nargs="+", default=task_names())
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--cache", type=Path, default=Path("results/cache"))
@@ -36,6 +38,7 @@ def main() -> None:
         data=campaign.data_jobs,
         tables=campaign.generation_side_jobs,
         selection=lambda tasks: [gen for gen, _ in campaign.selection_study_plan(tasks).values()],
+        **{"selection-stop": lambda tasks: [gen for gen, _ in campaign.selection_study_plan(tasks, True).values()]},
     )[args.part]
     for task in short_first:
         jobs = jobs_of([task])

@@ -31,7 +31,8 @@ def one_run(env, spec, variant: str, seed: int) -> dict:
         return dict(success=False, reason=failure.reason)
     w = kin.manipulability(np.asarray(rec.qpos)[:, :6].astype(np.float64))
     reached = np.maximum.accumulate(np.asarray(rec.flags, dtype=bool), axis=0)
-    phase = np.minimum(np.cumprod(reached, axis=1).sum(axis=1), len(spec.subtasks) - 1)  # subtask in progress
+    done = np.cumprod(reached, axis=1).sum(axis=1)  # after each step: subtasks finished in order
+    phase = np.minimum(np.concatenate([[0], done]), len(spec.subtasks) - 1)  # at each state: the one in progress
     by_subtask = {
         s.name: round(float(w[phase == k].min() / kin.MANIPULABILITY_MAX), 4)
         for k, s in enumerate(spec.subtasks)

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import h5py
@@ -184,6 +185,7 @@ def test_generated_episodes_replay_with_maniskills_tool_and_succeed(reference, t
     [
         (["--num", "0"], 2, "error: --num must be at least 1, got 0"),
         (["--skills", "/nonexistent"], 2, "error: no skill library in /nonexistent"),
+        (["--protective-stop", "1.5"], 2, "error: --protective-stop is a fraction of P_max below 1, got 1.5"),
     ],
 )
 def test_bad_input_is_one_clear_error(args, code, message, tmp_path):
@@ -271,6 +273,22 @@ def test_what_follows_success_is_recorded_when_asked(skills, generated, tmp_path
         assert set(b["gripper_cmd"][T:]) == {a["gripper_cmd"][-1]}
         np.testing.assert_allclose(b["tcp_cmd"][-1, 2] - a["tcp_cmd"][-1, 2], rise, atol=1e-4)
         np.testing.assert_allclose(b["tcp_cmd"][-1, :2], a["tcp_cmd"][-1, :2], atol=1e-6)
+
+
+def test_the_protective_stop_fails_attempts_near_a_singularity_and_only_those(reference, skills, tmp_path):
+    """Below every configuration the run visits, the stop changes nothing; above them all, every
+    attempt stops as ``singular``."""
+    from atg_maniskill.agents import kinematics as kin
+    from atg_maniskill.demos.dataset_reader import read_dataset
+
+    _, demos = read_dataset(reference[0])
+    lowest = min(kin.manipulability(np.asarray(d["qpos"])[:, :6].astype(np.float64)).min() for d in demos)
+    below = GenerateConfig(TASK, num=NUM, seed=3, skills=skills[TASK], out=tmp_path / "below", progress=False)
+    generate(replace(below, protective_stop=0.5 * lowest / kin.MANIPULABILITY_MAX))
+    assert_same_run(reference[0], tmp_path / "below")
+    above = replace(below, out=tmp_path / "above", max_attempts=2, protective_stop=0.99)
+    stats = generate(above)
+    assert stats["successes"] == 0 and stats["failures"] == {"singular": 2}
 
 
 def test_a_wide_layout_run_says_so_in_its_dataset(skills, generated, tmp_path):
