@@ -170,7 +170,7 @@ DEFAULT_TWIN_COLUMNS = {
     "generation_ci95_low": "default_twin_ci95_low",
     "generation_ci95_high": "default_twin_ci95_high",
     "selection_effect_pts": "default_twin_selection_effect_pts",
-    "p_selection": "default_twin_p_selection",
+    "p_selection": "p_default_twin_selection",
 }
 
 

@@ -108,6 +108,6 @@ def test_the_selection_study_shows_the_default_twins_cells_beside_its_own():
     out = beside_default_twin(study, default)
     assert list(out.columns[-1:]) == ["records"] and len(out) == 2
     assert out["default_twin_success"].tolist()[1] == 97 and pd.isna(out["default_twin_success"][0])
-    assert out["default_twin_p_selection"].tolist()[1] == 1.0
+    assert out["p_default_twin_selection"].tolist()[1] == 1.0
     assert out["records"].tolist() == ["generate/a", "generate/b generate/c"]
     assert beside_default_twin(study, pd.DataFrame()).equals(study)
