@@ -59,6 +59,14 @@ measured against the current recipe on that task (issue 30's lever table)."""
 LEVER_SEEDS = [0]
 MIMICGEN_NOISE = {"action_noise": 0.05}
 """``autotrialgen`` with MimicGen's action noise: the data-trainability table's fifth source."""
+MIMICGEN_PARTS: dict[str, dict[str, Any]] = {
+    "contiguous segments": dict(segments="contiguous", term_offset=(10, 20)),
+    "interpolated transitions": dict(transition="interpolate", interpolation_steps=5, fixed_steps=0),
+    "clipped-delta executor": dict(executor="clipped_delta"),
+    "no subtask checks": dict(checks=False),
+}
+"""The rest of MimicGen's pipeline (``generate/methods.py``), one part at a time on ``autotrialgen``'s
+data: which of them makes MimicGen's data train the better policy (issue 30)."""
 SELECTION_STUDY_TASKS = ["mouse_placement", "cup_hanging", "storage_box_t0"]
 """Issue 35's tasks, with paper-style source demos in the wide layout range (T0 has no wider range than its
 default one, which already moves objects by the paper's 20-30 cm)."""
@@ -131,7 +139,8 @@ def trainability_plan(tasks: list[str] | None = None) -> dict[tuple[str, str], t
     """(task, data source) -> (its generation job, its evaluations at policy seeds 0 and 1): what makes
     generated data trainable (issue 30). The sources are the 2 x 2 ablation's cells ("weighted x
     ours" is ``autotrialgen``, "random x MimicGen's" is ``mimicgen``), the jobs Table I and the
-    ablation's policy cells train on, and ``autotrialgen`` with MimicGen's action noise."""
+    ablation's policy cells train on, ``autotrialgen`` with MimicGen's action noise, and with each other
+    part of MimicGen's pipeline (``MIMICGEN_PARTS``)."""
     preset = HARNESS_PRESETS[PRESET]
     plan = {}
     for task in tasks or TRAINABILITY_TASKS:
@@ -143,6 +152,10 @@ def trainability_plan(tasks: list[str] | None = None) -> dict[tuple[str, str], t
         sources["weighted x ours + noise 0.05"] = generation_job(
             task, "weighted", preset.demos, settings=MIMICGEN_NOISE
         )
+        for part, settings in MIMICGEN_PARTS.items():
+            sources[f"weighted x ours + MimicGen's {part}"] = generation_job(
+                task, "weighted", preset.demos, settings=settings
+            )
         for name, gen in sources.items():
             episodes = EPISODES.get(task, DEFAULT_EPISODES)
             plan[(task, name)] = (gen, policy_jobs(gen, preset, SEEDS, episodes))
