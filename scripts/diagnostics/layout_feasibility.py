@@ -22,6 +22,7 @@ from atg_maniskill.agents import kinematics as kin
 from atg_maniskill.demos.collect import attempt, demo_env_kwargs
 from atg_maniskill.demos.expert import ExecutionFailure
 from atg_maniskill.envs.spec import load_spec
+from atg_maniskill.policy.phase import advance
 
 
 def one_run(env, spec, variant: str, seed: int) -> dict:
@@ -30,9 +31,8 @@ def one_run(env, spec, variant: str, seed: int) -> dict:
     except ExecutionFailure as failure:
         return dict(success=False, reason=failure.reason)
     w = kin.manipulability(np.asarray(rec.qpos)[:, :6].astype(np.float64))
-    reached = np.maximum.accumulate(np.asarray(rec.flags, dtype=bool), axis=0)
-    done = np.cumprod(reached, axis=1).sum(axis=1)  # after each step: subtasks finished in order
-    phase = np.minimum(np.concatenate([[0], done]), len(spec.subtasks) - 1)  # at each state: the one in progress
+    # the subtask in progress at each recorded state (one more than the steps): the policy's phase rule
+    phase = np.minimum(np.r_[0, advance(0, np.asarray(rec.flags, dtype=bool))], len(spec.subtasks) - 1)
     by_subtask = {
         s.name: round(float(w[phase == k].min() / kin.MANIPULABILITY_MAX), 4)
         for k, s in enumerate(spec.subtasks)
