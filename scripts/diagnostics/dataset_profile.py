@@ -1,0 +1,70 @@
+"""What sets one generated dataset apart from another, for a policy learning from it (issue 30): per
+dataset, the demos' length, when the gripper first closes (its spread says whether the phases are
+time-locked), how far the commanded tcp moves per step, and which way the grasp faces (the share of
+grasps whose tool x axis points along the grasped object's +x: two grasp modes 180 deg apart show as
+a share between 0 and 1). The datasets are the trainability table's (``campaign.trainability_plan``),
+read from the harness cache; the JSON report goes to ``--out``.
+
+    python scripts/diagnostics/dataset_profile.py [--tasks mouse_placement] [--cache results/cache]
+        --out docs/results/dataset_profile.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from atg_maniskill.demos.dataset_reader import read_dataset
+from atg_maniskill.envs.spec import load_spec
+from atg_maniskill.geometry import pose_to_matrix
+from atg_maniskill.harness import campaign
+
+
+def profile(folder: Path, grasped: str) -> dict:
+    _, episodes = read_dataset(folder)
+    lengths = np.array([len(e["actions"]) for e in episodes])
+    close = np.array([int(np.flatnonzero(np.asarray(e["gripper_cmd"]) < 0)[0]) for e in episodes])
+    steps = np.concatenate([np.linalg.norm(np.diff(np.asarray(e["tcp_cmd"])[:, :3], axis=0), axis=1) for e in episodes])
+    along = []
+    for e, t in zip(episodes, close):
+        T = np.linalg.inv(pose_to_matrix(e["object_poses"][grasped][t])) @ pose_to_matrix(e["tcp_pose"][t])
+        along.append(T[0, 0] > 0)
+    return dict(
+        demos=len(episodes),
+        length_mean=round(float(lengths.mean()), 1),
+        length_range=[int(lengths.min()), int(lengths.max())],
+        first_close_step_mean=round(float(close.mean()), 1),
+        first_close_step_std=round(float(close.std()), 1),
+        tcp_step_mm_mean=round(float(1000 * steps.mean()), 2),
+        tcp_step_mm_p99=round(float(1000 * np.percentile(steps, 99)), 2),
+        grasp_along_object_x_share=round(float(np.mean(along)), 3),
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", nargs="+", default=["mouse_placement"])
+    parser.add_argument("--cache", type=Path, default=Path("results/cache"))
+    parser.add_argument("--out", type=Path, required=True, help="JSON report")
+    args = parser.parse_args()
+    report = {}
+    for (task, source), (gen, _) in campaign.trainability_plan(args.tasks).items():
+        folder = args.cache / gen.kind / gen.key
+        if not (folder / "trajectory.h5").exists():
+            print(f"{task} / {source}: not in the cache ({gen.kind}/{gen.key}), left out")
+            continue
+        row = profile(folder, load_spec(task).subtasks[0].object)
+        report.setdefault(task, {})[source] = dict(record=f"{gen.kind}/{gen.key}", **row)
+        print(f"{task} / {source}: {row}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.out.with_name(f".{args.out.name}.tmp")
+    tmp.write_text(json.dumps(report, indent=1) + "\n")
+    os.replace(tmp, args.out)
+
+
+if __name__ == "__main__":
+    main()
