@@ -60,7 +60,9 @@ def test_synth_discriminators_segment_20_unseen_demos(skills, task, tmp_path):
     _assert_close(found, truth, f"{task} unseen")
 
 
-@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize(
+    "task", [t if t not in LARGE_STORAGE else pytest.param(t, marks=pytest.mark.slow) for t in TASKS]
+)
 def test_skill_library_reapplied_reproduces_the_demo(source, skills, task):
     library = json.loads((skills[task] / "library.json").read_text())
     arrays = np.load(skills[task] / "library.npz")
