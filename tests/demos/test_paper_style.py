@@ -84,6 +84,22 @@ def test_paper_style_demos_replay_with_maniskills_tool(paper_demos, tmp_path):
     assert [ep["success"] for ep in converted["episodes"]] == [True, True]
 
 
+@pytest.mark.slow
+def test_cup_hangings_paper_style_demos_replay_in_their_recorded_control(tmp_path):
+    """Converted to pd_ee_pose, hook_mid's fails (issue 35's note); in pd_joint_pos all three replay."""
+    collect_source("cup_hanging", tmp_path, style="paper")
+    out = subprocess.run(
+        [sys.executable, "-m", "atg_maniskill.cli", "replay", "--traj-path", str(tmp_path / "trajectory.h5")]
+        + ["--use-first-env-state", "-c", "pd_joint_pos", "--save-traj"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    converted = json.loads(next(tmp_path.glob("trajectory.state.pd_joint_pos.*.json")).read_text())
+    assert [ep["success"] for ep in converted["episodes"]] == [True, True, True]
+
+
 def test_cup_hangings_paper_style_demos_are_its_default_ones_one_per_hook():
     spec = load_spec("cup_hanging")
     assert spec.paper_source_demos == spec.source_demos
