@@ -30,11 +30,14 @@ def test_the_wide_range_is_seeded_and_reaches_past_the_default_one():
     wide.close(), default.close()
 
 
-def test_every_wide_layout_keeps_a_feasible_expert_demo():
-    spec = load_spec(TASK)
+@pytest.mark.parametrize(
+    "task, variant", [(TASK, "tilted_a"), pytest.param("cup_hanging", "hook_mid", marks=pytest.mark.slow)]
+)
+def test_every_wide_layout_keeps_a_feasible_expert_demo(task, variant):
+    spec = load_spec(task)
     env = gym.make(spec.env_id, **demo_env_kwargs(False, "wide"))
     for seed in range(3):
-        assert attempt(env, spec, "tilted_a", 5_000_000 + seed, {}).recording.success[-1]
+        assert attempt(env, spec, variant, 5_000_000 + seed, {}).recording.success[-1]
     env.close()
 
 
