@@ -56,6 +56,9 @@ expert:
         - {xyz: [0.078, 0.039, 0.11], rpy: [0, 0, 0], gripper: -1}
         - {xyz: [0.078, 0.039, 0.014], rpy: [0, 0, 0], gripper: -1, speed: 0.06}
         - {xyz: [0.078, 0.039, 0.014], rpy: [0, 0, 0], gripper: 1, hold: 15}
-source_demos:
+# The paper demonstrates beverage placement "twice" (V-A), as the default demos do: the paper style
+# (`atg demos --style paper`) is the same two demos.
+source_demos: &two_demos
   - {variant: slot_front, object_poses: {can: [-0.24, -0.2, 0], rack: [-0.12, 0.17, 0]}}
   - {variant: slot_back, object_poses: {can: [-0.18, -0.14, 0], rack: [-0.1, 0.15, 10]}}
+paper_source_demos: *two_demos

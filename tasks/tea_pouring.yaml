@@ -77,7 +77,10 @@ expert:
         - {xyz: [-0.0721, 0, 0.1838], rpy: [-85, 0, -90], gripper: -1, rot_speed: 90, hold: 30}
         - {xyz: [-0.0721, 0, 0.1838], rpy: [0, 0, -90], gripper: -1, rot_speed: 90}
     - {subtask: place, carry: teapot, waypoints: *place}
-source_demos:
+# The paper's tea pouring has three distinct pours, as the default demos do: the paper style
+# (`atg demos --style paper`) is the same three demos.
+source_demos: &three_pours
   - {variant: pour_front, object_poses: {teapot: [-0.28, -0.2, 0], tea_cup: [-0.05, 0.0, 0], coaster: [-0.3, 0.22, 0]}}
   - {variant: pour_side, object_poses: {teapot: [-0.25, -0.16, 15], tea_cup: [-0.02, -0.03, 0], coaster: [-0.28, 0.2, 0]}}
   - {variant: pour_quick, object_poses: {teapot: [-0.3, -0.24, -15], tea_cup: [-0.07, 0.03, 0], coaster: [-0.32, 0.24, 0]}}
+paper_source_demos: *three_pours
