@@ -100,10 +100,18 @@ def test_cup_hangings_paper_style_demos_replay_in_their_recorded_control(tmp_pat
     assert [ep["success"] for ep in converted["episodes"]] == [True, True, True]
 
 
-def test_cup_hangings_paper_style_demos_are_its_default_ones_one_per_hook():
-    spec = load_spec("cup_hanging")
+@pytest.mark.parametrize(
+    "task, variants",
+    [
+        ("cup_hanging", ["hook_low", "hook_mid", "hook_high"]),  # one per hook
+        ("beverage_placement", ["slot_front", "slot_back"]),  # demonstrated twice
+        ("tea_pouring", ["pour_front", "pour_side", "pour_quick"]),  # three distinct pours
+    ],
+)
+def test_where_the_default_demos_already_follow_the_paper_its_style_is_them(task, variants):
+    spec = load_spec(task)
     assert spec.paper_source_demos == spec.source_demos
-    assert [d.variant for d in spec.source_demos] == ["hook_low", "hook_mid", "hook_high"]
+    assert [d.variant for d in spec.source_demos] == variants
 
 
 def test_re_targeted_experts_keep_to_the_default_demos_variants():
