@@ -1,4 +1,5 @@
-"""Writing tables and figures: every table as csv + markdown, every figure as png, atomically.
+"""Writing tables, figures and JSON reports: every table as csv + markdown, every figure as png, every
+report as indented JSON, atomically.
 
 On the ground floor so that whatever makes a table (the harness, ``atg selection-report``) writes
 it the same way without importing the harness.
@@ -6,8 +7,10 @@ it the same way without importing the harness.
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -47,6 +50,14 @@ def write_tables(table: pd.DataFrame, out: Path, name: str, title: str = "") -> 
         tmp = out / f".{name}{suffix}.tmp"
         tmp.write_text(text)
         os.replace(tmp, out / f"{name}{suffix}")
+
+
+def write_json(path: Path, data: Any) -> None:
+    """``data`` as indented JSON at ``path`` (its folder made if missing), atomically."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    os.replace(tmp, path)
 
 
 def save_figure(fig, path: Path) -> None:

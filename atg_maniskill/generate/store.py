@@ -30,6 +30,7 @@ from atg_maniskill.demos.dataset import Episode, publish_dataset, write_dataset
 from atg_maniskill.demos.dataset_reader import upgrade_episode_meta
 from atg_maniskill.generate.attempt import Outcome
 from atg_maniskill.inputs import InputError, read_json, require
+from atg_maniskill.report import write_json
 from atg_maniskill.stats import mean_interval, wilson_interval
 
 log = logging.getLogger(__name__)
@@ -71,12 +72,6 @@ def _with_later_settings(config: dict[str, Any]) -> dict[str, Any]:
     return config
 
 
-def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=1) + "\n")
-    os.replace(tmp, path)
-
-
 class RunStore:
     def __init__(self, out: Path, config: dict[str, Any]):
         self.out = Path(out)
@@ -92,7 +87,7 @@ class RunStore:
                     "use another --out or delete the folder"
                 )
         self.attempts.mkdir(parents=True, exist_ok=True)
-        _write_json(existing, config)
+        write_json(existing, config)
 
     def done(self) -> dict[int, dict]:
         """Committed outcomes by attempt index; damaged attempts are moved aside (and so redone)."""
@@ -156,7 +151,7 @@ class RunStore:
             if folder.exists():  # left by a run killed before its marker: not committed
                 shutil.rmtree(folder)
             write_dataset(folder, env_id, env_kwargs, max_episode_steps, [episode], subtasks)
-        _write_json(self.attempts / f"{name}.json", asdict(outcome))
+        write_json(self.attempts / f"{name}.json", asdict(outcome))
 
     def assemble(
         self, chosen: list[int], env_id: str, env_kwargs: dict, max_episode_steps: int, subtasks: list[str]
@@ -175,7 +170,7 @@ class RunStore:
         return publish_dataset(self.out, h5_tmp, env_id, env_kwargs, max_episode_steps, subtasks, episodes)
 
     def write_stats(self, stats: dict[str, Any]) -> None:
-        _write_json(self.out / "stats.json", stats)
+        write_json(self.out / "stats.json", stats)
 
     def stats(self) -> dict[str, Any] | None:
         path = self.out / "stats.json"
@@ -183,7 +178,7 @@ class RunStore:
 
     def add_wall_time(self, seconds: float) -> None:
         """Wall time spent attempting, summed over the commands that worked on this run."""
-        _write_json(self.out / "wall_time.json", dict(wall_s=self.wall_time() + seconds))
+        write_json(self.out / "wall_time.json", dict(wall_s=self.wall_time() + seconds))
 
     def wall_time(self) -> float:
         path = self.out / "wall_time.json"

@@ -136,8 +136,10 @@ def sections(ledger: Path, img: Path | None = None) -> list[Section]:
     ):
         frame, smooth = ablation_frame(plan, ledger)
         note = "Selection effect: weighted - random, same pipeline; pipeline effect: ours - MimicGen's, same selection."
+        if name == "ablation_generation":
+            default_twin = frame  # the selection studies' cells stand beside these
         if name.startswith("selection_study"):
-            frame = beside_default_twin(frame, ablation_frame(campaign.ablation_generation_plan(), ledger)[0])
+            frame = beside_default_twin(frame, default_twin)
             note += " The default_twin columns: the same cell from the default demos and layouts."
         figures = _draw(img, f"{name}_smoothness.png", partial(plot_smoothness, smooth)) if len(frame) else []
         tasks = dict(

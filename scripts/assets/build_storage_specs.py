@@ -46,8 +46,8 @@ def approach(m: dict, z: float, yaw: float, tilt: float, g_open: float) -> list[
     rpy = [180, tilt, yaw]
     if not tilt:
         return [{"xyz": [0, 0, round(m["height"] + 0.10, 4)], "rpy": rpy, "gripper": g_open}]
-    back = 0.10 * np.array([np.sin(np.radians(tilt)) * np.cos(np.radians(yaw)), 0, np.cos(np.radians(tilt))])
-    back[1] = 0.10 * np.sin(np.radians(tilt)) * np.sin(np.radians(yaw))
+    t, y = np.radians(tilt), np.radians(yaw)
+    back = 0.10 * np.array([np.sin(t) * np.cos(y), np.sin(t) * np.sin(y), np.cos(t)])  # up the tool's axis
     start = [round(float(v), 4) or 0 for v in back + [0, 0, z]]
     return [
         {"xyz": [start[0], start[1], round(start[2] + 0.03, 4)], "rpy": rpy, "gripper": g_open},

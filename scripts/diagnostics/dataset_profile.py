@@ -12,8 +12,6 @@ read from the harness cache; the JSON report goes to ``--out``.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +20,7 @@ from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.geometry import pose_to_matrix
 from atg_maniskill.harness import campaign
+from atg_maniskill.report import write_json
 
 
 def profile(folder: Path, grasped: str) -> dict:
@@ -60,10 +59,7 @@ def main() -> None:
         row = profile(folder, load_spec(task).subtasks[0].object)
         report.setdefault(task, {})[source] = dict(record=f"{gen.kind}/{gen.key}", **row)
         print(f"{task} / {source}: {row}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(f".{args.out.name}.tmp")
-    tmp.write_text(json.dumps(report, indent=1) + "\n")
-    os.replace(tmp, args.out)
+    write_json(args.out, report)
 
 
 if __name__ == "__main__":

@@ -9,13 +9,11 @@ along every demo of each dataset and its minimum, and the smallest joint-limit m
 from __future__ import annotations
 
 import argparse
-import json
-import os
 from pathlib import Path
 
 from atg_maniskill.agents import kinematics as kin
 from atg_maniskill.demos.kinematic_margins import demo_margins
-from atg_maniskill.report import save_figure
+from atg_maniskill.report import save_figure, write_json
 
 
 def plot(report: dict, path: Path) -> None:
@@ -51,10 +49,7 @@ def main() -> None:
     if len(args.labels) != len(args.datasets):
         raise SystemExit("error: give one --labels name per dataset")
     report = {label: demo_margins(folder) for label, folder in zip(args.labels, args.datasets)}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(f".{args.out.name}.tmp")
-    tmp.write_text(json.dumps(report, indent=1) + "\n")
-    os.replace(tmp, args.out)
+    write_json(args.out, report)
     if args.figure:
         plot(report, args.figure)
     for label, demos in report.items():

@@ -10,8 +10,6 @@ a fraction of ``P_max``) and its minimum within each subtask. A JSON report and 
 from __future__ import annotations
 
 import argparse
-import json
-import os
 from pathlib import Path
 
 import gymnasium as gym
@@ -23,6 +21,7 @@ from atg_maniskill.demos.collect import attempt, demo_env_kwargs
 from atg_maniskill.demos.expert import ExecutionFailure
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.policy.phase import advance
+from atg_maniskill.report import write_json
 
 
 def one_run(env, spec, variant: str, seed: int) -> dict:
@@ -68,10 +67,7 @@ def main() -> None:
     report = dict(
         task=args.task, layout=args.layout, seeds=[seeds[0], seeds[-1]], runs=runs, every_layout_feasible=all(feasible)
     )
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(f".{args.out.name}.tmp")
-    tmp.write_text(json.dumps(report, indent=1) + "\n")
-    os.replace(tmp, args.out)
+    write_json(args.out, report)
     for v, rs in runs.items():
         ok = [r for r in rs if r["success"]]
         spread = (
