@@ -33,6 +33,10 @@ class Job:
     params: dict[str, Any]
     needs: tuple[Job, ...] = field(default=())
 
+    def __post_init__(self) -> None:
+        # params as JSON gives them back (tuples as lists), so that a job equals its cache entry's record
+        object.__setattr__(self, "params", json.loads(json.dumps(self.params)))
+
     @property
     def key(self) -> str:
         return Job.key_of(self.kind, self.params, [j.key for j in self.needs])
