@@ -64,9 +64,13 @@ MIMICGEN_PARTS: dict[str, dict[str, Any]] = {
     "interpolated transitions": dict(transition="interpolate", interpolation_steps=5, fixed_steps=0),
     "clipped-delta executor": dict(executor="clipped_delta"),
     "no subtask checks": dict(checks=False),
+    "contiguous segments and interpolated transitions": dict(
+        segments="contiguous", term_offset=(10, 20), transition="interpolate", interpolation_steps=5, fixed_steps=0
+    ),
 }
 """The rest of MimicGen's pipeline (``generate/methods.py``), one part at a time on ``autotrialgen``'s
-data: which of them makes MimicGen's data train the better policy (issue 30)."""
+data, and the pair of its segments and transitions together: which of them makes MimicGen's data
+train the better policy (issue 30)."""
 SELECTION_STUDY_TASKS = ["mouse_placement", "cup_hanging", "storage_box_t0"]
 """Issue 35's tasks, with paper-style source demos in the wide layout range (T0 has no wider range than its
 default one, which already moves objects by the paper's 20-30 cm)."""
