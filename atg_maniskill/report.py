@@ -1,5 +1,5 @@
-"""Writing tables, figures and JSON reports: every table as csv + markdown, every figure as png, every
-report as indented JSON, atomically.
+"""Writing tables and figures: every table as csv + markdown, every figure as png, atomically
+(``files.py``).
 
 On the ground floor so that whatever makes a table (the harness, ``atg selection-report``) writes
 it the same way without importing the harness.
@@ -7,12 +7,11 @@ it the same way without importing the harness.
 
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
-from typing import Any
 
 import pandas as pd
+
+from atg_maniskill.files import replacing, write_text
 
 CSV_ONLY = ("records",)
 """Columns the csv keeps and the markdown leaves out (a row's ledger records, by kind/key)."""
@@ -44,31 +43,18 @@ def markdown_table(table: pd.DataFrame) -> str:
 
 def write_tables(table: pd.DataFrame, out: Path, name: str, title: str = "") -> None:
     """``name``.csv and ``name``.md (ours beside the paper's; ``title`` heads the markdown), atomically."""
-    out.mkdir(parents=True, exist_ok=True)
     markdown = (f"{title}\n\n" if title else "") + markdown_table(table) + "\n"
-    for suffix, text in ((".csv", table.to_csv(index=False)), (".md", markdown)):
-        tmp = out / f".{name}{suffix}.tmp"
-        tmp.write_text(text)
-        os.replace(tmp, out / f"{name}{suffix}")
-
-
-def write_json(path: Path, data: Any) -> None:
-    """``data`` as indented JSON at ``path`` (its folder made if missing), atomically."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=1) + "\n")
-    os.replace(tmp, path)
+    write_text(out / f"{name}.csv", table.to_csv(index=False))
+    write_text(out / f"{name}.md", markdown)
 
 
 def save_figure(fig, path: Path) -> None:
     """Write a matplotlib figure atomically (its folder made if missing) and close it."""
     import matplotlib.pyplot as plt
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=120)
+    with replacing(path, ".tmp.png") as tmp:
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)
-    tmp.replace(path)
 
 
 def histogram_grid(values: dict[tuple[str, str], list[float]], path: Path, xlabel: str, colors=None) -> None:

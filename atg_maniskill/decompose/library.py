@@ -10,8 +10,6 @@ starts (A3), the gripper commands, and the initiation (first) and termination (l
 
 from __future__ import annotations
 
-import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +17,7 @@ import numpy as np
 
 from atg_maniskill.demos.expert import subtask_ends
 from atg_maniskill.envs.spec import TaskSpec
+from atg_maniskill.files import replacing, write_json, write_text
 from atg_maniskill.geometry import pose_to_matrix
 
 MAX_FLICKER = 2
@@ -129,19 +128,11 @@ def write_skills(
     source_arrays: dict,
     backend: str,
 ) -> None:
-    """All outputs of `atg decompose`, each written to a temporary name and renamed."""
-    out.mkdir(parents=True, exist_ok=True)
-
-    def put(name: str, text: str) -> None:
-        tmp = out / f".{name}.tmp"
-        tmp.write_text(text)
-        os.replace(tmp, out / name)
-
+    """All outputs of `atg decompose`, each written atomically (``files.py``)."""
     for name, content in (("library.npz", arrays), ("source_demos.npz", source_arrays)):
-        tmp = out / f".{name}.tmp.npz"
-        np.savez(tmp, **content)
-        os.replace(tmp, out / name)
-    put("prompt.txt", prompt)
-    put("discriminators.py", code)
-    put("segmentation.json", json.dumps(dict(backend=backend, demos=segmentation), indent=1) + "\n")
-    put("library.json", json.dumps(dict(arrays="library.npz", skills=entries), indent=1) + "\n")
+        with replacing(out / name, ".tmp.npz") as tmp:
+            np.savez(tmp, **content)
+    write_text(out / "prompt.txt", prompt)
+    write_text(out / "discriminators.py", code)
+    write_json(out / "segmentation.json", dict(backend=backend, demos=segmentation))
+    write_json(out / "library.json", dict(arrays="library.npz", skills=entries))

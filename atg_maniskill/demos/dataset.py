@@ -16,7 +16,6 @@ say so (``options.reconfigure``), so ManiSkill's replay tool resets exactly as t
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 from dataclasses import dataclass, field
@@ -27,6 +26,7 @@ import h5py
 import numpy as np
 
 from atg_maniskill.demos.expert import Recording, subtask_ends
+from atg_maniskill.files import write_json
 from atg_maniskill.inputs import InputError
 
 log = logging.getLogger(__name__)
@@ -144,18 +144,13 @@ def publish_dataset(
 ) -> Path:
     """Move a written ``h5_tmp`` into place as ``trajectory.h5`` and write the ``trajectory.json`` that
     describes its episodes (ManiSkill's format plus our ``subtasks``), each file atomically."""
-    h5_path, json_path, json_tmp = (
-        out_dir / "trajectory.h5",
-        out_dir / "trajectory.json",
-        out_dir / ".trajectory.json.tmp",
-    )
+    h5_path = out_dir / "trajectory.h5"
     info = dict(
         env_info=dict(env_id=env_id, env_kwargs=env_kwargs, max_episode_steps=max_episode_steps),
         atg_format=DATASET_FORMAT,
         subtasks=subtask_names,
         episodes=episodes_meta,
     )
-    json_tmp.write_text(json.dumps(info, indent=1) + "\n")
     os.replace(h5_tmp, h5_path)
-    os.replace(json_tmp, json_path)
+    write_json(out_dir / "trajectory.json", info)
     return h5_path

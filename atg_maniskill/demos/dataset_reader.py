@@ -5,9 +5,7 @@ one ``DatasetError`` naming it."""
 
 from __future__ import annotations
 
-import json
 import logging
-import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -26,6 +24,7 @@ from atg_maniskill.demos.dataset import (
     DatasetError,
 )
 from atg_maniskill.envs.spec import spec_for_env, task_names
+from atg_maniskill.files import write_json
 from atg_maniskill.inputs import read_json, require
 
 log = logging.getLogger(__name__)
@@ -54,9 +53,7 @@ def upgrade_dataset_json(json_path: Path) -> str | None:
         return None
     changed = [ep for ep in info["episodes"] if upgrade_episode_meta(ep)]
     info["atg_format"] = DATASET_FORMAT
-    tmp = json_path.with_name(f".{json_path.name}.tmp")
-    tmp.write_text(json.dumps(info, indent=1) + "\n")
-    os.replace(tmp, json_path)
+    write_json(json_path, info)
     note = (
         f"{json_path}: older dataset format; added the scene rebuild (reset_kwargs.options.reconfigure) "
         f"to {len(changed)} of {len(info['episodes'])} episodes, so that ManiSkill's replay tool resets "

@@ -13,7 +13,6 @@ LeRobot's layout is written by ``demos/export_lerobot.py``.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import h5py
@@ -21,6 +20,7 @@ import numpy as np
 
 from atg_maniskill.demos.config import EXPORT_FORMATS, ExportFormat
 from atg_maniskill.demos.dataset_reader import read_dataset
+from atg_maniskill.files import replacing
 from atg_maniskill.inputs import output_folder
 
 ROBOMIMIC_GYM_ENV_TYPE = 2
@@ -40,9 +40,8 @@ def export_robomimic(dataset: Path, out: Path) -> Path:
     info, episodes = read_dataset(Path(dataset))
     out = output_folder(Path(out), "--out", ("dataset.hdf5",))
     path = out / "dataset.hdf5"
-    tmp = out / f".{path.name}.tmp"
     env_info = info["env_info"]
-    with h5py.File(tmp, "w") as f:
+    with replacing(path) as tmp, h5py.File(tmp, "w") as f:
         data = f.create_group("data")
         total = 0
         for i, (meta, arrays) in enumerate(zip(info["episodes"], episodes)):
@@ -68,7 +67,6 @@ def export_robomimic(dataset: Path, out: Path) -> Path:
         data.attrs["env_args"] = json.dumps(
             dict(env_name=env_info["env_id"], type=ROBOMIMIC_GYM_ENV_TYPE, env_kwargs=env_info["env_kwargs"])
         )
-    os.replace(tmp, path)
     return path
 
 

@@ -31,6 +31,7 @@ import h5py
 import numpy as np
 
 from atg_maniskill.demos.dataset_reader import check_trajectory_file, read_trajectory_json, upgrade_dataset_json
+from atg_maniskill.files import write_json
 from atg_maniskill.inputs import InputError
 
 log = logging.getLogger(__name__)
@@ -157,10 +158,8 @@ def check_replayed(source_h5: Path, output_h5: Path, same_actions: bool, recorde
                         for body in states[kind]:
                             dst[f"traj_{i}/env_states/{kind}/{body}"][0] = states[kind][body][0]
                 episodes.append(dict(ep, episode_id=i, elapsed_steps=_steps(out_file[name]) - start))
-    tmp_json = output_json.with_name(f".{output_json.name}.tmp")
-    tmp_json.write_text(json.dumps(dict(out_info, episodes=episodes), indent=2) + "\n")
-    os.replace(tmp_h5, output_h5)
-    os.replace(tmp_json, output_json)
+    os.replace(tmp_h5, output_h5)  # after the replay's own file is closed
+    write_json(output_json, dict(out_info, episodes=episodes), indent=2)
     return check
 
 
@@ -225,9 +224,7 @@ def replay(argv: list[str]) -> dict[str, Any] | None:
         ],
     )
     report_path = output_h5.with_suffix(".replay.json")
-    tmp = report_path.with_name(f".{report_path.name}.tmp")
-    tmp.write_text(json.dumps(report, indent=1) + "\n")
-    os.replace(tmp, report_path)
+    write_json(report_path, report)
     if check.dropped:
         raise ReplayMismatchError(
             f"{output_h5}: {len(check.dropped)} saved trajectories match no source episode of "

@@ -28,9 +28,9 @@ import numpy as np
 
 from atg_maniskill.demos.dataset import Episode, publish_dataset, write_dataset
 from atg_maniskill.demos.dataset_reader import upgrade_episode_meta
+from atg_maniskill.files import write_json
 from atg_maniskill.generate.attempt import Outcome
 from atg_maniskill.inputs import InputError, read_json, require
-from atg_maniskill.report import write_json
 from atg_maniskill.stats import mean_interval, wilson_interval
 
 log = logging.getLogger(__name__)

@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from atg_maniskill.files import write_json
 from atg_maniskill.generate.config import DEFAULT_MANIP_PENALTY
 from atg_maniskill.harness.config import HarnessPreset
 from atg_maniskill.inputs import InputError, read_json, require
@@ -191,10 +192,7 @@ def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
 
 def commit_result(job: Job, cache: Path, result: dict) -> None:
     """Mark the job's folder as its result (``job.json``, written atomically and last)."""
-    out = job.folder(cache)
-    tmp = out / ".job.json.tmp"
-    tmp.write_text(json.dumps(dict(kind=job.kind, params=job.params, result=result), indent=1) + "\n")
-    os.replace(tmp, out / "job.json")
+    write_json(job.folder(cache) / "job.json", dict(kind=job.kind, params=job.params, result=result))
 
 
 POLICY_SETTINGS_ADDED_LATER = {"phase_cue": False, "action_frame": "world"}

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from atg_maniskill.files import write_text
 from atg_maniskill.harness.jobs import Job, JobError, cached_result
 from atg_maniskill.inputs import InputError, read_json, require
 
@@ -167,10 +168,7 @@ def write_record(ledger: Path, record: dict) -> Path:
                 f"(made at commit {old['made'].get('commit')}): " + "; ".join(diff)
             )
         return path
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(dumps(record))
-    os.replace(tmp, path)
+    write_text(path, dumps(record))
     return path
 
 

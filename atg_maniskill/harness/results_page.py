@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from atg_maniskill.envs.spec import task_names
+from atg_maniskill.files import write_text
 from atg_maniskill.harness import campaign
 from atg_maniskill.harness.ablation import ablation_frame, beside_default_twin, plot_smoothness
 from atg_maniskill.harness.comparison import comparison_frame
@@ -283,9 +284,7 @@ def write_report(cfg: ReportConfig) -> Path:
     )
     records_href = os.path.relpath(Path(cfg.ledger).resolve(), out.resolve())
     text = page_html(parts, figures, videos, records_href, len(all_records(cfg.ledger)))
-    tmp = out / ".index.html.tmp"
-    tmp.write_text(text)
-    os.replace(tmp, out / "index.html")
+    write_text(out / "index.html", text)
     return out / "index.html"
 
 
@@ -303,12 +302,9 @@ def section_markdown(section: Section) -> str:
 
 def write_docs_tables(ledger: Path, out: Path) -> list[Path]:
     """Every table of the campaign as ``out/<name>.md``, from the records in ``ledger``, atomically."""
-    out.mkdir(parents=True, exist_ok=True)
     written = []
     for section in sections(ledger):
         path = out / f"{section.name}.md"
-        tmp = out / f".{section.name}.md.tmp"
-        tmp.write_text(section_markdown(section))
-        os.replace(tmp, path)
+        write_text(path, section_markdown(section))
         written.append(path)
     return written

@@ -7,14 +7,13 @@ convert-checkpoint CKPT --trust`` converts one, reading it with torch's restrict
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import os
 from pathlib import Path
 
 import torch
 
 from atg_maniskill.decompose.allow_list import SandboxError, function_names
+from atg_maniskill.files import replacing, write_json
 from atg_maniskill.inputs import nearest, read_json, require
 from atg_maniskill.policy.config import ACTION_FRAMES, PolicyConfig
 from atg_maniskill.policy.data import PolicyDataError
@@ -38,15 +37,9 @@ def save_checkpoint(out: Path, policy: DiffusionPolicy, summary: dict) -> None:
     """Weights first, then the config that names them, each atomically."""
     from safetensors.torch import save_file
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = out / f".{WEIGHTS_FILE}.tmp"
-    save_file({k: v.detach().cpu().contiguous() for k, v in policy.state_dict().items()}, str(tmp))
-    os.replace(tmp, out / WEIGHTS_FILE)
-    (out / f".{CONFIG_FILE}.tmp").write_text(
-        json.dumps(dict(summary, checkpoint_format=CHECKPOINT_FORMAT), indent=1) + "\n"
-    )
-    os.replace(out / f".{CONFIG_FILE}.tmp", out / CONFIG_FILE)
+    with replacing(Path(out) / WEIGHTS_FILE) as tmp:
+        save_file({k: v.detach().cpu().contiguous() for k, v in policy.state_dict().items()}, str(tmp))
+    write_json(Path(out) / CONFIG_FILE, dict(summary, checkpoint_format=CHECKPOINT_FORMAT))
 
 
 CONFIG_LIMITS = dict(

@@ -11,14 +11,13 @@ error is reported too, averages them.
 
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from atg_maniskill.envs.spec import load_spec
+from atg_maniskill.files import write_json
 from atg_maniskill.geometry import rotation_from_6d
 from atg_maniskill.policy.checkpoint import load_checkpoint
 from atg_maniskill.policy.config import OpenLoopConfig
@@ -100,7 +99,5 @@ def open_loop_error(cfg: OpenLoopConfig) -> dict:
         draw_spread_m=_summary(spread.ravel()),
     )
     out = cfg.out or Path(cfg.checkpoint) / f"open-loop-{Path(cfg.dataset).resolve().name}.json"
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(json.dumps(report, indent=1) + "\n")
-    os.replace(tmp, out)
+    write_json(out, report)
     return report

@@ -29,6 +29,7 @@ from tqdm import tqdm
 
 from atg_maniskill.demos.sim_state import StateReader
 from atg_maniskill.envs.registration import load_envs
+from atg_maniskill.files import replacing, write_json, write_text
 from atg_maniskill.geometry import features_to_matrix, matrix_to_ee_pose_action, matrix_to_pose, pose_to_matrix
 from atg_maniskill.inputs import cap_workers
 from atg_maniskill.policy.checkpoint import WEIGHTS_FILE, load_checkpoint
@@ -207,13 +208,12 @@ class Rollout:
         """``episode_<i>_<outcome>.mp4`` (an earlier one of episode i replaced), written under a
         temporary name and renamed; returns its file name."""
         folder = video_folder(self.cfg)
-        folder.mkdir(parents=True, exist_ok=True)
-        name = f"episode_{index:03d}_{'success' if success else 'failure'}"
-        images_to_video(frames, str(folder), f".{name}.tmp", fps=20, verbose=False)
-        for old in folder.glob(f"episode_{index:03d}_*.mp4"):
-            old.unlink()
-        os.replace(folder / f".{name}.tmp.mp4", folder / f"{name}.mp4")
-        return f"{name}.mp4"
+        name = f"episode_{index:03d}_{'success' if success else 'failure'}.mp4"
+        with replacing(folder / name, ".tmp.mp4") as tmp:
+            images_to_video(frames, str(folder), tmp.name.removesuffix(".mp4"), fps=20, verbose=False)
+            for old in folder.glob(f"episode_{index:03d}_*.mp4"):
+                old.unlink()
+        return name
 
     def close(self) -> None:
         if self.tracker:
@@ -277,9 +277,8 @@ class EpisodeLog:
                     logger.warning("warning: %s: dropped %d damaged line(s); their episodes run again", path, damaged)
             elif lines and _json_line(lines[0]) is None:
                 logger.warning("warning: %s: its header is damaged; the evaluation starts afresh", path)
-        tmp = path.with_name(f".{path.name}.tmp")  # rewritten whole, atomically: drops a torn last line
-        tmp.write_text(json.dumps(header) + "\n" + "".join(json.dumps(r) + "\n" for r in self.done.values()))
-        os.replace(tmp, path)
+        # rewritten whole, atomically: drops a torn last line
+        write_text(path, json.dumps(header) + "\n" + "".join(json.dumps(r) + "\n" for r in self.done.values()))
 
     def add(self, record: dict) -> None:
         self.done[record["episode"]] = record
@@ -342,8 +341,6 @@ def evaluate(cfg: EvaluateConfig) -> dict:
         crashed=sum("crashed" in r for r in results),
         per_episode=results,
     )
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(json.dumps(report, indent=1) + "\n")
-    os.replace(tmp, out)
+    write_json(out, report)
     log.path.unlink()
     return report

@@ -5,12 +5,12 @@
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
 
 import torch
 
+from atg_maniskill.files import replacing, write_json
 from atg_maniskill.inputs import read_json, require
 from atg_maniskill.policy.checkpoint import MAX_CONFIG_BYTES, CheckpointError, save_checkpoint
 from atg_maniskill.policy.model import DiffusionPolicy
@@ -113,13 +113,10 @@ class TrainingRun:
     def save(self, iteration: int, losses: list[float], tensors: dict[str, torch.Tensor], rest: dict) -> None:
         from safetensors.torch import save_file
 
-        self.out.mkdir(parents=True, exist_ok=True)
-        tmp = self.out / f".{self.TENSORS}.tmp"
-        save_file({k: v.detach().cpu().contiguous() for k, v in tensors.items()}, str(tmp))
-        os.replace(tmp, self.out / self.TENSORS)
-        tmp = self.out / f".{self.STATE}.tmp"
-        tmp.write_text(json.dumps(dict(identity=self.identity, iteration=iteration, losses=losses, rest=rest)))
-        os.replace(tmp, self.out / self.STATE)
+        with replacing(self.out / self.TENSORS) as tmp:
+            save_file({k: v.detach().cpu().contiguous() for k, v in tensors.items()}, str(tmp))
+        state = dict(identity=self.identity, iteration=iteration, losses=losses, rest=rest)
+        write_json(self.out / self.STATE, state, indent=None)  # one line: the losses run to thousands
         if self.writer is not None:
             self.writer.flush()
 

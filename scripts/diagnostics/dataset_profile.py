@@ -18,9 +18,9 @@ import numpy as np
 
 from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.envs.spec import load_spec
+from atg_maniskill.files import write_json
 from atg_maniskill.geometry import pose_to_matrix
 from atg_maniskill.harness import campaign
-from atg_maniskill.report import write_json
 
 
 def profile(folder: Path, grasped: str) -> dict:

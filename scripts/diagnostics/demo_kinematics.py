@@ -13,7 +13,8 @@ from pathlib import Path
 
 from atg_maniskill.agents import kinematics as kin
 from atg_maniskill.demos.kinematic_margins import demo_margins
-from atg_maniskill.report import save_figure, write_json
+from atg_maniskill.files import write_json
+from atg_maniskill.report import save_figure
 
 
 def plot(report: dict, path: Path) -> None:

@@ -20,8 +20,8 @@ from atg_maniskill.agents import kinematics as kin
 from atg_maniskill.demos.collect import attempt, demo_env_kwargs
 from atg_maniskill.demos.expert import ExecutionFailure
 from atg_maniskill.envs.spec import load_spec
+from atg_maniskill.files import write_json
 from atg_maniskill.policy.phase import advance
-from atg_maniskill.report import write_json
 
 
 def one_run(env, spec, variant: str, seed: int) -> dict:
