@@ -237,3 +237,27 @@ def check_trajectory_file(h5_path: Path) -> dict[str, Any]:
     if ours:
         check_recorded_by_us(info, json_path)
     return info
+
+
+def demo_difference(a: Path, b: Path) -> float | None:
+    """The largest absolute difference between two datasets' demos, episode by episode, over every
+    array they record (actions, commands, observed tcp and object poses, joints, flags); None where
+    their episode counts, lengths or arrays differ. Two sources whose difference is a rounding error
+    give a policy the same demos, whichever setting made them."""
+
+    def flat(episode: dict[str, Any]) -> dict[str, np.ndarray]:
+        return {
+            f"{key}/{name}" if isinstance(value, dict) else key: np.asarray(array, dtype=np.float64)
+            for key, value in episode.items()
+            for name, array in (value.items() if isinstance(value, dict) else [(key, value)])
+        }
+
+    (_, first), (_, second) = read_dataset(Path(a)), read_dataset(Path(b))
+    if len(first) != len(second):
+        return None
+    largest = 0.0
+    for x, y in zip(map(flat, first), map(flat, second)):
+        if x.keys() != y.keys() or any(x[k].shape != y[k].shape for k in x):
+            return None
+        largest = max([largest, *(float(np.abs(x[k] - y[k]).max()) for k in x if x[k].size)])
+    return largest

@@ -71,6 +71,10 @@ MIMICGEN_PARTS: dict[str, dict[str, Any]] = {
 """The rest of MimicGen's pipeline (``generate/methods.py``), one part at a time on ``autotrialgen``'s
 data, and the pair of its segments and transitions together: which of them makes MimicGen's data
 train the better policy (issue 30)."""
+SAME_DEMOS_TOLERANCE = 1e-3
+"""A data source whose demos differ from the baseline's by less than this everywhere
+(``demo_difference``: metres, radians, quaternion units) gives a policy the baseline's own demos; its
+policy is not trained (``scripts/campaign/policy_comparisons.py``): it could not tell the part apart."""
 SELECTION_STUDY_TASKS = ["mouse_placement", "cup_hanging", "storage_box_t0"]
 """Issue 35's tasks, with paper-style source demos in the wide layout range (T0 has no wider range than its
 default one, which already moves objects by the paper's 20-30 cm)."""

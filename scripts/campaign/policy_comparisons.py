@@ -2,7 +2,8 @@
 (``git add results/ledger`` and commit as they land): ``trainability``, one policy per data source on
 mouse placement and cup hanging (``campaign.trainability_plan``); ``levers``, each lever of the
 policy recipe against the current recipe on its task (``campaign.lever_plan``). Seed 0 of every
-variant runs before seed 1.
+variant runs before seed 1. A data source whose demos come out the baseline's own (within
+``campaign.SAME_DEMOS_TOLERANCE``) is generated and not trained: its policy would be the baseline's.
 
     python scripts/campaign/policy_comparisons.py trainability|levers [--tasks ...] [--variants NAME ...]
         [--seeds N ...] [--dry-run]
@@ -13,10 +14,25 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from atg_maniskill.demos.dataset_reader import demo_difference
 from atg_maniskill.harness import campaign
+from atg_maniskill.harness.config import HarnessConfig
+from atg_maniskill.harness.jobs import Job
 from atg_maniskill.harness.launch import plan, run_jobs
 
 PLANS = {"trainability": campaign.trainability_plan, "levers": campaign.lever_plan}
+
+
+def same_demos_as_baseline(cells: dict, task: str, variant: str, cfg: HarnessConfig) -> float | None:
+    """For a trainability source other than the baseline: its demos' largest difference from the
+    baseline's when below ``campaign.SAME_DEMOS_TOLERANCE`` (both generated first), else None."""
+    baseline: Job = campaign.trainability_plan([task])[(task, campaign.TRAINABILITY_BASELINE)][0]
+    gen: Job = cells[(task, variant)][0]
+    if gen.key == baseline.key:
+        return None
+    run_jobs([baseline, gen], cfg, f"{task} {variant} data")
+    difference = demo_difference(baseline.folder(Path(cfg.cache)), gen.folder(Path(cfg.cache)))
+    return difference if difference is not None and difference < campaign.SAME_DEMOS_TOLERANCE else None
 
 
 def main() -> None:
@@ -43,7 +59,12 @@ def main() -> None:
                 continue
             left = len(plan([job], args.cache, args.ledger).run)
             print(f"{task} / {variant} / policy seed {job.params['seed']}: {left} jobs to run")
-            if left and not args.dry_run:
+            same = None
+            if left and args.table == "trainability" and not args.dry_run:
+                same = same_demos_as_baseline(cells, task, variant, cfg)
+            if same is not None:
+                print(f"  not trained: its demos are {campaign.TRAINABILITY_BASELINE!r}'s within {same:.2g}")
+            elif left and not args.dry_run:
                 run_jobs([job], cfg, f"{task} {variant} seed {job.params['seed']}")
 
 

@@ -2,7 +2,8 @@
 dataset, the demos' length, when the gripper first closes (its spread says whether the phases are
 time-locked), how far the commanded tcp moves per step, and which way the grasp faces (the share of
 grasps whose tool x axis points along the grasped object's +x: two grasp modes 180 deg apart show as
-a share between 0 and 1). The datasets are the trainability table's (``campaign.trainability_plan``),
+a share between 0 and 1), and its demos' largest difference from the baseline's (``demo_difference``;
+null where their lengths differ). The datasets are the trainability table's (``campaign.trainability_plan``),
 read from the harness cache; the JSON report goes to ``--out``.
 
     python scripts/diagnostics/dataset_profile.py [--tasks mouse_placement] [--cache results/cache]
@@ -16,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from atg_maniskill.demos.dataset_reader import read_dataset
+from atg_maniskill.demos.dataset_reader import demo_difference, read_dataset
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.files import write_json
 from atg_maniskill.geometry import pose_to_matrix
@@ -51,12 +52,15 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True, help="JSON report")
     args = parser.parse_args()
     report = {}
-    for (task, source), (gen, _) in campaign.trainability_plan(args.tasks).items():
-        folder = args.cache / gen.kind / gen.key
+    cells = campaign.trainability_plan(args.tasks)
+    for (task, source), (gen, _) in cells.items():
+        folder = gen.folder(args.cache)
         if not (folder / "trajectory.h5").exists():
             print(f"{task} / {source}: not in the cache ({gen.kind}/{gen.key}), left out")
             continue
         row = profile(folder, load_spec(task).subtasks[0].object)
+        baseline = cells[(task, campaign.TRAINABILITY_BASELINE)][0].folder(args.cache)
+        row["max_difference_from_baseline"] = demo_difference(baseline, folder)
         report.setdefault(task, {})[source] = dict(record=f"{gen.kind}/{gen.key}", **row)
         print(f"{task} / {source}: {row}")
     write_json(args.out, report)
