@@ -63,7 +63,7 @@ def main() -> None:
             if left and args.table == "trainability" and not args.dry_run:
                 same = same_demos_as_baseline(cells, task, variant, cfg)
             if same is not None:
-                print(f"  not trained: its demos are {campaign.TRAINABILITY_BASELINE!r}'s within {same:.2g}")
+                print(f"  not trained: its demos are the baseline's within {same:.2g}")
             elif left and not args.dry_run:
                 run_jobs([job], cfg, f"{task} {variant} seed {job.params['seed']}")
 
