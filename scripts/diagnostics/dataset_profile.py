@@ -2,9 +2,12 @@
 dataset, the demos' length, when the gripper first closes (its spread says whether the phases are
 time-locked), how far the commanded tcp moves per step, and which way the grasp faces (the share of
 grasps whose tool x axis points along the grasped object's +x: two grasp modes 180 deg apart show as
-a share between 0 and 1), and its demos' largest difference from the baseline's (``demo_difference``;
-null where their lengths differ). The datasets are the trainability table's (``campaign.trainability_plan``),
-read from the harness cache; the JSON report goes to ``--out``.
+a share between 0 and 1), how far apart the demos' approaches run in the grasped object's frame
+(the RMS distance of the tcp from the demos' mean position there, k steps before the first close:
+demos that replay one object-relative path have a small spread), and its demos' largest difference
+from the baseline's (``demo_difference``; null where their lengths differ). The datasets are the
+trainability table's (``campaign.trainability_plan``), read from the harness cache; the JSON report
+goes to ``--out``.
 
     python scripts/diagnostics/dataset_profile.py [--tasks mouse_placement] [--cache results/cache]
         --out docs/results/dataset_profile.json
@@ -23,16 +26,25 @@ from atg_maniskill.files import write_json
 from atg_maniskill.geometry import pose_to_matrix
 from atg_maniskill.harness import campaign
 
+APPROACH_STEPS = (10, 20, 40, 60)
+"""Steps before the first close at which the approach's spread is measured (where every demo is that long)."""
+
 
 def profile(folder: Path, grasped: str) -> dict:
     _, episodes = read_dataset(folder)
     lengths = np.array([len(e["actions"]) for e in episodes])
     close = np.array([int(np.flatnonzero(np.asarray(e["gripper_cmd"]) < 0)[0]) for e in episodes])
     steps = np.concatenate([np.linalg.norm(np.diff(np.asarray(e["tcp_cmd"])[:, :3], axis=0), axis=1) for e in episodes])
-    along = []
-    for e, t in zip(episodes, close):
-        T = np.linalg.inv(pose_to_matrix(e["object_poses"][grasped][t])) @ pose_to_matrix(e["tcp_pose"][t])
-        along.append(T[0, 0] > 0)
+
+    def tcp_in_object(e: dict, t: int) -> np.ndarray:
+        return np.linalg.inv(pose_to_matrix(e["object_poses"][grasped][t])) @ pose_to_matrix(e["tcp_pose"][t])
+
+    along = [tcp_in_object(e, t)[0, 0] > 0 for e, t in zip(episodes, close)]
+    spread = {}
+    for k in APPROACH_STEPS:
+        points = np.array([tcp_in_object(e, t - k)[:3, 3] for e, t in zip(episodes, close) if t >= k])
+        if len(points) == len(episodes):
+            spread[str(k)] = round(float(1000 * np.sqrt(((points - points.mean(0)) ** 2).sum(1).mean())), 1)
     return dict(
         demos=len(episodes),
         length_mean=round(float(lengths.mean()), 1),
@@ -42,6 +54,7 @@ def profile(folder: Path, grasped: str) -> dict:
         tcp_step_mm_mean=round(float(1000 * steps.mean()), 2),
         tcp_step_mm_p99=round(float(1000 * np.percentile(steps, 99)), 2),
         grasp_along_object_x_share=round(float(np.mean(along)), 3),
+        approach_spread_mm_by_steps_before_close=spread,
     )
 
 
