@@ -67,6 +67,14 @@ MIMICGEN_PARTS: dict[str, dict[str, Any]] = {
     "contiguous segments and interpolated transitions": dict(
         segments="contiguous", term_offset=(10, 20), transition="interpolate", interpolation_steps=5, fixed_steps=0
     ),
+    "contiguous segments, interpolated transitions and the clipped-delta executor": dict(
+        segments="contiguous",
+        term_offset=(10, 20),
+        transition="interpolate",
+        interpolation_steps=5,
+        fixed_steps=0,
+        executor="clipped_delta",
+    ),
 }
 """The rest of MimicGen's pipeline (``generate/methods.py``), one part at a time on ``autotrialgen``'s
 data, and the pair of its segments and transitions together: which of them makes MimicGen's data
