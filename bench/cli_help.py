@@ -8,7 +8,6 @@ process ``--runs`` times; the JSON keeps every run and the medians. Run it on an
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
@@ -18,6 +17,7 @@ import time
 from pathlib import Path
 
 from atg_maniskill.cli import COMMANDS
+from atg_maniskill.files import write_json
 
 
 def wall_times(argv: list[str], runs: int) -> list[float]:
@@ -50,9 +50,7 @@ def main() -> None:
         },
     )
     report["slowest"] = max(report["commands"], key=lambda k: report["commands"][k]["median"])
-    tmp = args.out.with_name(f".{args.out.name}.tmp")
-    tmp.write_text(json.dumps(report, indent=1) + "\n")
-    os.replace(tmp, args.out)
+    write_json(args.out, report)
     slowest = report["commands"][report["slowest"]]
     print(f"import torch {torch_median:.2f} s; slowest help {report['slowest']} {slowest['median']:.2f} s")
 

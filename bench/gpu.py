@@ -11,7 +11,6 @@ Each part writes its results as soon as it ends, so a run cut short keeps what i
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import time
@@ -24,6 +23,7 @@ import torch
 
 import atg_maniskill  # noqa: F401
 from atg_maniskill.envs.spec import load_spec, task_names
+from atg_maniskill.files import write_json
 
 NUM_ENVS = (1, 64, 256, 1024)
 
@@ -130,10 +130,7 @@ def main() -> None:
     def part(name):
         def write(value):
             results[name] = value
-            args.out.parent.mkdir(parents=True, exist_ok=True)
-            tmp = args.out.with_suffix(".tmp")
-            tmp.write_text(json.dumps(results, indent=2))
-            os.replace(tmp, args.out)
+            write_json(args.out, results, indent=2)
 
         return write
 

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from atg_maniskill.files import write_json
 from atg_maniskill.harness.config import HarnessConfig
 from atg_maniskill.harness.jobs import TRAIN_RESULT, cached_result, commit_result, generation_job, train_job
 from atg_maniskill.harness.launch import run_jobs
@@ -206,9 +207,7 @@ def main() -> None:
             machine=dict(cpus=os.cpu_count(), platform=platform.platform(), python=platform.python_version()),
             tasks=results,
         )
-        tmp = args.out.with_name(f".{args.out.name}.tmp")
-        tmp.write_text(json.dumps(out, indent=1) + "\n")
-        os.replace(tmp, args.out)
+        write_json(args.out, out)
         plot(results, args.out.with_suffix(".png"))
         r = results[task]["final"]
         print(

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import secrets
 import time
 from pathlib import Path
@@ -26,6 +25,7 @@ from pathlib import Path
 import torch
 from scipy.stats import binomtest
 
+from atg_maniskill.files import write_json
 from atg_maniskill.harness.config import HarnessConfig
 from atg_maniskill.harness.jobs import Job, generation_job, train_job
 from atg_maniskill.harness.launch import run_jobs
@@ -111,9 +111,7 @@ def main() -> None:
         wall_s=round(time.perf_counter() - started, 1),
         note=args.note,
     )
-    tmp = args.out.with_name(f".{args.out.name}.tmp")
-    tmp.write_text(json.dumps(report, indent=1) + "\n")
-    os.replace(tmp, args.out)
+    write_json(args.out, report)
     print(
         f"{args.task}: {k}/{n} = {100 * k / n:.0f} % [{100 * low:.0f}, {100 * high:.0f}]; bar {100 * BAR:.0f} %: "
         f"{'met' if report['met'] else 'not met'}"

@@ -21,6 +21,7 @@ import atg_maniskill  # noqa: F401
 from atg_maniskill.agents import kinematics as kin
 from atg_maniskill.agents.ur10_robotiq import REST_QPOS
 from atg_maniskill.envs.spec import load_spec, task_names
+from atg_maniskill.files import write_json
 
 
 def control_steps_per_s(env_id: str, control_mode: str, steps: int = 300) -> float:
@@ -251,10 +252,7 @@ def main() -> None:
 
 
 def _write(out: Path, results: dict) -> None:
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(results, indent=2) + "\n")
-    tmp.replace(out)
+    write_json(out, results, indent=2)
     print(json.dumps(results, indent=2))
 
 

@@ -20,13 +20,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from atg_maniskill.envs.objects import meta
+from atg_maniskill.files import write_json
 from atg_maniskill.geometry import pose_to_matrix
 from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
 from atg_maniskill.policy.config import EvaluateConfig
@@ -146,9 +146,7 @@ def main() -> None:
     result = dict(
         checkpoint=str(args.checkpoint), policy=dataclasses.asdict(ro.policy.cfg), summary=summary(rows), episodes=rows
     )
-    tmp = args.out.with_name(f".{args.out.name}.tmp")
-    tmp.write_text(json.dumps(result, indent=1) + "\n")
-    os.replace(tmp, args.out)
+    write_json(args.out, result)
     print(json.dumps(result["summary"]))
 
 

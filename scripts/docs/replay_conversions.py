@@ -18,6 +18,7 @@ from pathlib import Path
 
 import atg_maniskill  # noqa: F401  (registers the envs)
 from atg_maniskill.demos.replay import replay
+from atg_maniskill.files import write_json
 from atg_maniskill.stats import wilson_interval
 
 TARGETS = ("pd_joint_pos", "pd_ee_pose", "pd_ee_delta_pose", "pd_joint_delta_pos")
@@ -103,12 +104,7 @@ def main() -> None:
             )
             print(json.dumps(rows[-1]), flush=True)
     info = json.loads((args.dataset / "trajectory.json").read_text())
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp_out = args.out.with_name(f".{args.out.name}.tmp")
-    tmp_out.write_text(
-        json.dumps(dict(dataset=str(args.dataset), env_id=info["env_info"]["env_id"], rows=rows), indent=1) + "\n"
-    )
-    tmp_out.replace(args.out)
+    write_json(args.out, dict(dataset=str(args.dataset), env_id=info["env_info"]["env_id"], rows=rows))
 
 
 if __name__ == "__main__":
