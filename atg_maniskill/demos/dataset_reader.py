@@ -239,11 +239,11 @@ def check_trajectory_file(h5_path: Path) -> dict[str, Any]:
     return info
 
 
-def demo_difference(a: Path, b: Path) -> float | None:
-    """The largest absolute difference between two datasets' demos, episode by episode, over every
-    array they record (actions, commands, observed tcp and object poses, joints, flags); None where
-    their episode counts, lengths or arrays differ. Two sources whose difference is a rounding error
-    give a policy the same demos, whichever setting made them."""
+def demo_difference(first: list[dict[str, Any]], second: list[dict[str, Any]]) -> float | None:
+    """The largest absolute difference between two datasets' demos (``read_dataset``'s episodes),
+    episode by episode, over every array they record (actions, commands, observed tcp and object
+    poses, joints, flags); None where their episode counts, lengths or arrays differ. Two sources
+    whose difference is a rounding error give a policy the same demos, whichever setting made them."""
 
     def flat(episode: dict[str, Any]) -> dict[str, np.ndarray]:
         return {
@@ -252,7 +252,6 @@ def demo_difference(a: Path, b: Path) -> float | None:
             for name, array in (value.items() if isinstance(value, dict) else [(key, value)])
         }
 
-    (_, first), (_, second) = read_dataset(Path(a)), read_dataset(Path(b))
     if len(first) != len(second):
         return None
     largest = 0.0

@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from atg_maniskill.demos.dataset_reader import demo_difference
+from atg_maniskill.demos.dataset_reader import demo_difference, read_dataset
 from atg_maniskill.harness import campaign
 from atg_maniskill.harness.config import HarnessConfig
 from atg_maniskill.harness.jobs import Job
@@ -31,7 +31,8 @@ def same_demos_as_baseline(cells: dict, task: str, variant: str, cfg: HarnessCon
     if gen.key == baseline.key:
         return None
     run_jobs([baseline, gen], cfg, f"{task} {variant} data")
-    difference = demo_difference(baseline.folder(Path(cfg.cache)), gen.folder(Path(cfg.cache)))
+    (_, ours), (_, theirs) = (read_dataset(j.folder(Path(cfg.cache))) for j in (baseline, gen))
+    difference = demo_difference(ours, theirs)
     return difference if difference is not None and difference < campaign.SAME_DEMOS_TOLERANCE else None
 
 

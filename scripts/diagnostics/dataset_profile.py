@@ -30,8 +30,7 @@ APPROACH_STEPS = (10, 20, 40, 60)
 """Steps before the first close at which the approach's spread is measured (where every demo is that long)."""
 
 
-def profile(folder: Path, grasped: str) -> dict:
-    _, episodes = read_dataset(folder)
+def profile(episodes: list[dict], grasped: str) -> dict:
     lengths = np.array([len(e["actions"]) for e in episodes])
     close = np.array([int(np.flatnonzero(np.asarray(e["gripper_cmd"]) < 0)[0]) for e in episodes])
     steps = np.concatenate([np.linalg.norm(np.diff(np.asarray(e["tcp_cmd"])[:, :3], axis=0), axis=1) for e in episodes])
@@ -66,14 +65,17 @@ def main() -> None:
     args = parser.parse_args()
     report = {}
     cells = campaign.trainability_plan(args.tasks)
+    baselines: dict[str, list[dict]] = {}  # task -> the baseline's episodes, read once
     for (task, source), (gen, _) in cells.items():
         folder = gen.folder(args.cache)
         if not (folder / "trajectory.h5").exists():
             print(f"{task} / {source}: not in the cache ({gen.kind}/{gen.key}), left out")
             continue
-        row = profile(folder, load_spec(task).subtasks[0].object)
-        baseline = cells[(task, campaign.TRAINABILITY_BASELINE)][0].folder(args.cache)
-        row["max_difference_from_baseline"] = demo_difference(baseline, folder)
+        _, episodes = read_dataset(folder)
+        if task not in baselines:
+            baselines[task] = read_dataset(cells[(task, campaign.TRAINABILITY_BASELINE)][0].folder(args.cache))[1]
+        row = profile(episodes, load_spec(task).subtasks[0].object)
+        row["max_difference_from_baseline"] = demo_difference(baselines[task], episodes)
         report.setdefault(task, {})[source] = dict(record=f"{gen.kind}/{gen.key}", **row)
         print(f"{task} / {source}: {row}")
     write_json(args.out, report)
