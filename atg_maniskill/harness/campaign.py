@@ -75,10 +75,21 @@ MIMICGEN_PARTS: dict[str, dict[str, Any]] = {
         fixed_steps=0,
         executor="clipped_delta",
     ),
+    "contiguous segments, interpolated transitions, the clipped-delta executor and action noise": dict(
+        segments="contiguous",
+        term_offset=(10, 20),
+        transition="interpolate",
+        interpolation_steps=5,
+        fixed_steps=0,
+        executor="clipped_delta",
+        **MIMICGEN_NOISE,
+    ),
+    "clipped-delta executor and action noise": dict(executor="clipped_delta", **MIMICGEN_NOISE),
 }
 """The rest of MimicGen's pipeline (``generate/methods.py``), one part at a time on ``autotrialgen``'s
-data, and the pair of its segments and transitions together: which of them makes MimicGen's data
-train the better policy (issue 30)."""
+data, then the parts together, adding one at a time up to all but the checks; and its noise under its
+executor alone, the one pairing of noise and our segments that leaves corrections in the demos: which
+of them makes MimicGen's data train the better policy (issue 30)."""
 SAME_DEMOS_TOLERANCE = 1e-3
 """A data source whose demos differ from the baseline's by less than this everywhere
 (``demo_difference``: metres, radians, quaternion units) gives a policy the baseline's own demos; its

@@ -32,10 +32,11 @@ class Plan:
     """Jobs that will not run, whose cache entry has no record yet (made without the ledger)."""
 
 
-def plan(jobs: list[Job], cache: Path, ledger: Path) -> Plan:
+def plan(jobs: list[Job], cache: Path, ledger: Path, artifacts: bool = False) -> Plan:
     """What running ``jobs`` takes. A job runs when it has no record in the ledger, or when a job that
-    runs needs its artifacts and the cache lacks them: a recorded job is then rebuilt from its key
-    and its new measurements are held against its record."""
+    runs needs its artifacts and the cache lacks them (with ``artifacts``, the caller reads those of
+    ``jobs`` themselves): a recorded job is then rebuilt from its key and its new measurements are
+    held against its record."""
     order: list[Job] = []
     seen: set[str] = set()
 
@@ -59,6 +60,8 @@ def plan(jobs: list[Job], cache: Path, ledger: Path) -> Plan:
         for need in job.needs:
             require(need, artifacts=True)
 
+    for job in jobs:
+        require(job, artifacts=artifacts)
     for job in order:
         require(job, artifacts=False)
     return Plan(
@@ -68,14 +71,15 @@ def plan(jobs: list[Job], cache: Path, ledger: Path) -> Plan:
     )
 
 
-def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str) -> None:
-    """Run every job the ledger and cache do not hold yet (``plan``), each after the jobs it needs,
+def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str, artifacts: bool = False) -> None:
+    """Run every job the ledger and cache do not hold yet (``plan``; with ``artifacts``, also each of
+    ``jobs`` whose cache entry is missing, for a caller that reads it), each after the jobs it needs,
     ``cfg.parallel`` at a time (each in its own process when more than one, or as a Ray task with
     ``cfg.ray_address``), with a jobs-done bar; every finished job gets its ledger record (and a
     cached job without one gets it from its cache entry)."""
     cache, ledger, workers = Path(cfg.cache), cfg.ledger, cfg.workers
     checkout_state()  # the commit the records will name: this process's, read before any job runs
-    todo = plan(jobs, cache, ledger)
+    todo = plan(jobs, cache, ledger, artifacts)
     for job in todo.unrecorded:
         record_job(job, cache, ledger, made=dict(note="recorded from a cache entry made without the ledger"))
     with tqdm(total=len(todo.order), initial=len(todo.order) - len(todo.run), desc=desc, unit="job") as bar:

@@ -2,11 +2,12 @@
 (``git add results/ledger`` and commit as they land): ``trainability``, one policy per data source on
 mouse placement and cup hanging (``campaign.trainability_plan``); ``levers``, each lever of the
 policy recipe against the current recipe on its task (``campaign.lever_plan``). Seed 0 of every
-variant runs before seed 1. A data source whose demos come out the baseline's own (within
-``campaign.SAME_DEMOS_TOLERANCE``) is generated and not trained: its policy would be the baseline's.
+variant runs before seed 1. A data source whose demos come out another source's own (within
+``campaign.SAME_DEMOS_TOLERANCE``: the baseline's, or one already generated) is generated and not
+trained: its policy would be that source's.
 
     python scripts/campaign/policy_comparisons.py trainability|levers [--tasks ...] [--variants NAME ...]
-        [--seeds N ...] [--dry-run]
+        [--seeds N ...] [--dry-run] [--data-only]
 """
 
 from __future__ import annotations
@@ -17,23 +18,33 @@ from pathlib import Path
 from atg_maniskill.demos.dataset_reader import demo_difference, read_dataset
 from atg_maniskill.harness import campaign
 from atg_maniskill.harness.config import HarnessConfig
-from atg_maniskill.harness.jobs import Job
+from atg_maniskill.harness.jobs import Job, cached_result
 from atg_maniskill.harness.launch import plan, run_jobs
 
 PLANS = {"trainability": campaign.trainability_plan, "levers": campaign.lever_plan}
 
 
-def same_demos_as_baseline(cells: dict, task: str, variant: str, cfg: HarnessConfig) -> float | None:
-    """For a trainability source other than the baseline: its demos' largest difference from the
-    baseline's when below ``campaign.SAME_DEMOS_TOLERANCE`` (both generated first), else None."""
-    baseline: Job = campaign.trainability_plan([task])[(task, campaign.TRAINABILITY_BASELINE)][0]
+def same_demos_as_another(cells: dict, task: str, variant: str, cfg: HarnessConfig) -> tuple[str, float] | None:
+    """For a trainability source: the first other source of its task (the baseline, then the plan's
+    order) whose demos it repeats within ``campaign.SAME_DEMOS_TOLERANCE``, with their largest
+    difference; None when it repeats none. The baseline and the source are generated first; the other
+    sources are compared only where their data is in the cache."""
+    sources = campaign.trainability_plan([task])
+    baseline: Job = sources[(task, campaign.TRAINABILITY_BASELINE)][0]
     gen: Job = cells[(task, variant)][0]
-    if gen.key == baseline.key:
-        return None
-    run_jobs([baseline, gen], cfg, f"{task} {variant} data")
-    (_, ours), (_, theirs) = (read_dataset(j.folder(Path(cfg.cache))) for j in (baseline, gen))
-    difference = demo_difference(ours, theirs)
-    return difference if difference is not None and difference < campaign.SAME_DEMOS_TOLERANCE else None
+    run_jobs([baseline, gen], cfg, f"{task} {variant} data", artifacts=True)
+    cache = Path(cfg.cache)
+    _, theirs = read_dataset(gen.folder(cache))
+    others = [(campaign.TRAINABILITY_BASELINE, baseline)] + [
+        (name, other) for (_, name), (other, _) in sources.items() if name != campaign.TRAINABILITY_BASELINE
+    ]
+    for name, other in others:
+        if other.key == gen.key or cached_result(other, cache) is None:
+            continue
+        difference = demo_difference(read_dataset(other.folder(cache))[1], theirs)
+        if difference is not None and difference < campaign.SAME_DEMOS_TOLERANCE:
+            return name, difference
+    return None
 
 
 def main() -> None:
@@ -46,11 +57,23 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, default=Path("results/cache"))
     parser.add_argument("--ledger", type=Path, default=Path("results/ledger"))
     parser.add_argument("--dry-run", action="store_true", help="list the jobs left, run nothing")
+    parser.add_argument(
+        "--data-only",
+        action="store_true",
+        help="only put each source's data in the cache (a recorded one is rebuilt and held against its "
+        "record), as the data check and dataset_profile.py read it; train nothing",
+    )
     args = parser.parse_args()
     cells = {k: v for k, v in PLANS[args.table]().items() if not args.tasks or k[0] in args.tasks}
     if args.variants:
         cells = {k: cells[k] for name in args.variants for k in cells if k[1] == name}
     cfg = campaign.harness_config(sorted({t for t, _ in cells}), args.workers, args.cache, args.ledger)
+    if args.data_only:
+        gens = list({gen.key: gen for gen, _ in cells.values()}.values())
+        print(f"{len(plan(gens, args.cache, args.ledger, artifacts=True).run)} jobs to run for the data")
+        if not args.dry_run:
+            run_jobs(gens, cfg, "data", artifacts=True)
+        return
     for i in range(max(len(evals) for _, evals in cells.values())):
         for (task, variant), (_, evals) in cells.items():
             if i >= len(evals):
@@ -62,9 +85,9 @@ def main() -> None:
             print(f"{task} / {variant} / policy seed {job.params['seed']}: {left} jobs to run")
             same = None
             if left and args.table == "trainability" and not args.dry_run:
-                same = same_demos_as_baseline(cells, task, variant, cfg)
+                same = same_demos_as_another(cells, task, variant, cfg)
             if same is not None:
-                print(f"  not trained: its demos are the baseline's within {same:.2g}")
+                print(f"  not trained: its demos are those of {same[0]!r} within {same[1]:.2g}")
             elif left and not args.dry_run:
                 run_jobs([job], cfg, f"{task} {variant} seed {job.params['seed']}")
 

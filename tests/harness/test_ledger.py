@@ -68,6 +68,12 @@ def test_a_job_that_needs_a_recorded_jobs_artifacts_rebuilds_it(recorded, tmp_pa
     assert [j.kind for j in plan([downstream], tmp_path / "cache", ledger).run] == ["skills", "generate"]
 
 
+def test_a_caller_that_reads_a_recorded_jobs_artifacts_gets_it_rebuilt(recorded, tmp_path):
+    gen, _, ledger = recorded
+    assert [j.kind for j in plan([gen], tmp_path / "cache", ledger, artifacts=True).run] == ["skills", "generate"]
+    assert plan([gen.needs[0]], tmp_path / "cache", ledger).run == []  # without it, the record suffices
+
+
 def test_a_tampered_record_is_caught(recorded, tmp_path):
     gen, _, ledger = recorded
     tampered = tmp_path / "ledger"
