@@ -3,45 +3,52 @@
 mouse placement and cup hanging (``campaign.trainability_plan``); ``levers``, each lever of the
 policy recipe against the current recipe on its task (``campaign.lever_plan``). Seed 0 of every
 variant runs before seed 1. A data source whose demos come out another source's own (within
-``campaign.SAME_DEMOS_TOLERANCE``: the baseline's, or one already generated) is generated and not
-trained: its policy would be that source's.
+``campaign.SAME_DEMOS_TOLERANCE``; the baseline's, or those of the ``--compare-with`` sources) is
+generated and not trained: its policy would be that source's.
 
     python scripts/campaign/policy_comparisons.py trainability|levers [--tasks ...] [--variants NAME ...]
-        [--seeds N ...] [--dry-run] [--data-only]
+        [--seeds N ...] [--compare-with SOURCE ...] [--dry-run] [--data-only]
 """
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
 from atg_maniskill.demos.dataset_reader import demo_difference, read_dataset
 from atg_maniskill.harness import campaign
 from atg_maniskill.harness.config import HarnessConfig
-from atg_maniskill.harness.jobs import Job, cached_result
+from atg_maniskill.harness.jobs import Job
 from atg_maniskill.harness.launch import plan, run_jobs
 
 PLANS = {"trainability": campaign.trainability_plan, "levers": campaign.lever_plan}
+COMPARISON_FOLDER = "comparisons"
+"""Under the cache: the data the sources are compared with, with its own throwaway ledger."""
 
 
-def same_demos_as_another(cells: dict, task: str, variant: str, cfg: HarnessConfig) -> tuple[str, float] | None:
-    """For a trainability source: the first other source of its task (the baseline, then the plan's
-    order) whose demos it repeats within ``campaign.SAME_DEMOS_TOLERANCE``, with their largest
-    difference; None when it repeats none. The baseline and the source are generated first; the other
-    sources are compared only where their data is in the cache."""
+def same_demos_as_another(
+    cells: dict, task: str, variant: str, cfg: HarnessConfig, compare_with: list[str]
+) -> tuple[str, float] | None:
+    """For a trainability source: the first of the ``compare_with`` sources of its task whose demos it
+    repeats within ``campaign.SAME_DEMOS_TOLERANCE``, with their largest difference; None when it
+    repeats none. The source is generated first. The sources it is compared with are built in this
+    machine's scratch cache and ledger (``COMPARISON_FOLDER``), never held against their records:
+    only data made by one machine can be the same bit for bit, and another machine's simulation
+    differs from this one's in the last digits (docs/reproducing.md)."""
     sources = campaign.trainability_plan([task])
-    baseline: Job = sources[(task, campaign.TRAINABILITY_BASELINE)][0]
     gen: Job = cells[(task, variant)][0]
-    run_jobs([baseline, gen], cfg, f"{task} {variant} data", artifacts=True)
-    cache = Path(cfg.cache)
-    _, theirs = read_dataset(gen.folder(cache))
-    others = [(campaign.TRAINABILITY_BASELINE, baseline)] + [
-        (name, other) for (_, name), (other, _) in sources.items() if name != campaign.TRAINABILITY_BASELINE
-    ]
-    for name, other in others:
-        if other.key == gen.key or cached_result(other, cache) is None:
+    run_jobs([gen], cfg, f"{task} {variant} data", artifacts=True)
+    _, theirs = read_dataset(gen.folder(Path(cfg.cache)))
+    scratch = replace(
+        cfg, cache=Path(cfg.cache) / COMPARISON_FOLDER, ledger=Path(cfg.cache) / COMPARISON_FOLDER / "ledger"
+    )
+    for name in compare_with:
+        other: Job = sources[(task, name)][0]
+        if other.key == gen.key:
             continue
-        difference = demo_difference(read_dataset(other.folder(cache))[1], theirs)
+        run_jobs([other], scratch, f"{task} {name} data, to compare", artifacts=True)
+        difference = demo_difference(read_dataset(other.folder(Path(scratch.cache)))[1], theirs)
         if difference is not None and difference < campaign.SAME_DEMOS_TOLERANCE:
             return name, difference
     return None
@@ -53,6 +60,14 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", help="only these tasks")
     parser.add_argument("--variants", nargs="+", help="only these data sources or levers, in this order")
     parser.add_argument("--seeds", nargs="+", type=int, help="only these policy seeds")
+    parser.add_argument(
+        "--compare-with",
+        nargs="+",
+        default=[campaign.TRAINABILITY_BASELINE],
+        metavar="SOURCE",
+        help="trainability: before training a source, compare its demos with these sources' (default: the "
+        "baseline), and train it only if it repeats none of them",
+    )
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--cache", type=Path, default=Path("results/cache"))
     parser.add_argument("--ledger", type=Path, default=Path("results/ledger"))
@@ -85,7 +100,7 @@ def main() -> None:
             print(f"{task} / {variant} / policy seed {job.params['seed']}: {left} jobs to run")
             same = None
             if left and args.table == "trainability" and not args.dry_run:
-                same = same_demos_as_another(cells, task, variant, cfg)
+                same = same_demos_as_another(cells, task, variant, cfg, args.compare_with)
             if same is not None:
                 print(f"  not trained: its demos are those of {same[0]!r} within {same[1]:.2g}")
             elif left and not args.dry_run:
