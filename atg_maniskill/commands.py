@@ -224,10 +224,20 @@ def ledger(cfg: Any) -> int:
     for name in report["picks"]:
         print(f"{name}: recorded cost {report['cost_s'][name]:.0f} s, inputs included")
     for name, diff in report["checked"].items():
-        print(f"{'DIFFERENT' if diff else 'same'}: {name}" + (f" ({'; '.join(diff)})" if diff else ""))
+        where = report["elsewhere"].get(name)
+        place = (
+            ""
+            if not diff
+            else f" in another environment ({'; '.join(where)})"
+            if where
+            else " in this same environment"
+        )
+        print(f"{'DIFFERENT' if diff else 'same'}: {name}{place}" + (f": {'; '.join(diff)}" if diff else ""))
+    alike = [n for n in report["failed"] if not report["elsewhere"].get(n)]
     print(
         f"{len(report['checked'])} records rerun from {len(report['picks'])} picks among {report['within_budget']} "
-        f"of {report['records']} within the budget; {len(report['failed'])} differ"
+        f"of {report['records']} within the budget; {len(report['failed'])} differ, {len(alike)} of them in the "
+        "same environment as their record"
     )
     return 1 if report["failed"] else 0
 

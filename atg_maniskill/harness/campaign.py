@@ -263,5 +263,20 @@ def generation_side_jobs(tasks: list[str]) -> list[Job]:
     return list({j.key: j for plan in plans for j in _evaluations(plan)}.values())
 
 
-def harness_config(tasks: list[str], workers: int, cache: Path, ledger: Path) -> HarnessConfig:
-    return HarnessConfig(preset=PRESET, tasks=tasks, workers=workers, cache=cache, ledger=ledger)
+def harness_config(
+    tasks: list[str], workers: int, cache: Path, ledger: Path, accept_rebuilt_elsewhere: bool = False
+) -> HarnessConfig:
+    return HarnessConfig(
+        preset=PRESET,
+        tasks=tasks,
+        workers=workers,
+        cache=cache,
+        ledger=ledger,
+        accept_rebuilt_elsewhere=accept_rebuilt_elsewhere,
+    )
+
+
+ACCEPT_REBUILT_HELP = (
+    "go on when a recorded job rebuilt here differs from its record made on another machine: the rebuild's "
+    "record goes under LEDGER/rebuilt/ and the jobs made from it name it (HarnessConfig.accept_rebuilt_elsewhere)"
+)

@@ -61,6 +61,11 @@ class HarnessConfig:
     read it first, and a job with a record is not run again to print one."""
     out: Path = Path("results")
     """Where the tables (csv, md) and plots go."""
+    accept_rebuilt_elsewhere: bool = False
+    """Go on when a recorded job rebuilt here (a later job needs its artifacts) measures something else
+    than its record made on another machine (another CPU or package versions): its rebuild's record goes
+    under LEDGER/rebuilt/, and each job made from it names it in ``made.rebuilt_inputs``. Off, such a job
+    stops the harness, as any difference in the same environment does."""
 
     def settings(self) -> tuple[HarnessPreset, list[int], int]:
         """The preset, the policy seeds and the episodes per seed (this config's own, else the preset's)."""

@@ -18,7 +18,7 @@ from tqdm import tqdm
 
 from atg_maniskill.harness.config import HarnessConfig
 from atg_maniskill.harness.jobs import Job, JobError, cached_result, run_job
-from atg_maniskill.harness.ledger import checkout_state, find_record, machine, record_job
+from atg_maniskill.harness.ledger import check_cached, checkout_state, find_record, machine, record_job
 from atg_maniskill.process_pool import connect_ray
 
 
@@ -77,11 +77,15 @@ def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str, artifacts: bool = F
     ``cfg.parallel`` at a time (each in its own process when more than one, or as a Ray task with
     ``cfg.ray_address``), with a jobs-done bar; every finished job gets its ledger record (and a
     cached job without one gets it from its cache entry)."""
-    cache, ledger, workers = Path(cfg.cache), cfg.ledger, cfg.workers
+    cache, ledger, workers, accept = Path(cfg.cache), cfg.ledger, cfg.workers, cfg.accept_rebuilt_elsewhere
     checkout_state()  # the commit the records will name: this process's, read before any job runs
     todo = plan(jobs, cache, ledger, artifacts)
+    for job in todo.order:
+        if job not in todo.run and cached_result(job, cache) is not None:
+            check_cached(job, cache, ledger, accept)
+    todo = plan(jobs, cache, ledger, artifacts)  # an entry set aside or marked is now planned as such
     for job in todo.unrecorded:
-        record_job(job, cache, ledger, made=dict(note="recorded from a cache entry made without the ledger"))
+        record_job(job, cache, ledger, dict(note="recorded from a cache entry made without the ledger"), accept)
     with tqdm(total=len(todo.order), initial=len(todo.order) - len(todo.run), desc=desc, unit="job") as bar:
         if cfg.parallel <= 1 and cfg.ray_address is None:
             import torch  # the jobs run in this process: their threads are its own
@@ -91,12 +95,12 @@ def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str, artifacts: bool = F
                 load, start = os.getloadavg(), time.perf_counter()
                 run_job(job, cache, workers)
                 made = machine(time.perf_counter() - start, load, 1, torch.get_num_threads())
-                record_job(job, cache, ledger, made)
+                record_job(job, cache, ledger, made, accept)
                 bar.update()
             return
         parallel = max(cfg.parallel, 1)
         launcher = RayLauncher(cfg.ray_address) if cfg.ray_address else LocalLauncher(parallel)
-        _run_launched(todo.run, cache, ledger, workers, parallel, launcher, bar)
+        _run_launched(todo.run, cache, ledger, workers, parallel, launcher, bar, accept)
 
 
 def _job_command(cache: Path, workers: int, job: Job) -> list[str]:
@@ -160,7 +164,9 @@ class RayLauncher:
         self._ray.cancel(ref, force=True)
 
 
-def _run_launched(todo: list[Job], cache: Path, ledger: Path, workers: int, parallel: int, launcher, bar: tqdm) -> None:
+def _run_launched(
+    todo: list[Job], cache: Path, ledger: Path, workers: int, parallel: int, launcher, bar: tqdm, accept: bool
+) -> None:
     running: dict[str, tuple[Job, Any, Path, tuple[float, ...], float]] = {}
     pending = list(todo)
     try:
@@ -188,7 +194,7 @@ def _run_launched(todo: list[Job], cache: Path, ledger: Path, workers: int, para
                         f"{lines[-1] if lines else 'no output'}"
                     )
                 made = machine(time.perf_counter() - start, load, parallel, launcher.threads(job))
-                record_job(job, cache, ledger, made)
+                record_job(job, cache, ledger, made, accept)
                 bar.update()
     finally:
         for running_job in running.values():

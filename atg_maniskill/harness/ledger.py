@@ -6,17 +6,26 @@ inputs; what it measured (``result``, and per attempt or per episode ``outcomes`
 recompute every interval and test); and how it was made (``made``: commit, threads, wall time, what
 ran beside it). It names inputs by key, never by a path of the machine that made it. Heavy artifacts
 (datasets, checkpoints, videos) stay in the cache and are rebuilt from their key when a job needs
-them; generation and evaluation are deterministic, so a rebuilt job that measures something else
-than its record is a reproducibility failure (``ReproducibilityError``), and the record is never
-overwritten.
+them; generation and evaluation are deterministic on one machine, so a rebuilt job that measures
+something else than its record is a reproducibility failure (``ReproducibilityError``), and the record
+is never overwritten. On another machine (another CPU, or other versions of the simulator's stack:
+``environment``) the simulation differs in the last digits, and contact-rich tasks grow that into other
+outcomes; such a rebuild is ``RebuiltElsewhereError``. A harness told to accept it keeps the record,
+files the rebuild's own record under ``<ledger>/rebuilt/`` (``record_rebuilt``), and every job made
+from the rebuilt artifacts names them in its ``made.rebuilt_inputs``.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import platform
+import shutil
 import subprocess
+import sys
 from functools import cache
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -30,8 +39,27 @@ LEDGER_FORMAT = 1
 """``format`` of every record; a reader refuses another."""
 VOLATILE = ("train_s", "wall_s")
 """Result fields that measure the machine, not the job: left out when records are compared."""
-MACHINE_FIELDS = ("commit", "dirty", "threads", "cpus", "wall_s", "parallel", "load_before", "load_after")
-"""What ``made`` holds."""
+MACHINE_FIELDS = (
+    "commit",
+    "dirty",
+    "threads",
+    "cpus",
+    "wall_s",
+    "parallel",
+    "load_before",
+    "load_after",
+    "environment",
+)
+"""What ``made`` holds (and, for a job made from artifacts rebuilt elsewhere, ``rebuilt_inputs``)."""
+ENVIRONMENT_PACKAGES = ("sapien", "mani_skill", "torch", "numpy", "scipy")
+"""The packages whose versions decide a simulation's last digits, beside the CPU (``environment``)."""
+SIMD_FLAGS = ("avx512f", "avx2", "fma")
+"""CPU features that numpy's and PhysX's kernels are chosen by."""
+REBUILT = "rebuilt"
+"""``<ledger>/rebuilt/<kind>/<key>/<environment digest>.json``: what a job measured when rebuilt in
+another environment than its record's (``record_rebuilt``); tables read only the records."""
+REBUILT_MARK = "rebuilt_elsewhere.json"
+"""In a cache entry rebuilt elsewhere: the rebuild's record, so the jobs made from it say so."""
 
 
 class LedgerError(InputError):
@@ -40,6 +68,15 @@ class LedgerError(InputError):
 
 class ReproducibilityError(JobError):
     """The same job measured two different things: a rerun against its record, or two ledgers merged."""
+
+
+class RebuiltElsewhereError(ReproducibilityError):
+    """A rebuilt job measured something else than its record, which was made in another environment
+    (or before records named theirs): ``record`` is the rebuild's own record."""
+
+    def __init__(self, message: str, record: dict):
+        super().__init__(message)
+        self.record = record
 
 
 def record_path(ledger: Path, job: Job) -> Path:
@@ -112,10 +149,37 @@ def checkout_state() -> tuple[str | None, bool | None]:
     return _git("rev-parse", "HEAD"), (bool(status) if status is not None else None)
 
 
+@cache
+def environment() -> dict[str, Any]:
+    """What decides a simulation's last digits on this machine: the CPU's model and SIMD features, and
+    the versions of Python and ``ENVIRONMENT_PACKAGES``."""
+    info: dict[str, str] = {}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            name, _, value = line.partition(":")
+            info.setdefault(name.strip(), value.strip())
+    except OSError:
+        pass
+    flags = set(info.get("flags", "").split())
+    cpu = info.get("model name") or platform.processor()
+    if "cpu family" in info and "model" in info:
+        cpu += f" (family {info['cpu family']}, model {info['model']})"
+    versions = {}
+    for package in ENVIRONMENT_PACKAGES:
+        try:
+            versions[package] = metadata.version(package.replace("_", "-"))
+        except metadata.PackageNotFoundError:
+            versions[package] = None
+    return dict(
+        cpu=cpu or None, simd=[f for f in SIMD_FLAGS if f in flags], python=platform.python_version(), **versions
+    )
+
+
 def machine(wall_s: float, load_before: tuple[float, ...], parallel: int, threads: int | None) -> dict[str, Any]:
     """``made``: the commit (and whether the checkout had uncommitted changes), torch's threads in the
     job's process (None where the runner cannot know, a Ray node), the cores, the wall time, how many
-    harness jobs ran at once, and the load average before and after (what else the machine was doing)."""
+    harness jobs ran at once, the load average before and after (what else the machine was doing), and
+    the ``environment``."""
     commit, dirty = checkout_state()
     return dict(
         commit=commit,
@@ -126,6 +190,7 @@ def machine(wall_s: float, load_before: tuple[float, ...], parallel: int, thread
         parallel=parallel,
         load_before=[round(x, 2) for x in load_before],
         load_after=[round(x, 2) for x in os.getloadavg()],
+        environment=environment(),
     )
 
 
@@ -158,16 +223,45 @@ def dumps(record: dict) -> str:
 def write_record(ledger: Path, record: dict) -> Path:
     """File ``record`` (atomically). A record already there for the same job must measure the same: if
     it does, it is kept as it is (its ``made`` says where it was first measured); if not, nothing is
-    written and ``ReproducibilityError`` names the differences."""
+    written and ``ReproducibilityError`` names the differences (``RebuiltElsewhereError`` when the
+    two were made in different environments)."""
     path = Path(ledger) / record["kind"] / f"{record['key']}.json"
     if path.is_file():
         old = read_record(path)
         if diff := differences(old, record):
-            raise ReproducibilityError(
+            where = environment_differences(old["made"], record["made"])
+            message = (
                 f"{record['kind']} job {record['key']} measured something else than its record {path} "
-                f"(made at commit {old['made'].get('commit')}): " + "; ".join(diff)
+                f"(made at commit {old['made'].get('commit')}, "
+                + (f"in another environment: {'; '.join(where)}" if where else "in this same environment")
+                + "): "
+                + "; ".join(diff)
             )
+            raise RebuiltElsewhereError(message, record) if where else ReproducibilityError(message)
         return path
+    write_text(path, dumps(record))
+    return path
+
+
+def environment_differences(first: dict, second: dict) -> list[str]:
+    """How the environments two records' ``made`` name differ (empty when they are the same; a record
+    made before environments were recorded names none, which differs from any)."""
+    a, b = first.get("environment"), second.get("environment")
+    if a == b:
+        return []
+    if a is None or b is None:
+        return [f"{'the first' if a is None else 'the second'} record names no environment"]
+    return [f"{k}: {a.get(k)} against {b.get(k)}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+
+
+def record_rebuilt(ledger: Path, record: dict) -> Path:
+    """File the record of a job rebuilt in another environment than its own record's, under
+    ``REBUILT``, one per environment; one already there must measure the same."""
+    env = json.dumps(record["made"].get("environment"), sort_keys=True)
+    digest = hashlib.sha256(env.encode()).hexdigest()[:12]
+    path = Path(ledger) / REBUILT / record["kind"] / record["key"] / f"{digest}.json"
+    if path.is_file() and (diff := differences(read_json(path, LedgerError), record)):
+        raise ReproducibilityError(f"{path}: rebuilt again in its environment, it measured something else: {diff}")
     write_text(path, dumps(record))
     return path
 
@@ -229,12 +323,51 @@ def outcomes_from_cache(job: Job, cache: Path, result: dict) -> list[dict] | Non
     return None
 
 
-def record_job(job: Job, cache: Path, ledger: Path, made: dict) -> Path:
-    """The ledger record of a job just finished (or found in the cache), from its cache entry."""
+def record_job(job: Job, cache: Path, ledger: Path, made: dict, accept_rebuilt_elsewhere: bool = False) -> Path:
+    """The ledger record of a job just finished (or found in the cache), from its cache entry; ``made``
+    names the inputs whose cache entries were rebuilt elsewhere. With ``accept_rebuilt_elsewhere``, a
+    rebuild that measures something else than its record made in another environment is filed
+    (``record_rebuilt``) and marked in its cache entry, instead of stopping the harness; a cache entry
+    that differs otherwise is set aside (``set_aside``) before the error is raised."""
     result = cached_result(job, cache)
     if result is None:
         raise JobError(f"{job.kind} job {job.key}: no cache entry to record")
-    return write_record(ledger, make_record(job, result, outcomes_from_cache(job, cache, result), made))
+    rebuilt = [f"{n.kind}/{n.key}" for n in job.needs if (n.folder(cache) / REBUILT_MARK).is_file()]
+    record = make_record(job, result, outcomes_from_cache(job, cache, result), made)
+    if rebuilt:
+        record["made"] = {**made, "rebuilt_inputs": rebuilt}
+    try:
+        return write_record(ledger, record)
+    except RebuiltElsewhereError as e:
+        if not accept_rebuilt_elsewhere:
+            set_aside(job, cache)
+            raise
+        path = record_rebuilt(ledger, e.record)
+        write_text(job.folder(cache) / REBUILT_MARK, dumps(e.record))
+        print(f"warning: {e}; its rebuild's record is {path}, and the jobs made from it will say so", file=sys.stderr)
+        return path
+    except ReproducibilityError:
+        set_aside(job, cache)
+        raise
+
+
+def check_cached(job: Job, cache: Path, ledger: Path, accept_rebuilt_elsewhere: bool = False) -> None:
+    """Hold a recorded job's cache entry, made on this machine, against its record before a job uses it
+    (as ``record_job`` holds a rebuild): a cache entry is trusted only if it measures what its record
+    says, or is marked as rebuilt elsewhere."""
+    if (job.folder(cache) / REBUILT_MARK).is_file() or not has_record(job, ledger):
+        return
+    record_job(job, cache, ledger, dict(environment=environment()), accept_rebuilt_elsewhere)
+
+
+def set_aside(job: Job, cache: Path) -> None:
+    """Move a cache entry that measured something else than its record out of the cache's way (to
+    ``<key>.differs``, replacing an older one), so no job uses it and the next run rebuilds it."""
+    folder = job.folder(cache)
+    if folder.is_dir():
+        aside = folder.with_name(folder.name + ".differs")
+        shutil.rmtree(aside, ignore_errors=True)
+        folder.rename(aside)
 
 
 def recorded(job: Job, ledger: Path) -> dict:

@@ -1,6 +1,8 @@
 """``atg ledger verify``: rerun a sample of recorded jobs from nothing and hold what they measure
-against their records. Generation and evaluation are deterministic, so any difference is a
-reproducibility failure. Only records whose recorded cost, inputs included, fits the time budget are
+against their records. Generation and evaluation are deterministic on one machine, so any difference
+is a reproducibility failure; each is reported with how this machine's environment differs from the
+record's (``ledger.environment``), since another CPU or package version changes a simulation's last
+digits. Only records whose recorded cost, inputs included, fits the time budget are
 sampled, so the check runs on a fresh clone in minutes."""
 
 from __future__ import annotations
@@ -12,7 +14,14 @@ from pathlib import Path
 from atg_maniskill.harness.config import HarnessConfig, LedgerVerifyConfig
 from atg_maniskill.harness.jobs import Job
 from atg_maniskill.harness.launch import run_jobs
-from atg_maniskill.harness.ledger import LedgerError, all_records, differences, find_record, read_record
+from atg_maniskill.harness.ledger import (
+    LedgerError,
+    all_records,
+    differences,
+    environment_differences,
+    find_record,
+    read_record,
+)
 
 
 def _job(name: str, records: dict[str, dict]) -> Job:
@@ -45,7 +54,8 @@ def recorded_cost_s(name: str, records: dict[str, dict]) -> float | None:
 
 def verify(cfg: LedgerVerifyConfig) -> dict:
     """Rerun ``cfg.sample`` records (drawn with ``cfg.seed`` among those that fit ``cfg.budget_min``)
-    and their inputs in an empty cache; returns the picks and, per rerun record, its differences."""
+    and their inputs in an empty cache; returns the picks and, per rerun record, its differences (and,
+    where it differs, how the environments do: empty for the same one)."""
     records = {f"{p.parent.name}/{p.stem}": read_record(p) for p in all_records(cfg.ledger)}
     if not records:
         raise LedgerError(f"{cfg.ledger}: no records to verify")
@@ -53,6 +63,7 @@ def verify(cfg: LedgerVerifyConfig) -> dict:
     fits = sorted(n for n, c in costs.items() if c is not None and c <= 60 * cfg.budget_min)
     picks = random.Random(cfg.seed).sample(fits, min(cfg.sample, len(fits)))
     checked: dict[str, list[str]] = {}
+    elsewhere: dict[str, list[str]] = {}
     with tempfile.TemporaryDirectory(prefix="atg-verify-") as tmp:
         fresh = HarnessConfig(cache=Path(tmp) / "cache", ledger=Path(tmp) / "ledger", workers=cfg.workers)
         for name in picks:
@@ -61,11 +72,14 @@ def verify(cfg: LedgerVerifyConfig) -> dict:
             for rerun in sorted(_inputs(name, records)):
                 new = find_record(fresh.ledger, _job(rerun, records))
                 checked[rerun] = differences(records[rerun], new) if new else ["not rerun"]
+                if new and checked[rerun]:
+                    elsewhere[rerun] = environment_differences(records[rerun]["made"], new["made"])
     return dict(
         records=len(records),
         within_budget=len(fits),
         picks=picks,
         cost_s={n: costs[n] for n in picks},
         checked=checked,
+        elsewhere=elsewhere,
         failed=sorted(n for n, d in checked.items() if d),
     )

@@ -7,7 +7,7 @@ variant runs before seed 1. A data source whose demos come out another source's 
 generated and not trained: its policy would be that source's.
 
     python scripts/campaign/policy_comparisons.py trainability|levers [--tasks ...] [--variants NAME ...]
-        [--seeds N ...] [--compare-with SOURCE ...] [--dry-run] [--data-only]
+        [--seeds N ...] [--compare-with SOURCE ...] [--dry-run] [--accept-rebuilt-elsewhere] [--data-only]
 """
 
 from __future__ import annotations
@@ -72,6 +72,7 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, default=Path("results/cache"))
     parser.add_argument("--ledger", type=Path, default=Path("results/ledger"))
     parser.add_argument("--dry-run", action="store_true", help="list the jobs left, run nothing")
+    parser.add_argument("--accept-rebuilt-elsewhere", action="store_true", help=campaign.ACCEPT_REBUILT_HELP)
     parser.add_argument(
         "--data-only",
         action="store_true",
@@ -82,7 +83,9 @@ def main() -> None:
     cells = {k: v for k, v in PLANS[args.table]().items() if not args.tasks or k[0] in args.tasks}
     if args.variants:
         cells = {k: cells[k] for name in args.variants for k in cells if k[1] == name}
-    cfg = campaign.harness_config(sorted({t for t, _ in cells}), args.workers, args.cache, args.ledger)
+    cfg = campaign.harness_config(
+        sorted({t for t, _ in cells}), args.workers, args.cache, args.ledger, args.accept_rebuilt_elsewhere
+    )
     if args.data_only:
         gens = list({gen.key: gen for gen, _ in cells.values()}.values())
         print(f"{len(plan(gens, args.cache, args.ledger, artifacts=True).run)} jobs to run for the data")

@@ -11,9 +11,12 @@ from atg_maniskill.harness.config import HarnessConfig, LedgerVerifyConfig
 from atg_maniskill.harness.jobs import generation_job, train_job
 from atg_maniskill.harness.launch import plan, run_jobs
 from atg_maniskill.harness.ledger import (
+    REBUILT,
     LedgerError,
+    RebuiltElsewhereError,
     ReproducibilityError,
     all_records,
+    environment,
     episode_smoothness,
     find_record,
     merge,
@@ -120,9 +123,61 @@ def test_a_rerun_that_measures_something_else_stops_the_harness(recorded, tmp_pa
     record["result"]["skills"] += 1
     path.write_text(json.dumps(record))
     downstream = generation_job(TASK, "weighted", 1, max_attempts=2)
-    with pytest.raises(ReproducibilityError, match="result.skills"):
-        run_jobs([downstream], HarnessConfig(cache=tmp_path / "cache", ledger=tampered, workers=1), "jobs")
+    cfg = HarnessConfig(cache=tmp_path / "cache", ledger=tampered, workers=1, accept_rebuilt_elsewhere=True)
+    with pytest.raises(ReproducibilityError, match="in this same environment.*result.skills") as caught:
+        run_jobs([downstream], cfg, "jobs")  # accepting rebuilds from elsewhere does not accept this one
+    assert not isinstance(caught.value, RebuiltElsewhereError)
     assert json.loads(path.read_text()) == record  # the record is kept as it was
+
+
+def test_a_cache_entry_that_differs_from_its_record_is_set_aside_before_any_job_uses_it(recorded, tmp_path):
+    gen, cache, ledger = recorded
+    shutil.copytree(cache, tmp_path / "cache")
+    shutil.copytree(ledger, tmp_path / "ledger")
+    path = record_path(tmp_path / "ledger", gen)
+    record = json.loads(path.read_text())
+    record["outcomes"][0]["steps"] += 1
+    path.write_text(json.dumps(record))
+    training = train_job(gen, "smoke", 2, seed=0, iters=10)
+    with pytest.raises(ReproducibilityError, match=r"outcomes\[0\]"):
+        run_jobs([training], HarnessConfig(cache=tmp_path / "cache", ledger=tmp_path / "ledger", workers=1), "jobs")
+    assert not gen.folder(tmp_path / "cache").exists() and not training.folder(tmp_path / "cache").exists()
+
+
+def test_every_record_names_the_environment_it_was_made_in(recorded):
+    import numpy
+
+    gen, _, ledger = recorded
+    made = read_record(record_path(ledger, gen))["made"]
+    assert made["environment"] == environment() and made["environment"]["numpy"] == numpy.__version__
+    assert made["environment"]["cpu"] and "rebuilt_inputs" not in made
+
+
+def test_a_rebuild_that_differs_from_a_record_made_elsewhere_is_filed_beside_it_when_accepted(recorded, tmp_path):
+    """Another machine's simulation differs in the last digits: the harness stops unless told to go on,
+    and then keeps the record, files the rebuild's own, and names it in the records made from it."""
+    gen, _, ledger = recorded
+    elsewhere = tmp_path / "ledger"
+    shutil.copytree(ledger, elsewhere)
+    skills = gen.needs[0]
+    path = record_path(elsewhere, skills)
+    record = json.loads(path.read_text())
+    record["result"]["skills"] += 1
+    record["made"]["environment"] = {**record["made"]["environment"], "cpu": "another CPU"}
+    path.write_text(json.dumps(record))
+    downstream = generation_job(TASK, "weighted", 1, max_attempts=2)
+    cfg = HarnessConfig(cache=tmp_path / "cache", ledger=elsewhere, workers=1)
+    with pytest.raises(RebuiltElsewhereError, match="in another environment: cpu: another CPU against"):
+        run_jobs([downstream], cfg, "jobs")
+    assert find_record(elsewhere, downstream) is None
+    assert not skills.folder(cfg.cache).exists() and (cfg.cache / "skills" / f"{skills.key}.differs").is_dir()
+    cfg.accept_rebuilt_elsewhere = True
+    run_jobs([downstream], cfg, "jobs")
+    assert json.loads(path.read_text()) == record  # the record is kept as it was
+    (rebuilt,) = (elsewhere / REBUILT / "skills" / skills.key).glob("*.json")
+    assert json.loads(rebuilt.read_text())["result"]["skills"] == record["result"]["skills"] - 1
+    assert find_record(elsewhere, downstream)["made"]["rebuilt_inputs"] == [f"skills/{skills.key}"]
+    assert {p.parent.name for p in all_records(elsewhere)} == {"skills", "generate"}  # tables never read it
 
 
 def test_a_train_job_stopped_before_it_saved_a_state_starts_over(recorded, tmp_path):
