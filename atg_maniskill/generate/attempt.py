@@ -76,7 +76,11 @@ class AttemptOptions:
     """interpolate: steps then held at the segment's first pose (MimicGen's ``num_fixed_steps``)."""
     action_noise: float = 0.0
     """Std of Gaussian noise on each segment step's command, in MimicGen's normalized units
-    (x 0.05 m, x 0.5 rad per component; ``executors.POS_CLIP``/``ROT_CLIP``); never in transitions."""
+    (x 0.05 m, x 0.5 rad per component; ``executors.POS_CLIP``/``ROT_CLIP``)."""
+    noise_in_transitions: bool = False
+    """Put ``action_noise`` on the transitions' steps too (ours reaches each object by its transition, so
+    only this puts noise on the free-space approach; MimicGen's ``apply_noise_during_interpolation``,
+    False there, where the approach is in the segment)."""
     executor: ExecutorName = "ik"
     """ik: our IK, aborting on a branch change; clipped_delta: MimicGen's clipped deltas from the
     measured pose (``generate/executors.py``)."""
@@ -223,11 +227,17 @@ class Attempter:
                 transition = plan_transition(
                     driver.T_cmd, poses[0], driver.q, driver.T_base_world, dt, opts.speed_scale
                 )
-            driver.track(transition, hold_gripper)
+            noisy = opts.action_noise > 0
+            driver.track(
+                transition,
+                hold_gripper,
+                noise_rng.normal(0.0, opts.action_noise, (len(transition), 6))
+                if noisy and opts.noise_in_transitions
+                else None,
+            )
             start = len(driver.rec.actions)
             if not driver.done:
-                noise = noise_rng.normal(0.0, opts.action_noise, (len(poses), 6)) if opts.action_noise > 0 else None
-                driver.track(poses, grip, noise)
+                driver.track(poses, grip, noise_rng.normal(0.0, opts.action_noise, (len(poses), 6)) if noisy else None)
             gripper, T_last_target = float(grip[-1]), poses[-1]
             if driver.done:
                 return self._succeeded(driver, outcome)

@@ -83,7 +83,10 @@ class GenerateConfig:
     """Stop after this many attempts even if short of NUM (default: 10 x NUM + 20)."""
     action_noise: float | None = None
     """Std of Gaussian noise on every segment step's command in MimicGen's normalized units (x 0.05 m,
-    x 0.5 rad per axis), never in transitions (autotrialgen 0, mimicgen 0.05)."""
+    x 0.5 rad per axis) (autotrialgen 0, mimicgen 0.05)."""
+    noise_in_transitions: bool | None = None
+    """Put the action noise on the transitions' steps too, the free-space approach of autotrialgen's demos
+    (default: no, as MimicGen's ``apply_noise_during_interpolation=False``)."""
     layout: Literal["default", "wide"] | None = None
     """The objects' randomization ranges: default, or wide (each object's wide_xy_half_range, out
     towards the workspace's edges, as the paper's 20-30 cm; issue 35)."""

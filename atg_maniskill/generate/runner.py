@@ -40,6 +40,7 @@ def generation_options(cfg: GenerateConfig) -> AttemptOptions:
         interpolation_steps=cfg.interpolation_steps,
         fixed_steps=cfg.fixed_steps,
         action_noise=cfg.action_noise,
+        noise_in_transitions=cfg.noise_in_transitions,
         executor=cfg.executor,
         checks=cfg.checks,
         speed_scale=cfg.speed_scale,

@@ -57,6 +57,7 @@ SETTINGS_ADDED_LATER = {
     ("hold_after_success",): 0,
     ("retreat_after_success_m",): 0.0,
     ("protective_stop",): 0.0,
+    ("noise_in_transitions",): False,
 }
 """Settings that ``run.json`` files written before they existed lack, with the value every such run had."""
 

@@ -59,6 +59,9 @@ measured against the current recipe on that task (issue 30's lever table)."""
 LEVER_SEEDS = [0]
 MIMICGEN_NOISE = {"action_noise": 0.05}
 """``autotrialgen`` with MimicGen's action noise: the data-trainability table's fifth source."""
+NOISE_ON_APPROACH = {**MIMICGEN_NOISE, "noise_in_transitions": True}
+"""That noise on our transitions too, which carry our demos' free-space approach: in MimicGen's data the
+approach is in the segments, where its noise is (issue 30)."""
 MIMICGEN_PARTS: dict[str, dict[str, Any]] = {
     "contiguous segments": dict(segments="contiguous", term_offset=(10, 20)),
     "interpolated transitions": dict(transition="interpolate", interpolation_steps=5, fixed_steps=0),
@@ -178,6 +181,9 @@ def trainability_plan(tasks: list[str] | None = None) -> dict[tuple[str, str], t
         }
         sources["weighted x ours + noise 0.05"] = generation_job(
             task, "weighted", preset.demos, settings=MIMICGEN_NOISE
+        )
+        sources["weighted x ours + noise 0.05, transitions too"] = generation_job(
+            task, "weighted", preset.demos, settings=NOISE_ON_APPROACH
         )
         for part, settings in MIMICGEN_PARTS.items():
             sources[f"weighted x ours + MimicGen's {part}"] = generation_job(

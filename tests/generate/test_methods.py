@@ -137,6 +137,24 @@ def test_mimicgen_noise_is_in_segments_only_with_its_magnitude_and_commands_stay
         assert np.abs(Rotation.from_matrix(T_cmd[:3, :3] @ T_now[:3, :3].T).as_rotvec()).max() <= ROT_CLIP + 1e-4
 
 
+def test_noise_in_transitions_puts_it_on_our_free_space_approach_too(skills, monkeypatch):
+    spec = load_spec("mouse_placement")
+    options = method_options("autotrialgen", executor="clipped_delta", action_noise=0.05, noise_in_transitions=True)
+    Spy(monkeypatch)
+    attempter = Attempter(spec, load_library(skills["mouse_placement"], spec), options)
+    try:
+        outcome, _ = attempter.run(0, 0)
+    finally:
+        attempter.close()
+    assert outcome.success, outcome.detail
+    transitions, segments = Spy.calls[0::2], Spy.calls[1::2]
+    assert len(transitions) == len(spec.subtasks)
+    for n, noise in transitions + segments:
+        assert noise is not None and noise.shape == (n, 6)
+    noise = np.concatenate([s for _, s in transitions])
+    assert len(noise) > 50 and noise.std() == pytest.approx(options.action_noise, rel=0.15)
+
+
 def pose_from_pq(pq):
     T = np.eye(4)
     T[:3, :3] = Rotation.from_quat(pq[3:7], scalar_first=True).as_matrix()
