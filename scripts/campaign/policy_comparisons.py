@@ -82,7 +82,12 @@ def main() -> None:
     args = parser.parse_args()
     cells = {k: v for k, v in PLANS[args.table]().items() if not args.tasks or k[0] in args.tasks}
     if args.variants:
+        known = sorted({name for _, name in cells})
+        if unknown := [name for name in args.variants if name not in known]:
+            parser.error(f"unknown {args.table} variant(s) {unknown}; known: {known}")
         cells = {k: cells[k] for name in args.variants for k in cells if k[1] == name}
+    if not cells:
+        parser.error(f"no {args.table} cells on tasks {args.tasks}")
     cfg = campaign.harness_config(
         sorted({t for t, _ in cells}), args.workers, args.cache, args.ledger, args.accept_rebuilt_elsewhere
     )
