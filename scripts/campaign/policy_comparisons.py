@@ -86,6 +86,9 @@ def main() -> None:
         if unknown := [name for name in args.variants if name not in known]:
             parser.error(f"unknown {args.table} variant(s) {unknown}; known: {known}")
         cells = {k: cells[k] for name in args.variants for k in cells if k[1] == name}
+    sources = {name for _, name in campaign.trainability_plan()}
+    if args.table == "trainability" and (unknown := sorted(set(args.compare_with) - sources)):
+        parser.error(f"unknown --compare-with source(s) {unknown}; known: {sorted(sources)}")
     if not cells:
         parser.error(f"no {args.table} cells on tasks {args.tasks}")
     cfg = campaign.harness_config(

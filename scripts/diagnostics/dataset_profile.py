@@ -6,10 +6,10 @@ a share between 0 and 1), how far apart the demos' approaches run in the grasped
 (the RMS distance of the tcp from the demos' mean position there, k steps before the first close:
 demos that replay one object-relative path have a small spread), and its demos' largest difference
 from the baseline's (``demo_difference``; null where their lengths differ). The datasets are the
-trainability table's (``campaign.trainability_plan``), read from the harness cache; the JSON report
+trainability table's (``campaign.trainability_plan``), read from the harness caches; the JSON report
 goes to ``--out``.
 
-    python scripts/diagnostics/dataset_profile.py [--tasks mouse_placement] [--cache results/cache]
+    python scripts/diagnostics/dataset_profile.py [--tasks mouse_placement] [--cache results/cache ...]
         --out docs/results/dataset_profile.json
 """
 
@@ -25,6 +25,7 @@ from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.files import write_json
 from atg_maniskill.geometry import pose_to_matrix
 from atg_maniskill.harness import campaign
+from atg_maniskill.harness.jobs import Job
 
 APPROACH_STEPS = (10, 20, 40, 60)
 """Steps before the first close at which the approach's spread is measured (where every demo is that long)."""
@@ -57,23 +58,38 @@ def profile(episodes: list[dict], grasped: str) -> dict:
     )
 
 
+def cached_dataset(gen: Job, caches: list[Path]) -> Path | None:
+    """The first of ``caches`` that holds the generation job's dataset."""
+    return next((gen.folder(c) for c in caches if (gen.folder(c) / "trajectory.h5").exists()), None)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", nargs="+", default=["mouse_placement"])
-    parser.add_argument("--cache", type=Path, default=Path("results/cache"))
+    parser.add_argument(
+        "--cache",
+        type=Path,
+        nargs="+",
+        default=[Path("results/cache"), Path("results/cache/comparisons")],
+        help="harness caches, searched in order (the second: where policy_comparisons.py builds the data it "
+        "compares with)",
+    )
     parser.add_argument("--out", type=Path, required=True, help="JSON report")
     args = parser.parse_args()
     report = {}
     cells = campaign.trainability_plan(args.tasks)
     baselines: dict[str, list[dict]] = {}  # task -> the baseline's episodes, read once
     for (task, source), (gen, _) in cells.items():
-        folder = gen.folder(args.cache)
-        if not (folder / "trajectory.h5").exists():
-            print(f"{task} / {source}: not in the cache ({gen.kind}/{gen.key}), left out")
+        folder = cached_dataset(gen, args.cache)
+        if folder is None:
+            print(f"{task} / {source}: in no cache ({gen.kind}/{gen.key}), left out")
             continue
         _, episodes = read_dataset(folder)
         if task not in baselines:
-            baselines[task] = read_dataset(cells[(task, campaign.TRAINABILITY_BASELINE)][0].folder(args.cache))[1]
+            baseline = cells[(task, campaign.TRAINABILITY_BASELINE)][0]
+            if (where := cached_dataset(baseline, args.cache)) is None:
+                raise SystemExit(f"{task}: its baseline's data ({baseline.kind}/{baseline.key}) is in no cache")
+            baselines[task] = read_dataset(where)[1]
         row = profile(episodes, load_spec(task).subtasks[0].object)
         row["max_difference_from_baseline"] = demo_difference(baselines[task], episodes)
         report.setdefault(task, {})[source] = dict(record=f"{gen.kind}/{gen.key}", **row)
