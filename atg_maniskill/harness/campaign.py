@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from atg_maniskill.envs.spec import task_names
+from atg_maniskill.generate.methods import METHODS
 from atg_maniskill.harness.ablation import PIPELINES, SELECTIONS, ablation_job, ablation_jobs
 from atg_maniskill.harness.config import (
     FIG5_TASKS,
@@ -57,37 +58,33 @@ LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
 """Lever -> (the task where it should matter, its generation settings, its policy settings), each
 measured against the current recipe on that task (issue 30's lever table)."""
 LEVER_SEEDS = [0]
-MIMICGEN_NOISE = {"action_noise": 0.05}
+
+
+def _mimicgen(*settings: str) -> dict[str, Any]:
+    """These settings of MimicGen's method (``generate/methods.py``), as ``generation_job`` settings."""
+    return {name: getattr(METHODS["mimicgen"], name) for name in settings}
+
+
+_SEGMENTS = ("segments", "term_offset")
+_TRANSITIONS = ("transition", "interpolation_steps", "fixed_steps")
+MIMICGEN_NOISE = _mimicgen("action_noise")
 """``autotrialgen`` with MimicGen's action noise: the data-trainability table's fifth source."""
 NOISE_ON_APPROACH = {**MIMICGEN_NOISE, "noise_in_transitions": True}
 """That noise on our transitions too, which carry our demos' free-space approach: in MimicGen's data the
 approach is in the segments, where its noise is (issue 30)."""
 MIMICGEN_PARTS: dict[str, dict[str, Any]] = {
-    "contiguous segments": dict(segments="contiguous", term_offset=(10, 20)),
-    "interpolated transitions": dict(transition="interpolate", interpolation_steps=5, fixed_steps=0),
-    "clipped-delta executor": dict(executor="clipped_delta"),
-    "no subtask checks": dict(checks=False),
-    "contiguous segments and interpolated transitions": dict(
-        segments="contiguous", term_offset=(10, 20), transition="interpolate", interpolation_steps=5, fixed_steps=0
+    "contiguous segments": _mimicgen(*_SEGMENTS),
+    "interpolated transitions": _mimicgen(*_TRANSITIONS),
+    "clipped-delta executor": _mimicgen("executor"),
+    "no subtask checks": _mimicgen("checks"),
+    "contiguous segments and interpolated transitions": _mimicgen(*_SEGMENTS, *_TRANSITIONS),
+    "contiguous segments, interpolated transitions and the clipped-delta executor": _mimicgen(
+        *_SEGMENTS, *_TRANSITIONS, "executor"
     ),
-    "contiguous segments, interpolated transitions and the clipped-delta executor": dict(
-        segments="contiguous",
-        term_offset=(10, 20),
-        transition="interpolate",
-        interpolation_steps=5,
-        fixed_steps=0,
-        executor="clipped_delta",
+    "contiguous segments, interpolated transitions, the clipped-delta executor and action noise": _mimicgen(
+        *_SEGMENTS, *_TRANSITIONS, "executor", "action_noise"
     ),
-    "contiguous segments, interpolated transitions, the clipped-delta executor and action noise": dict(
-        segments="contiguous",
-        term_offset=(10, 20),
-        transition="interpolate",
-        interpolation_steps=5,
-        fixed_steps=0,
-        executor="clipped_delta",
-        **MIMICGEN_NOISE,
-    ),
-    "clipped-delta executor and action noise": dict(executor="clipped_delta", **MIMICGEN_NOISE),
+    "clipped-delta executor and action noise": _mimicgen("executor", "action_noise"),
 }
 """The rest of MimicGen's pipeline (``generate/methods.py``), one part at a time on ``autotrialgen``'s
 data, then the parts together, adding one at a time up to all but the checks; and its noise under its
