@@ -224,15 +224,12 @@ def ledger(cfg: Any) -> int:
     for name in report["picks"]:
         print(f"{name}: recorded cost {report['cost_s'][name]:.0f} s, inputs included")
     for name, diff in report["checked"].items():
+        if not diff:
+            print(f"same: {name}")
+            continue
         where = report["elsewhere"].get(name)
-        place = (
-            ""
-            if not diff
-            else f" in another environment ({'; '.join(where)})"
-            if where
-            else " in this same environment"
-        )
-        print(f"{'DIFFERENT' if diff else 'same'}: {name}{place}" + (f": {'; '.join(diff)}" if diff else ""))
+        place = f"in another environment ({'; '.join(where)})" if where else "in this same environment"
+        print(f"DIFFERENT: {name} {place}: {'; '.join(diff)}")
     alike = [n for n in report["failed"] if not report["elsewhere"].get(n)]
     print(
         f"{len(report['checked'])} records rerun from {len(report['picks'])} picks among {report['within_budget']} "

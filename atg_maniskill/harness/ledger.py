@@ -39,18 +39,6 @@ LEDGER_FORMAT = 1
 """``format`` of every record; a reader refuses another."""
 VOLATILE = ("train_s", "wall_s")
 """Result fields that measure the machine, not the job: left out when records are compared."""
-MACHINE_FIELDS = (
-    "commit",
-    "dirty",
-    "threads",
-    "cpus",
-    "wall_s",
-    "parallel",
-    "load_before",
-    "load_after",
-    "environment",
-)
-"""What ``made`` holds (and, for a job made from artifacts rebuilt elsewhere, ``rebuilt_inputs``)."""
 ENVIRONMENT_PACKAGES = ("sapien", "mani_skill", "torch", "numpy", "scipy")
 """The packages whose versions decide a simulation's last digits, beside the CPU (``environment``)."""
 SIMD_FLAGS = ("avx512f", "avx2", "fma")
