@@ -112,17 +112,23 @@ class Spy:
         monkeypatch.setattr(ClippedDeltaExecutor, "track", track)
 
 
-def test_mimicgen_noise_is_in_segments_only_with_its_magnitude_and_commands_stay_within_the_clip(skills, monkeypatch):
+def spied_mouse_attempt(skills, monkeypatch, options):
+    """One mouse-placement attempt (seed 0) with ``options`` under the ``Spy``: (outcome, episode, the
+    transitions' track calls, the segments' track calls)."""
     spec = load_spec("mouse_placement")
-    options = METHODS["mimicgen"]
     Spy(monkeypatch)
     attempter = Attempter(spec, load_library(skills["mouse_placement"], spec), options)
     try:
         outcome, episode = attempter.run(0, 0)
     finally:
         attempter.close()
+    return outcome, episode, Spy.calls[0::2], Spy.calls[1::2]
+
+
+def test_mimicgen_noise_is_in_segments_only_with_its_magnitude_and_commands_stay_within_the_clip(skills, monkeypatch):
+    spec, options = load_spec("mouse_placement"), METHODS["mimicgen"]
+    outcome, episode, transitions, segments = spied_mouse_attempt(skills, monkeypatch, options)
     assert outcome.reason != "ik"
-    transitions, segments = Spy.calls[0::2], Spy.calls[1::2]
     assert len(transitions) == len(spec.subtasks)
     assert all(n == options.interpolation_steps and noise is None for n, noise in transitions)
     noise = np.concatenate([s for _, s in segments])
@@ -140,14 +146,8 @@ def test_mimicgen_noise_is_in_segments_only_with_its_magnitude_and_commands_stay
 def test_noise_in_transitions_puts_it_on_our_free_space_approach_too(skills, monkeypatch):
     spec = load_spec("mouse_placement")
     options = method_options("autotrialgen", executor="clipped_delta", action_noise=0.05, noise_in_transitions=True)
-    Spy(monkeypatch)
-    attempter = Attempter(spec, load_library(skills["mouse_placement"], spec), options)
-    try:
-        outcome, _ = attempter.run(0, 0)
-    finally:
-        attempter.close()
+    outcome, _, transitions, segments = spied_mouse_attempt(skills, monkeypatch, options)
     assert outcome.success, outcome.detail
-    transitions, segments = Spy.calls[0::2], Spy.calls[1::2]
     assert len(transitions) == len(spec.subtasks)
     for n, noise in transitions + segments:
         assert noise is not None and noise.shape == (n, 6)
