@@ -224,16 +224,18 @@ def ledger(cfg: Any) -> int:
     for name in report["picks"]:
         print(f"{name}: recorded cost {report['cost_s'][name]:.0f} s, inputs included")
     for name, diff in report["checked"].items():
+        against = " (held against its rebuild filed for this environment)" if name in report["against_rebuilt"] else ""
         if not diff:
-            print(f"same: {name}")
+            print(f"same: {name}{against}")
             continue
         where = report["elsewhere"].get(name)
         place = f"in another environment ({'; '.join(where)})" if where else "in this same environment"
-        print(f"DIFFERENT: {name} {place}: {'; '.join(diff)}")
+        print(f"DIFFERENT: {name}{against} {place}: {'; '.join(diff)}")
     alike = [n for n in report["failed"] if not report["elsewhere"].get(n)]
+    scope = "within the budget and measured here" if cfg.made_here else "within the budget"
     print(
         f"{len(report['checked'])} records rerun from {len(report['picks'])} picks among {report['within_budget']} "
-        f"of {report['records']} within the budget; {len(report['failed'])} differ, {len(alike)} of them in the "
+        f"of {report['records']} {scope}; {len(report['failed'])} differ, {len(alike)} of them in the "
         "same environment as their record"
     )
     return 1 if report["failed"] else 0

@@ -171,6 +171,10 @@ class LedgerVerifyConfig:
     workers: int = 2
     """Worker processes inside each rerun generation or evaluation."""
     ledger: Path = Path("results/ledger")
+    made_here: bool = False
+    """Sample only records of jobs measured in this machine's environment (CPU, package versions): made
+    here, or rebuilt here and filed under LEDGER/rebuilt/; hold each rerun against what this
+    environment measured. Off, every record is held against itself, wherever it was made."""
 
 
 LedgerConfig = (

@@ -242,16 +242,29 @@ def environment_differences(first: dict, second: dict) -> list[str]:
     return [f"{k}: {a.get(k)} against {b.get(k)}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
 
 
+def rebuilt_path(ledger: Path, kind: str, key: str, env: dict | None) -> Path:
+    """Where the record of ``kind``/``key`` rebuilt in environment ``env`` is filed."""
+    digest = hashlib.sha256(json.dumps(env, sort_keys=True).encode()).hexdigest()[:12]
+    return Path(ledger) / REBUILT / kind / key / f"{digest}.json"
+
+
 def record_rebuilt(ledger: Path, record: dict) -> Path:
     """File the record of a job rebuilt in another environment than its own record's, under
     ``REBUILT``, one per environment; one already there must measure the same."""
-    env = json.dumps(record["made"].get("environment"), sort_keys=True)
-    digest = hashlib.sha256(env.encode()).hexdigest()[:12]
-    path = Path(ledger) / REBUILT / record["kind"] / record["key"] / f"{digest}.json"
+    path = rebuilt_path(ledger, record["kind"], record["key"], record["made"].get("environment"))
     if path.is_file() and (diff := differences(read_json(path, LedgerError), record)):
         raise ReproducibilityError(f"{path}: rebuilt again in its environment, it measured something else: {diff}")
     write_text(path, dumps(record))
     return path
+
+
+def record_made_in(ledger: Path, record: dict, env: dict) -> dict | None:
+    """What the job of ``record`` measured in environment ``env``: the record itself if it was made
+    there, else the rebuild filed for ``env`` (``record_rebuilt``), else None."""
+    if record["made"].get("environment") == env:
+        return record
+    path = rebuilt_path(ledger, record["kind"], record["key"], env)
+    return read_json(path, LedgerError) if path.is_file() else None
 
 
 def all_records(ledger: Path) -> list[Path]:

@@ -3,7 +3,8 @@ against their records. Generation and evaluation are deterministic on one machin
 is a reproducibility failure; each is reported with how this machine's environment differs from the
 record's (``ledger.environment``), since another CPU or package version changes a simulation's last
 digits. Only records whose recorded cost, inputs included, fits the time budget are
-sampled, so the check runs on a fresh clone in minutes."""
+sampled, so the check runs on a fresh clone in minutes; ``made_here`` samples only jobs measured in
+this environment, and holds each rerun against that measurement."""
 
 from __future__ import annotations
 
@@ -18,9 +19,11 @@ from atg_maniskill.harness.ledger import (
     LedgerError,
     all_records,
     differences,
+    environment,
     environment_differences,
     find_record,
     read_record,
+    record_made_in,
 )
 
 
@@ -53,14 +56,25 @@ def recorded_cost_s(name: str, records: dict[str, dict]) -> float | None:
 
 
 def verify(cfg: LedgerVerifyConfig) -> dict:
-    """Rerun ``cfg.sample`` records (drawn with ``cfg.seed`` among those that fit ``cfg.budget_min``)
-    and their inputs in an empty cache; returns the picks and, per rerun record, its differences (and,
-    where it differs, how the environments do: empty for the same one)."""
+    """Rerun ``cfg.sample`` records (drawn with ``cfg.seed`` among those that fit ``cfg.budget_min``,
+    and with ``cfg.made_here`` among those measured here) and their inputs in an empty cache; returns the
+    picks, per rerun record its differences from the record (with ``made_here``, from what this
+    environment measured, where it did: ``against_rebuilt`` names those held against a filed rebuild) and,
+    where it differs, how the environments do (empty for the same one)."""
     records = {f"{p.parent.name}/{p.stem}": read_record(p) for p in all_records(cfg.ledger)}
     if not records:
         raise LedgerError(f"{cfg.ledger}: no records to verify")
+    here = environment()
+    expected = dict(records)
+    if cfg.made_here:
+        measured_here = {n: record_made_in(cfg.ledger, r, here) for n, r in records.items()}
+        expected.update({n: r for n, r in measured_here.items() if r is not None})
     costs = {name: recorded_cost_s(name, records) for name in records}
-    fits = sorted(n for n, c in costs.items() if c is not None and c <= 60 * cfg.budget_min)
+    fits = sorted(
+        n
+        for n, c in costs.items()
+        if c is not None and c <= 60 * cfg.budget_min and (not cfg.made_here or measured_here[n] is not None)
+    )
     picks = random.Random(cfg.seed).sample(fits, min(cfg.sample, len(fits)))
     checked: dict[str, list[str]] = {}
     elsewhere: dict[str, list[str]] = {}
@@ -71,9 +85,9 @@ def verify(cfg: LedgerVerifyConfig) -> dict:
             run_jobs([job], fresh, f"verify {name}")
             for rerun in sorted(_inputs(name, records)):
                 new = find_record(fresh.ledger, _job(rerun, records))
-                checked[rerun] = differences(records[rerun], new) if new else ["not rerun"]
+                checked[rerun] = differences(expected[rerun], new) if new else ["not rerun"]
                 if new and checked[rerun]:
-                    elsewhere[rerun] = environment_differences(records[rerun]["made"], new["made"])
+                    elsewhere[rerun] = environment_differences(expected[rerun]["made"], new["made"])
     return dict(
         records=len(records),
         within_budget=len(fits),
@@ -82,4 +96,5 @@ def verify(cfg: LedgerVerifyConfig) -> dict:
         checked=checked,
         elsewhere=elsewhere,
         failed=sorted(n for n, d in checked.items() if d),
+        against_rebuilt=sorted(n for n in checked if expected[n] is not records[n]),
     )

@@ -22,6 +22,7 @@ from atg_maniskill.harness.ledger import (
     merge,
     read_record,
     record_path,
+    record_rebuilt,
 )
 from atg_maniskill.harness.verify import verify
 
@@ -93,6 +94,33 @@ def test_a_tampered_record_is_caught(recorded, tmp_path):
     path.write_text(json.dumps(record))
     with pytest.raises(LedgerError, match="key does not match"):
         read_record(path)
+
+
+def test_verify_made_here_holds_reruns_against_what_this_environment_measured(recorded, tmp_path):
+    gen, _, ledger = recorded
+    other = tmp_path / "ledger"
+    shutil.copytree(ledger, other)
+    skills = f"skills/{gen.needs[0].key}"
+    path = record_path(other, gen)
+    here = json.loads(path.read_text())
+    record_rebuilt(other, here)  # what this environment measured, filed as a rebuild
+    elsewhere = {**here, "made": {**here["made"], "environment": {**environment(), "cpu": "another CPU"}}}
+    elsewhere["result"] = {**here["result"], "attempts": here["result"]["attempts"] + 1}
+    path.write_text(json.dumps(elsewhere))  # the record, as another machine measured it
+    skills_path = record_path(other, gen.needs[0])
+    skills_elsewhere = json.loads(skills_path.read_text())
+    skills_elsewhere["made"]["environment"] = elsewhere["made"]["environment"]
+    skills_path.write_text(json.dumps(skills_elsewhere))  # made elsewhere too, with no rebuild filed
+
+    strict = verify(LedgerVerifyConfig(sample=2, budget_min=60, workers=1, ledger=other))
+    assert strict["failed"] == [f"generate/{gen.key}"]
+    assert strict["elsewhere"][f"generate/{gen.key}"] == ["cpu: another CPU against " + environment()["cpu"]]
+
+    here_only = verify(LedgerVerifyConfig(sample=2, budget_min=60, workers=1, ledger=other, made_here=True))
+    assert here_only["picks"] == [f"generate/{gen.key}"]  # the skills record was measured elsewhere only
+    assert here_only["against_rebuilt"] == [f"generate/{gen.key}"]
+    assert here_only["checked"] == {f"generate/{gen.key}": [], skills: []}
+    assert here_only["failed"] == []
 
 
 def test_merging_adds_new_records_and_refuses_conflicts(recorded, tmp_path, capsys):
