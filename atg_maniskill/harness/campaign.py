@@ -44,20 +44,6 @@ FIG5_SIZES = [50, 100, 300]
 TRAINABILITY_TASKS = ["mouse_placement", "cup_hanging"]
 TRAINABILITY_BASELINE = "weighted x ours"
 """The data source every other is compared with: ``autotrialgen``'s own data."""
-LEVER_BASELINE = "current recipe"
-LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
-    "phase cue": ("storage_box_t0", {}, dict(phase_cue=True)),
-    "object-frame actions": ("beverage_placement", {}, dict(action_frame="object")),
-    "phase cue + object-frame actions": ("cup_hanging", {}, dict(phase_cue=True, action_frame="object")),
-    "hold 10 steps and rise 5 cm after success": (
-        "mouse_placement",
-        dict(hold_after_success=10, retreat_after_success_m=0.05),
-        {},
-    ),
-}
-"""Lever -> (the task where it should matter, its generation settings, its policy settings), each
-measured against the current recipe on that task (issue 30's lever table)."""
-LEVER_SEEDS = [0]
 
 
 def _mimicgen(*settings: str) -> dict[str, Any]:
@@ -72,6 +58,23 @@ MIMICGEN_NOISE = _mimicgen("action_noise")
 NOISE_ON_APPROACH = {**MIMICGEN_NOISE, "noise_in_transitions": True}
 """That noise on our transitions too, which carry our demos' free-space approach: in MimicGen's data the
 approach is in the segments, where its noise is (issue 30)."""
+HOLD_AND_RISE = dict(hold_after_success=10, retreat_after_success_m=0.05)
+"""After the first successful step, the demo holds 10 steps and rises 5 cm: what to do after success."""
+LEVER_BASELINE = "current recipe"
+LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
+    "phase cue": ("storage_box_t0", {}, dict(phase_cue=True)),
+    "object-frame actions": ("beverage_placement", {}, dict(action_frame="object")),
+    "phase cue + object-frame actions": ("cup_hanging", {}, dict(phase_cue=True, action_frame="object")),
+    "hold 10 steps and rise 5 cm after success": ("mouse_placement", HOLD_AND_RISE, {}),
+    "noise 0.05 on the approach, hold 10 steps and rise 5 cm after success": (
+        "mouse_placement",
+        {**NOISE_ON_APPROACH, **HOLD_AND_RISE},
+        {},
+    ),
+}
+"""Lever -> (the task where it should matter, its generation settings, its policy settings), each
+measured against the current recipe on that task (issue 30's lever table)."""
+LEVER_SEEDS = [0]
 MIMICGEN_PARTS: dict[str, dict[str, Any]] = {
     "contiguous segments": _mimicgen(*_SEGMENTS),
     "interpolated transitions": _mimicgen(*_TRANSITIONS),
