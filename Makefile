@@ -15,13 +15,14 @@ install: $(STAMP)
 # used by its training and rendering code, not by its dataset class, which needs only termcolor.
 ROBOMIMIC := robomimic==0.3.0 termcolor
 
-# torch==2.13.0 first: it is the CPU build on local disk; the package's torch range then needs nothing more.
-$(STAMP): pyproject.toml scripts/install/ensure_vulkan.sh scripts/install/ensure_debian_package.sh Makefile
+# torch first: it is the CPU build on local disk; the package's torch range then needs nothing more.
+# constraints.txt pins every package to the versions the ledger's records were made with.
+$(STAMP): pyproject.toml constraints.txt scripts/install/ensure_vulkan.sh scripts/install/ensure_debian_package.sh Makefile
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e ".[dev,cluster]"
-	$(PY) -m pip install -q --no-deps $(ROBOMIMIC)
+	$(PY) -m pip install -q -c constraints.txt torch
+	$(PY) -m pip install -q -c constraints.txt -e ".[dev,cluster]"
+	$(PY) -m pip install -q -c constraints.txt --no-deps $(ROBOMIMIC)
 	bash scripts/install/ensure_vulkan.sh $(PY)
 	bash scripts/install/ensure_debian_package.sh bubblewrap bwrap "the discriminator sandbox"
 	@touch $(STAMP)

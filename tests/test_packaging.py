@@ -61,3 +61,20 @@ def test_wheel_installs_and_creates_an_env_outside_the_repo(tmp_path):
     out = subprocess.run([str(venv / "bin" / "python"), "use_env.py"], cwd=workdir, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr[-2000:]
     assert f"robot ur10_robotiq {venv}" in out.stdout
+
+
+def test_the_venv_has_the_versions_constraints_txt_pins():
+    """``make install`` installs with ``-c constraints.txt``: a machine that simulates with other releases
+    would make records that other machines cannot rebuild (docs/reproducing.md)."""
+    from importlib import metadata
+
+    from atg_maniskill.harness.ledger import ENVIRONMENT_PACKAGES
+
+    pins = {}
+    for line in (REPO / "constraints.txt").read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, _, version = line.partition("==")
+            pins[name.lower().replace("_", "-")] = version
+    assert {p.replace("_", "-") for p in ENVIRONMENT_PACKAGES} <= set(pins)
+    installed = {name: metadata.version(name) for name in pins}
+    assert {n: v for n, v in installed.items() if v != pins[n]} == {}

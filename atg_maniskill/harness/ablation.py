@@ -54,11 +54,12 @@ def ablation_job(
     max_attempts: int | None = None,
     demo_style: str = "scripted",
     scene: dict | None = None,
+    data: dict | None = None,
 ) -> Job:
     """The generation job of one cell: ``pipeline``'s method with ``selection``'s selection settings
     (the two methods share their eq. 4 weights, so strategy and select_per_subtask are what differ),
     from source demos in ``demo_style``, with the ``scene`` settings (e.g. the layout range) that
-    every cell shares."""
+    every cell shares and the ``data`` settings (a preset's data recipe for the pipeline's method)."""
     base, cell = METHODS[PIPELINES[pipeline]], mixed(SELECTIONS[selection], PIPELINES[pipeline])
     settings = {
         f.name: getattr(cell, f.name)
@@ -73,7 +74,7 @@ def ablation_job(
         num,
         max_attempts=max_attempts,
         method=PIPELINES[pipeline],
-        settings={**settings, **(scene or {})},
+        settings={**settings, **(data or {}), **(scene or {})},
         demo_style=demo_style,
     )
 
@@ -87,7 +88,8 @@ def ablation_jobs(cfg: AblationConfig) -> dict[tuple[str, str, str], tuple[Job, 
     for task in cfg.tasks:
         for pipeline in PIPELINES:
             for selection in SELECTIONS:
-                gen = ablation_job(task, selection, pipeline, cfg.attempts or preset.demos, cfg.attempts)
+                data = None if cfg.attempts else preset.data.get(PIPELINES[pipeline])
+                gen = ablation_job(task, selection, pipeline, cfg.attempts or preset.demos, cfg.attempts, data=data)
                 plan[(task, selection, pipeline)] = (
                     gen,
                     [] if cfg.attempts else policy_jobs(gen, preset, seeds, episodes),

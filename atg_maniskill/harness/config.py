@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import tyro
 
@@ -26,6 +26,11 @@ class HarnessPreset:
     """Policy preset (see docs/policy.md)."""
     seeds: tuple[int, ...]
     episodes: int
+    data: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """The data recipe: per method (``generate/methods.py``), generation settings over the method's own,
+    for every dataset a policy trains on (generation-only runs, ``--attempts``, keep the method's)."""
+    recipe: dict[str, Any] = field(default_factory=dict)
+    """Policy settings over the ``policy`` preset's (``atg train``'s options), for every training."""
 
 
 PRESETS: dict[HarnessPresetName, HarnessPreset] = {

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from atg_maniskill.harness.config import Fig5Config
-from atg_maniskill.harness.jobs import Job, generation_job, policy_jobs
+from atg_maniskill.harness.jobs import Job, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import episode_outcomes, pooled_percent, record_names, success_percent, with_records
 from atg_maniskill.harness.table1 import method_job
@@ -34,8 +34,8 @@ def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:
     plan = {}
     for task in cfg.tasks:
         sources = {
-            "generated": generation_job(task, "weighted", sizes[-1]),
-            "mimicgen": method_job(task, "mimicgen", sizes[-1]),
+            "generated": method_job(task, "autotrialgen", sizes[-1], preset.data.get("autotrialgen")),
+            "mimicgen": method_job(task, "mimicgen", sizes[-1], preset.data.get("mimicgen")),
             "expert": Job("expert", dict(task=task, num=sizes[-1], seed=0)),
         }
         for source, dataset in sources.items():

@@ -264,10 +264,10 @@ def policy_jobs(
     **conditions: Any,
 ) -> list[Job]:
     """One evaluation (after its training on the first ``demos`` episodes, default the preset's, with
-    the ``recipe`` changes to the preset's policy settings) per policy seed; ``conditions``
+    the preset's recipe and the ``recipe`` changes over it) per policy seed; ``conditions``
     (obs_noise_m, obs_noise_deg, dynamics) evaluate in another twin."""
     evals = []
     for seed in seeds:
-        training = train_job(dataset, preset.policy, demos or preset.demos, seed, **(recipe or {}))
+        training = train_job(dataset, preset.policy, demos or preset.demos, seed, **{**preset.recipe, **(recipe or {})})
         evals.append(Job("evaluate", dict(episodes=episodes, seed=seed, **conditions), (training,)))
     return evals

@@ -38,9 +38,10 @@ REFERENCE = Path(__file__).resolve().parents[1] / "eval_specs" / "paper_referenc
 """The paper's numbers (``eval/`` in the repository, shipped as ``atg_maniskill/eval_specs``)."""
 
 
-def method_job(task: str, method: str, num: int) -> Job:
-    """``num`` successes of a named method with all its own settings (seed 0)."""
-    return generation_job(task, PROFILES[method].strategy, num, method=method)
+def method_job(task: str, method: str, num: int, data: dict | None = None) -> Job:
+    """``num`` successes of a named method with all its own settings (seed 0), but the ``data``
+    settings (a preset's data recipe for it, ``HarnessPreset.data``)."""
+    return generation_job(task, PROFILES[method].strategy, num, method=method, settings=data)
 
 
 def table1_jobs(cfg: Table1Config) -> dict[tuple[str, str], tuple[Job, list[Job]]]:
@@ -49,7 +50,7 @@ def table1_jobs(cfg: Table1Config) -> dict[tuple[str, str], tuple[Job, list[Job]
     plan = {}
     for task in cfg.tasks:
         for method in METHODS:
-            gen = method_job(task, method, preset.demos)
+            gen = method_job(task, method, preset.demos, preset.data.get(method))
             plan[(task, method)] = (gen, policy_jobs(gen, preset, seeds, episodes))
     return plan
 

@@ -35,7 +35,14 @@ def table3_jobs(cfg: Table3Config) -> dict[tuple[str, str], tuple]:
             # With one term weighted 0 the argmin is the same in both readings: one job serves both.
             reading = cfg.manip_penalty if l1 and l2 else "printed"
             gen = generation_job(
-                task, "weighted", cfg.attempts or preset.demos, float(l1), float(l2), reading, max_attempts=cfg.attempts
+                task,
+                "weighted",
+                cfg.attempts or preset.demos,
+                float(l1),
+                float(l2),
+                reading,
+                max_attempts=cfg.attempts,
+                settings=None if cfg.attempts else preset.data.get("autotrialgen"),
             )
             evals = [] if cfg.attempts else policy_jobs(gen, preset, seeds, episodes)
             plan[(task, f"{l1}:{l2}")] = (gen, evals)

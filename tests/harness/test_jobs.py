@@ -21,3 +21,50 @@ def test_a_job_with_tuple_settings_finds_its_own_cache_entry(tmp_path):
     commit_result(job, tmp_path, {"successes": 3})
     assert cached_result(job, tmp_path) == {"successes": 3}
     assert not list(folder.glob("job.json.damaged.*"))
+
+
+def test_a_presets_data_recipe_reaches_every_dataset_a_policy_trains_on_and_no_generation_only_run(monkeypatch):
+    """``HarnessPreset.data`` and ``.recipe``: Table I, II, III, Fig. 5 and the ablation's policy cells
+    train on the recipe's data with its policy settings; ``--attempts`` runs keep each method's own."""
+    from dataclasses import replace
+
+    from atg_maniskill.harness.ablation import ablation_jobs
+    from atg_maniskill.harness.config import (
+        PRESETS,
+        AblationConfig,
+        Fig5Config,
+        Table1Config,
+        Table2Config,
+        Table3Config,
+    )
+    from atg_maniskill.harness.fig5 import fig5_jobs
+    from atg_maniskill.harness.table1 import table1_jobs
+    from atg_maniskill.harness.table2 import table2_jobs
+    from atg_maniskill.harness.table3 import table3_jobs
+
+    data = {"autotrialgen": {"action_noise": 0.05}, "mimicgen": {"hold_after_success": 10}}
+    monkeypatch.setitem(PRESETS, "smoke", replace(PRESETS["smoke"], data=data, recipe={"phase_cue": True}))
+    task = ["mouse_placement"]
+
+    def check(gen, evals, expected):
+        assert {k: v for k, v in gen.params.get("settings", {}).items() if k in expected} == expected
+        for evaluation in evals:
+            training = evaluation.needs[0]
+            assert training.needs[0] == gen and training.params["policy"]["phase_cue"] is True
+
+    for (_, name), (gen, evals) in table1_jobs(Table1Config(tasks=task)).items():
+        check(gen, evals, data[name])
+    for (_, name), evals in table2_jobs(Table2Config(tasks=task)).items():
+        check(evals[0].needs[0].needs[0], evals, data[name])
+    for (_, _, pipeline), (gen, evals) in ablation_jobs(AblationConfig(tasks=task)).items():
+        check(gen, evals, data["autotrialgen" if pipeline == "ours" else "mimicgen"])
+    for (_, source, _), evals in fig5_jobs(Fig5Config(tasks=task)).items():
+        if source != "expert":
+            check(evals[0].needs[0].needs[0], evals, data["autotrialgen" if source == "generated" else "mimicgen"])
+    for gen, evals in table3_jobs(Table3Config(tasks=task)).values():
+        check(gen, evals, data["autotrialgen"])
+    generation_only = [gen for gen, _ in ablation_jobs(AblationConfig(tasks=task, attempts=5)).values()]
+    generation_only += [gen for gen, _ in table3_jobs(Table3Config(tasks=task, attempts=5)).values()]
+    assert not any(
+        set(gen.params.get("settings", {})) & {"action_noise", "hold_after_success"} for gen in generation_only
+    )
