@@ -1,14 +1,15 @@
-"""The learning benchmark (``make bench-learning``, #16): for each task, train a policy preset on 100
-generated ``autotrialgen`` demos, evaluate it at fixed seeds, and write ``bench/learning.json`` and
-``bench/learning.png`` (success against training time, and the loss).
+"""The learning benchmark (``make bench-learning``, issues 16 and 30): for each task, train a harness
+preset's policy on its generated ``autotrialgen`` demos (the preset's data and policy recipe), evaluate
+it, and write ``bench/learning.json`` and ``bench/learning.png`` (success against training time, and
+the loss).
 
-Per task: the harness's generation and training jobs (cached in ``results/cache``), the training
-taking snapshots (``--curve-points`` of them, each evaluated on ``--curve-episodes`` episodes), the
-final policy on ``--episodes`` episodes, and the open-loop action error on the training demos. The
-snapshots leave the final weights as they are, so the training is the very policy that ``atg table1``
-(policy seed 0) evaluates, and neither trains it twice. Every step resumes: a rerun skips what is
-done. Run it on an idle machine; each task's entry records what ran beside it only if you say so
-(``--note``).
+Per task: the harness's generation, training and evaluation jobs, which are Table I's ``autotrialgen``
+jobs at policy seed 0 (each leaves its ledger record), the training taking snapshots
+(``--curve-points`` of them, each evaluated on ``--curve-episodes`` episodes), a few filmed episodes
+of the final policy, and the open-loop action error on the training demos. The snapshots leave the
+final weights as they are, so neither the bench nor ``atg table1`` trains or evaluates the policy
+twice. Every step resumes: a rerun skips what is done. Run it on an idle machine; each task's entry
+records what ran beside it only if you say so (``--note``).
 """
 
 from __future__ import annotations
@@ -24,12 +25,14 @@ import numpy as np
 import torch
 
 from atg_maniskill.files import write_json
-from atg_maniskill.harness.config import HarnessConfig
-from atg_maniskill.harness.jobs import TRAIN_RESULT, cached_result, commit_result, generation_job, train_job
+from atg_maniskill.harness import campaign
+from atg_maniskill.harness.config import PRESETS, HarnessConfig
+from atg_maniskill.harness.jobs import TRAIN_RESULT, cached_result, commit_result, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import machine, record_job
+from atg_maniskill.harness.table1 import method_job
 from atg_maniskill.policy.checkpoint import load_checkpoint
-from atg_maniskill.policy.config import PRESETS, EvaluateConfig, OpenLoopConfig, PolicyConfig, TrainConfig
+from atg_maniskill.policy.config import EvaluateConfig, OpenLoopConfig, PolicyConfig, TrainConfig
 from atg_maniskill.policy.diagnose import open_loop_error
 from atg_maniskill.policy.rollout import evaluate, report_path
 from atg_maniskill.policy.train import train
@@ -38,12 +41,16 @@ from atg_maniskill.stats import wilson_interval
 
 TARGETS = {
     "button_pressing": 0.95,
-    "mouse_placement": 0.70,
-    "beverage_placement": 0.50,
-    "cup_hanging": 0.50,
-    "storage_box_t0": 0.40,
+    "mouse_placement": 0.90,
+    "cup_hanging": 0.70,
+    "beverage_placement": 0.60,
+    "storage_box_t0": 0.50,
+    "tea_pouring": 0.50,
+    "storage_box_t1": 0.25,
+    "storage_box_t2": 0.10,
 }
-"""success_once targets of #16 (2-core machine, idle, <= 30 minutes of training per policy)."""
+"""success_once targets of issue 30 (2-core machine, 2 threads, idle, <= 45 minutes of training per
+policy, <= 500 generated demos): the paper's GPU-scale success, reached at CPU scale."""
 
 
 def rate(report: dict) -> dict:
@@ -69,11 +76,15 @@ def evaluated(cfg: EvaluateConfig) -> dict:
 
 
 def bench_task(task: str, args: argparse.Namespace) -> dict:
-    gen = generation_job(task, "weighted", args.demos)
+    preset = PRESETS[args.preset]
+    demos = args.demos or preset.demos
+    episodes = args.episodes or campaign.EPISODES.get(task, campaign.DEFAULT_EPISODES)
+    gen = method_job(task, "autotrialgen", demos, preset.data.get("autotrialgen"))
     harness = HarnessConfig(tasks=[task], workers=args.workers, cache=args.cache, ledger=args.ledger)
-    run_jobs([gen], harness, f"{task}: generate")
+    run_jobs([gen], harness, f"{task}: generate", artifacts=True)
     dataset = gen.folder(args.cache)
-    training = train_job(gen, args.preset, args.demos, seed=0, iters=args.iters)
+    (evaluation,) = policy_jobs(gen, preset, [0], episodes, demos, recipe={"iters": args.iters} if args.iters else None)
+    training = evaluation.needs[0]
     ckpt = training.folder(args.cache)
     policy = PolicyConfig(**training.params["policy"])
     iters = policy.iters
@@ -84,11 +95,12 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
                 dataset,
                 ckpt,
                 seed=0,
-                demos=args.demos,
+                demos=demos,
                 snapshot_every=iters // args.curve_points,
                 eval_episodes=args.curve_episodes,
                 eval_workers=args.workers,
                 resume=(ckpt / "train_state.json").is_file(),
+                skills=training.needs[1].folder(args.cache) / "skills" if len(training.needs) > 1 else None,
             ),
             policy,
         )
@@ -105,20 +117,23 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
     for snap in sorted((ckpt / "snapshots").iterdir()) if (ckpt / "snapshots").is_dir() else []:
         report = evaluated(EvaluateConfig(snap, episodes=args.curve_episodes, seed=0, workers=args.workers))
         curve.append(dict(iteration=int(snap.name), train_s=load_checkpoint(snap)[1]["train_s"], **rate(report)))
-    final = rate(
-        evaluated(EvaluateConfig(ckpt, episodes=args.episodes, seed=0, workers=args.workers, videos=args.videos))
-    )
+    run_jobs([evaluation], harness, f"{task}: evaluate")
+    final = rate(json.loads((evaluation.folder(args.cache) / "eval.json").read_text()))
+    if args.videos:  # the first episodes of the final evaluation again, filmed
+        evaluated(EvaluateConfig(ckpt, episodes=args.videos, seed=0, workers=args.workers, videos=args.videos))
     curve.append(dict(iteration=iters, train_s=summary["train_s"], **final))
     fit = open_loop_error(OpenLoopConfig(ckpt, dataset, episodes=args.open_loop_episodes))
     losses = loss_curve(ckpt)
     target = TARGETS.get(task)
     return dict(
         task=task,
-        dataset=str(dataset),
-        checkpoint=str(ckpt),
+        records=dict(
+            dataset=f"generate/{gen.key}", training=f"train/{training.key}", evaluation=f"evaluate/{evaluation.key}"
+        ),
         note=args.note,
-        demos=args.demos,
+        demos=demos,
         preset=args.preset,
+        data_recipe=preset.data.get("autotrialgen", {}),
         policy=summary["policy"],
         train_s=summary["train_s"],
         loss_first=summary["loss_first"],
@@ -182,10 +197,14 @@ def plot(results: dict, path: Path) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", nargs="+", default=list(TARGETS))
-    parser.add_argument("--preset", default="cpu", choices=sorted(PRESETS))
+    parser.add_argument(
+        "--preset", default="cpu", choices=sorted(PRESETS), help="harness preset: data and policy recipe"
+    )
     parser.add_argument("--iters", type=int, help="override the preset's iteration count")
-    parser.add_argument("--demos", type=int, default=100, help="generated demos to train on")
-    parser.add_argument("--episodes", type=int, default=50, help="evaluation episodes of the final policy (seed 0)")
+    parser.add_argument("--demos", type=int, help="generated demos to train on (default: the preset's)")
+    parser.add_argument(
+        "--episodes", type=int, help="evaluation episodes of the final policy, seed 0 (default: the campaign's)"
+    )
     parser.add_argument(
         "--curve-points", type=int, default=4, help="evaluations along training (the last is the final one)"
     )

@@ -1,5 +1,5 @@
 """bench/learning.py end to end at toy scale: generation, training with evaluated snapshots, the
-final evaluation with videos, the open-loop error, the JSON and the plot."""
+final evaluation as a recorded harness job, filmed episodes, the open-loop error, the JSON and the plot."""
 
 import json
 import subprocess
@@ -53,8 +53,11 @@ def test_the_learning_bench_writes_its_curve_and_resumes(tmp_path):
     assert result["loss_curve"]["every"] == 100 and len(result["loss_curve"]["mean"]) == 1
     assert result["open_loop_training_demos"]["episodes"] == 2
     assert out.with_suffix(".png").is_file()
-    ckpt = Path(result["checkpoint"])
-    assert ckpt.parent == tmp_path / "cache" / "train" and (ckpt / "job.json").is_file()
+    records = result["records"]
+    for name in records.values():  # Table I's autotrialgen jobs at policy seed 0, each recorded
+        assert (tmp_path / "ledger" / f"{name}.json").is_file()
+    ckpt = tmp_path / "cache" / records["training"]
+    assert (ckpt / "job.json").is_file()
     videos = list(ckpt.glob("eval-s0-videos/*.mp4"))
     assert len(videos) == 1
     # a rerun finds everything done: it trains and evaluates nothing again

@@ -84,7 +84,7 @@ def test_an_unknown_task_is_one_clear_error(tmp_path):
 
 
 def test_the_learning_bench_trains_the_policy_table1_evaluates():
-    """bench/learning.py trains through train_job; at the preset's iterations its job is Table I's seed-0 training."""
+    """train_job at the preset's iterations is Table I's seed-0 training, and other settings give other keys."""
     gen = jobs.generation_job("cup_hanging", "weighted", 100)
     table1_training = jobs.policy_jobs(gen, PRESETS["cpu"], [0], 20)[0].needs[0]
     assert jobs.train_job(gen, "cpu", 100, seed=0) == table1_training
