@@ -26,7 +26,7 @@ import torch
 from scipy.stats import binomtest
 
 from atg_maniskill.files import write_json
-from atg_maniskill.harness.config import HarnessConfig
+from atg_maniskill.harness.config import PRESETS, HarnessConfig
 from atg_maniskill.harness.jobs import Job, generation_job, train_job
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import job_result
@@ -62,9 +62,15 @@ def main() -> None:
     parser.add_argument("--eval-seed", type=int, help="default: drawn at random in [3, 10 000)")
     parser.add_argument("--demos", type=int, default=100)
     parser.add_argument("--episodes", type=int, default=30)
-    parser.add_argument("--preset", default="cpu")
-    parser.add_argument("--setting", nargs="*", default=[], help="generation settings, e.g. action_noise=0.05")
-    parser.add_argument("--recipe", nargs="*", default=[], help="policy settings, e.g. phase_cue=true")
+    parser.add_argument(
+        "--preset", default="cpu", choices=sorted(PRESETS), help="harness preset: data and policy recipe"
+    )
+    parser.add_argument(
+        "--setting", nargs="*", default=[], help="generation settings over the preset's, e.g. action_noise=0.05"
+    )
+    parser.add_argument(
+        "--recipe", nargs="*", default=[], help="policy settings over the preset's, e.g. phase_cue=true"
+    )
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--cache", type=Path, default=Path("results/cache"))
     parser.add_argument("--ledger", type=Path, default=Path("results/ledger"))
@@ -79,9 +85,11 @@ def main() -> None:
         if args.eval_seed is not None
         else EVAL_SEEDS[0] + secrets.randbelow(EVAL_SEEDS[1] - EVAL_SEEDS[0])
     )
-    settings, recipe = _pairs(args.setting, "--setting"), _pairs(args.recipe, "--recipe")
+    preset = PRESETS[args.preset]
+    settings = {**preset.data.get("autotrialgen", {}), **_pairs(args.setting, "--setting")}
+    recipe = {**preset.recipe, **_pairs(args.recipe, "--recipe")}
     gen = generation_job(args.task, "weighted", args.demos, settings=settings or None, seed=gen_seed)
-    training = train_job(gen, args.preset, args.demos, 0, **recipe)
+    training = train_job(gen, preset.policy, args.demos, 0, **recipe)
     evaluation = Job("evaluate", dict(episodes=args.episodes, seed=eval_seed), (training,))
     print(f"{args.task}: generation seed {gen_seed}, evaluation seed {eval_seed}")
     started = time.perf_counter()
