@@ -17,6 +17,8 @@ from atg_maniskill.generate.methods import METHODS
 from atg_maniskill.harness.ablation import PIPELINES, SELECTIONS, ablation_job, ablation_jobs
 from atg_maniskill.harness.config import (
     FIG5_TASKS,
+    HOLD_AND_RISE,
+    NOISE_ON_APPROACH,
     TABLE2_TASKS,
     AblationConfig,
     Fig5Config,
@@ -55,11 +57,9 @@ _SEGMENTS = ("segments", "term_offset")
 _TRANSITIONS = ("transition", "interpolation_steps", "fixed_steps")
 MIMICGEN_NOISE = _mimicgen("action_noise")
 """``autotrialgen`` with MimicGen's action noise: the data-trainability table's fifth source."""
-NOISE_ON_APPROACH = {**MIMICGEN_NOISE, "noise_in_transitions": True}
-"""That noise on our transitions too, which carry our demos' free-space approach: in MimicGen's data the
-approach is in the segments, where its noise is (issue 30)."""
-HOLD_AND_RISE = dict(hold_after_success=10, retreat_after_success_m=0.05)
-"""After the first successful step, the demo holds 10 steps and rises 5 cm: what to do after success."""
+COMPARISON_PRESET = "cpu-v1"
+"""Issue 30's comparisons (the data-trainability and lever tables) were measured at the first ``cpu``
+recipe, against its Table I ``autotrialgen`` data; they stay there."""
 LEVER_BASELINE = "current recipe"
 LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
     "phase cue": ("storage_box_t0", {}, dict(phase_cue=True)),
@@ -111,12 +111,12 @@ READINGS = ("normalized", "printed")
 """Table III's generation side runs in both readings of eq. 1."""
 
 
-def _merged(make, config: type, tasks: list[str], **settings: Any) -> dict:
-    """``make``'s plan over ``tasks``, one config per evaluation-episode count."""
+def _merged(make, config: type, tasks: list[str], preset: str = PRESET, **settings: Any) -> dict:
+    """``make``'s plan over ``tasks`` at ``preset``, one config per evaluation-episode count."""
     plan: dict = {}
     for episodes in sorted({EPISODES.get(t, DEFAULT_EPISODES) for t in tasks}):
         group = [t for t in tasks if EPISODES.get(t, DEFAULT_EPISODES) == episodes]
-        plan.update(make(config(preset=PRESET, tasks=group, seeds=SEEDS, episodes=episodes, **settings)))
+        plan.update(make(config(preset=preset, tasks=group, seeds=SEEDS, episodes=episodes, **settings)))
     return plan
 
 
@@ -131,8 +131,8 @@ def policy_tasks(table: str) -> list[str]:
     )[table]
 
 
-def table1_plan(tasks: list[str] | None = None) -> dict:
-    return _merged(table1_jobs, Table1Config, tasks or task_names())
+def table1_plan(tasks: list[str] | None = None, preset: str = PRESET) -> dict:
+    return _merged(table1_jobs, Table1Config, tasks or task_names(), preset)
 
 
 def table2_plan(tasks: list[str] | None = None) -> dict:
@@ -171,7 +171,7 @@ def trainability_plan(tasks: list[str] | None = None) -> dict[tuple[str, str], t
     ours" is ``autotrialgen``, "random x MimicGen's" is ``mimicgen``), the jobs Table I and the
     ablation's policy cells train on, ``autotrialgen`` with MimicGen's action noise, and with each other
     part of MimicGen's pipeline (``MIMICGEN_PARTS``)."""
-    preset = HARNESS_PRESETS[PRESET]
+    preset = HARNESS_PRESETS[COMPARISON_PRESET]
     plan = {}
     for task in tasks or TRAINABILITY_TASKS:
         sources = {
@@ -199,7 +199,7 @@ def lever_plan(levers: list[str] | None = None) -> dict[tuple[str, str], tuple[J
     """(task, lever or ``LEVER_BASELINE``) -> (its generation job, its evaluations at ``LEVER_SEEDS``):
     each lever of ``LEVERS`` on its task, and the current ``cpu`` recipe on the same data (Table I's
     ``autotrialgen`` jobs) beside it."""
-    preset = HARNESS_PRESETS[PRESET]
+    preset = HARNESS_PRESETS[COMPARISON_PRESET]
     plan = {}
     for name in levers or LEVERS:
         task, data, policy = LEVERS[name]

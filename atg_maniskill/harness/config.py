@@ -14,7 +14,7 @@ from atg_maniskill.envs.spec import SpecError, task_names
 from atg_maniskill.generate.config import DEFAULT_MANIP_PENALTY, TABLE3_RATIOS, ManipPenalty
 from atg_maniskill.policy.config import PolicyPreset
 
-HarnessPresetName = Literal["smoke", "cpu", "paper"]
+HarnessPresetName = Literal["smoke", "cpu", "cpu-v1", "paper"]
 """The keys of ``PRESETS``."""
 
 
@@ -33,11 +33,33 @@ class HarnessPreset:
     """Policy settings over the ``policy`` preset's (``atg train``'s options), for every training."""
 
 
+NOISE_ON_APPROACH = dict(action_noise=0.05, noise_in_transitions=True)
+"""MimicGen's action noise (0.05 of the unit delta action) on our segments and on our transitions, which
+carry our demos' free-space approach: where MimicGen's data have it (issue 30; the paper gives none)."""
+HOLD_AND_RISE = dict(hold_after_success=10, retreat_after_success_m=0.05)
+"""After the first successful step, a demo holds 10 steps and rises 5 cm: what to do after success."""
+CPU_V1 = HarnessPreset(demos=100, policy="cpu", seeds=(0, 1, 2), episodes=20)
+"""The first ``cpu`` recipe: each method's data as ``generate/methods.py`` has it, the ``cpu`` policy."""
+
 PRESETS: dict[HarnessPresetName, HarnessPreset] = {
     "smoke": HarnessPreset(demos=10, policy="smoke", seeds=(0,), episodes=4),
-    "cpu": HarnessPreset(demos=100, policy="cpu", seeds=(0, 1, 2), episodes=20),
+    "cpu": HarnessPreset(
+        demos=100,
+        policy="cpu",
+        seeds=(0, 1, 2),
+        episodes=20,
+        data={"autotrialgen": {**NOISE_ON_APPROACH, **HOLD_AND_RISE}, "mimicgen": HOLD_AND_RISE},
+    ),
+    "cpu-v1": CPU_V1,
     "paper": HarnessPreset(demos=500, policy="paper", seeds=(0, 1, 2), episodes=50),
 }
+
+
+def describe_preset(name: HarnessPresetName) -> str:
+    """The preset's data and policy recipe in one sentence, for the tables that use it."""
+    p = PRESETS[name]
+    data = "; ".join(f"{method} with {settings}" for method, settings in p.data.items()) or "each method's own"
+    return f"Preset `{name}`: data: {data}; policy `{p.policy}`{f' with {p.recipe}' if p.recipe else ''}."
 
 
 @dataclass
@@ -45,8 +67,9 @@ class HarnessConfig:
     """The settings every table and figure shares; each adds its own fields."""
 
     preset: HarnessPresetName = "smoke"
-    """smoke: minutes (CI); cpu: one 2-core machine, hours to days (docs/reproducing.md); paper: the
-    paper's scale (GPU / cluster)."""
+    """smoke: minutes (CI); cpu: one 2-core machine, hours to days, with the CPU data recipe (noise on
+    our approach, a hold and a rise after success; docs/policy.md); cpu-v1: the same scale with each
+    method's own data (the recipe before 2026-12-20); paper: the paper's scale and recipe (GPU / cluster)."""
     tasks: list[str] = field(default_factory=task_names)
     """Task variants to run (default: all eight)."""
     seeds: list[int] | None = None

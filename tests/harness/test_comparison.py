@@ -69,3 +69,13 @@ def test_each_lever_changes_only_its_own_setting_against_the_current_recipe():
         assert (gen == base_gen) == (not data) and gen.params.get("settings", {}) == data
         base_recipe, recipe = base_eval.needs[0].params["policy"], evaluation.needs[0].params["policy"]
         assert {k: v for k, v in recipe.items() if base_recipe.get(k) != v} == policy
+
+
+def test_the_cpu_data_recipe_carries_mimicgens_own_noise_and_the_comparisons_stay_at_the_first_recipe():
+    from atg_maniskill.generate.methods import METHODS
+    from atg_maniskill.harness import campaign
+    from atg_maniskill.harness.config import NOISE_ON_APPROACH, PRESETS
+
+    assert NOISE_ON_APPROACH["action_noise"] == METHODS["mimicgen"].action_noise
+    assert PRESETS["cpu"].data["autotrialgen"] == {**campaign.NOISE_ON_APPROACH, **campaign.HOLD_AND_RISE}
+    assert PRESETS[campaign.COMPARISON_PRESET] == PRESETS["cpu-v1"] and not PRESETS["cpu-v1"].data
