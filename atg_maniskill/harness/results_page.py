@@ -23,7 +23,7 @@ from atg_maniskill.files import write_text
 from atg_maniskill.harness import campaign
 from atg_maniskill.harness.ablation import ablation_frame, beside_default_twin, plot_smoothness
 from atg_maniskill.harness.comparison import comparison_frame
-from atg_maniskill.harness.config import ReportConfig
+from atg_maniskill.harness.config import ReportConfig, describe_preset
 from atg_maniskill.harness.fig5 import fig5_frame, plot_fig5
 from atg_maniskill.harness.ledger import all_records, episode_smoothness, find_record, has_record
 from atg_maniskill.harness.page_html import Section, page_html
@@ -33,8 +33,8 @@ from atg_maniskill.harness.table3 import plot_table3, plot_table3_generation, ta
 from atg_maniskill.report import histogram_grid, markdown_table, save_figure
 
 
-def _policy_command(name: str, extra: str = "") -> str:
-    return f"atg {name} --preset {campaign.PRESET} --seeds {' '.join(map(str, campaign.SEEDS))} {{episodes}}{extra}"
+def _policy_command(name: str, extra: str = "", preset: str = campaign.PRESET) -> str:
+    return f"atg {name} --preset {preset} --seeds {' '.join(map(str, campaign.SEEDS))} {{episodes}}{extra}"
 
 
 def _draw(img: Path | None, name: str, plot) -> list[str]:
@@ -45,6 +45,13 @@ def _draw(img: Path | None, name: str, plot) -> list[str]:
     return [name] if plot(img / name) is not False else []
 
 
+TABLE1_DESCRIPTION = (
+    "Policy success pooled over seeds and episodes (Wilson 95 % interval), generation success "
+    "(Wilson) and smoothness (t-interval); differences with two-sided p (hierarchical bootstrap, "
+    "Fisher, Welch). The averaged rows are over the tasks in the table."
+)
+
+
 def sections(ledger: Path, img: Path | None = None) -> list[Section]:
     """Every table of the campaign, from the records in ``ledger``; with ``img``, their figures drawn there."""
     out = []
@@ -53,14 +60,23 @@ def sections(ledger: Path, img: Path | None = None) -> list[Section]:
         Section(
             "table1",
             "Table I: MimicGen's method against AutoTrialGen",
-            "Policy success pooled over seeds and episodes (Wilson 95 % interval), generation success "
-            "(Wilson) and smoothness (t-interval); differences with two-sided p (hierarchical bootstrap, "
-            "Fisher, Welch). The averaged rows are over the tasks in the table.",
+            f"{describe_preset(campaign.PRESET)} {TABLE1_DESCRIPTION}",
             _policy_command("table1"),
             table1_frame(t1, ledger),
             task_names(),
             figures=_draw(img, "table1_smoothness.png", lambda path: _table1_smoothness(t1, ledger, path))
             + _draw(img, "table1_failures.png", lambda path: _failures(t1, ledger, path)),
+        )
+    )
+    out.append(
+        Section(
+            "table1_cpu_v1",
+            "Table I at the first CPU recipe",
+            f"{describe_preset(campaign.COMPARISON_PRESET)} What the campaign measured before the recipe changed, and "
+            f"what issue 30's comparisons stand on. {TABLE1_DESCRIPTION}",
+            _policy_command("table1", preset=campaign.COMPARISON_PRESET),
+            table1_frame(campaign.table1_plan(preset=campaign.COMPARISON_PRESET), ledger),
+            task_names(),
         )
     )
     out.append(

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from atg_maniskill.generate.methods import METHODS as PROFILES
-from atg_maniskill.harness.config import Table1Config
+from atg_maniskill.harness.config import Table1Config, describe_preset
 from atg_maniskill.harness.jobs import Job, generation_job, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import (
@@ -59,7 +59,7 @@ def run_table1(cfg: Table1Config) -> pd.DataFrame:
     plan = table1_jobs(cfg)
     run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg, "table1 jobs")
     table = table1_frame(plan, cfg.ledger)
-    write_tables(table, Path(cfg.out), "table1")
+    write_tables(table, Path(cfg.out), "table1", describe_preset(cfg.preset))
     return table
 
 

@@ -65,7 +65,8 @@ def test_smoke_table1_runs_end_to_end_with_real_numbers_and_a_rerun_computes_not
         rows.loc["AutoTrialGen", "generation_success"] - rows.loc["MimicGen", "generation_success"]
     )
     assert table[table.task == "averaged"].p_generation.isna().all()  # no test of averages
-    assert "| task" in (tmp_path / "results" / "table1.md").read_text()
+    markdown = (tmp_path / "results" / "table1.md").read_text()
+    assert markdown.startswith("Preset `smoke`: data: each method's own; policy `smoke`.") and "| task" in markdown
     stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "cache").rglob("job.json")}
     assert len(stamps) == 1 + 2 * 3  # skills, and per method: generate, train, evaluate
     second = subprocess.run(cmd, capture_output=True, text=True)
