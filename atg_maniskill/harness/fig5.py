@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from atg_maniskill.harness.config import Fig5Config
-from atg_maniskill.harness.jobs import Job, generation_job, policy_jobs
+from atg_maniskill.harness.jobs import Job, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import episode_outcomes, pooled_percent, record_names, success_percent, with_records
 from atg_maniskill.harness.table1 import method_job
@@ -24,7 +24,7 @@ from atg_maniskill.report import save_figure, write_tables
 from atg_maniskill.stats import wilson_interval
 
 LABELS = {"generated": "AutoTrialGen (generated)", "mimicgen": "MimicGen (generated)", "expert": "expert demos"}
-SIZES = {"smoke": [5, 10], "cpu": [50, 100], "paper": [50, 100, 500, 1000]}
+SIZES = {"smoke": [5, 10], "cpu": [50, 100], "cpu-v1": [50, 100], "paper": [50, 100, 500, 1000]}
 
 
 def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:
@@ -34,8 +34,8 @@ def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:
     plan = {}
     for task in cfg.tasks:
         sources = {
-            "generated": generation_job(task, "weighted", sizes[-1]),
-            "mimicgen": method_job(task, "mimicgen", sizes[-1]),
+            "generated": method_job(task, "autotrialgen", sizes[-1], preset.data.get("autotrialgen")),
+            "mimicgen": method_job(task, "mimicgen", sizes[-1], preset.data.get("mimicgen")),
             "expert": Job("expert", dict(task=task, num=sizes[-1], seed=0)),
         }
         for source, dataset in sources.items():

@@ -65,7 +65,8 @@ def test_smoke_table1_runs_end_to_end_with_real_numbers_and_a_rerun_computes_not
         rows.loc["AutoTrialGen", "generation_success"] - rows.loc["MimicGen", "generation_success"]
     )
     assert table[table.task == "averaged"].p_generation.isna().all()  # no test of averages
-    assert "| task" in (tmp_path / "results" / "table1.md").read_text()
+    markdown = (tmp_path / "results" / "table1.md").read_text()
+    assert markdown.startswith("Preset `smoke`: data: each method's own; policy `smoke`.") and "| task" in markdown
     stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "cache").rglob("job.json")}
     assert len(stamps) == 1 + 2 * 3  # skills, and per method: generate, train, evaluate
     second = subprocess.run(cmd, capture_output=True, text=True)
@@ -84,7 +85,7 @@ def test_an_unknown_task_is_one_clear_error(tmp_path):
 
 
 def test_the_learning_bench_trains_the_policy_table1_evaluates():
-    """bench/learning.py trains through train_job; at the preset's iterations its job is Table I's seed-0 training."""
+    """train_job at the preset's iterations is Table I's seed-0 training, and other settings give other keys."""
     gen = jobs.generation_job("cup_hanging", "weighted", 100)
     table1_training = jobs.policy_jobs(gen, PRESETS["cpu"], [0], 20)[0].needs[0]
     assert jobs.train_job(gen, "cpu", 100, seed=0) == table1_training
