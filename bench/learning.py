@@ -78,7 +78,7 @@ def evaluated(cfg: EvaluateConfig) -> dict:
 def bench_task(task: str, args: argparse.Namespace) -> dict:
     preset = PRESETS[args.preset]
     demos = args.demos or preset.demos
-    episodes = args.episodes or campaign.EPISODES.get(task, campaign.DEFAULT_EPISODES)
+    episodes = args.episodes or campaign.episodes_for(task)
     gen = method_job(task, "autotrialgen", demos, preset.data.get("autotrialgen"))
     harness = HarnessConfig(tasks=[task], workers=args.workers, cache=args.cache, ledger=args.ledger)
     run_jobs([gen], harness, f"{task}: generate", artifacts=True)

@@ -39,6 +39,13 @@ SEEDS = [0, 1]
 DEFAULT_EPISODES = 50
 EPISODES = {"storage_box_t1": 30, "storage_box_t2": 30}
 """Evaluation episodes per seed where not ``DEFAULT_EPISODES``."""
+
+
+def episodes_for(task: str) -> int:
+    """Evaluation episodes per policy seed of ``task`` in the campaign."""
+    return EPISODES.get(task, DEFAULT_EPISODES)
+
+
 ABLATION_POLICY_TASKS = ["mouse_placement", "cup_hanging"]
 TABLE3_POLICY_TASKS = ["button_pressing", "mouse_placement", "cup_hanging", "storage_box_t0"]
 TABLE3_POLICY_RATIOS = ["0:1", "1:1", "1:0"]
@@ -114,8 +121,8 @@ READINGS = ("normalized", "printed")
 def _merged(make, config: type, tasks: list[str], preset: str = PRESET, **settings: Any) -> dict:
     """``make``'s plan over ``tasks`` at ``preset``, one config per evaluation-episode count."""
     plan: dict = {}
-    for episodes in sorted({EPISODES.get(t, DEFAULT_EPISODES) for t in tasks}):
-        group = [t for t in tasks if EPISODES.get(t, DEFAULT_EPISODES) == episodes]
+    for episodes in sorted({episodes_for(t) for t in tasks}):
+        group = [t for t in tasks if episodes_for(t) == episodes]
         plan.update(make(config(preset=preset, tasks=group, seeds=SEEDS, episodes=episodes, **settings)))
     return plan
 
@@ -190,7 +197,7 @@ def trainability_plan(tasks: list[str] | None = None) -> dict[tuple[str, str], t
                 task, "weighted", preset.demos, settings=settings
             )
         for name, gen in sources.items():
-            episodes = EPISODES.get(task, DEFAULT_EPISODES)
+            episodes = episodes_for(task)
             plan[(task, name)] = (gen, policy_jobs(gen, preset, SEEDS, episodes))
     return plan
 
@@ -203,7 +210,7 @@ def lever_plan(levers: list[str] | None = None) -> dict[tuple[str, str], tuple[J
     plan = {}
     for name in levers or LEVERS:
         task, data, policy = LEVERS[name]
-        episodes = EPISODES.get(task, DEFAULT_EPISODES)
+        episodes = episodes_for(task)
         base = generation_job(task, "weighted", preset.demos)
         plan[(task, LEVER_BASELINE)] = (base, policy_jobs(base, preset, LEVER_SEEDS, episodes))
         gen = generation_job(task, "weighted", preset.demos, settings=data) if data else base

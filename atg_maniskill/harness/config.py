@@ -38,8 +38,6 @@ NOISE_ON_APPROACH = dict(action_noise=0.05, noise_in_transitions=True)
 carry our demos' free-space approach: where MimicGen's data have it (issue 30; the paper gives none)."""
 HOLD_AND_RISE = dict(hold_after_success=10, retreat_after_success_m=0.05)
 """After the first successful step, a demo holds 10 steps and rises 5 cm: what to do after success."""
-CPU_V1 = HarnessPreset(demos=100, policy="cpu", seeds=(0, 1, 2), episodes=20)
-"""The first ``cpu`` recipe: each method's data as ``generate/methods.py`` has it, the ``cpu`` policy."""
 
 PRESETS: dict[HarnessPresetName, HarnessPreset] = {
     "smoke": HarnessPreset(demos=10, policy="smoke", seeds=(0,), episodes=4),
@@ -50,7 +48,8 @@ PRESETS: dict[HarnessPresetName, HarnessPreset] = {
         episodes=20,
         data={"autotrialgen": {**NOISE_ON_APPROACH, **HOLD_AND_RISE}, "mimicgen": HOLD_AND_RISE},
     ),
-    "cpu-v1": CPU_V1,
+    # the first `cpu` recipe: each method's data as generate/methods.py has it, the `cpu` policy
+    "cpu-v1": HarnessPreset(demos=100, policy="cpu", seeds=(0, 1, 2), episodes=20),
     "paper": HarnessPreset(demos=500, policy="paper", seeds=(0, 1, 2), episodes=50),
 }
 

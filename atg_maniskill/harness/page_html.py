@@ -49,7 +49,7 @@ class Section:
             return f"{self.command} --tasks {' '.join(tasks)}"
         groups: dict[int, list[str]] = {}
         for task in tasks:
-            groups.setdefault(campaign.EPISODES.get(task, campaign.DEFAULT_EPISODES), []).append(task)
+            groups.setdefault(campaign.episodes_for(task), []).append(task)
         return "; ".join(
             self.command.format(episodes=f"--episodes {n}") + f" --tasks {' '.join(group)}"
             for n, group in sorted(groups.items())
