@@ -15,6 +15,7 @@ records what ran beside it only if you say so (``--note``).
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 import os
 import platform
@@ -194,6 +195,18 @@ def plot(results: dict, path: Path) -> None:
     save_figure(fig, path)
 
 
+def save_entry(out: Path, task: str, entry: dict) -> None:
+    """Put one task's entry into ``out`` and redraw its figure, under a lock: two benches on different
+    tasks may run at once, and each must keep the other's entries."""
+    with open(out.parent / f".{out.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        results = json.loads(out.read_text())["tasks"] if out.is_file() else {}
+        results[task] = entry
+        host = dict(cpus=os.cpu_count(), platform=platform.platform(), python=platform.python_version())
+        write_json(out, dict(machine=host, tasks=results))
+        plot(results, out.with_suffix(".png"))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", nargs="+", default=list(TARGETS))
@@ -217,21 +230,14 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("bench/learning.json"))
     parser.add_argument("--note", default="", help="what else ran on the machine, recorded beside these tasks' numbers")
     args = parser.parse_args()
-    previous = json.loads(args.out.read_text()) if args.out.is_file() else {}
-    results = dict(previous.get("tasks", {}))
     for task in args.tasks:
         started = time.perf_counter()
-        results[task] = bench_task(task, args) | dict(bench_wall_s=round(time.perf_counter() - started, 1))
-        out = dict(
-            machine=dict(cpus=os.cpu_count(), platform=platform.platform(), python=platform.python_version()),
-            tasks=results,
-        )
-        write_json(args.out, out)
-        plot(results, args.out.with_suffix(".png"))
-        r = results[task]["final"]
+        entry = bench_task(task, args) | dict(bench_wall_s=round(time.perf_counter() - started, 1))
+        save_entry(args.out, task, entry)
+        r = entry["final"]
         print(
             f"{task}: success_once {r['successes']}/{r['episodes']} ({100 * r['success_once']:.0f} % "
-            f"[{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]); target {results[task]['target']}"
+            f"[{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]); target {entry['target']}"
         )
 
 

@@ -1,6 +1,7 @@
 """bench/learning.py end to end at toy scale: generation, training with evaluated snapshots, the
 final evaluation as a recorded harness job, filmed episodes, the open-loop error, the JSON and the plot."""
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -66,3 +67,19 @@ def test_the_learning_bench_writes_its_curve_and_resumes(tmp_path):
     assert again.returncode == 0, again.stderr[-3000:]
     assert (ckpt / "policy.safetensors").stat().st_mtime_ns == stamp
     assert json.loads(out.read_text())["tasks"]["button_pressing"]["final"] == result["final"]
+
+
+def test_an_entry_keeps_the_entries_another_bench_wrote_meanwhile(tmp_path):
+    """Two benches on different tasks run at once: each one's save keeps what the other saved after it started."""
+    spec = importlib.util.spec_from_file_location("learning_bench", BENCH)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    point = dict(train_s=60.0, success_once=0.5, ci95=[0.3, 0.7])
+    entry = dict(curve=[point], target=0.9, loss_curve=dict(every=100, mean=[1.0, 0.5]))
+    out = tmp_path / "learning.json"
+    bench.save_entry(out, "mouse_placement", entry)
+    bench.save_entry(out, "cup_hanging", entry | dict(target=0.7))
+    tasks = json.loads(out.read_text())["tasks"]
+    assert sorted(tasks) == ["cup_hanging", "mouse_placement"]
+    assert tasks["cup_hanging"]["target"] == 0.7 and tasks["mouse_placement"]["target"] == 0.9
+    assert out.with_suffix(".png").stat().st_size > 0
