@@ -32,6 +32,11 @@ class HarnessPreset:
     recipe: dict[str, Any] = field(default_factory=dict)
     """Policy settings over the ``policy`` preset's (``atg train``'s options), for every training."""
 
+    def data_for(self, method: str, attempts: int | None = None) -> dict[str, Any] | None:
+        """The data recipe's settings for ``method``'s datasets, or none for a generation-only run
+        (``attempts``): that run measures the method as ``generate/methods.py`` defines it."""
+        return None if attempts else self.data.get(method)
+
 
 NOISE_ON_APPROACH = dict(action_noise=0.05, noise_in_transitions=True)
 """MimicGen's action noise (0.05 of the unit delta action) on our segments and on our transitions, which
