@@ -1,0 +1,168 @@
+"""Where a policy's first grasp fails: the tcp against the grasped object when the gripper first closes,
+beside where the training demos close (issue 30's storage box T0 diagnosis, docs/policy.md).
+
+A long task's policy that never completes its first grasp learns nothing after it. This plays the
+evaluation's first episodes (the same seeds as ``atg evaluate CKPT --seed 0``) for ``--steps`` steps
+each, long enough for the demos' first grasp, and records per episode:
+
+- ``close_step``: the first step whose gripper command closes (below 0), or none;
+- ``close_offset_mm``: the tcp's position in the first subtask's object frame at that step;
+- ``nearest_demo_mm``: its distance to the nearest demo's tcp in that frame at the demo's own first
+  close (the demos' grasp points), and ``yaw_to_nearest_deg``, the tool's heading against that demo's;
+- ``object_moved_mm``: how far the object was pushed before the close;
+- ``grasped``: the first subtask's flag within the steps played.
+
+The demos' grasp points are few (``demo_grasp_points``, distinct to the millimetre): each replays a
+source segment in the object's frame, so a close far from all of them is a close away from the object.
+
+    python scripts/diagnostics/first_grasp.py CKPT --episodes 20 --out R.json [--dataset DATASET]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from atg_maniskill.demos.dataset_reader import read_dataset
+from atg_maniskill.files import write_json
+from atg_maniskill.geometry import pose_to_matrix
+from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
+from atg_maniskill.policy.config import EvaluateConfig
+from atg_maniskill.policy.rollout import Rollout, episode_seed
+
+
+def in_object_frame(object_pose: np.ndarray, tcp_pose: np.ndarray) -> np.ndarray:
+    """The tcp's 4x4 pose in the object's frame, from two raw poses (xyz + wxyz)."""
+    return np.linalg.inv(pose_to_matrix(object_pose)) @ pose_to_matrix(tcp_pose)
+
+
+def heading_deg(T: np.ndarray) -> float:
+    """The tool x axis's heading about the object's z axis."""
+    return float(np.degrees(np.arctan2(T[1, 0], T[0, 0])))
+
+
+def demo_grasps(dataset: Path, grasped: str) -> list[dict]:
+    """Per demo: its first close step, and the tcp's position (mm) and heading in the object's frame there."""
+    _, episodes = read_dataset(dataset)
+    grasps = []
+    for e in episodes:
+        t = int(np.flatnonzero(np.asarray(e["gripper_cmd"]) < 0)[0])
+        T = in_object_frame(e["object_poses"][grasped][t], e["tcp_pose"][t])
+        grasps.append(dict(close_step=t, offset_mm=1000 * T[:3, 3], heading_deg=heading_deg(T)))
+    return grasps
+
+
+def angle_between(a: float, b: float) -> float:
+    return float(abs((a - b + 180) % 360 - 180))
+
+
+def episode(ro: Rollout, index: int, seed: int, grasped: str, demos: list[dict]) -> dict:
+    """Play evaluation episode ``index`` and read the tcp against the object at the first close."""
+    u = ro.env.unwrapped
+    flag = f"subtask_0_{ro.spec.subtasks[0].name}"
+    log = []
+    step = ro.env.step
+
+    def logged_step(action):
+        obj = u.objects[grasped].pose.raw_pose[0].numpy()
+        T = in_object_frame(obj, u.agent.tcp_pose.raw_pose[0].numpy())  # where the command is given
+        out = step(action)
+        log.append(dict(T=T, obj=obj[:3].copy(), gripper=float(action[-1]), held=bool(out[-1][flag][0])))
+        return out
+
+    ro.env.step = logged_step
+    try:
+        ro.run(index, seed)
+    finally:
+        ro.env.step = step
+    row = dict(episode=index, seed=seed, steps=len(log), grasped=any(s["held"] for s in log))
+    closes = [t for t, s in enumerate(log) if s["gripper"] < 0]
+    points = np.array([d["offset_mm"] for d in demos])
+    if closes:
+        t = closes[0]
+        offset = 1000 * log[t]["T"][:3, 3]
+        distances = np.linalg.norm(points - offset, axis=1)
+        nearest = int(np.argmin(distances))
+        row.update(
+            close_step=t,
+            close_offset_mm=np.round(offset, 1).tolist(),
+            nearest_demo_mm=round(float(distances[nearest]), 1),
+            yaw_to_nearest_deg=round(angle_between(heading_deg(log[t]["T"]), demos[nearest]["heading_deg"]), 1),
+            object_moved_mm=round(float(1000 * np.linalg.norm(log[t]["obj"] - log[0]["obj"])), 1),
+        )
+    before = log[: closes[0] + 1] if closes else log  # the approach, up to the first close
+    row["closest_to_a_demo_grasp_mm"] = round(
+        float(min(np.linalg.norm(points - 1000 * s["T"][:3, 3], axis=1).min() for s in before)), 1
+    )
+    return row
+
+
+def summary(rows: list[dict], demos: list[dict]) -> dict:
+    points = np.array([d["offset_mm"] for d in demos])
+    closed = [r for r in rows if "close_step" in r]
+
+    def median(values: list[float]) -> float | None:
+        return round(float(np.median(values)), 1) if values else None
+
+    return dict(
+        episodes=len(rows),
+        grasped=sum(r["grasped"] for r in rows),
+        closed=len(closed),
+        never_closed=len(rows) - len(closed),
+        close_step_median=median([r["close_step"] for r in closed]),
+        nearest_demo_mm_median={
+            "grasped": median([r["nearest_demo_mm"] for r in closed if r["grasped"]]),
+            "missed": median([r["nearest_demo_mm"] for r in closed if not r["grasped"]]),
+        },
+        object_moved_mm_median=median([r["object_moved_mm"] for r in closed]),
+        demos=len(demos),
+        demo_close_step_median=median([d["close_step"] for d in demos]),
+        demo_grasp_points=len(np.unique(np.round(points), axis=0)),
+        demo_grasp_spread_mm=round(float(np.sqrt(((points - points.mean(0)) ** 2).sum(1).mean())), 1),
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoint", type=Path)
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=0, help="evaluation seed, as atg evaluate's")
+    parser.add_argument(
+        "--steps", type=int, help="steps played per episode (default: twice the demos' latest first close)"
+    )
+    parser.add_argument("--dataset", type=Path, help="the training demos (default: the checkpoint's own)")
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    try:
+        ro = Rollout(EvaluateConfig(args.checkpoint, episodes=args.episodes, seed=args.seed, workers=1), threads=1)
+        first = ro.spec.subtasks[0]
+        if first.kind != "grasp":
+            raise InputError(f"{args.checkpoint}: {ro.summary['task']}'s first subtask is a {first.kind}, not a grasp")
+        demos = demo_grasps(args.dataset or Path(ro.summary["dataset"]), first.object)
+    except InputError as e:  # a missing, damaged or foreign checkpoint or dataset: one line, no traceback
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
+    ro.max_steps = args.steps or 2 * max(d["close_step"] for d in demos)
+    rows = []
+    for i in range(args.episodes):
+        rows.append(episode(ro, i, episode_seed(args.seed, i), first.object, demos))
+        print(json.dumps(rows[-1]), flush=True)
+    ro.close()
+    result = dict(
+        checkpoint=str(args.checkpoint),
+        task=ro.summary["task"],
+        grasped_object=first.object,
+        steps=ro.max_steps,
+        summary=summary(rows, demos),
+        episodes=rows,
+    )
+    write_json(args.out, result)
+    print(json.dumps(result["summary"]))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,32 @@
+"""scripts/diagnostics/first_grasp.py's geometry against hand-computed cases."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "diagnostics" / "first_grasp.py"
+
+
+@pytest.fixture(scope="module")
+def first_grasp():
+    spec = importlib.util.spec_from_file_location("first_grasp", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_tcp_is_read_in_the_objects_frame(first_grasp):
+    half = np.sqrt(0.5)
+    soap = np.array([1.0, 0.0, 0.0, half, 0.0, 0.0, half])  # at x = 1, turned 90 deg about z (wxyz)
+    tcp = np.array([1.0, 1.0, 0.2, 1.0, 0.0, 0.0, 0.0])  # 1 m along world y from it, not turned
+    T = first_grasp.in_object_frame(soap, tcp)
+    np.testing.assert_allclose(T[:3, 3], [1.0, 0.0, 0.2], atol=1e-12)  # world +y is the soap's +x
+    assert first_grasp.heading_deg(T) == pytest.approx(-90.0)  # world +x is the soap's -y
+
+
+def test_headings_compare_across_the_wrap(first_grasp):
+    assert first_grasp.angle_between(170.0, -170.0) == pytest.approx(20.0)
+    assert first_grasp.angle_between(-90.0, 90.0) == pytest.approx(180.0)
+    assert first_grasp.angle_between(10.0, 10.0) == 0.0
