@@ -28,7 +28,7 @@ import torch
 from atg_maniskill.files import write_json
 from atg_maniskill.harness import campaign
 from atg_maniskill.harness.config import PRESETS, HarnessConfig
-from atg_maniskill.harness.jobs import TRAIN_RESULT, cached_result, commit_result, policy_jobs
+from atg_maniskill.harness.jobs import TRAIN_RESULT, building, cached_result, commit_result, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import machine, record_job
 from atg_maniskill.harness.table1 import method_job
@@ -89,26 +89,28 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
     ckpt = training.folder(args.cache)
     policy = PolicyConfig(**training.params["policy"])
     iters = policy.iters
-    if cached_result(training, args.cache) is None:
-        load, start = os.getloadavg(), time.perf_counter()
-        summary = train(
-            TrainConfig(
-                dataset,
-                ckpt,
-                seed=0,
-                demos=demos,
-                snapshot_every=iters // args.curve_points,
-                eval_episodes=args.curve_episodes,
-                eval_workers=args.workers,
-                resume=(ckpt / "train_state.json").is_file(),
-                skills=training.needs[1].folder(args.cache) / "skills" if len(training.needs) > 1 else None,
-            ),
-            policy,
-        )
-        commit_result(training, args.cache, {k: summary[k] for k in TRAIN_RESULT})
-        made = machine(time.perf_counter() - start, load, 1, torch.get_num_threads())
-        record_job(training, args.cache, args.ledger, made)
-    elif not (ckpt / "snapshots").is_dir():
+    with building(training, args.cache):
+        trained_here = cached_result(training, args.cache) is None
+        if trained_here:
+            load, start = os.getloadavg(), time.perf_counter()
+            summary = train(
+                TrainConfig(
+                    dataset,
+                    ckpt,
+                    seed=0,
+                    demos=demos,
+                    snapshot_every=iters // args.curve_points,
+                    eval_episodes=args.curve_episodes,
+                    eval_workers=args.workers,
+                    resume=(ckpt / "train_state.json").is_file(),
+                    skills=training.needs[1].folder(args.cache) / "skills" if len(training.needs) > 1 else None,
+                ),
+                policy,
+            )
+            commit_result(training, args.cache, {k: summary[k] for k in TRAIN_RESULT})
+            made = machine(time.perf_counter() - start, load, 1, torch.get_num_threads())
+            record_job(training, args.cache, args.ledger, made)
+    if not trained_here and not (ckpt / "snapshots").is_dir():
         print(
             f"{task}: its training was cached without snapshots (by another harness run): the curve has "
             f"its final point only; remove {ckpt} to train again with them"

@@ -248,10 +248,21 @@ def _evaluations(plan: dict) -> list[Job]:
     return out
 
 
-def policy_side_jobs(tasks: list[str]) -> list[Job]:
-    """The jobs of every policy table and figure of the campaign on ``tasks``."""
-    plans = (table1_plan, ablation_policy_plan, table3_policy_plan, fig5_plan, table2_plan)
-    return [j for make in plans for j in _evaluations(make(tasks))]
+POLICY_PLANS = dict(
+    table1=table1_plan, ablation=ablation_policy_plan, table3=table3_policy_plan, fig5=fig5_plan, table2=table2_plan
+)
+"""The campaign's policy tables and figure, in the order the campaign runs them (Table II's evaluations
+read Table I's trainings)."""
+
+
+def policy_side_jobs(tasks: list[str], tables: list[str] | None = None) -> list[Job]:
+    """The jobs of the campaign's policy ``tables`` (default: all of ``POLICY_PLANS``) on ``tasks``."""
+    return [j for table in tables or POLICY_PLANS for j in _evaluations(POLICY_PLANS[table](tasks))]
+
+
+def task_of(job: Job) -> str:
+    """The task a job is for: its own, or the first input's that names one (a training's dataset)."""
+    return job.params["task"] if "task" in job.params else task_of(job.needs[0])
 
 
 def data_jobs(tasks: list[str]) -> list[Job]:

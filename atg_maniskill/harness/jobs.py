@@ -9,12 +9,16 @@ demo count, a preset) gives new keys downstream and nothing stale is reused.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import logging
 import os
 import shutil
+import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -98,8 +102,31 @@ def cached_result(job: Job, cache: Path) -> dict | None:
     return entry["result"]
 
 
+@contextmanager
+def building(job: Job, cache: Path) -> Iterator[None]:
+    """Hold the job's build lock (``<cache>/<kind>/<key>.lock``): two harness runs or benches on one
+    cache that need the same job build it once, the second waiting for the first, instead of writing
+    one folder together. Read ``cached_result`` again once it is held."""
+    lock = job.folder(cache).with_suffix(".lock")
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with lock.open("w") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            print(f"waiting for another process building {job.kind} job {job.key}", file=sys.stderr, flush=True)
+            fcntl.flock(f, fcntl.LOCK_EX)
+        yield
+
+
 def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
-    """Run one job (its inputs already done) and commit its result; returns the result."""
+    """Run one job (its inputs already done) and commit its result; returns the result. A job another
+    process finished meanwhile is not run again (``building``)."""
+    with building(job, cache):
+        done = cached_result(job, cache)
+        return done if done is not None else _build(job, cache, workers)
+
+
+def _build(job: Job, cache: Path, workers: int) -> dict:
     out = job.folder(cache)
     out.mkdir(parents=True, exist_ok=True)
     p = job.params

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from atg_maniskill.harness.jobs import cached_result, commit_result, generation_job
+import threading
+
+from atg_maniskill.harness.jobs import Job, building, cached_result, commit_result, generation_job, run_job
 
 
 def test_a_job_with_tuple_settings_finds_its_own_cache_entry(tmp_path):
@@ -68,3 +70,27 @@ def test_a_presets_data_recipe_reaches_every_dataset_a_policy_trains_on_and_no_g
     assert not any(
         set(gen.params.get("settings", {})) & {"action_noise", "hold_after_success"} for gen in generation_only
     )
+
+
+def test_a_job_another_process_is_building_is_waited_for_and_not_built_again(tmp_path, capsys):
+    """Two harness runs on one cache: the second waits for the first's build and takes its result (built
+    again, this evaluation of a checkpoint that does not exist would fail)."""
+    job = Job("evaluate", dict(episodes=1, seed=0), (Job("train", dict(preset="smoke", demos=1, seed=0)),))
+    result = dict(success_once=1.0, success_at_end=1.0, episodes=1, crashed=0)
+    holding, release = threading.Event(), threading.Event()
+
+    def first_run() -> None:
+        with building(job, tmp_path):
+            holding.set()
+            release.wait(10)
+            job.folder(tmp_path).mkdir(parents=True)
+            (job.folder(tmp_path) / "eval.json").write_text("{}")
+            commit_result(job, tmp_path, result)
+
+    first = threading.Thread(target=first_run)
+    first.start()
+    holding.wait(10)
+    threading.Timer(0.5, release.set).start()
+    assert run_job(job, tmp_path) == result
+    first.join()
+    assert f"waiting for another process building evaluate job {job.key}" in capsys.readouterr().err
