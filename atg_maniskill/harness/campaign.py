@@ -71,6 +71,9 @@ LEVER_BASELINE = "current recipe"
 LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
     "phase cue": ("storage_box_t0", {}, dict(phase_cue=True)),
     "object-frame actions": ("beverage_placement", {}, dict(action_frame="object")),
+    # T0's policy closes on the demos' schedule but far from the soap (scripts/diagnostics/first_grasp.py):
+    # in the soap's frame, every demo's grasp is one point
+    "object-frame actions on T0": ("storage_box_t0", {}, dict(action_frame="object")),
     "phase cue + object-frame actions": ("cup_hanging", {}, dict(phase_cue=True, action_frame="object")),
     "hold 10 steps and rise 5 cm after success": ("mouse_placement", HOLD_AND_RISE, {}),
     "noise 0.05 on the approach, hold 10 steps and rise 5 cm after success": (

@@ -10,6 +10,9 @@ each, long enough for the demos' first grasp, and records per episode:
 - ``nearest_demo_mm``: its distance to the nearest demo's tcp in that frame at the demo's own first
   close (the demos' grasp points), and ``yaw_to_nearest_deg``, the tool's heading against that demo's;
 - ``object_moved_mm``: how far the object was pushed before the close;
+- ``close_xy_world_mm`` and ``object_xy_world_mm``: both in the world at the close; over the episodes,
+  the slope of the one on the other (``close_follows_object_slope_xy``) is 1 for a policy that goes
+  where the object is and 0 for one that goes to the same place whatever the layout;
 - ``grasped``: the first subtask's flag within the steps played.
 
 The demos' grasp points are few (``demo_grasp_points``, distinct to the millimetre): each replays a
@@ -68,10 +71,12 @@ def episode(ro: Rollout, index: int, seed: int, grasped: str, demos: list[dict])
     step = ro.env.step
 
     def logged_step(action):
-        obj = u.objects[grasped].pose.raw_pose[0].numpy()
-        T = in_object_frame(obj, u.agent.tcp_pose.raw_pose[0].numpy())  # where the command is given
+        obj, tcp = u.objects[grasped].pose.raw_pose[0].numpy(), u.agent.tcp_pose.raw_pose[0].numpy()
+        T = in_object_frame(obj, tcp)  # where the command is given
         out = step(action)
-        log.append(dict(T=T, obj=obj[:3].copy(), gripper=float(action[-1]), held=bool(out[-1][flag][0])))
+        log.append(
+            dict(T=T, obj=obj[:3].copy(), tcp=tcp[:3].copy(), gripper=float(action[-1]), held=bool(out[-1][flag][0]))
+        )
         return out
 
     ro.env.step = logged_step
@@ -93,6 +98,8 @@ def episode(ro: Rollout, index: int, seed: int, grasped: str, demos: list[dict])
             nearest_demo_mm=round(float(distances[nearest]), 1),
             yaw_to_nearest_deg=round(angle_between(heading_deg(log[t]["T"]), demos[nearest]["heading_deg"]), 1),
             object_moved_mm=round(float(1000 * np.linalg.norm(log[t]["obj"] - log[0]["obj"])), 1),
+            close_xy_world_mm=np.round(1000 * log[t]["tcp"][:2], 1).tolist(),
+            object_xy_world_mm=np.round(1000 * log[t]["obj"][:2], 1).tolist(),
         )
     before = log[: closes[0] + 1] if closes else log  # the approach, up to the first close
     row["closest_to_a_demo_grasp_mm"] = round(
@@ -108,6 +115,14 @@ def summary(rows: list[dict], demos: list[dict]) -> dict:
     def median(values: list[float]) -> float | None:
         return round(float(np.median(values)), 1) if values else None
 
+    where = {}
+    if len(closed) >= 3:  # does the close follow the object? slope 1 if it does, 0 if it ignores it
+        tcp, obj = (np.array([r[k] for r in closed]) for k in ("close_xy_world_mm", "object_xy_world_mm"))
+        where = dict(
+            close_follows_object_slope_xy=[round(float(np.polyfit(obj[:, i], tcp[:, i], 1)[0]), 2) for i in (0, 1)],
+            close_xy_world_spread_mm=np.round(tcp.std(0), 1).tolist(),
+            object_xy_world_spread_mm=np.round(obj.std(0), 1).tolist(),
+        )
     return dict(
         episodes=len(rows),
         grasped=sum(r["grasped"] for r in rows),
@@ -119,6 +134,7 @@ def summary(rows: list[dict], demos: list[dict]) -> dict:
             "missed": median([r["nearest_demo_mm"] for r in closed if not r["grasped"]]),
         },
         object_moved_mm_median=median([r["object_moved_mm"] for r in closed]),
+        **where,
         demos=len(demos),
         demo_close_step_median=median([d["close_step"] for d in demos]),
         demo_grasp_points=len(np.unique(np.round(points), axis=0)),
