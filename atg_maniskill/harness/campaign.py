@@ -71,6 +71,9 @@ LEVER_BASELINE = "current recipe"
 LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
     "phase cue": ("storage_box_t0", {}, dict(phase_cue=True)),
     "object-frame actions": ("beverage_placement", {}, dict(action_frame="object")),
+    # T0's policy closes on the demos' schedule but far from the soap (scripts/diagnostics/first_grasp.py):
+    # in the soap's frame, every demo's grasp is one point
+    "object-frame actions on T0": ("storage_box_t0", {}, dict(action_frame="object")),
     "phase cue + object-frame actions": ("cup_hanging", {}, dict(phase_cue=True, action_frame="object")),
     "hold 10 steps and rise 5 cm after success": ("mouse_placement", HOLD_AND_RISE, {}),
     "noise 0.05 on the approach, hold 10 steps and rise 5 cm after success": (
@@ -248,10 +251,21 @@ def _evaluations(plan: dict) -> list[Job]:
     return out
 
 
-def policy_side_jobs(tasks: list[str]) -> list[Job]:
-    """The jobs of every policy table and figure of the campaign on ``tasks``."""
-    plans = (table1_plan, ablation_policy_plan, table3_policy_plan, fig5_plan, table2_plan)
-    return [j for make in plans for j in _evaluations(make(tasks))]
+POLICY_PLANS = dict(
+    table1=table1_plan, ablation=ablation_policy_plan, table3=table3_policy_plan, fig5=fig5_plan, table2=table2_plan
+)
+"""The campaign's policy tables and figure, in the order the campaign runs them (Table II's evaluations
+read Table I's trainings)."""
+
+
+def policy_side_jobs(tasks: list[str], tables: list[str] | None = None) -> list[Job]:
+    """The jobs of the campaign's policy ``tables`` (default: all of ``POLICY_PLANS``) on ``tasks``."""
+    return [j for table in tables or POLICY_PLANS for j in _evaluations(POLICY_PLANS[table](tasks))]
+
+
+def task_of(job: Job) -> str:
+    """The task a job is for: its own, or the first input's that names one (a training's dataset)."""
+    return job.params["task"] if "task" in job.params else task_of(job.needs[0])
 
 
 def data_jobs(tasks: list[str]) -> list[Job]:
