@@ -18,7 +18,7 @@ each, long enough for the demos' first grasp, and records per episode:
 The demos' grasp points are few (``demo_grasp_points``, distinct to the millimetre): each replays a
 source segment in the object's frame, so a close far from all of them is a close away from the object.
 
-    python scripts/diagnostics/first_grasp.py CKPT --episodes 20 --out R.json [--dataset DATASET]
+    python scripts/diagnostics/first_grasp.py CKPT --episodes 20 --out R.json [--dataset DATASET] [--replot]
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ from atg_maniskill.geometry import pose_to_matrix
 from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
 from atg_maniskill.policy.config import EvaluateConfig
 from atg_maniskill.policy.rollout import Rollout, episode_seed
+from atg_maniskill.report import save_figure
 
 
 def in_object_frame(object_pose: np.ndarray, tcp_pose: np.ndarray) -> np.ndarray:
@@ -142,6 +143,39 @@ def summary(rows: list[dict], demos: list[dict]) -> dict:
     )
 
 
+def plot(result: dict, path: Path) -> None:
+    """Per world axis, where the first close was against where the object was: on the diagonal, the
+    policy went to the object; flat, it went to the same place whatever the layout."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    closed = [r for r in result["episodes"] if "close_step" in r]
+    fig, axes = plt.subplots(1, 2, figsize=(8, 4))
+    for i, (ax, name) in enumerate(zip(axes, "xy")):
+        obj = [r["object_xy_world_mm"][i] for r in closed]
+        for grasped, style in (
+            (False, dict(c="tab:red", marker="x", label="missed")),
+            (True, dict(c="tab:green", marker="o", label="grasped")),
+        ):
+            ax.scatter(
+                [o for o, r in zip(obj, closed) if r["grasped"] == grasped],
+                [r["close_xy_world_mm"][i] for r in closed if r["grasped"] == grasped],
+                **style,
+            )
+        ax.axline((obj[0], obj[0]), slope=1, c="gray", lw=1, ls="--", label="at the object")
+        ax.set(
+            xlabel=f"{result['grasped_object']} {name} (mm, world)",
+            ylabel=f"tcp {name} at the first close (mm)",
+            title=f"slope {result['summary']['close_follows_object_slope_xy'][i]}",
+        )
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"{result['task']}: the first close against the {result['grasped_object']}, {len(closed)} episodes")
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("checkpoint", type=Path)
@@ -151,8 +185,12 @@ def main() -> None:
         "--steps", type=int, help="steps played per episode (default: twice the demos' latest first close)"
     )
     parser.add_argument("--dataset", type=Path, help="the training demos (default: the checkpoint's own)")
-    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--out", type=Path, required=True, help="JSON report; its figure goes beside it (.png)")
+    parser.add_argument("--replot", action="store_true", help="draw the figure from an existing --out, play nothing")
     args = parser.parse_args()
+    if args.replot:
+        plot(json.loads(args.out.read_text()), args.out.with_suffix(".png"))
+        return
     try:
         ro = Rollout(EvaluateConfig(args.checkpoint, episodes=args.episodes, seed=args.seed, workers=1), threads=1)
         first = ro.spec.subtasks[0]
@@ -177,6 +215,7 @@ def main() -> None:
         episodes=rows,
     )
     write_json(args.out, result)
+    plot(result, args.out.with_suffix(".png"))
     print(json.dumps(result["summary"]))
 
 
