@@ -68,22 +68,21 @@ COMPARISON_PRESET = "cpu-v1"
 """Issue 30's comparisons (the data-trainability and lever tables) were measured at the first ``cpu``
 recipe, against its Table I ``autotrialgen`` data; they stay there."""
 LEVER_BASELINE = "current recipe"
-LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
-    "phase cue": ("storage_box_t0", {}, dict(phase_cue=True)),
-    "object-frame actions": ("beverage_placement", {}, dict(action_frame="object")),
-    # T0's policy closes on the demos' schedule but far from the soap (scripts/diagnostics/first_grasp.py):
-    # in the soap's frame, every demo's grasp is one point
-    "object-frame actions on T0": ("storage_box_t0", {}, dict(action_frame="object")),
-    "phase cue + object-frame actions": ("cup_hanging", {}, dict(phase_cue=True, action_frame="object")),
-    "hold 10 steps and rise 5 cm after success": ("mouse_placement", HOLD_AND_RISE, {}),
+LEVERS: dict[str, tuple[tuple[str, ...], dict[str, Any], dict[str, Any]]] = {
+    "phase cue": (("storage_box_t0",), {}, dict(phase_cue=True)),
+    # on T0, because its policy closes on the demos' schedule far from the soap
+    # (scripts/diagnostics/first_grasp.py), and in the soap's frame every demo grasps at one point
+    "object-frame actions": (("beverage_placement", "storage_box_t0"), {}, dict(action_frame="object")),
+    "phase cue + object-frame actions": (("cup_hanging",), {}, dict(phase_cue=True, action_frame="object")),
+    "hold 10 steps and rise 5 cm after success": (("mouse_placement",), HOLD_AND_RISE, {}),
     "noise 0.05 on the approach, hold 10 steps and rise 5 cm after success": (
-        "mouse_placement",
+        ("mouse_placement", "button_pressing"),
         {**NOISE_ON_APPROACH, **HOLD_AND_RISE},
         {},
     ),
 }
-"""Lever -> (the task where it should matter, its generation settings, its policy settings), each
-measured against the current recipe on that task (issue 30's lever table)."""
+"""Lever -> (the tasks where it should matter, its generation settings, its policy settings), each
+measured against the current recipe on each of its tasks (issue 30's lever table)."""
 LEVER_SEEDS = [0]
 MIMICGEN_PARTS: dict[str, dict[str, Any]] = {
     "contiguous segments": _mimicgen(*_SEGMENTS),
@@ -207,17 +206,18 @@ def trainability_plan(tasks: list[str] | None = None) -> dict[tuple[str, str], t
 
 def lever_plan(levers: list[str] | None = None) -> dict[tuple[str, str], tuple[Job, list[Job]]]:
     """(task, lever or ``LEVER_BASELINE``) -> (its generation job, its evaluations at ``LEVER_SEEDS``):
-    each lever of ``LEVERS`` on its task, and the current ``cpu`` recipe on the same data (Table I's
+    each lever of ``LEVERS`` on each of its tasks, and the current ``cpu`` recipe on the same data (Table I's
     ``autotrialgen`` jobs) beside it."""
     preset = HARNESS_PRESETS[COMPARISON_PRESET]
     plan = {}
     for name in levers or LEVERS:
-        task, data, policy = LEVERS[name]
-        episodes = episodes_for(task)
-        base = generation_job(task, "weighted", preset.demos)
-        plan[(task, LEVER_BASELINE)] = (base, policy_jobs(base, preset, LEVER_SEEDS, episodes))
-        gen = generation_job(task, "weighted", preset.demos, settings=data) if data else base
-        plan[(task, name)] = (gen, policy_jobs(gen, preset, LEVER_SEEDS, episodes, recipe=policy))
+        tasks, data, policy = LEVERS[name]
+        for task in tasks:
+            episodes = episodes_for(task)
+            base = generation_job(task, "weighted", preset.demos)
+            plan[(task, LEVER_BASELINE)] = (base, policy_jobs(base, preset, LEVER_SEEDS, episodes))
+            gen = generation_job(task, "weighted", preset.demos, settings=data) if data else base
+            plan[(task, name)] = (gen, policy_jobs(gen, preset, LEVER_SEEDS, episodes, recipe=policy))
     return plan
 
 

@@ -183,7 +183,7 @@ def sections(ledger: Path, img: Path | None = None) -> list[Section]:
             "Levers of the policy recipe, each on the task where it should matter",
             campaign.LEVER_BASELINE,
             campaign.lever_plan(),
-            sorted({task for task, _, _ in campaign.LEVERS.values()}),
+            sorted({task for lever_tasks, _, _ in campaign.LEVERS.values() for task in lever_tasks}),
         ),
     ):
         frame = comparison_frame(plan, ledger, baseline)

@@ -62,13 +62,27 @@ def test_each_lever_changes_only_its_own_setting_against_the_current_recipe():
     from atg_maniskill.harness.table1 import method_job
 
     plan = lever_plan()
-    for name, (task, data, policy) in LEVERS.items():
-        base_gen, (base_eval,) = plan[(task, LEVER_BASELINE)]
-        gen, (evaluation,) = plan[(task, name)]
-        assert base_gen == method_job(task, "autotrialgen", 100)  # Table I's data
-        assert (gen == base_gen) == (not data) and gen.params.get("settings", {}) == data
-        base_recipe, recipe = base_eval.needs[0].params["policy"], evaluation.needs[0].params["policy"]
-        assert {k: v for k, v in recipe.items() if base_recipe.get(k) != v} == policy
+    for name, (tasks, data, policy) in LEVERS.items():
+        for task in tasks:
+            base_gen, (base_eval,) = plan[(task, LEVER_BASELINE)]
+            gen, (evaluation,) = plan[(task, name)]
+            assert base_gen == method_job(task, "autotrialgen", 100)  # Table I's data
+            assert (gen == base_gen) == (not data) and gen.params.get("settings", {}) == data
+            base_recipe, recipe = base_eval.needs[0].params["policy"], evaluation.needs[0].params["policy"]
+            assert {k: v for k, v in recipe.items() if base_recipe.get(k) != v} == policy
+
+
+def test_the_new_cpu_data_recipe_lever_is_table_1s_cpu_cell():
+    """The lever's training on button and mouse is Table I's at the `cpu` recipe: measured once, read by both."""
+    from atg_maniskill.harness import campaign
+
+    levers = lever_plan(["noise 0.05 on the approach, hold 10 steps and rise 5 cm after success"])
+    table1 = campaign.table1_plan(["button_pressing", "mouse_placement"])
+    for task in ("button_pressing", "mouse_placement"):
+        assert (
+            levers[(task, "noise 0.05 on the approach, hold 10 steps and rise 5 cm after success")][1][0]
+            == (table1[(task, "autotrialgen")][1][0])
+        )
 
 
 def test_the_cpu_data_recipe_carries_mimicgens_own_noise_and_the_comparisons_stay_at_the_first_recipe():
