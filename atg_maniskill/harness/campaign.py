@@ -74,7 +74,9 @@ LEVERS: dict[str, tuple[tuple[str, ...], dict[str, Any], dict[str, Any]]] = {
     # (scripts/diagnostics/first_grasp.py), and in the soap's frame every demo grasps at one point
     "object-frame actions": (("beverage_placement", "storage_box_t0"), {}, dict(action_frame="object")),
     "phase cue + object-frame actions": (("cup_hanging",), {}, dict(phase_cue=True, action_frame="object")),
-    "hold 10 steps and rise 5 cm after success": (("mouse_placement",), HOLD_AND_RISE, {}),
+    # on button too, to tell which of the new `cpu` data recipe's two settings costs it its press
+    "noise 0.05 on the approach": (("mouse_placement", "cup_hanging", "button_pressing"), NOISE_ON_APPROACH, {}),
+    "hold 10 steps and rise 5 cm after success": (("mouse_placement", "button_pressing"), HOLD_AND_RISE, {}),
     "noise 0.05 on the approach, hold 10 steps and rise 5 cm after success": (
         ("mouse_placement", "button_pressing"),
         {**NOISE_ON_APPROACH, **HOLD_AND_RISE},
