@@ -187,7 +187,7 @@ def plot(results: dict, path: Path) -> None:
         )
         if r["target"] is not None:
             axes[0, i].axhline(100 * r["target"], ls="--", c="gray", lw=1)
-        axes[0, i].set(title=task, xlabel="training time (min)", ylim=(-3, 103))
+        axes[0, i].set(title=f"{task} ({r['preset']})", xlabel="training time (min)", ylim=(-3, 103))
         loss = r["loss_curve"]
         axes[1, i].semilogy(np.arange(len(loss["mean"])) * loss["every"], loss["mean"])
         axes[1, i].set(xlabel="iteration")
