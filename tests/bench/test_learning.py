@@ -75,7 +75,7 @@ def test_an_entry_keeps_the_entries_another_bench_wrote_meanwhile(tmp_path):
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
     point = dict(train_s=60.0, success_once=0.5, ci95=[0.3, 0.7])
-    entry = dict(curve=[point], target=0.9, loss_curve=dict(every=100, mean=[1.0, 0.5]))
+    entry = dict(preset="cpu", curve=[point], target=0.9, loss_curve=dict(every=100, mean=[1.0, 0.5]))
     out = tmp_path / "learning.json"
     bench.save_entry(out, "mouse_placement", entry)
     bench.save_entry(out, "cup_hanging", entry | dict(target=0.7))
