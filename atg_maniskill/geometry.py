@@ -86,6 +86,11 @@ def matrix_features(T: np.ndarray) -> np.ndarray:
     return np.concatenate([T[..., :3, 3], T[..., :3, 0], T[..., :3, 1]], axis=-1)
 
 
+def pose_in_frame(pose: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """The 4x4 matrix of ``pose`` expressed in the frame of the pose ``frame`` (both (7,): xyz + wxyz)."""
+    return np.linalg.inv(pose_to_matrix(frame)) @ pose_to_matrix(pose)
+
+
 def relative_features(pose: np.ndarray, frame: np.ndarray) -> np.ndarray:
     """(9,) features of ``pose`` expressed in the frame of the pose ``frame`` (both (7,))."""
-    return matrix_features(np.linalg.inv(pose_to_matrix(frame)) @ pose_to_matrix(pose))
+    return matrix_features(pose_in_frame(pose, frame))

@@ -23,7 +23,7 @@ import numpy as np
 from atg_maniskill.demos.dataset_reader import demo_difference, read_dataset
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.files import write_json
-from atg_maniskill.geometry import pose_to_matrix
+from atg_maniskill.geometry import pose_in_frame
 from atg_maniskill.harness import campaign
 from atg_maniskill.harness.jobs import Job
 
@@ -37,7 +37,7 @@ def profile(episodes: list[dict], grasped: str) -> dict:
     steps = np.concatenate([np.linalg.norm(np.diff(np.asarray(e["tcp_cmd"])[:, :3], axis=0), axis=1) for e in episodes])
 
     def tcp_in_object(e: dict, t: int) -> np.ndarray:
-        return np.linalg.inv(pose_to_matrix(e["object_poses"][grasped][t])) @ pose_to_matrix(e["tcp_pose"][t])
+        return pose_in_frame(e["tcp_pose"][t], e["object_poses"][grasped][t])
 
     along = [tcp_in_object(e, t)[0, 0] > 0 for e, t in zip(episodes, close)]
     spread = {}

@@ -32,16 +32,11 @@ import numpy as np
 
 from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.files import write_json
-from atg_maniskill.geometry import pose_to_matrix
+from atg_maniskill.geometry import pose_in_frame
 from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
 from atg_maniskill.policy.config import EvaluateConfig
 from atg_maniskill.policy.rollout import Rollout, episode_seed
 from atg_maniskill.report import save_figure
-
-
-def in_object_frame(object_pose: np.ndarray, tcp_pose: np.ndarray) -> np.ndarray:
-    """The tcp's 4x4 pose in the object's frame, from two raw poses (xyz + wxyz)."""
-    return np.linalg.inv(pose_to_matrix(object_pose)) @ pose_to_matrix(tcp_pose)
 
 
 def heading_deg(T: np.ndarray) -> float:
@@ -55,7 +50,7 @@ def demo_grasps(dataset: Path, grasped: str) -> list[dict]:
     grasps = []
     for e in episodes:
         t = int(np.flatnonzero(np.asarray(e["gripper_cmd"]) < 0)[0])
-        T = in_object_frame(e["object_poses"][grasped][t], e["tcp_pose"][t])
+        T = pose_in_frame(e["tcp_pose"][t], e["object_poses"][grasped][t])
         grasps.append(dict(close_step=t, offset_mm=1000 * T[:3, 3], heading_deg=heading_deg(T)))
     return grasps
 
@@ -73,7 +68,7 @@ def episode(ro: Rollout, index: int, seed: int, grasped: str, demos: list[dict])
 
     def logged_step(action):
         obj, tcp = u.objects[grasped].pose.raw_pose[0].numpy(), u.agent.tcp_pose.raw_pose[0].numpy()
-        T = in_object_frame(obj, tcp)  # where the command is given
+        T = pose_in_frame(tcp, obj)  # where the command is given
         out = step(action)
         log.append(
             dict(T=T, obj=obj[:3].copy(), tcp=tcp[:3].copy(), gripper=float(action[-1]), held=bool(out[-1][flag][0]))

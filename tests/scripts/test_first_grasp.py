@@ -6,6 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from atg_maniskill.geometry import pose_in_frame
+
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "diagnostics" / "first_grasp.py"
 
 
@@ -21,7 +23,7 @@ def test_the_tcp_is_read_in_the_objects_frame(first_grasp):
     half = np.sqrt(0.5)
     soap = np.array([1.0, 0.0, 0.0, half, 0.0, 0.0, half])  # at x = 1, turned 90 deg about z (wxyz)
     tcp = np.array([1.0, 1.0, 0.2, 1.0, 0.0, 0.0, 0.0])  # 1 m along world y from it, not turned
-    T = first_grasp.in_object_frame(soap, tcp)
+    T = pose_in_frame(tcp, soap)  # as the script reads it
     np.testing.assert_allclose(T[:3, 3], [1.0, 0.0, 0.2], atol=1e-12)  # world +y is the soap's +x
     assert first_grasp.heading_deg(T) == pytest.approx(-90.0)  # world +x is the soap's -y
 
