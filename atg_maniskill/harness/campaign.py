@@ -244,10 +244,16 @@ def selection_study_plan(
     }
 
 
+def cell_jobs(value: tuple[Job, list[Job]] | list[Job]) -> tuple[Job | None, list[Job]]:
+    """A plan cell's (generation job or None, evaluations): Table I's, the ablation's and Table III's cells
+    hold their dataset beside their evaluations, Table II's and Fig. 5's the evaluations only."""
+    return value if isinstance(value, tuple) else (None, value)
+
+
 def _evaluations(plan: dict) -> list[Job]:
     out = []
     for value in plan.values():
-        gen, evals = value if isinstance(value, tuple) else (None, value)
+        gen, evals = cell_jobs(value)
         out += [gen] if gen is not None else []
         out += evals
     return out
@@ -260,9 +266,9 @@ POLICY_PLANS = dict(
 read Table I's trainings)."""
 
 
-def policy_side_jobs(tasks: list[str], tables: list[str] | None = None) -> list[Job]:
-    """The jobs of the campaign's policy ``tables`` (default: all of ``POLICY_PLANS``) on ``tasks``."""
-    return [j for table in tables or POLICY_PLANS for j in _evaluations(POLICY_PLANS[table](tasks))]
+def policy_side_jobs(tasks: list[str]) -> list[Job]:
+    """The jobs of every policy table and figure of the campaign on ``tasks``."""
+    return [j for make in POLICY_PLANS.values() for j in _evaluations(make(tasks))]
 
 
 def task_of(job: Job) -> str:

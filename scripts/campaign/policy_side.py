@@ -38,8 +38,7 @@ def main() -> None:
         for cell, value in campaign.POLICY_PLANS[table](args.tasks).items():
             if table in ("table1", "table2") and cell[1] not in args.methods:
                 continue
-            evals = value[1] if isinstance(value, tuple) else value  # Table I's and the ablation's: (data, evals)
-            evaluations += [j for j in evals if j.params["seed"] in args.seeds]
+            evaluations += [j for j in campaign.cell_jobs(value)[1] if j.params["seed"] in args.seeds]
     order = sorted(
         {j.key: j for j in evaluations}.values(),
         key=lambda j: (load_spec(campaign.task_of(j)).horizon != "short", j.params["seed"], campaign.task_of(j)),
