@@ -1,11 +1,14 @@
 """Writing files atomically, the one way every output of the project is written: under a hidden
 temporary name beside the final one, then renamed into place, so that a run killed mid-write leaves
-the old file or the new one, never half of one. Standard library only, so that any layer can use it."""
+the old file or the new one, never half of one; and ``locked``, so that writers in several processes
+take turns. Standard library only, so that any layer can use it."""
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -22,6 +25,22 @@ def replacing(path: Path, suffix: str = ".tmp") -> Iterator[Path]:
     tmp = path.with_name(f".{path.name}{suffix}")
     yield tmp
     os.replace(tmp, path)
+
+
+@contextmanager
+def locked(lock: Path, waiting: str | None = None) -> Iterator[None]:
+    """Hold an exclusive lock on the file ``lock`` (made, with its folder, if missing) for the block: writers
+    in other processes that take the same lock wait for it. ``waiting`` is printed if this one must wait."""
+    lock = Path(lock)
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with lock.open("w") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            if waiting:
+                print(waiting, file=sys.stderr, flush=True)
+            fcntl.flock(f, fcntl.LOCK_EX)
+        yield
 
 
 def write_text(path: Path, text: str) -> None:

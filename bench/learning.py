@@ -15,7 +15,6 @@ records what ran beside it only if you say so (``--note``).
 from __future__ import annotations
 
 import argparse
-import fcntl
 import json
 import os
 import platform
@@ -25,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from atg_maniskill.files import write_json
+from atg_maniskill.files import locked, write_json
 from atg_maniskill.harness import campaign
 from atg_maniskill.harness.config import PRESETS, HarnessConfig
 from atg_maniskill.harness.jobs import TRAIN_RESULT, building, cached_result, commit_result, policy_jobs
@@ -200,8 +199,7 @@ def plot(results: dict, path: Path) -> None:
 def save_entry(out: Path, task: str, entry: dict) -> None:
     """Put one task's entry into ``out`` and redraw its figure, under a lock: two benches on different
     tasks may run at once, and each must keep the other's entries."""
-    with open(out.parent / f".{out.name}.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+    with locked(out.parent / f".{out.name}.lock"):
         results = json.loads(out.read_text())["tasks"] if out.is_file() else {}
         results[task] = entry
         host = dict(cpus=os.cpu_count(), platform=platform.platform(), python=platform.python_version())

@@ -9,13 +9,11 @@ demo count, a preset) gives new keys downstream and nothing stale is reused.
 
 from __future__ import annotations
 
-import fcntl
 import hashlib
 import json
 import logging
 import os
 import shutil
-import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -23,7 +21,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from atg_maniskill.files import write_json
+from atg_maniskill.files import locked, write_json
 from atg_maniskill.generate.config import DEFAULT_MANIP_PENALTY
 from atg_maniskill.harness.config import HarnessPreset
 from atg_maniskill.inputs import InputError, read_json, require
@@ -107,14 +105,9 @@ def building(job: Job, cache: Path) -> Iterator[None]:
     """Hold the job's build lock (``<cache>/<kind>/<key>.lock``): two harness runs or benches on one
     cache that need the same job build it once, the second waiting for the first, instead of writing
     one folder together. Read ``cached_result`` again once it is held."""
-    lock = job.folder(cache).with_suffix(".lock")
-    lock.parent.mkdir(parents=True, exist_ok=True)
-    with lock.open("w") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            print(f"waiting for another process building {job.kind} job {job.key}", file=sys.stderr, flush=True)
-            fcntl.flock(f, fcntl.LOCK_EX)
+    with locked(
+        job.folder(cache).with_suffix(".lock"), f"waiting for another process building {job.kind} job {job.key}"
+    ):
         yield
 
 
