@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 TASK ?= button_pressing
 
-.PHONY: install lint test test-slow bench bench-learning bench-learning-bar assets docs docs-tables lerobot-check generate clean
+.PHONY: install lint test test-slow bench bench-learning bench-learning-bar bench-training assets docs docs-tables lerobot-check generate clean
 .SECONDARY:
 
 install: $(STAMP)
@@ -54,6 +54,11 @@ bench-learning: install
 # at a random unused evaluation seed, >= 80 % (about an hour on 2 cores; bench/learning_bar.py --help)
 bench-learning-bar: install
 	$(PY) bench/learning_bar.py
+
+# iterations per second of the policy's training at 1 and 2 threads, and what 45 minutes afford
+# (minutes on an idle machine; needs the cpu preset's datasets; bench/training_throughput.py --help)
+bench-training: install
+	$(PY) bench/training_throughput.py
 
 assets: install
 	$(PY) scripts/assets/build_robot.py
