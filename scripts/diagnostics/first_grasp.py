@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -59,20 +60,16 @@ def angle_between(a: float, b: float) -> float:
     return float(abs((a - b + 180) % 360 - 180))
 
 
-def episode(ro: Rollout, index: int, seed: int, grasped: str, demos: list[dict]) -> dict:
-    """Play evaluation episode ``index`` and read the tcp against the object at the first close."""
-    u = ro.env.unwrapped
-    flag = f"subtask_0_{ro.spec.subtasks[0].name}"
-    log = []
-    step = ro.env.step
+def play(ro: Rollout, index: int, seed: int, before: Callable[[], dict]) -> list[dict]:
+    """Play evaluation episode ``index``: per step, ``before()``'s reading of the state the command is
+    given in, with the command's ``gripper`` and the step's success and subtask flags (``info``) added."""
+    step, log = ro.env.step, []
 
     def logged_step(action):
-        obj, tcp = u.objects[grasped].pose.raw_pose[0].numpy(), u.agent.tcp_pose.raw_pose[0].numpy()
-        T = pose_in_frame(tcp, obj)  # where the command is given
+        row = before()
         out = step(action)
-        log.append(
-            dict(T=T, obj=obj[:3].copy(), tcp=tcp[:3].copy(), gripper=float(action[-1]), held=bool(out[-1][flag][0]))
-        )
+        flags = {k: bool(v[0]) for k, v in out[-1].items() if k.startswith(("subtask_", "success"))}
+        log.append(dict(row, gripper=float(action[-1]), info=flags))
         return out
 
     ro.env.step = logged_step
@@ -80,6 +77,19 @@ def episode(ro: Rollout, index: int, seed: int, grasped: str, demos: list[dict])
         ro.run(index, seed)
     finally:
         ro.env.step = step
+    return log
+
+
+def episode(ro: Rollout, index: int, seed: int, grasped: str, demos: list[dict]) -> dict:
+    """Play evaluation episode ``index`` and read the tcp against the object at the first close."""
+    u = ro.env.unwrapped
+    flag = f"subtask_0_{ro.spec.subtasks[0].name}"
+
+    def before() -> dict:
+        obj, tcp = u.objects[grasped].pose.raw_pose[0].numpy(), u.agent.tcp_pose.raw_pose[0].numpy()
+        return dict(T=pose_in_frame(tcp, obj), obj=obj[:3].copy(), tcp=tcp[:3].copy())
+
+    log = [dict(s, held=s["info"][flag]) for s in play(ro, index, seed, before)]
     row = dict(episode=index, seed=seed, steps=len(log), grasped=any(s["held"] for s in log))
     closes = [t for t, s in enumerate(log) if s["gripper"] < 0]
     points = np.array([d["offset_mm"] for d in demos])
