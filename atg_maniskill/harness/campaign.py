@@ -73,7 +73,14 @@ LEVERS: dict[str, tuple[tuple[str, ...], dict[str, Any], dict[str, Any]]] = {
     # on T0, because its policy closes on the demos' schedule far from the soap
     # (scripts/diagnostics/first_grasp.py), and in the soap's frame every demo grasps at one point
     "object-frame actions": (("beverage_placement", "storage_box_t0"), {}, dict(action_frame="object")),
-    "phase cue + object-frame actions": (("cup_hanging",), {}, dict(phase_cue=True, action_frame="object")),
+    # on T0, because with object-frame actions alone its policy opens the gripper 8 to 40 steps into
+    # the place, as the place's last steps do in the box's frame, by the soap's start
+    # (scripts/diagnostics/first_place.py): the cue says which frame the chunk is in
+    "phase cue + object-frame actions": (
+        ("cup_hanging", "storage_box_t0"),
+        {},
+        dict(phase_cue=True, action_frame="object"),
+    ),
     # on button too, to tell which of the new `cpu` data recipe's two settings costs it its press
     "noise 0.05 on the approach": (("mouse_placement", "cup_hanging", "button_pressing"), NOISE_ON_APPROACH, {}),
     "hold 10 steps and rise 5 cm after success": (("mouse_placement", "button_pressing"), HOLD_AND_RISE, {}),

@@ -16,7 +16,10 @@ first place) and the grasp just before it:
   ``tcp_in_frame_mm``, the tcp's there;
 - ``final_in_frame_mm``: the carried object's position in that frame at the last step played;
 - ``placed_step``: the first step the place subtask's flag is up ("placed"; else "released, not
-  placed").
+  placed");
+- for a policy that reads the subtask in progress (phase cue, object-frame actions):
+  ``phase_at_release``, and ``phase_from_step``, the first step of each subtask as its discriminators
+  saw it.
 
     python scripts/diagnostics/first_place.py CKPT --episodes 20 --out R.json [--subtask K] [--dataset D]
 """
@@ -32,6 +35,7 @@ import numpy as np
 from first_grasp import play
 
 from atg_maniskill.demos.dataset_reader import read_dataset
+from atg_maniskill.envs.objects import meta
 from atg_maniskill.envs.spec import TaskSpec
 from atg_maniskill.files import write_json
 from atg_maniskill.geometry import pose_in_frame
@@ -107,6 +111,7 @@ def episode(ro: Rollout, index: int, seed: int, place: int, demos: list[dict]) -
         return dict(
             object_mm=in_frame_mm(u.objects[carried].pose.raw_pose[0].numpy(), box),
             tcp_mm=in_frame_mm(u.agent.tcp_pose.raw_pose[0].numpy(), box),
+            phase=ro.tracker.phase if ro.tracker else None,
         )
 
     log = play(ro, index, seed, before)
@@ -129,7 +134,11 @@ def episode(ro: Rollout, index: int, seed: int, place: int, demos: list[dict]) -
             release_in_frame_mm=np.round(at, 1).tolist(),
             tcp_in_frame_mm=np.round(log[release]["tcp_mm"], 1).tolist(),
             nearest_demo_mm=round(float(np.linalg.norm(points - at, axis=1).min()), 1),
+            phase_at_release=log[release]["phase"],
         )
+    if ro.tracker:  # the first step each subtask was the one in progress, by the policy's own discriminators
+        phases = [s["phase"] for s in log]
+        row["phase_from_step"] = {p: phases.index(p) for p in sorted(set(phases))}
     row["placed_step"] = placed[0] if placed else None
     if placed:
         row["outcome"] = "placed"
@@ -184,6 +193,9 @@ def plot(result: dict, path: Path) -> None:
                 at = np.array(at)
                 ax.scatter(at[:, i], at[:, j], c=colour, s=20, label=outcome)
         ax.set(xlabel=f"{'xyz'[i]} in the {result['place_object']}'s frame (mm)", ylabel=f"{'xyz'[j]} (mm)")
+    if result.get("place_object_inside_mm"):  # a container: its inside, seen from above
+        x, y = (v / 2 for v in result["place_object_inside_mm"][:2])
+        axes[0].add_patch(plt.Rectangle((-x, -y), 2 * x, 2 * y, fill=False, ec="tab:blue", label="inside"))
     axes[0].set_aspect("equal", adjustable="datalim")
     axes[0].legend(fontsize=8)
     counts = ", ".join(f"{k} {v}" for k, v in result["summary"]["outcomes"].items() if v)
@@ -225,6 +237,7 @@ def main() -> None:
         subtask=place,
         carried_object=ro.spec.subtasks[place - 1].object,
         place_object=ro.spec.subtasks[place].object,
+        place_object_inside_mm=[1000 * v for v in meta(ro.spec.subtasks[place].object).get("inner", [])],
         steps=ro.max_steps,
         summary=summary(rows, demos),
         demo_releases_mm=np.round([d["object_mm"] for d in demos], 1).tolist(),
