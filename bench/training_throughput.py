@@ -10,7 +10,7 @@ and what ran beside it (``--note``). Run it on an idle machine: two cores shared
 measure nothing.
 
     python bench/training_throughput.py [--tasks T ...] [--threads 1 2] [--batch 64] [--networks cpu]
-        [--dataset DIR] [--note "..."]
+        [--compile] [--dataset DIR] [--note "..."]
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import os
 import platform
 import time
 from dataclasses import replace
+from itertools import product
 from pathlib import Path
 
 import torch
@@ -36,13 +37,16 @@ BUDGET_S = 45 * 60
 """Issue 30's training budget per policy."""
 
 
-def seconds_per_iteration(demos: Demos, pcfg: PolicyConfig, warmup: int, iters: int) -> float:
-    """Wall seconds per training iteration, setup excluded (two trainings' difference)."""
+def seconds_per_iteration(demos: Demos, pcfg: PolicyConfig, warmup: int, iters: int, compiled: bool) -> float:
+    """Wall seconds per training iteration, setup excluded (two trainings' difference). A compiled
+    network is first compiled in an untimed training, so that both timed ones find the compiler's
+    cache alike."""
     walls = []
-    for total in (warmup, warmup + iters):
+    for total in ((warmup,) if compiled else ()) + (warmup, warmup + iters):
         started = time.perf_counter()
-        fit(demos, replace(pcfg, iters=total, warmup_steps=min(pcfg.warmup_steps, total)))
+        fit(demos, replace(pcfg, iters=total, warmup_steps=min(pcfg.warmup_steps, total)), compile_net=compiled)
         walls.append(time.perf_counter() - started)
+    walls = walls[-2:]
     return max(walls[1] - walls[0], 1e-9) / iters
 
 
@@ -52,6 +56,7 @@ def main() -> None:
     parser.add_argument("--threads", nargs="+", type=int, default=[1, 2])
     parser.add_argument("--batch", nargs="+", type=int, default=[64])
     parser.add_argument("--networks", nargs="+", default=["cpu"], help="noise networks: cpu (U-Net), mlp, ...")
+    parser.add_argument("--compile", action="store_true", help="also time each setting through torch.compile")
     parser.add_argument("--iters", type=int, default=100, help="timed iterations per setting")
     parser.add_argument("--warmup", type=int, default=20, help="iterations whose time is subtracted")
     parser.add_argument(
@@ -84,22 +89,24 @@ def main() -> None:
         demos = load_demos(dataset, list(load_spec(task).objects), preset.demos, base.tcp_in_object_frames)
         for network in args.networks:
             for batch in args.batch:
-                for threads in args.threads:
+                for threads, compiled in product(args.threads, (False, True) if args.compile else (False,)):
                     torch.set_num_threads(threads)
                     pcfg = replace(base, network=network, batch_size=batch)
-                    s = seconds_per_iteration(demos, pcfg, args.warmup, args.iters)
+                    s = seconds_per_iteration(demos, pcfg, args.warmup, args.iters, compiled)
                     row = dict(
                         task=task,
                         network=network,
                         batch_size=batch,
                         threads=threads,
+                        compiled=compiled,
                         iters_per_s=round(1 / s, 3),
                         samples_per_s=round(batch / s, 1),
                         iters_in_45_min=int(BUDGET_S / s),
                     )
                     rows.append(row)
                     print(
-                        f"{task} {network} batch {batch} threads {threads}: {row['iters_per_s']:.2f} it/s, "
+                        f"{task} {network} batch {batch} threads {threads}{' compiled' if compiled else ''}: "
+                        f"{row['iters_per_s']:.2f} it/s, "
                         f"{row['iters_in_45_min']} iterations in 45 min"
                     )
     write_json(

@@ -115,9 +115,12 @@ def fit(
     device: torch.device | None = None,
     progress: bool = False,
     run: TrainingRun | None = None,
+    compile_net: bool = False,
 ) -> tuple[DiffusionPolicy, list[float], int]:
     """Train from scratch, or on from ``run``'s saved state: (the policy with its EMA weights, the
-    loss per iteration, the window count). ``device``: the CPU unless given."""
+    loss per iteration, the window count). ``device``: the CPU unless given. ``compile_net``: train
+    through ``torch.compile`` (in place, so the weights' names stay; measured by
+    bench/training_throughput.py --compile)."""
     device = device or torch.device("cpu")
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -127,6 +130,8 @@ def fit(
     policy.obs_norm.fit(obs_w.reshape(-1, obs_w.shape[-1]))
     policy.action_norm.fit(act_w.reshape(-1, ACTION_DIM))
     policy.to(device)
+    if compile_net:
+        policy.net.compile()
     obs_t, act_t = torch.as_tensor(obs_w, device=device), torch.as_tensor(act_w, device=device)
     optimizer = torch.optim.AdamW(
         policy.net.parameters(), lr=pcfg.lr, betas=(0.95, 0.999), weight_decay=pcfg.weight_decay

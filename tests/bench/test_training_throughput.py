@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 BENCH = Path(__file__).resolve().parents[2] / "bench" / "training_throughput.py"
 
 
@@ -21,7 +23,7 @@ def test_the_bench_reports_each_setting_s_rate(source, tmp_path):
     )  # fmt: skip
     assert done.returncode == 0, done.stderr[-3000:]
     report = json.loads(out.read_text())
-    assert [(r["batch_size"], r["threads"]) for r in report["rows"]] == [(8, 1), (16, 1)]
+    assert [(r["batch_size"], r["threads"], r["compiled"]) for r in report["rows"]] == [(8, 1, False), (16, 1, False)]
     for row in report["rows"]:
         assert row["iters_per_s"] > 0
         # the three figures are one measured rate (iters_per_s is rounded to 3 decimals)
@@ -35,3 +37,15 @@ def test_a_missing_dataset_is_one_line(tmp_path):
     assert done.returncode == 1
     assert done.stderr.strip().count("\n") == 0 and "no trajectory.h5" in done.stderr
     assert not (tmp_path / "t.json").exists()
+
+
+@pytest.mark.slow
+def test_a_compiled_network_is_timed_beside_the_eager_one(source, tmp_path):
+    out = tmp_path / "throughput.json"
+    done = run(
+        "--tasks", "button_pressing", "--dataset", str(source["button_pressing"]), "--preset", "smoke",
+        "--threads", "1", "--batch", "8", "--iters", "2", "--warmup", "1", "--compile", "--out", str(out),
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["compiled"] for r in rows] == [False, True] and all(r["iters_per_s"] > 0 for r in rows)
