@@ -79,7 +79,7 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
     preset = PRESETS[args.preset]
     demos = args.demos or preset.demos
     episodes = args.episodes or campaign.episodes_for(task)
-    gen = method_job(task, "autotrialgen", demos, preset.data_for("autotrialgen"))
+    gen = method_job(task, "autotrialgen", demos, preset.data_for("autotrialgen", task))
     harness = HarnessConfig(tasks=[task], workers=args.workers, cache=args.cache, ledger=args.ledger)
     run_jobs([gen], harness, f"{task}: generate", artifacts=True)
     dataset = gen.folder(args.cache)
@@ -135,7 +135,7 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
         note=args.note,
         demos=demos,
         preset=args.preset,
-        data_recipe=preset.data_for("autotrialgen") or {},
+        data_recipe=preset.data_for("autotrialgen", task) or {},
         policy=summary["policy"],
         train_s=summary["train_s"],
         loss_first=summary["loss_first"],

@@ -86,7 +86,7 @@ def main() -> None:
         else EVAL_SEEDS[0] + secrets.randbelow(EVAL_SEEDS[1] - EVAL_SEEDS[0])
     )
     preset = PRESETS[args.preset]
-    settings = {**(preset.data_for("autotrialgen") or {}), **_pairs(args.setting, "--setting")}
+    settings = {**(preset.data_for("autotrialgen", args.task) or {}), **_pairs(args.setting, "--setting")}
     recipe = {**preset.recipe, **_pairs(args.recipe, "--recipe")}
     gen = generation_job(args.task, "weighted", args.demos, settings=settings or None, seed=gen_seed)
     training = train_job(gen, preset.policy, args.demos, 0, **recipe)

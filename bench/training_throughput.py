@@ -76,7 +76,7 @@ def main() -> None:
     rows = []
     for task in args.tasks:
         dataset = args.dataset or method_job(
-            task, "autotrialgen", preset.demos, preset.data_for("autotrialgen")
+            task, "autotrialgen", preset.demos, preset.data_for("autotrialgen", task)
         ).folder(args.cache)
         if not (dataset / "trajectory.h5").is_file():
             raise SystemExit(

@@ -129,6 +129,12 @@ class TaskSpec:
     task has them: e.g. the mouse's two grasps tilted so that one passes near a singularity."""
     path: Path = field(default=Path(), compare=False)
 
+    @property
+    def success_needs_contact(self) -> bool:
+        """Whether the task's success lasts only while the tool holds it: a press (the sprung cap
+        comes back up once the gripper lets go), so nothing recorded after it can move away."""
+        return self.subtasks[-1].kind == "press"
+
 
 def _typed(value: Any, hint: Any, where: str) -> Any:
     """``value`` checked against a field's type (tuples from lists); ``SpecError`` naming ``where``."""

@@ -88,7 +88,7 @@ def ablation_jobs(cfg: AblationConfig) -> dict[tuple[str, str, str], tuple[Job, 
     for task in cfg.tasks:
         for pipeline in PIPELINES:
             for selection in SELECTIONS:
-                data = preset.data_for(PIPELINES[pipeline], cfg.attempts)
+                data = preset.data_for(PIPELINES[pipeline], task, cfg.attempts)
                 gen = ablation_job(task, selection, pipeline, cfg.attempts or preset.demos, cfg.attempts, data=data)
                 plan[(task, selection, pipeline)] = (
                     gen,

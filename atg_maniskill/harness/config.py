@@ -10,7 +10,7 @@ from typing import Annotated, Any, Literal
 
 import tyro
 
-from atg_maniskill.envs.spec import SpecError, task_names
+from atg_maniskill.envs.spec import SpecError, load_spec, task_names
 from atg_maniskill.generate.config import DEFAULT_MANIP_PENALTY, TABLE3_RATIOS, ManipPenalty
 from atg_maniskill.policy.config import PolicyPreset
 
@@ -32,10 +32,18 @@ class HarnessPreset:
     recipe: dict[str, Any] = field(default_factory=dict)
     """Policy settings over the ``policy`` preset's (``atg train``'s options), for every training."""
 
-    def data_for(self, method: str, attempts: int | None = None) -> dict[str, Any] | None:
-        """The data recipe's settings for ``method``'s datasets, or none for a generation-only run
-        (``attempts``): that run measures the method as ``generate/methods.py`` defines it."""
-        return None if attempts else self.data.get(method)
+    def data_for(self, method: str, task: str, attempts: int | None = None) -> dict[str, Any] | None:
+        """The data recipe's settings for ``method``'s datasets of ``task``, or none for a
+        generation-only run (``attempts``): that run measures the method as ``generate/methods.py``
+        defines it. Where the task's success lasts only while pressed (``success_needs_contact``),
+        the recipe records nothing after success: a hold and a rise would teach the policy to let
+        the button up (issue 30's button levers, docs/policy.md)."""
+        if attempts:
+            return None
+        settings = self.data.get(method)
+        if settings and load_spec(task).success_needs_contact:
+            settings = {k: v for k, v in settings.items() if k not in AFTER_SUCCESS} or None
+        return settings
 
 
 NOISE_ON_APPROACH = dict(action_noise=0.05, noise_in_transitions=True)
@@ -43,6 +51,8 @@ NOISE_ON_APPROACH = dict(action_noise=0.05, noise_in_transitions=True)
 carry our demos' free-space approach: where MimicGen's data have it (issue 30; the paper gives none)."""
 HOLD_AND_RISE = dict(hold_after_success=10, retreat_after_success_m=0.05)
 """After the first successful step, a demo holds 10 steps and rises 5 cm: what to do after success."""
+AFTER_SUCCESS = frozenset(HOLD_AND_RISE)
+"""The generation settings that record what follows success."""
 
 PRESETS: dict[HarnessPresetName, HarnessPreset] = {
     "smoke": HarnessPreset(demos=10, policy="smoke", seeds=(0,), episodes=4),
@@ -63,6 +73,8 @@ def describe_preset(name: HarnessPresetName) -> str:
     """The preset's data and policy recipe in one sentence, for the tables that use it."""
     p = PRESETS[name]
     data = "; ".join(f"{method} with {settings}" for method, settings in p.data.items()) or "each method's own"
+    if any(AFTER_SUCCESS & set(settings) for settings in p.data.values()):
+        data += " (nothing recorded after success where it lasts only while pressed: button)"
     return f"Preset `{name}`: data: {data}; policy `{p.policy}`{f' with {p.recipe}' if p.recipe else ''}."
 
 
@@ -72,7 +84,7 @@ class HarnessConfig:
 
     preset: HarnessPresetName = "smoke"
     """smoke: minutes (CI); cpu: one 2-core machine, hours to days, with the CPU data recipe (noise on
-    our approach, a hold and a rise after success; docs/policy.md); cpu-v1: the same scale with each
+    our approach, a hold and a rise after success but after a press; docs/policy.md); cpu-v1: the same scale with each
     method's own data (the recipe before 2026-12-20); paper: the paper's scale and recipe (GPU / cluster)."""
     tasks: list[str] = field(default_factory=task_names)
     """Task variants to run (default: all eight)."""

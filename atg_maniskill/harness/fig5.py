@@ -34,8 +34,8 @@ def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:
     plan = {}
     for task in cfg.tasks:
         sources = {
-            "generated": method_job(task, "autotrialgen", sizes[-1], preset.data_for("autotrialgen")),
-            "mimicgen": method_job(task, "mimicgen", sizes[-1], preset.data_for("mimicgen")),
+            "generated": method_job(task, "autotrialgen", sizes[-1], preset.data_for("autotrialgen", task)),
+            "mimicgen": method_job(task, "mimicgen", sizes[-1], preset.data_for("mimicgen", task)),
             "expert": Job("expert", dict(task=task, num=sizes[-1], seed=0)),
         }
         for source, dataset in sources.items():

@@ -50,7 +50,7 @@ def table1_jobs(cfg: Table1Config) -> dict[tuple[str, str], tuple[Job, list[Job]
     plan = {}
     for task in cfg.tasks:
         for method in METHODS:
-            gen = method_job(task, method, preset.demos, preset.data_for(method))
+            gen = method_job(task, method, preset.demos, preset.data_for(method, task))
             plan[(task, method)] = (gen, policy_jobs(gen, preset, seeds, episodes))
     return plan
 

@@ -22,7 +22,7 @@ def table2_jobs(cfg: Table2Config) -> dict:
     preset, seeds, episodes = cfg.settings()
     return {
         (task, method): policy_jobs(
-            method_job(task, method, preset.demos, preset.data_for(method)),
+            method_job(task, method, preset.demos, preset.data_for(method, task)),
             preset,
             seeds,
             episodes,

@@ -42,7 +42,7 @@ def table3_jobs(cfg: Table3Config) -> dict[tuple[str, str], tuple]:
                 float(l2),
                 reading,
                 max_attempts=cfg.attempts,
-                settings=preset.data_for("autotrialgen", cfg.attempts),
+                settings=preset.data_for("autotrialgen", task, cfg.attempts),
             )
             evals = [] if cfg.attempts else policy_jobs(gen, preset, seeds, episodes)
             plan[(task, f"{l1}:{l2}")] = (gen, evals)

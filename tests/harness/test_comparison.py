@@ -73,16 +73,30 @@ def test_each_lever_changes_only_its_own_setting_against_the_current_recipe():
 
 
 def test_the_new_cpu_data_recipe_lever_is_table_1s_cpu_cell():
-    """The lever's training on button and mouse is Table I's at the `cpu` recipe: measured once, read by both."""
+    """The lever's training is Table I's at the `cpu` recipe: measured once, read by both. On button,
+    whose press lasts only while held, the recipe records nothing after success: its cell is the
+    noise lever's."""
     from atg_maniskill.harness import campaign
 
-    levers = lever_plan(["noise 0.05 on the approach, hold 10 steps and rise 5 cm after success"])
+    both = "noise 0.05 on the approach, hold 10 steps and rise 5 cm after success"
+    levers = lever_plan([both, "noise 0.05 on the approach"])
     table1 = campaign.table1_plan(["button_pressing", "mouse_placement"])
-    for task in ("button_pressing", "mouse_placement"):
-        assert (
-            levers[(task, "noise 0.05 on the approach, hold 10 steps and rise 5 cm after success")][1][0]
-            == (table1[(task, "autotrialgen")][1][0])
-        )
+    assert levers[("mouse_placement", both)][1][0] == table1[("mouse_placement", "autotrialgen")][1][0]
+    button = table1[("button_pressing", "autotrialgen")][1][0]
+    assert levers[("button_pressing", "noise 0.05 on the approach")][1][0] == button
+    assert levers[("button_pressing", both)][1][0] != button
+
+
+def test_the_data_recipe_records_nothing_after_a_press():
+    from atg_maniskill.envs.spec import load_spec, task_names
+    from atg_maniskill.harness.config import NOISE_ON_APPROACH, PRESETS
+
+    assert [t for t in task_names() if load_spec(t).success_needs_contact] == ["button_pressing"]
+    cpu = PRESETS["cpu"]
+    assert cpu.data_for("autotrialgen", "button_pressing") == NOISE_ON_APPROACH
+    assert cpu.data_for("mimicgen", "button_pressing") is None  # MimicGen's own data, as at cpu-v1
+    assert cpu.data_for("autotrialgen", "mouse_placement") == cpu.data["autotrialgen"]
+    assert cpu.data_for("autotrialgen", "mouse_placement", attempts=100) is None
 
 
 def test_the_cpu_data_recipe_carries_mimicgens_own_noise_and_the_comparisons_stay_at_the_first_recipe():
