@@ -84,6 +84,9 @@ LEVERS: dict[str, tuple[tuple[str, ...], dict[str, Any], dict[str, Any]]] = {
     # on button too, to tell which of the new `cpu` data recipe's two settings costs it its press
     "noise 0.05 on the approach": (("mouse_placement", "cup_hanging", "button_pressing"), NOISE_ON_APPROACH, {}),
     "hold 10 steps and rise 5 cm after success": (("mouse_placement", "button_pressing"), HOLD_AND_RISE, {}),
+    # within issue 30's budget: 45 minutes at two idle threads train 22 751 iterations
+    # (bench/training_throughput.json), where the preset's 8000 take 16; on the tasks below their targets
+    "20 000 iterations": (("beverage_placement", "cup_hanging", "storage_box_t0"), {}, dict(iters=20_000)),
     "noise 0.05 on the approach, hold 10 steps and rise 5 cm after success": (
         ("mouse_placement", "button_pressing"),
         {**NOISE_ON_APPROACH, **HOLD_AND_RISE},
