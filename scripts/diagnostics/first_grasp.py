@@ -18,7 +18,11 @@ each, long enough for the demos' first grasp, and records per episode:
 The demos' grasp points are few (``demo_grasp_points``, distinct to the millimetre): each replays a
 source segment in the object's frame, so a close far from all of them is a close away from the object.
 
-    python scripts/diagnostics/first_grasp.py CKPT --episodes 20 --out R.json [--dataset DATASET] [--replot]
+A later grasp (``--subtask K``, e.g. T0's tea box after the soap's place) is read the same way from
+the first close once subtask K - 1 is done (``previous_done_step``; ``reached`` counts the episodes
+that get there), against each demo's n-th close, n the grasps up to K.
+
+    python scripts/diagnostics/first_grasp.py CKPT --episodes 20 --out R.json [--subtask K] [--dataset D] [--replot]
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from atg_maniskill.demos.dataset_reader import read_dataset
+from atg_maniskill.envs.spec import TaskSpec
 from atg_maniskill.files import write_json
 from atg_maniskill.geometry import pose_in_frame
 from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
@@ -45,14 +50,27 @@ def heading_deg(T: np.ndarray) -> float:
     return float(np.degrees(np.arctan2(T[1, 0], T[0, 0])))
 
 
-def demo_grasps(dataset: Path, grasped: str) -> list[dict]:
-    """Per demo: its first close step, and the tcp's position (mm) and heading in the object's frame there."""
+def close_steps(gripper_cmd: np.ndarray) -> np.ndarray:
+    """The steps at which the gripper command turns to closing (below 0), the first step included."""
+    closed = np.asarray(gripper_cmd) < 0
+    return np.flatnonzero(closed & ~np.r_[False, closed[:-1]])
+
+
+def demo_grasps(dataset: Path, spec: TaskSpec, subtask: int) -> list[dict]:
+    """Per demo: the step of its close for grasp subtask ``subtask`` (its n-th close, n counting the
+    grasps up to it), and the tcp's position (mm) and heading in the grasped object's frame there."""
+    grasped, nth = spec.subtasks[subtask].object, sum(s.kind == "grasp" for s in spec.subtasks[: subtask + 1])
     _, episodes = read_dataset(dataset)
     grasps = []
     for e in episodes:
-        t = int(np.flatnonzero(np.asarray(e["gripper_cmd"]) < 0)[0])
+        closes = close_steps(e["gripper_cmd"])
+        if len(closes) < nth:
+            continue  # a demo that never makes this grasp (none should)
+        t = int(closes[nth - 1])
         T = pose_in_frame(e["tcp_pose"][t], e["object_poses"][grasped][t])
         grasps.append(dict(close_step=t, offset_mm=1000 * T[:3, 3], heading_deg=heading_deg(T)))
+    if not grasps:
+        raise InputError(f"{dataset}: no demo closes the gripper {nth} times")
     return grasps
 
 
@@ -80,18 +98,29 @@ def play(ro: Rollout, index: int, seed: int, before: Callable[[], dict]) -> list
     return log
 
 
-def episode(ro: Rollout, index: int, seed: int, grasped: str, demos: list[dict]) -> dict:
-    """Play evaluation episode ``index`` and read the tcp against the object at the first close."""
-    u = ro.env.unwrapped
-    flag = f"subtask_0_{ro.spec.subtasks[0].name}"
+def episode(ro: Rollout, index: int, seed: int, subtask: int, demos: list[dict]) -> dict:
+    """Play evaluation episode ``index`` and read the tcp against the object at the grasp's first
+    close: the first close of the episode for the first subtask, else the first once the subtask
+    before it is done (``previous_done_step``)."""
+    u, spec = ro.env.unwrapped, ro.spec
+    grasped = spec.subtasks[subtask].object
+    flag = f"subtask_{subtask}_{spec.subtasks[subtask].name}"
 
     def before() -> dict:
         obj, tcp = u.objects[grasped].pose.raw_pose[0].numpy(), u.agent.tcp_pose.raw_pose[0].numpy()
         return dict(T=pose_in_frame(tcp, obj), obj=obj[:3].copy(), tcp=tcp[:3].copy())
 
     log = [dict(s, held=s["info"][flag]) for s in play(ro, index, seed, before)]
-    row = dict(episode=index, seed=seed, steps=len(log), grasped=any(s["held"] for s in log))
-    closes = [t for t, s in enumerate(log) if s["gripper"] < 0]
+    row = dict(episode=index, seed=seed, steps=len(log))
+    start = 0
+    if subtask:
+        previous = f"subtask_{subtask - 1}_{spec.subtasks[subtask - 1].name}"
+        start = next((t for t, s in enumerate(log) if s["info"][previous]), None)
+        row["previous_done_step"] = start
+        if start is None:
+            return dict(row, grasped=False)
+    row["grasped"] = any(s["held"] for s in log[start:])
+    closes = [t for t, s in enumerate(log) if s["gripper"] < 0 and t >= start]
     points = np.array([d["offset_mm"] for d in demos])
     if closes:
         t = closes[0]
@@ -103,13 +132,13 @@ def episode(ro: Rollout, index: int, seed: int, grasped: str, demos: list[dict])
             close_offset_mm=np.round(offset, 1).tolist(),
             nearest_demo_mm=round(float(distances[nearest]), 1),
             yaw_to_nearest_deg=round(angle_between(heading_deg(log[t]["T"]), demos[nearest]["heading_deg"]), 1),
-            object_moved_mm=round(float(1000 * np.linalg.norm(log[t]["obj"] - log[0]["obj"])), 1),
+            object_moved_mm=round(float(1000 * np.linalg.norm(log[t]["obj"] - log[start]["obj"])), 1),
             close_xy_world_mm=np.round(1000 * log[t]["tcp"][:2], 1).tolist(),
             object_xy_world_mm=np.round(1000 * log[t]["obj"][:2], 1).tolist(),
         )
-    before = log[: closes[0] + 1] if closes else log  # the approach, up to the first close
+    approach = log[start : closes[0] + 1] if closes else log[start:]  # up to the first close
     row["closest_to_a_demo_grasp_mm"] = round(
-        float(min(np.linalg.norm(points - 1000 * s["T"][:3, 3], axis=1).min() for s in before)), 1
+        float(min(np.linalg.norm(points - 1000 * s["T"][:3, 3], axis=1).min() for s in approach)), 1
     )
     return row
 
@@ -131,9 +160,10 @@ def summary(rows: list[dict], demos: list[dict]) -> dict:
         )
     return dict(
         episodes=len(rows),
+        reached=sum(r.get("previous_done_step", 0) is not None for r in rows),
         grasped=sum(r["grasped"] for r in rows),
         closed=len(closed),
-        never_closed=len(rows) - len(closed),
+        never_closed=sum(r.get("previous_done_step", 0) is not None for r in rows) - len(closed),
         close_step_median=median([r["close_step"] for r in closed]),
         nearest_demo_mm_median={
             "grasped": median([r["nearest_demo_mm"] for r in closed if r["grasped"]]),
@@ -186,9 +216,8 @@ def main() -> None:
     parser.add_argument("checkpoint", type=Path)
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed, as atg evaluate's")
-    parser.add_argument(
-        "--steps", type=int, help="steps played per episode (default: twice the demos' latest first close)"
-    )
+    parser.add_argument("--subtask", type=int, default=0, help="the grasp subtask's index (default: the first)")
+    parser.add_argument("--steps", type=int, help="steps played per episode (default: twice the demos' latest close)")
     parser.add_argument("--dataset", type=Path, help="the training demos (default: the checkpoint's own)")
     parser.add_argument("--out", type=Path, required=True, help="JSON report; its figure goes beside it (.png)")
     parser.add_argument("--replot", action="store_true", help="draw the figure from an existing --out, play nothing")
@@ -198,23 +227,24 @@ def main() -> None:
         return
     try:
         ro = Rollout(EvaluateConfig(args.checkpoint, episodes=args.episodes, seed=args.seed, workers=1), threads=1)
-        first = ro.spec.subtasks[0]
-        if first.kind != "grasp":
-            raise InputError(f"{args.checkpoint}: {ro.summary['task']}'s first subtask is a {first.kind}, not a grasp")
-        demos = demo_grasps(args.dataset or Path(ro.summary["dataset"]), first.object)
+        subtasks = ro.spec.subtasks
+        if not 0 <= args.subtask < len(subtasks) or subtasks[args.subtask].kind != "grasp":
+            raise InputError(f"{args.checkpoint}: {ro.summary['task']} has no grasp subtask {args.subtask}")
+        demos = demo_grasps(args.dataset or Path(ro.summary["dataset"]), ro.spec, args.subtask)
     except InputError as e:  # a missing, damaged or foreign checkpoint or dataset: one line, no traceback
         print(f"error: {e}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
     ro.max_steps = args.steps or 2 * max(d["close_step"] for d in demos)
     rows = []
     for i in range(args.episodes):
-        rows.append(episode(ro, i, episode_seed(args.seed, i), first.object, demos))
+        rows.append(episode(ro, i, episode_seed(args.seed, i), args.subtask, demos))
         print(json.dumps(rows[-1]), flush=True)
     ro.close()
     result = dict(
         checkpoint=str(args.checkpoint),
         task=ro.summary["task"],
-        grasped_object=first.object,
+        subtask=args.subtask,
+        grasped_object=subtasks[args.subtask].object,
         steps=ro.max_steps,
         summary=summary(rows, demos),
         episodes=rows,

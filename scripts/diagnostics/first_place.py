@@ -32,7 +32,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from first_grasp import play
+from first_grasp import close_steps, play
 
 from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.envs.objects import meta
@@ -67,11 +67,10 @@ def in_frame_mm(pose: np.ndarray, frame: np.ndarray) -> np.ndarray:
 
 def release_step(gripper_cmd: np.ndarray, nth: int) -> int | None:
     """The first step the gripper command opens (>= 0) after its ``nth`` close (1-based), or None."""
-    closed = np.asarray(gripper_cmd) < 0
-    closes = np.flatnonzero(closed & ~np.r_[False, closed[:-1]])
+    closes = close_steps(gripper_cmd)
     if len(closes) < nth:
         return None
-    opens = np.flatnonzero(~closed[closes[nth - 1] :])
+    opens = np.flatnonzero(np.asarray(gripper_cmd)[closes[nth - 1] :] >= 0)
     return int(closes[nth - 1] + opens[0]) if len(opens) else None
 
 

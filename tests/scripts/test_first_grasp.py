@@ -32,3 +32,9 @@ def test_headings_compare_across_the_wrap(first_grasp):
     assert first_grasp.angle_between(170.0, -170.0) == pytest.approx(20.0)
     assert first_grasp.angle_between(-90.0, 90.0) == pytest.approx(180.0)
     assert first_grasp.angle_between(10.0, 10.0) == 0.0
+
+
+def test_close_steps_are_where_the_command_turns_to_closing(first_grasp):
+    np.testing.assert_array_equal(first_grasp.close_steps(np.array([1, -1, -1, 1, 1, -1, 0, -1.0])), [1, 5, 7])
+    np.testing.assert_array_equal(first_grasp.close_steps(np.array([-1, -1, 1.0])), [0])
+    assert len(first_grasp.close_steps(np.array([1, 0, 1.0]))) == 0
