@@ -32,6 +32,7 @@ import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -43,6 +44,8 @@ from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
 from atg_maniskill.policy.config import EvaluateConfig
 from atg_maniskill.policy.rollout import Rollout, episode_seed
 from atg_maniskill.report import save_figure
+
+Prepared = TypeVar("Prepared")
 
 
 def heading_deg(T: np.ndarray) -> float:
@@ -150,6 +153,7 @@ def summary(rows: list[dict], demos: list[dict]) -> dict:
     def median(values: list[float]) -> float | None:
         return round(float(np.median(values)), 1) if values else None
 
+    reached = sum(r.get("previous_done_step", 0) is not None for r in rows)
     where = {}
     if len(closed) >= 3:  # does the close follow the object? slope 1 if it does, 0 if it ignores it
         tcp, obj = (np.array([r[k] for r in closed]) for k in ("close_xy_world_mm", "object_xy_world_mm"))
@@ -160,10 +164,10 @@ def summary(rows: list[dict], demos: list[dict]) -> dict:
         )
     return dict(
         episodes=len(rows),
-        reached=sum(r.get("previous_done_step", 0) is not None for r in rows),
+        reached=reached,
         grasped=sum(r["grasped"] for r in rows),
         closed=len(closed),
-        never_closed=sum(r.get("previous_done_step", 0) is not None for r in rows) - len(closed),
+        never_closed=reached - len(closed),
         close_step_median=median([r["close_step"] for r in closed]),
         nearest_demo_mm_median={
             "grasped": median([r["nearest_demo_mm"] for r in closed if r["grasped"]]),
@@ -211,47 +215,79 @@ def plot(result: dict, path: Path) -> None:
     save_figure(fig, path)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def options(doc: str, subtask: tuple[int | None, str], steps_help: str, plot: Callable[[dict, Path], None]):
+    """The options both diagnostics take (``subtask``: its default and help); with ``--replot``, draw the
+    figure from the existing report and exit."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument("checkpoint", type=Path)
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed, as atg evaluate's")
-    parser.add_argument("--subtask", type=int, default=0, help="the grasp subtask's index (default: the first)")
-    parser.add_argument("--steps", type=int, help="steps played per episode (default: twice the demos' latest close)")
+    parser.add_argument("--subtask", type=int, default=subtask[0], help=subtask[1])
+    parser.add_argument("--steps", type=int, help=steps_help)
     parser.add_argument("--dataset", type=Path, help="the training demos (default: the checkpoint's own)")
     parser.add_argument("--out", type=Path, required=True, help="JSON report; its figure goes beside it (.png)")
     parser.add_argument("--replot", action="store_true", help="draw the figure from an existing --out, play nothing")
     args = parser.parse_args()
     if args.replot:
         plot(json.loads(args.out.read_text()), args.out.with_suffix(".png"))
-        return
+        sys.exit(0)
+    return args
+
+
+def opened(args: argparse.Namespace, prepare: Callable[[Rollout, Path], Prepared]) -> tuple[Rollout, Prepared]:
+    """The checkpoint's rollout and what ``prepare`` reads from it and the training demos; a missing,
+    damaged or foreign checkpoint or dataset is one line and exit status 2, no traceback."""
     try:
         ro = Rollout(EvaluateConfig(args.checkpoint, episodes=args.episodes, seed=args.seed, workers=1), threads=1)
+        return ro, prepare(ro, args.dataset or Path(ro.summary["dataset"]))
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
+
+
+def play_episodes(ro: Rollout, args: argparse.Namespace, one: Callable[[int, int], dict]) -> list[dict]:
+    """``one(index, seed)`` for each of the evaluation's first episodes, each row printed as it comes."""
+    rows = []
+    for i in range(args.episodes):
+        rows.append(one(i, episode_seed(args.seed, i)))
+        print(json.dumps(rows[-1]), flush=True)
+    ro.close()
+    return rows
+
+
+def write_report(out: Path, result: dict, plot: Callable[[dict, Path], None]) -> None:
+    write_json(out, result)
+    plot(result, out.with_suffix(".png"))
+    print(json.dumps(result["summary"]))
+
+
+def main() -> None:
+    args = options(
+        __doc__,
+        (0, "the grasp subtask's index (default: the first)"),
+        "steps played per episode (default: twice the demos' latest close)",
+        plot,
+    )
+
+    def grasp_demos(ro: Rollout, dataset: Path) -> list[dict]:
         subtasks = ro.spec.subtasks
         if not 0 <= args.subtask < len(subtasks) or subtasks[args.subtask].kind != "grasp":
             raise InputError(f"{args.checkpoint}: {ro.summary['task']} has no grasp subtask {args.subtask}")
-        demos = demo_grasps(args.dataset or Path(ro.summary["dataset"]), ro.spec, args.subtask)
-    except InputError as e:  # a missing, damaged or foreign checkpoint or dataset: one line, no traceback
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(EXIT_BAD_INPUT)
+        return demo_grasps(dataset, ro.spec, args.subtask)
+
+    ro, demos = opened(args, grasp_demos)
     ro.max_steps = args.steps or 2 * max(d["close_step"] for d in demos)
-    rows = []
-    for i in range(args.episodes):
-        rows.append(episode(ro, i, episode_seed(args.seed, i), args.subtask, demos))
-        print(json.dumps(rows[-1]), flush=True)
-    ro.close()
+    rows = play_episodes(ro, args, lambda i, seed: episode(ro, i, seed, args.subtask, demos))
     result = dict(
         checkpoint=str(args.checkpoint),
         task=ro.summary["task"],
         subtask=args.subtask,
-        grasped_object=subtasks[args.subtask].object,
+        grasped_object=ro.spec.subtasks[args.subtask].object,
         steps=ro.max_steps,
         summary=summary(rows, demos),
         episodes=rows,
     )
-    write_json(args.out, result)
-    plot(result, args.out.with_suffix(".png"))
-    print(json.dumps(result["summary"]))
+    write_report(args.out, result, plot)
 
 
 if __name__ == "__main__":

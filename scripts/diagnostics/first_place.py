@@ -26,22 +26,17 @@ first place) and the grasp just before it:
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
 from pathlib import Path
 
 import numpy as np
-from first_grasp import close_steps, play
+from first_grasp import close_steps, opened, options, play, play_episodes, write_report
 
 from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.envs.objects import meta
 from atg_maniskill.envs.spec import TaskSpec
-from atg_maniskill.files import write_json
 from atg_maniskill.geometry import pose_in_frame
-from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
-from atg_maniskill.policy.config import EvaluateConfig
-from atg_maniskill.policy.rollout import Rollout, episode_seed
+from atg_maniskill.inputs import InputError
+from atg_maniskill.policy.rollout import Rollout
 from atg_maniskill.report import save_figure
 
 OUTCOMES = ("never held", "dropped", "never released", "released, not placed", "placed")
@@ -204,32 +199,20 @@ def plot(result: dict, path: Path) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("checkpoint", type=Path)
-    parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--seed", type=int, default=0, help="evaluation seed, as atg evaluate's")
-    parser.add_argument("--subtask", type=int, help="the place subtask's index (default: the first place)")
-    parser.add_argument("--steps", type=int, help="steps per episode (default: twice the demos' latest release)")
-    parser.add_argument("--dataset", type=Path, help="the training demos (default: the checkpoint's own)")
-    parser.add_argument("--out", type=Path, required=True, help="JSON report; its figure goes beside it (.png)")
-    parser.add_argument("--replot", action="store_true", help="draw the figure from an existing --out, play nothing")
-    args = parser.parse_args()
-    if args.replot:
-        plot(json.loads(args.out.read_text()), args.out.with_suffix(".png"))
-        return
-    try:
-        ro = Rollout(EvaluateConfig(args.checkpoint, episodes=args.episodes, seed=args.seed, workers=1), threads=1)
+    args = options(
+        __doc__,
+        (None, "the place subtask's index (default: the first place)"),
+        "steps per episode (default: twice the demos' latest release)",
+        plot,
+    )
+
+    def release_demos(ro: Rollout, dataset: Path) -> tuple[int, list[dict]]:
         place = place_subtask(ro.spec, args.subtask)
-        demos = demo_releases(args.dataset or Path(ro.summary["dataset"]), ro.spec, place)
-    except InputError as e:  # a missing, damaged or foreign checkpoint or dataset: one line, no traceback
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(EXIT_BAD_INPUT)
+        return place, demo_releases(dataset, ro.spec, place)
+
+    ro, (place, demos) = opened(args, release_demos)
     ro.max_steps = args.steps or 2 * max(d["release_step"] for d in demos)
-    rows = []
-    for i in range(args.episodes):
-        rows.append(episode(ro, i, episode_seed(args.seed, i), place, demos))
-        print(json.dumps(rows[-1]), flush=True)
-    ro.close()
+    rows = play_episodes(ro, args, lambda i, seed: episode(ro, i, seed, place, demos))
     result = dict(
         checkpoint=str(args.checkpoint),
         task=ro.summary["task"],
@@ -242,9 +225,7 @@ def main() -> None:
         demo_releases_mm=np.round([d["object_mm"] for d in demos], 1).tolist(),
         episodes=rows,
     )
-    write_json(args.out, result)
-    plot(result, args.out.with_suffix(".png"))
-    print(json.dumps(result["summary"]))
+    write_report(args.out, result, plot)
 
 
 if __name__ == "__main__":
