@@ -74,7 +74,8 @@ def describe_preset(name: HarnessPresetName) -> str:
     p = PRESETS[name]
     data = "; ".join(f"{method} with {settings}" for method, settings in p.data.items()) or "each method's own"
     if any(AFTER_SUCCESS & set(settings) for settings in p.data.values()):
-        data += " (nothing recorded after success where it lasts only while pressed: button)"
+        presses = ", ".join(t for t in task_names() if load_spec(t).success_needs_contact)
+        data += f" (nothing recorded after success where it lasts only while pressed: {presses})"
     return f"Preset `{name}`: data: {data}; policy `{p.policy}`{f' with {p.recipe}' if p.recipe else ''}."
 
 
@@ -84,8 +85,9 @@ class HarnessConfig:
 
     preset: HarnessPresetName = "smoke"
     """smoke: minutes (CI); cpu: one 2-core machine, hours to days, with the CPU data recipe (noise on
-    our approach, a hold and a rise after success but after a press; docs/policy.md); cpu-v1: the same scale with each
-    method's own data (the recipe before 2026-12-20); paper: the paper's scale and recipe (GPU / cluster)."""
+    our approach, a hold and a rise after success except after a press; docs/policy.md); cpu-v1: the
+    same scale with each method's own data (the recipe before 2026-12-20); paper: the paper's scale and
+    recipe (GPU / cluster)."""
     tasks: list[str] = field(default_factory=task_names)
     """Task variants to run (default: all eight)."""
     seeds: list[int] | None = None
