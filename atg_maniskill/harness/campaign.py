@@ -30,7 +30,7 @@ from atg_maniskill.harness.config import (
 from atg_maniskill.harness.config import PRESETS as HARNESS_PRESETS
 from atg_maniskill.harness.fig5 import fig5_jobs
 from atg_maniskill.harness.jobs import Job, generation_job, policy_jobs
-from atg_maniskill.harness.table1 import table1_jobs
+from atg_maniskill.harness.table1 import method_job, table1_jobs
 from atg_maniskill.harness.table2 import table2_jobs
 from atg_maniskill.harness.table3 import table3_jobs
 
@@ -68,33 +68,48 @@ COMPARISON_PRESET = "cpu-v1"
 """Issue 30's comparisons (the data-trainability and lever tables) were measured at the first ``cpu``
 recipe, against its Table I ``autotrialgen`` data; they stay there."""
 LEVER_BASELINE = "current recipe"
-LEVERS: dict[str, tuple[tuple[str, ...], dict[str, Any], dict[str, Any]]] = {
-    "phase cue": (("storage_box_t0",), {}, dict(phase_cue=True)),
-    # on T0, because its policy closes on the demos' schedule far from the soap
-    # (scripts/diagnostics/first_grasp.py), and in the soap's frame every demo grasps at one point
-    "object-frame actions": (("beverage_placement", "storage_box_t0"), {}, dict(action_frame="object")),
-    # on T0, because with object-frame actions alone its policy opens the gripper 8 to 40 steps into
-    # the place, as the place's last steps do in the box's frame, by the soap's start
-    # (scripts/diagnostics/first_place.py): the cue says which frame the chunk is in
-    "phase cue + object-frame actions": (
-        ("cup_hanging", "storage_box_t0"),
-        {},
-        dict(phase_cue=True, action_frame="object"),
-    ),
-    # on button too, to tell which of the new `cpu` data recipe's two settings costs it its press
-    "noise 0.05 on the approach": (("mouse_placement", "cup_hanging", "button_pressing"), NOISE_ON_APPROACH, {}),
-    "hold 10 steps and rise 5 cm after success": (("mouse_placement", "button_pressing"), HOLD_AND_RISE, {}),
-    # within issue 30's budget: 45 minutes at two idle threads train 22 751 iterations
-    # (bench/training_throughput.json), where the preset's 8000 take 16; on the tasks below their targets
-    "20 000 iterations": (("beverage_placement", "cup_hanging", "storage_box_t0"), {}, dict(iters=20_000)),
-    "noise 0.05 on the approach, hold 10 steps and rise 5 cm after success": (
-        ("mouse_placement", "button_pressing"),
-        {**NOISE_ON_APPROACH, **HOLD_AND_RISE},
-        {},
-    ),
+Lever = tuple[tuple[str, ...], dict[str, Any], dict[str, Any]]
+"""(the tasks where it should matter, its generation settings, its policy settings)."""
+LEVERS: dict[str, dict[str, Lever]] = {
+    COMPARISON_PRESET: {
+        "phase cue": (("storage_box_t0",), {}, dict(phase_cue=True)),
+        # on T0, because its policy closes on the demos' schedule far from the soap
+        # (scripts/diagnostics/first_grasp.py), and in the soap's frame every demo grasps at one point
+        "object-frame actions": (("beverage_placement", "storage_box_t0"), {}, dict(action_frame="object")),
+        # on T0, because with object-frame actions alone its policy opens the gripper 8 to 40 steps into
+        # the place, as the place's last steps do in the box's frame, by the soap's start
+        # (scripts/diagnostics/first_place.py): the cue says which frame the chunk is in
+        "phase cue + object-frame actions": (
+            ("cup_hanging", "storage_box_t0"),
+            {},
+            dict(phase_cue=True, action_frame="object"),
+        ),
+        # on button too, to tell which of the new `cpu` data recipe's two settings costs it its press
+        "noise 0.05 on the approach": (("mouse_placement", "cup_hanging", "button_pressing"), NOISE_ON_APPROACH, {}),
+        "hold 10 steps and rise 5 cm after success": (("mouse_placement", "button_pressing"), HOLD_AND_RISE, {}),
+        "noise 0.05 on the approach, hold 10 steps and rise 5 cm after success": (
+            ("mouse_placement", "button_pressing"),
+            {**NOISE_ON_APPROACH, **HOLD_AND_RISE},
+            {},
+        ),
+    },
+    PRESET: {
+        # within issue 30's budget: 45 minutes at two idle threads train 22 751 iterations
+        # (bench/training_throughput.json), where the preset's 8000 take 16; on the tasks below their
+        # targets, tea first: its curve still rises at 8000 (bench/learning.json)
+        "20 000 iterations": (
+            ("tea_pouring", "beverage_placement", "cup_hanging", "storage_box_t0"),
+            {},
+            dict(iters=20_000),
+        )
+    },
 }
-"""Lever -> (the tasks where it should matter, its generation settings, its policy settings), each
-measured against the current recipe on each of its tasks (issue 30's lever table)."""
+"""Preset -> lever -> its tasks and settings. Each lever is measured against the preset's recipe (Table I's
+``autotrialgen`` cell) on each of its tasks: issue 30's lever tables, the first recipe's (``cpu-v1``) and the
+current one's."""
+LEVER_TABLES = {COMPARISON_PRESET: "levers", PRESET: "levers_cpu"}
+"""Preset -> the name of its lever table (docs/results/<name>.md, the results page's section, the
+``policy_comparisons.py`` table)."""
 LEVER_SEEDS = [0]
 MIMICGEN_PARTS: dict[str, dict[str, Any]] = {
     "contiguous segments": _mimicgen(*_SEGMENTS),
@@ -216,19 +231,22 @@ def trainability_plan(tasks: list[str] | None = None) -> dict[tuple[str, str], t
     return plan
 
 
-def lever_plan(levers: list[str] | None = None) -> dict[tuple[str, str], tuple[Job, list[Job]]]:
+def lever_plan(
+    preset_name: str = COMPARISON_PRESET, levers: list[str] | None = None
+) -> dict[tuple[str, str], tuple[Job, list[Job]]]:
     """(task, lever or ``LEVER_BASELINE``) -> (its generation job, its evaluations at ``LEVER_SEEDS``):
-    each lever of ``LEVERS`` on each of its tasks, and the current ``cpu`` recipe on the same data (Table I's
-    ``autotrialgen`` jobs) beside it."""
-    preset = HARNESS_PRESETS[COMPARISON_PRESET]
+    each lever of ``LEVERS[preset_name]`` on each of its tasks, and the preset's recipe on the same data
+    (Table I's ``autotrialgen`` jobs at that preset) beside it."""
+    preset = HARNESS_PRESETS[preset_name]
     plan = {}
-    for name in levers or LEVERS:
-        tasks, data, policy = LEVERS[name]
+    for name in levers or LEVERS[preset_name]:
+        tasks, data, policy = LEVERS[preset_name][name]
         for task in tasks:
             episodes = episodes_for(task)
-            base = generation_job(task, "weighted", preset.demos)
+            recipe_data = preset.data_for("autotrialgen", task) or {}
+            base = method_job(task, "autotrialgen", preset.demos, recipe_data)
             plan[(task, LEVER_BASELINE)] = (base, policy_jobs(base, preset, LEVER_SEEDS, episodes))
-            gen = generation_job(task, "weighted", preset.demos, settings=data) if data else base
+            gen = method_job(task, "autotrialgen", preset.demos, {**recipe_data, **data}) if data else base
             plan[(task, name)] = (gen, policy_jobs(gen, preset, LEVER_SEEDS, episodes, recipe=policy))
     return plan
 

@@ -178,12 +178,15 @@ def sections(ledger: Path, img: Path | None = None) -> list[Section]:
             campaign.trainability_plan(),
             campaign.TRAINABILITY_TASKS,
         ),
-        (
-            "levers",
-            "Levers of the policy recipe, each on the task where it should matter",
-            campaign.LEVER_BASELINE,
-            campaign.lever_plan(),
-            sorted({task for lever_tasks, _, _ in campaign.LEVERS.values() for task in lever_tasks}),
+        *(
+            (
+                campaign.LEVER_TABLES[preset],
+                f"Levers of the `{preset}` policy recipe, each on the task where it should matter",
+                campaign.LEVER_BASELINE,
+                campaign.lever_plan(preset),
+                sorted({task for lever_tasks, _, _ in levers.values() for task in lever_tasks}),
+            )
+            for preset, levers in campaign.LEVERS.items()
         ),
     ):
         frame = comparison_frame(plan, ledger, baseline)

@@ -1,12 +1,12 @@
 """Issue 30's policy comparisons, job by job, each leaving its ledger record as soon as it is done
 (``git add results/ledger`` and commit as they land): ``trainability``, one policy per data source on
-mouse placement and cup hanging (``campaign.trainability_plan``); ``levers``, each lever of the
-policy recipe against the current recipe on its task (``campaign.lever_plan``). Seed 0 of every
-variant runs before seed 1. A data source whose demos come out another source's own (within
-``campaign.SAME_DEMOS_TOLERANCE``; the baseline's, or those of the ``--compare-with`` sources) is
-generated and not trained: its policy would be that source's.
+mouse placement and cup hanging (``campaign.trainability_plan``); ``levers`` and ``levers_cpu``, each
+lever of the ``cpu-v1`` and of the ``cpu`` policy recipe against that recipe on its task
+(``campaign.lever_plan``). Seed 0 of every variant runs before seed 1. A data source whose demos
+come out another source's own (within ``campaign.SAME_DEMOS_TOLERANCE``; the baseline's, or those of
+the ``--compare-with`` sources) is generated and not trained: its policy would be that source's.
 
-    python scripts/campaign/policy_comparisons.py trainability|levers [--tasks ...] [--variants NAME ...]
+    python scripts/campaign/policy_comparisons.py trainability|levers|levers_cpu [--tasks ...] [--variants NAME ...]
         [--seeds N ...] [--compare-with SOURCE ...] [--dry-run] [--accept-rebuilt-elsewhere] [--data-only]
 """
 
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 
 from atg_maniskill.demos.dataset_reader import demo_difference, read_dataset
@@ -22,7 +23,10 @@ from atg_maniskill.harness.config import HarnessConfig
 from atg_maniskill.harness.jobs import Job
 from atg_maniskill.harness.launch import plan, run_jobs
 
-PLANS = {"trainability": campaign.trainability_plan, "levers": campaign.lever_plan}
+PLANS = {
+    "trainability": campaign.trainability_plan,
+    **{name: partial(campaign.lever_plan, preset) for preset, name in campaign.LEVER_TABLES.items()},
+}
 COMPARISON_FOLDER = "comparisons"
 """Under the cache: the data the sources are compared with, with its own throwaway ledger."""
 

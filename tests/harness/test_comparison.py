@@ -58,16 +58,21 @@ def test_a_source_without_records_has_no_row(tmp_path):
     assert comparison_frame(trainability_plan([TASK]), tmp_path, BASELINE).empty
 
 
-def test_each_lever_changes_only_its_own_setting_against_the_current_recipe():
-    from atg_maniskill.harness.table1 import method_job
+@pytest.mark.parametrize("preset", sorted(LEVERS))
+def test_each_lever_changes_only_its_own_setting_against_its_presets_recipe(preset):
+    """Against Table I's ``autotrialgen`` cell at the lever's preset: its data, and its training but
+    for the lever's own settings."""
+    from atg_maniskill.harness import campaign
 
-    plan = lever_plan()
-    for name, (tasks, data, policy) in LEVERS.items():
+    plan, table1 = lever_plan(preset), campaign.table1_plan(preset=preset)
+    for name, (tasks, data, policy) in LEVERS[preset].items():
         for task in tasks:
             base_gen, (base_eval,) = plan[(task, LEVER_BASELINE)]
             gen, (evaluation,) = plan[(task, name)]
-            assert base_gen == method_job(task, "autotrialgen", 100)  # Table I's data
-            assert (gen == base_gen) == (not data) and gen.params.get("settings", {}) == data
+            cell_gen, cell_evals = table1[(task, "autotrialgen")]
+            assert base_gen == cell_gen and base_eval == cell_evals[0]  # Table I's data, policy seed 0
+            recipe_data = base_gen.params.get("settings", {})
+            assert (gen == base_gen) == (not data) and gen.params.get("settings", {}) == {**recipe_data, **data}
             base_recipe, recipe = base_eval.needs[0].params["policy"], evaluation.needs[0].params["policy"]
             assert {k: v for k, v in recipe.items() if base_recipe.get(k) != v} == policy
 
@@ -79,7 +84,7 @@ def test_the_new_cpu_data_recipe_lever_is_table_1s_cpu_cell():
     from atg_maniskill.harness import campaign
 
     both = "noise 0.05 on the approach, hold 10 steps and rise 5 cm after success"
-    levers = lever_plan([both, "noise 0.05 on the approach"])
+    levers = lever_plan(campaign.COMPARISON_PRESET, [both, "noise 0.05 on the approach"])
     table1 = campaign.table1_plan(["button_pressing", "mouse_placement"])
     assert levers[("mouse_placement", both)][1][0] == table1[("mouse_placement", "autotrialgen")][1][0]
     button = table1[("button_pressing", "autotrialgen")][1][0]
