@@ -1,5 +1,6 @@
 """The wheel carries everything: installed into a fresh venv, a script elsewhere creates the envs."""
 
+import os
 import subprocess
 import sys
 import sysconfig
@@ -58,7 +59,10 @@ def test_wheel_installs_and_creates_an_env_outside_the_repo(tmp_path):
     workdir = tmp_path / "elsewhere"
     workdir.mkdir()
     (workdir / "use_env.py").write_text(SCRIPT.format(venv=venv))
-    out = subprocess.run([str(venv / "bin" / "python"), "use_env.py"], cwd=workdir, capture_output=True, text=True)
+    outside = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}  # a checkout on it would shadow the wheel
+    out = subprocess.run(
+        [str(venv / "bin" / "python"), "use_env.py"], cwd=workdir, capture_output=True, text=True, env=outside
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     assert f"robot ur10_robotiq {venv}" in out.stdout
 

@@ -52,8 +52,12 @@ def test_source_demos_succeed_with_subtasks_in_order(source, task):
 REQUIRED_RATE = {"storage_box_t1": 0.6, "storage_box_t2": 0.6}  # the rest: 0.85
 
 
+QUICK_RETARGET_TASKS = ("button_pressing", "mouse_placement")
+"""Re-targeted in the default run; the others take 50 s to minutes each, so they run in ``make test-slow``."""
+
+
 @pytest.mark.parametrize(
-    "task", [t if load_spec(t).horizon == "short" else pytest.param(t, marks=pytest.mark.slow) for t in TASKS]
+    "task", [t if t in QUICK_RETARGET_TASKS else pytest.param(t, marks=pytest.mark.slow) for t in TASKS]
 )
 def test_expert_retargets_to_random_layouts(task):
     episodes, failures = collect_retargeted(task, num=20, seed=0, max_attempts=20, progress=False)
@@ -94,7 +98,7 @@ def test_subtask_flags_stay_false_in_a_failed_demo(task):
     env.close()
 
 
-@pytest.mark.parametrize("task", ["button_pressing", "mouse_placement"])
+@pytest.mark.parametrize("task", ["button_pressing", pytest.param("mouse_placement", marks=pytest.mark.slow)])
 def test_source_demos_replay_with_maniskills_tool(source, task, tmp_path):
     out = subprocess.run(
         [

@@ -1,8 +1,5 @@
 """Importing real-robot teleoperation logs: round trip from a source demo, and bad files."""
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -57,28 +54,19 @@ def _broken(log, **change):
     ],
 )
 @pytest.mark.parametrize("suffix", [".npz", ".csv"])
-def test_bad_logs_get_one_clear_error_and_write_nothing(source_log, tmp_path, breakage, message, suffix):
+def test_bad_logs_get_one_clear_error_and_write_nothing(source_log, tmp_path, capsys, breakage, message, suffix):
+    """The reader names the problem; ``atg import-demos`` (in this process: an exception it does not
+    turn into its one line would fail the test) prints that one line, exits 2 and writes nothing."""
+    from atg_maniskill.cli import main
+
     path = tmp_path / f"bad{suffix}"
     write_log(breakage(source_log[1]), path)
     with pytest.raises(LogError, match=message):
         read_log(path, SPEC)
-    out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "atg_maniskill.cli",
-            "import-demos",
-            str(path),
-            "--task",
-            "mouse_placement",
-            "--out",
-            str(tmp_path / "out"),
-        ],
-        capture_output=True,
-        text=True,
-    )
-    assert out.returncode == 2 and "Traceback" not in out.stderr
-    assert out.stderr.strip().startswith("error:") and len(out.stderr.strip().splitlines()) == 1
+    capsys.readouterr()
+    status = main(["import-demos", str(path), "--task", "mouse_placement", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and err.startswith("error:") and message in err and len(err.splitlines()) == 1
     assert not (tmp_path / "out").exists()
 
 

@@ -146,6 +146,7 @@ def test_a_crashing_worker_costs_one_attempt_and_is_replaced(skills, tmp_path):
     assert 1 not in episodes(tmp_path)[0]
 
 
+@pytest.mark.slow  # over two minutes; a harness job on Ray (tests/harness/test_backends.py) runs by default
 def test_ray_backend_gives_the_same_episodes(reference, skills, ray_cluster, tmp_path):
     address, env = ray_cluster
     out = atg(

@@ -57,6 +57,7 @@ def check_table(table, attempts):
     assert (ours.pipeline_effect_smoothness < 0).all() and (ours.p_pipeline_smoothness < 0.05).all()
 
 
+@pytest.mark.slow  # by default its tables are rebuilt from the committed records (test_results_page.py)
 def test_the_generation_side_runs_end_to_end(tmp_path):
     table = run_ablation(tmp_path, "--tasks", "button_pressing", "--attempts", "4")
     check_table(table, 4)

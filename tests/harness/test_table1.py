@@ -27,6 +27,8 @@ def test_job_keys_follow_their_inputs_and_everything_upstream():
     assert Job("train", evals[0].needs[0].params, (changed,)).key != evals[0].needs[0].key
 
 
+@pytest.mark.slow  # four minutes of real jobs; by default the plan and ledger are tested apart, and the table
+# is rebuilt from the committed records (test_results_page.py)
 def test_smoke_table1_runs_end_to_end_with_real_numbers_and_a_rerun_computes_nothing(tmp_path):
     cmd = [
         sys.executable,

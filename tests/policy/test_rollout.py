@@ -101,6 +101,7 @@ def test_a_corrupted_episode_log_line_is_dropped_and_its_episode_run_again(smoke
     assert report["per_episode"] == clean["per_episode"]
 
 
+@pytest.mark.slow  # renders every frame: over a minute
 def test_videos_film_the_first_episodes_labelled_by_outcome(smoke_checkpoint, tmp_path):
     import imageio.v2 as imageio
 
