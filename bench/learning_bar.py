@@ -10,8 +10,13 @@ The report, ``bench/learning_bar.json``, holds the seeds, the success with its 9
 one-sided binomial p against the bar, whether the bar is met, the training time, threads and what ran
 beside it (``--note``).
 
+It also crosses the bar's policy with Table I's (the preset's ``autotrialgen`` cell at policy seed 0,
+trained on the demos generated from seed 0): each policy is evaluated on the other's episodes too, so
+that a gap between the two says whether the data or the episodes cost it (``cross``: the four
+evaluations, and Fisher's two-sided p between the two policies on each episode set).
+
     python bench/learning_bar.py [--generation-seed S] [--eval-seed E] [--setting KEY=VALUE ...]
-        [--recipe KEY=VALUE ...] [--note "..."]
+        [--recipe KEY=VALUE ...] [--table1-episodes N] [--note "..."]
 """
 
 from __future__ import annotations
@@ -23,13 +28,15 @@ import time
 from pathlib import Path
 
 import torch
-from scipy.stats import binomtest
+from scipy.stats import binomtest, fisher_exact
 
 from atg_maniskill.files import write_json
-from atg_maniskill.harness.config import PRESETS, HarnessConfig
+from atg_maniskill.harness.campaign import episodes_for
+from atg_maniskill.harness.config import PRESETS, HarnessConfig, Table1Config
 from atg_maniskill.harness.jobs import Job, generation_job, train_job
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import job_result
+from atg_maniskill.harness.table1 import table1_jobs
 from atg_maniskill.stats import wilson_interval
 
 BAR = 0.80
@@ -55,6 +62,24 @@ def _pairs(items: list[str], option: str) -> dict:
     return out
 
 
+def _successes(evaluation: Job, ledger: Path) -> dict:
+    result = job_result(evaluation, ledger)
+    n = result["episodes"]
+    return dict(record=f"evaluate/{evaluation.key}", successes=round(result["success_once"] * n), episodes=n)
+
+
+def cross_evaluations(bar: Job, table1: Job) -> dict[str, Job]:
+    """The bar's evaluation and Table I's, and each policy on the other's episodes, named
+    ``<policy>_policy_at_<episodes>_episodes``."""
+    at_bar, at_table1 = bar.params, table1.params
+    return dict(
+        bar_policy_at_bar_episodes=bar,
+        table1_policy_at_bar_episodes=Job("evaluate", dict(at_bar), table1.needs),
+        bar_policy_at_table1_episodes=Job("evaluate", dict(at_table1), bar.needs),
+        table1_policy_at_table1_episodes=table1,
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", default="mouse_placement")
@@ -62,6 +87,9 @@ def main() -> None:
     parser.add_argument("--eval-seed", type=int, help="default: drawn at random in [3, 10 000)")
     parser.add_argument("--demos", type=int, default=100)
     parser.add_argument("--episodes", type=int, default=30)
+    parser.add_argument(
+        "--table1-episodes", type=int, help="episodes of Table I's evaluation (default: the campaign's)"
+    )
     parser.add_argument(
         "--preset", default="cpu", choices=sorted(PRESETS), help="harness preset: data and policy recipe"
     )
@@ -91,9 +119,20 @@ def main() -> None:
     gen = generation_job(args.task, "weighted", args.demos, settings=settings or None, seed=gen_seed)
     training = train_job(gen, preset.policy, args.demos, 0, **recipe)
     evaluation = Job("evaluate", dict(episodes=args.episodes, seed=eval_seed), (training,))
+    table1_cfg = Table1Config(
+        preset=args.preset, tasks=[args.task], seeds=[0], episodes=args.table1_episodes or episodes_for(args.task)
+    )
+    cross = cross_evaluations(evaluation, table1_jobs(table1_cfg)[(args.task, "autotrialgen")][1][0])
     print(f"{args.task}: generation seed {gen_seed}, evaluation seed {eval_seed}")
     started = time.perf_counter()
-    run_jobs([evaluation], HarnessConfig(workers=args.workers, cache=args.cache, ledger=args.ledger), "learning bar")
+    cfg = HarnessConfig(workers=args.workers, cache=args.cache, ledger=args.ledger)
+    run_jobs([evaluation], cfg, "learning bar")
+    run_jobs(list(cross.values()), cfg, "crossed with Table I's policy")
+    crossed = {name: _successes(job, args.ledger) for name, job in cross.items()}
+    for episodes in ("bar", "table1"):
+        a, b = (crossed[f"{policy}_policy_at_{episodes}_episodes"] for policy in ("bar", "table1"))
+        table = [[a["successes"], a["episodes"] - a["successes"]], [b["successes"], b["episodes"] - b["successes"]]]
+        crossed[f"p_policies_at_{episodes}_episodes"] = fisher_exact(table).pvalue
     result, trained = job_result(evaluation, args.ledger), job_result(training, args.ledger)
     k, n = round(result["success_once"] * result["episodes"]), result["episodes"]
     low, high = wilson_interval(k, n)
@@ -114,6 +153,7 @@ def main() -> None:
         bar=BAR,
         met=k / n >= BAR,
         p_below_bar=binomtest(k, n, BAR, alternative="less").pvalue,
+        cross=crossed,
         train_s=trained["train_s"],
         threads=torch.get_num_threads(),
         wall_s=round(time.perf_counter() - started, 1),
@@ -124,6 +164,12 @@ def main() -> None:
         f"{args.task}: {k}/{n} = {100 * k / n:.0f} % [{100 * low:.0f}, {100 * high:.0f}]; bar {100 * BAR:.0f} %: "
         f"{'met' if report['met'] else 'not met'}"
     )
+    for episodes in ("bar", "table1"):
+        a, b = (crossed[f"{policy}_policy_at_{episodes}_episodes"] for policy in ("bar", "table1"))
+        print(
+            f"  on the {episodes} episodes: the bar's policy {a['successes']}/{a['episodes']}, Table I's "
+            f"{b['successes']}/{b['episodes']} (Fisher p = {crossed[f'p_policies_at_{episodes}_episodes']:.2g})"
+        )
 
 
 if __name__ == "__main__":
