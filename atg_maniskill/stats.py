@@ -8,6 +8,9 @@ import math
 import numpy as np
 from scipy import stats
 
+DISTINGUISHABLE = 0.05
+"""Two-sided p below which a difference is called distinguishable; at or above it, not distinguishable."""
+
 
 def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
     """The Wilson score interval of a binomial rate, as fractions; (nan, nan) when ``n`` is 0."""

@@ -12,12 +12,12 @@ import numpy as np
 import pandas as pd
 
 from atg_maniskill.harness import campaign
+from atg_maniskill.stats import DISTINGUISHABLE
 
 POLICY_WORDS = ("policy", "seeds", "episodes", "crashed")
 """A column whose name has one of these comes from evaluation records; the others from generation's."""
 DATA_WORDS = ("generation", "smoothness", "demo_steps")
 """In a policy table, the columns that describe the data: these come from generation records."""
-DISTINGUISHABLE = 0.05
 """A difference whose two-sided p is at or above this is marked not distinguishable."""
 
 

@@ -22,6 +22,7 @@ from atg_maniskill.envs.spec import task_names
 from atg_maniskill.files import write_text
 from atg_maniskill.harness import campaign
 from atg_maniskill.harness.ablation import ablation_frame, beside_default_twin, plot_smoothness
+from atg_maniskill.harness.claims import claims_frame
 from atg_maniskill.harness.comparison import comparison_frame
 from atg_maniskill.harness.config import ReportConfig, describe_preset
 from atg_maniskill.harness.fig5 import fig5_frame, plot_fig5
@@ -31,6 +32,7 @@ from atg_maniskill.harness.table1 import table1_frame
 from atg_maniskill.harness.table2 import table2_frame
 from atg_maniskill.harness.table3 import plot_table3, plot_table3_generation, table3_frame, table3_generation_frame
 from atg_maniskill.report import histogram_grid, markdown_table, save_figure
+from atg_maniskill.stats import DISTINGUISHABLE
 
 
 def _policy_command(name: str, extra: str = "", preset: str = campaign.PRESET) -> str:
@@ -54,7 +56,18 @@ TABLE1_DESCRIPTION = (
 
 def sections(ledger: Path, img: Path | None = None) -> list[Section]:
     """Every table of the campaign, from the records in ``ledger``; with ``img``, their figures drawn there."""
-    out = []
+    out = [
+        Section(
+            "claims",
+            "The paper's claims, row by row",
+            "Per claim and task: the side the paper favours and the other, their difference (favoured minus "
+            f"against) with its two-sided p, the paper's difference, and the verdict: holds or opposite below p = "
+            f"{DISTINGUISHABLE}, else not distinguishable. Each row is built from the records of the tables below.",
+            "atg report --tables-to docs/results",
+            claims_frame(ledger),
+            task_names(),
+        )
+    ]
     t1 = campaign.table1_plan()
     out.append(
         Section(
