@@ -44,7 +44,10 @@ class Section:
         return bool(len(self.frame)) and bool(self.frame["records"].fillna("").str.contains(kind).any())
 
     def command_for(self, tasks: list[str]) -> str:
-        """The command(s) that reproduce ``tasks``' rows: one per evaluation-episode count."""
+        """The command(s) that reproduce ``tasks``' rows: one per evaluation-episode count; the bare
+        command for a section of no tasks of its own (the claims, read from the other tables' records)."""
+        if not tasks:
+            return self.command
         if "{episodes}" not in self.command:
             return f"{self.command} --tasks {' '.join(tasks)}"
         groups: dict[int, list[str]] = {}

@@ -65,7 +65,7 @@ def sections(ledger: Path, img: Path | None = None) -> list[Section]:
             f"{DISTINGUISHABLE}, else not distinguishable. Each row is built from the records of the tables below.",
             "atg report --tables-to docs/results",
             claims_frame(ledger),
-            task_names(),
+            [],
         )
     ]
     t1 = campaign.table1_plan()
