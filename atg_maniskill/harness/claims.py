@@ -12,6 +12,7 @@ import pandas as pd
 
 from atg_maniskill.harness import campaign
 from atg_maniskill.harness.ablation import ablation_frame
+from atg_maniskill.harness.config import PRESETS
 from atg_maniskill.harness.table1 import REFERENCE, table1_frame
 from atg_maniskill.harness.table3 import table3_generation_frame
 from atg_maniskill.stats import DISTINGUISHABLE
@@ -66,10 +67,25 @@ def _row(claim: Claim, task: str, measured: str, favoured: str, against: str, di
     )
 
 
+def _policy(cell) -> str:
+    k = round(cell.policy_success * cell.episodes / 100)
+    return _rate(k, int(cell.episodes), cell.policy_ci95_low, cell.policy_ci95_high)
+
+
+def _generated(cell) -> str:
+    k = round(cell.generation_success * cell.attempts / 100)
+    return _rate(k, int(cell.attempts), cell.generation_ci95_low, cell.generation_ci95_high)
+
+
+def _smoothness(cell) -> str:
+    return f"{cell.smoothness_deg_s:.1f} deg/s [{cell.smoothness_ci95_low:.1f}, {cell.smoothness_ci95_high:.1f}]"
+
+
 def _table1_rows(preset: str, ledger: Path) -> list[dict]:
     frame = table1_frame(campaign.table1_plan(preset=preset), ledger)
     ref = pd.read_csv(REFERENCE, comment="#")
     paper_smoothness = ref[(ref.table == "I") & (ref.metric == "smoothness_deg_s")].set_index("method")["value"]
+    demos = PRESETS[preset].demos
     rows = []
     if frame.empty:
         return rows
@@ -80,59 +96,38 @@ def _table1_rows(preset: str, ledger: Path) -> list[dict]:
         a, m = cells.loc["AutoTrialGen"], cells.loc["MimicGen"]
         records = f"{m.records} {a.records}"
         if a.episodes and m.episodes:
-
-            def policy(c) -> str:
-                return _rate(
-                    round(c.policy_success * c.episodes / 100),
-                    int(c.episodes),
-                    *c[["policy_ci95_low", "policy_ci95_high"]],
-                )
-
+            measured = f"policy success_once, `{preset}` recipe, {a.seeds:.0f} policy seed(s); hierarchical bootstrap"
+            paper = a.paper_policy_success - m.paper_policy_success
             rows.append(
-                _row(
-                    POLICY,
-                    task,
-                    f"policy success_once, `{preset}` recipe, {a.seeds:.0f} policy seed(s); hierarchical bootstrap",
-                    policy(a),
-                    policy(m),
-                    a.policy_diff_pts,
-                    a.p_policy,
-                    a.paper_policy_success - m.paper_policy_success,
-                    records,
-                )
+                _row(POLICY, task, measured, _policy(a), _policy(m), a.policy_diff_pts, a.p_policy, paper, records)
             )
-
-        def generated(c) -> str:
-            k = round(c.generation_success * c.attempts / 100)
-            return _rate(k, int(c.attempts), *c[["generation_ci95_low", "generation_ci95_high"]])
-
+        measured = f"generation success over the attempts of {demos} demos, `{preset}` data; Fisher"
+        paper = a.paper_generation_success - m.paper_generation_success
         rows.append(
             _row(
                 GENERATION,
                 task,
-                f"generation success over the attempts of 100 demos, `{preset}` data; Fisher",
-                generated(a),
-                generated(m),
+                measured,
+                _generated(a),
+                _generated(m),
                 a.generation_diff_pts,
                 a.p_generation,
-                a.paper_generation_success - m.paper_generation_success,
+                paper,
                 records,
             )
         )
-
-        def smooth(c) -> str:
-            return f"{c.smoothness_deg_s:.1f} deg/s [{c.smoothness_ci95_low:.1f}, {c.smoothness_ci95_high:.1f}]"
-
+        measured = f"mean joint speed per demo, `{preset}` data; Welch (the paper's: over all tasks)"
+        paper = paper_smoothness["autotrialgen"] - paper_smoothness["mimicgen"]
         rows.append(
             _row(
                 SMOOTHNESS,
                 task,
-                f"mean joint speed per demo, `{preset}` data; Welch (the paper's: over all tasks)",
-                smooth(a),
-                smooth(m),
+                measured,
+                _smoothness(a),
+                _smoothness(m),
                 a.smoothness_diff,
                 a.p_smoothness,
-                paper_smoothness["autotrialgen"] - paper_smoothness["mimicgen"],
+                paper,
                 records,
             )
         )
@@ -149,18 +144,13 @@ def _selection_rows(ledger: Path) -> list[dict]:
         if not {"random", "weighted"} <= set(cells.index):
             continue
         w, r = cells.loc["weighted"], cells.loc["random"]
-
-        def generated(c) -> str:
-            k = round(c.generation_success * c.attempts / 100)
-            return _rate(k, int(c.attempts), c.generation_ci95_low, c.generation_ci95_high)
-
         rows.append(
             _row(
                 SELECTION,
                 task,
                 f"generation success, {campaign.GENERATION_ATTEMPTS} attempts, {pipeline} pipeline; Fisher",
-                generated(w),
-                generated(r),
+                _generated(w),
+                _generated(r),
                 w.selection_effect_pts,
                 w.p_selection,
                 np.nan,
