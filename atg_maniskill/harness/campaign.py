@@ -65,8 +65,9 @@ _TRANSITIONS = ("transition", "interpolation_steps", "fixed_steps")
 MIMICGEN_NOISE = _mimicgen("action_noise")
 """``autotrialgen`` with MimicGen's action noise: the data-trainability table's fifth source."""
 COMPARISON_PRESET = "cpu-v1"
-"""Issue 30's comparisons (the data-trainability and lever tables) were measured at the first ``cpu``
-recipe, against its Table I ``autotrialgen`` data; they stay there."""
+"""Issue 30's first comparisons (the data-trainability table and the first lever table) were measured at
+the first ``cpu`` recipe, against its Table I ``autotrialgen`` data; they stay there. Levers of the
+current recipe are measured at ``PRESET`` (``LEVERS``)."""
 LEVER_BASELINE = "current recipe"
 Lever = tuple[tuple[str, ...], dict[str, Any], dict[str, Any]]
 """(the tasks where it should matter, its generation settings, its policy settings)."""
