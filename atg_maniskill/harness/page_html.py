@@ -18,7 +18,6 @@ POLICY_WORDS = ("policy", "seeds", "episodes", "crashed")
 """A column whose name has one of these comes from evaluation records; the others from generation's."""
 DATA_WORDS = ("generation", "smoothness", "demo_steps")
 """In a policy table, the columns that describe the data: these come from generation records."""
-"""A difference whose two-sided p is at or above this is marked not distinguishable."""
 
 
 @dataclass
