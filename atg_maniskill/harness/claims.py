@@ -20,8 +20,8 @@ from atg_maniskill.stats import DISTINGUISHABLE
 
 @dataclass(frozen=True)
 class Claim:
-    """One of the paper's claims: what it says, and the sign of the difference (ours minus theirs)
-    that it predicts."""
+    """One of the paper's claims: what it says, and the sign it predicts for the difference between the
+    side it favours and the other (favoured minus against)."""
 
     says: str
     sign: int
@@ -77,13 +77,17 @@ def _generated(cell) -> str:
     return _rate(k, int(cell.attempts), cell.generation_ci95_low, cell.generation_ci95_high)
 
 
+def _counted(cell) -> str:
+    """A Table III generation cell, which counts its successes."""
+    return _rate(int(cell.successes), int(cell.attempts), cell.ci95_low, cell.ci95_high)
+
+
 def _smoothness(cell) -> str:
     return f"{cell.smoothness_deg_s:.1f} deg/s [{cell.smoothness_ci95_low:.1f}, {cell.smoothness_ci95_high:.1f}]"
 
 
-def _table1_rows(preset: str, ledger: Path) -> list[dict]:
+def _table1_rows(preset: str, ledger: Path, ref: pd.DataFrame) -> list[dict]:
     frame = table1_frame(campaign.table1_plan(preset=preset), ledger)
-    ref = pd.read_csv(REFERENCE, comment="#")
     paper_smoothness = ref[(ref.table == "I") & (ref.metric == "smoothness_deg_s")].set_index("method")["value"]
     demos = PRESETS[preset].demos
     rows = []
@@ -160,10 +164,9 @@ def _selection_rows(ledger: Path) -> list[dict]:
     return rows
 
 
-def _ratio_rows(ledger: Path) -> list[dict]:
+def _ratio_rows(ledger: Path, ref: pd.DataFrame) -> list[dict]:
     reading = "normalized"
     frame = table3_generation_frame(campaign.table3_generation_plan(reading), ledger)
-    ref = pd.read_csv(REFERENCE, comment="#")
     ref = ref[ref.table == "III"].set_index(["task", "metric"])["value"]
     rows = []
     if frame.empty:
@@ -173,10 +176,6 @@ def _ratio_rows(ledger: Path) -> list[dict]:
         if "1:1" not in cells.index:
             continue
         both = cells.loc["1:1"]
-
-        def generated(c) -> str:
-            return _rate(int(c.successes), int(c.attempts), c.ci95_low, c.ci95_high)
-
         for alone in ("1:0", "0:1"):
             if alone not in cells.index:
                 continue
@@ -189,8 +188,8 @@ def _ratio_rows(ledger: Path) -> list[dict]:
                     task,
                     f"generation success at 1:1 against {alone}, {campaign.GENERATION_ATTEMPTS} attempts, "
                     f"eq. 1 read {reading}; Fisher (the paper's: policy success of its task group)",
-                    generated(both),
-                    generated(one),
+                    _counted(both),
+                    _counted(one),
                     both.generation_success - one.generation_success,
                     one.p_vs_1_1,
                     paper,
@@ -204,11 +203,12 @@ def claims_frame(ledger: Path) -> pd.DataFrame:
     """Every claim on every task with records for both of its sides: Table I's three at the campaign's
     recipe and at the first one, the ablation's selection effect in either pipeline, and Table III's
     1:1 against either term alone."""
+    ref = pd.read_csv(REFERENCE, comment="#")  # the paper's values
     rows = [
-        *_table1_rows(campaign.PRESET, ledger),
-        *_table1_rows(campaign.COMPARISON_PRESET, ledger),
+        *_table1_rows(campaign.PRESET, ledger, ref),
+        *_table1_rows(campaign.COMPARISON_PRESET, ledger, ref),
         *_selection_rows(ledger),
-        *_ratio_rows(ledger),
+        *_ratio_rows(ledger, ref),
     ]
     order = {claim.says: i for i, claim in enumerate(CLAIMS)}
     rows.sort(key=lambda row: order[row["claim"]])  # stable: each claim's rows keep their recipe's order
