@@ -129,8 +129,11 @@ def main() -> None:
     run_jobs([evaluation], cfg, "learning bar")
     run_jobs(list(cross.values()), cfg, "crossed with Table I's policy")
     crossed = {name: _successes(job, args.ledger) for name, job in cross.items()}
-    for episodes in ("bar", "table1"):
-        a, b = (crossed[f"{policy}_policy_at_{episodes}_episodes"] for policy in ("bar", "table1"))
+    pairs = {  # per episode set: the bar's policy, Table I's
+        episodes: tuple(crossed[f"{policy}_policy_at_{episodes}_episodes"] for policy in ("bar", "table1"))
+        for episodes in ("bar", "table1")
+    }
+    for episodes, (a, b) in pairs.items():
         table = [[a["successes"], a["episodes"] - a["successes"]], [b["successes"], b["episodes"] - b["successes"]]]
         crossed[f"p_policies_at_{episodes}_episodes"] = fisher_exact(table).pvalue
     result, trained = job_result(evaluation, args.ledger), job_result(training, args.ledger)
@@ -164,8 +167,7 @@ def main() -> None:
         f"{args.task}: {k}/{n} = {100 * k / n:.0f} % [{100 * low:.0f}, {100 * high:.0f}]; bar {100 * BAR:.0f} %: "
         f"{'met' if report['met'] else 'not met'}"
     )
-    for episodes in ("bar", "table1"):
-        a, b = (crossed[f"{policy}_policy_at_{episodes}_episodes"] for policy in ("bar", "table1"))
+    for episodes, (a, b) in pairs.items():
         print(
             f"  on the {episodes} episodes: the bar's policy {a['successes']}/{a['episodes']}, Table I's "
             f"{b['successes']}/{b['episodes']} (Fisher p = {crossed[f'p_policies_at_{episodes}_episodes']:.2g})"
