@@ -66,8 +66,19 @@ MIMICGEN_NOISE = _mimicgen("action_noise")
 """``autotrialgen`` with MimicGen's action noise: the data-trainability table's fifth source."""
 COMPARISON_PRESET = "cpu-v1"
 """Issue 30's first comparisons (the data-trainability table and the first lever table) were measured at
-the first ``cpu`` recipe, against its Table I ``autotrialgen`` data; they stay there. Levers of the
-current recipe are measured at ``PRESET`` (``LEVERS``)."""
+the first ``cpu`` recipe, against its Table I ``autotrialgen`` data; they stay there. Levers of later
+recipes are measured at theirs (``LEVERS``)."""
+SECOND_PRESET = "cpu-v2"
+"""The second ``cpu`` recipe (the data recipe of 2026-12-20, 8000 iterations), where the lever that made
+the current one (20 000 iterations) was measured."""
+EARLIER_PRESETS = {
+    SECOND_PRESET: "the second CPU recipe: the current data recipe at the policy preset's 8000 iterations, "
+    "where the 20 000-iteration lever was measured",
+    COMPARISON_PRESET: "the first CPU recipe: each method's own data at 8000 iterations, where issue 30's first "
+    "comparisons stand",
+}
+"""The ``cpu`` recipes before ``PRESET``, newest first, each with what it was: their Table I records stay in
+the ledger, and the results page and the claims show them beside the current one."""
 LEVER_BASELINE = "current recipe"
 Lever = tuple[tuple[str, ...], dict[str, Any], dict[str, Any]]
 """(the tasks where it should matter, its generation settings, its policy settings)."""
@@ -94,10 +105,12 @@ LEVERS: dict[str, dict[str, Lever]] = {
             {},
         ),
     },
-    PRESET: {
+    SECOND_PRESET: {
         # within issue 30's budget: 45 minutes at two idle threads train 22 751 iterations
         # (bench/training_throughput.json), where the preset's 8000 take 16; on the tasks below their
-        # targets, tea first: its curve still rises at 8000 (bench/learning.json)
+        # targets, tea first: its curve still rises at 8000 (bench/learning.json). Kept: it is the `cpu`
+        # recipe's training length (config.CPU_ITERATIONS), so these trainings are Table I's cells for our
+        # method on these tasks at policy seed 0
         "20 000 iterations": (
             ("tea_pouring", "beverage_placement", "cup_hanging", "storage_box_t0"),
             {},
@@ -107,8 +120,8 @@ LEVERS: dict[str, dict[str, Lever]] = {
 }
 """Preset -> lever -> its tasks and settings. Each lever is measured against the preset's recipe (Table I's
 ``autotrialgen`` cell) on each of its tasks: issue 30's lever tables, the first recipe's (``cpu-v1``) and the
-current one's."""
-LEVER_TABLES = {COMPARISON_PRESET: "levers", PRESET: "levers_cpu"}
+second's (``cpu-v2``)."""
+LEVER_TABLES = {COMPARISON_PRESET: "levers", SECOND_PRESET: "levers_cpu_v2"}
 """Preset -> the name of its lever table (docs/results/<name>.md, the results page's section, the
 ``policy_comparisons.py`` table)."""
 LEVER_SEEDS = [0]

@@ -86,7 +86,9 @@ def _smoothness(cell) -> str:
     return f"{cell.smoothness_deg_s:.1f} deg/s [{cell.smoothness_ci95_low:.1f}, {cell.smoothness_ci95_high:.1f}]"
 
 
-def _table1_rows(preset: str, ledger: Path, ref: pd.DataFrame) -> list[dict]:
+def _table1_rows(preset: str, ledger: Path, ref: pd.DataFrame, policy_only: bool = False) -> list[dict]:
+    """Table I's claims at ``preset``; with ``policy_only``, its policy claim alone (its data are a later
+    recipe's, whose generation claims are already listed)."""
     frame = table1_frame(campaign.table1_plan(preset=preset), ledger)
     paper_smoothness = ref[(ref.table == "I") & (ref.metric == "smoothness_deg_s")].set_index("method")["value"]
     demos = PRESETS[preset].demos
@@ -105,6 +107,8 @@ def _table1_rows(preset: str, ledger: Path, ref: pd.DataFrame) -> list[dict]:
             rows.append(
                 _row(POLICY, task, measured, _policy(a), _policy(m), a.policy_diff_pts, a.p_policy, paper, records)
             )
+        if policy_only:
+            continue
         measured = f"generation success over the attempts of {demos} demos, `{preset}` data; Fisher"
         paper = a.paper_generation_success - m.paper_generation_success
         rows.append(
@@ -201,15 +205,15 @@ def _ratio_rows(ledger: Path, ref: pd.DataFrame) -> list[dict]:
 
 def claims_frame(ledger: Path) -> pd.DataFrame:
     """Every claim on every task with records for both of its sides: Table I's three at the campaign's
-    recipe and at the first one, the ablation's selection effect in either pipeline, and Table III's
+    recipe and at each earlier one, the ablation's selection effect in either pipeline, and Table III's
     1:1 against either term alone."""
     ref = pd.read_csv(REFERENCE, comment="#")  # the paper's values
-    rows = [
-        *_table1_rows(campaign.PRESET, ledger, ref),
-        *_table1_rows(campaign.COMPARISON_PRESET, ledger, ref),
-        *_selection_rows(ledger),
-        *_ratio_rows(ledger, ref),
-    ]
+    rows, data_listed = [], []
+    for preset in (campaign.PRESET, *campaign.EARLIER_PRESETS):
+        data = (PRESETS[preset].demos, PRESETS[preset].data)
+        rows += _table1_rows(preset, ledger, ref, policy_only=data in data_listed)
+        data_listed.append(data)
+    rows += [*_selection_rows(ledger), *_ratio_rows(ledger, ref)]
     order = {claim.says: i for i, claim in enumerate(CLAIMS)}
     rows.sort(key=lambda row: order[row["claim"]])  # stable: each claim's rows keep their recipe's order
     columns = ["claim", "task", "measured", "favoured", "against", "difference", "p_value", "paper_difference"]

@@ -14,7 +14,7 @@ from atg_maniskill.envs.spec import SpecError, load_spec, task_names
 from atg_maniskill.generate.config import DEFAULT_MANIP_PENALTY, TABLE3_RATIOS, ManipPenalty
 from atg_maniskill.policy.config import PolicyPreset
 
-HarnessPresetName = Literal["smoke", "cpu", "cpu-v1", "paper"]
+HarnessPresetName = Literal["smoke", "cpu", "cpu-v2", "cpu-v1", "paper"]
 """The keys of ``PRESETS``."""
 
 
@@ -54,15 +54,19 @@ HOLD_AND_RISE = dict(hold_after_success=10, retreat_after_success_m=0.05)
 AFTER_SUCCESS = frozenset(HOLD_AND_RISE)
 """The generation settings that record what follows success."""
 
+CPU_DATA = {"autotrialgen": {**NOISE_ON_APPROACH, **HOLD_AND_RISE}, "mimicgen": HOLD_AND_RISE}
+"""The CPU data recipe (since 2026-12-20): noise on our approach, and for both methods a hold and a rise."""
+CPU_ITERATIONS = 20_000
+"""The CPU recipe's training length (since 2026-12-21): 45 minutes at two idle threads train 22 751
+iterations (bench/training_throughput.json); on tea, 20 000 placed 37/50 against 8000's 20/50 (issue 30)."""
+
 PRESETS: dict[HarnessPresetName, HarnessPreset] = {
     "smoke": HarnessPreset(demos=10, policy="smoke", seeds=(0,), episodes=4),
     "cpu": HarnessPreset(
-        demos=100,
-        policy="cpu",
-        seeds=(0, 1, 2),
-        episodes=20,
-        data={"autotrialgen": {**NOISE_ON_APPROACH, **HOLD_AND_RISE}, "mimicgen": HOLD_AND_RISE},
+        demos=100, policy="cpu", seeds=(0, 1, 2), episodes=20, data=CPU_DATA, recipe=dict(iters=CPU_ITERATIONS)
     ),
+    # the second `cpu` recipe: its data, the `cpu` policy preset's 8000 iterations
+    "cpu-v2": HarnessPreset(demos=100, policy="cpu", seeds=(0, 1, 2), episodes=20, data=CPU_DATA),
     # the first `cpu` recipe: each method's data as generate/methods.py has it, the `cpu` policy
     "cpu-v1": HarnessPreset(demos=100, policy="cpu", seeds=(0, 1, 2), episodes=20),
     "paper": HarnessPreset(demos=500, policy="paper", seeds=(0, 1, 2), episodes=50),
@@ -85,9 +89,10 @@ class HarnessConfig:
 
     preset: HarnessPresetName = "smoke"
     """smoke: minutes (CI); cpu: one 2-core machine, hours to days, with the CPU data recipe (noise on
-    our approach, a hold and a rise after success except after a press; docs/policy.md); cpu-v1: the
-    same scale with each method's own data (the recipe before 2026-12-20); paper: the paper's scale and
-    recipe (GPU / cluster)."""
+    our approach, a hold and a rise after success except after a press) and 20 000 training iterations
+    (docs/policy.md); cpu-v2: the same with the policy preset's 8000 iterations (the recipe of
+    2026-12-20); cpu-v1: 8000 iterations on each method's own data (the recipe before 2026-12-20);
+    paper: the paper's scale and recipe (GPU / cluster)."""
     tasks: list[str] = field(default_factory=task_names)
     """Task variants to run (default: all eight)."""
     seeds: list[int] | None = None

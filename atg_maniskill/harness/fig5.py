@@ -24,7 +24,7 @@ from atg_maniskill.report import save_figure, write_tables
 from atg_maniskill.stats import wilson_interval
 
 LABELS = {"generated": "AutoTrialGen (generated)", "mimicgen": "MimicGen (generated)", "expert": "expert demos"}
-SIZES = {"smoke": [5, 10], "cpu": [50, 100], "cpu-v1": [50, 100], "paper": [50, 100, 500, 1000]}
+SIZES = {"smoke": [5, 10], "cpu": [50, 100], "cpu-v2": [50, 100], "cpu-v1": [50, 100], "paper": [50, 100, 500, 1000]}
 
 
 def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:

@@ -81,16 +81,16 @@ def sections(ledger: Path, img: Path | None = None) -> list[Section]:
             + _draw(img, "table1_failures.png", lambda path: _failures(t1, ledger, path)),
         )
     )
-    out.append(
+    out.extend(
         Section(
-            "table1_cpu_v1",
-            "Table I at the first CPU recipe",
-            f"{describe_preset(campaign.COMPARISON_PRESET)} What the campaign measured before the recipe changed, and "
-            f"what issue 30's comparisons stand on. {TABLE1_DESCRIPTION}",
-            _policy_command("table1", preset=campaign.COMPARISON_PRESET),
-            table1_frame(campaign.table1_plan(preset=campaign.COMPARISON_PRESET), ledger),
+            f"table1_{preset.replace('-', '_')}",
+            f"Table I at {what.split(':')[0]}",
+            f"{describe_preset(preset)} What the campaign measured at {what}. {TABLE1_DESCRIPTION}",
+            _policy_command("table1", preset=preset),
+            table1_frame(campaign.table1_plan(preset=preset), ledger),
             task_names(),
         )
+        for preset, what in campaign.EARLIER_PRESETS.items()
     )
     out.append(
         Section(

@@ -77,15 +77,15 @@ def test_each_lever_changes_only_its_own_setting_against_its_presets_recipe(pres
             assert {k: v for k, v in recipe.items() if base_recipe.get(k) != v} == policy
 
 
-def test_the_new_cpu_data_recipe_lever_is_table_1s_cpu_cell():
-    """The lever's training is Table I's at the `cpu` recipe: measured once, read by both. On button,
+def test_the_second_cpu_data_recipe_lever_is_table_1s_cpu_v2_cell():
+    """The lever's training is Table I's at the `cpu-v2` recipe: measured once, read by both. On button,
     whose press lasts only while held, the recipe records nothing after success: its cell is the
     noise lever's."""
     from atg_maniskill.harness import campaign
 
     both = "noise 0.05 on the approach, hold 10 steps and rise 5 cm after success"
     levers = lever_plan(campaign.COMPARISON_PRESET, [both, "noise 0.05 on the approach"])
-    table1 = campaign.table1_plan(["button_pressing", "mouse_placement"])
+    table1 = campaign.table1_plan(["button_pressing", "mouse_placement"], preset=campaign.SECOND_PRESET)
     assert levers[("mouse_placement", both)][1][0] == table1[("mouse_placement", "autotrialgen")][1][0]
     button = table1[("button_pressing", "autotrialgen")][1][0]
     assert levers[("button_pressing", "noise 0.05 on the approach")][1][0] == button
@@ -112,3 +112,23 @@ def test_the_cpu_data_recipe_carries_mimicgens_own_noise_and_the_comparisons_sta
     assert NOISE_ON_APPROACH["action_noise"] == METHODS["mimicgen"].action_noise
     assert PRESETS["cpu"].data["autotrialgen"] == {**campaign.NOISE_ON_APPROACH, **campaign.HOLD_AND_RISE}
     assert PRESETS[campaign.COMPARISON_PRESET] == PRESETS["cpu-v1"] and not PRESETS["cpu-v1"].data
+
+
+def test_the_20000_iteration_lever_is_table_1s_cpu_cell_and_cpu_v2_keeps_the_keys_of_8000():
+    """`cpu` is `cpu-v2` with 20 000 iterations: the lever measured at `cpu-v2` trained Table I's `cpu`
+    cells for our method on its tasks, and `cpu-v2`'s trainings are those the `cpu` preset had before the
+    change (a record's key, from the ledger: tea's Table I training at 8000 iterations)."""
+    from dataclasses import replace
+
+    from atg_maniskill.harness import campaign
+    from atg_maniskill.harness.config import CPU_ITERATIONS, PRESETS
+
+    assert PRESETS["cpu"] == replace(PRESETS[campaign.SECOND_PRESET], recipe=dict(iters=CPU_ITERATIONS))
+    tasks, _, policy = campaign.LEVERS[campaign.SECOND_PRESET]["20 000 iterations"]
+    assert policy == dict(iters=CPU_ITERATIONS)
+    levers = lever_plan(campaign.SECOND_PRESET, ["20 000 iterations"])
+    cpu, v2 = campaign.table1_plan(list(tasks)), campaign.table1_plan(list(tasks), preset=campaign.SECOND_PRESET)
+    for task in tasks:
+        assert levers[(task, "20 000 iterations")][1][0] == cpu[(task, "autotrialgen")][1][0]
+        assert levers[(task, campaign.LEVER_BASELINE)][1][0] == v2[(task, "autotrialgen")][1][0]
+    assert v2[("tea_pouring", "autotrialgen")][1][0].needs[0].key == "fabc36bcb23ca024"

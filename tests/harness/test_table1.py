@@ -89,11 +89,13 @@ def test_an_unknown_task_is_one_clear_error(tmp_path):
 def test_the_learning_bench_trains_the_policy_table1_evaluates():
     """train_job at the preset's iterations is Table I's seed-0 training, and other settings give other keys."""
     gen = jobs.generation_job("cup_hanging", "weighted", 100)
-    table1_training = jobs.policy_jobs(gen, PRESETS["cpu"], [0], 20)[0].needs[0]
+    table1_training = jobs.policy_jobs(gen, PRESETS["cpu-v2"], [0], 20)[0].needs[0]
     assert jobs.train_job(gen, "cpu", 100, seed=0) == table1_training
     assert jobs.train_job(gen, "cpu", 100, seed=0, iters=POLICY_PRESETS["cpu"].iters) == table1_training
     assert jobs.train_job(gen, "cpu", 100, seed=0, iters=50).key != table1_training.key
     assert PolicyConfig(**table1_training.params["policy"]) == POLICY_PRESETS["cpu"]
     assert "phase_cue" not in table1_training.params["policy"]  # a setting added later, at its old value
+    recipe = PRESETS["cpu"].recipe  # the harness's `cpu` recipe: the policy preset with its own iterations
+    assert jobs.policy_jobs(gen, PRESETS["cpu"], [0], 20)[0].needs[0] == jobs.train_job(gen, "cpu", 100, 0, **recipe)
     cued = jobs.train_job(gen, "cpu", 100, seed=0, phase_cue=True)
     assert cued.params["policy"]["phase_cue"] and cued.needs == (gen, gen.needs[0])  # the skills job too
