@@ -117,11 +117,17 @@ LEVERS: dict[str, dict[str, Lever]] = {
             dict(iters=20_000),
         )
     },
+    PRESET: {
+        # on T0, where at `cpu-v1` object-frame actions fixed the first grasp (29/50 against 4/50) and the
+        # cue with them the first place (13/50 against 2/50), with T0 still at 0/50: measured again on the
+        # data and training length of the current recipe
+        "phase cue + object-frame actions": (("storage_box_t0",), {}, dict(phase_cue=True, action_frame="object"))
+    },
 }
 """Preset -> lever -> its tasks and settings. Each lever is measured against the preset's recipe (Table I's
-``autotrialgen`` cell) on each of its tasks: issue 30's lever tables, the first recipe's (``cpu-v1``) and the
-second's (``cpu-v2``)."""
-LEVER_TABLES = {COMPARISON_PRESET: "levers", SECOND_PRESET: "levers_cpu_v2"}
+``autotrialgen`` cell) on each of its tasks: issue 30's lever tables, at the first recipe (``cpu-v1``), the
+second (``cpu-v2``) and the current one."""
+LEVER_TABLES = {COMPARISON_PRESET: "levers", SECOND_PRESET: "levers_cpu_v2", PRESET: "levers_cpu"}
 """Preset -> the name of its lever table (docs/results/<name>.md, the results page's section, the
 ``policy_comparisons.py`` table)."""
 LEVER_SEEDS = [0]
