@@ -15,6 +15,7 @@ def run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(BENCH), *args], capture_output=True, text=True)
 
 
+@pytest.mark.slow  # 31 s idle, a subprocess that loads the dataset and trains; the bad-input test below stays
 def test_the_bench_reports_each_setting_s_rate(source, tmp_path):
     out = tmp_path / "throughput.json"
     done = run(

@@ -24,7 +24,9 @@ def _assert_close(found: list[list[int]], truth: list[list[int]], what: str):
 
 
 @pytest.mark.parametrize(
-    "task", [t if t not in LARGE_STORAGE else pytest.param(t, marks=pytest.mark.slow) for t in TASKS]
+    # tea's three subtasks take 40 s idle, T1's and T2's longer: make test-slow; T0's four stay by default
+    "task",
+    [t if t not in (*LARGE_STORAGE, "tea_pouring") else pytest.param(t, marks=pytest.mark.slow) for t in TASKS],
 )
 def test_synth_recovers_the_recorded_boundaries_on_source_demos(source, skills, task):
     segmentation = json.loads((skills[task] / "segmentation.json").read_text())

@@ -52,8 +52,9 @@ def test_source_demos_succeed_with_subtasks_in_order(source, task):
 REQUIRED_RATE = {"storage_box_t1": 0.6, "storage_box_t2": 0.6}  # the rest: 0.85
 
 
-QUICK_RETARGET_TASKS = ("button_pressing", "mouse_placement")
-"""Re-targeted in the default run; the others take 50 s to minutes each, so they run in ``make test-slow``."""
+QUICK_RETARGET_TASKS = ("button_pressing",)
+"""Re-targeted in the default run; the others take 25 s (mouse) to minutes each on an idle 2-core machine, so
+they run in ``make test-slow``."""
 
 
 @pytest.mark.parametrize(
@@ -98,7 +99,8 @@ def test_subtask_flags_stay_false_in_a_failed_demo(task):
     env.close()
 
 
-@pytest.mark.parametrize("task", ["button_pressing", pytest.param("mouse_placement", marks=pytest.mark.slow)])
+@pytest.mark.slow  # 54 s for button alone, idle; the default run replays generated episodes with the same tool
+@pytest.mark.parametrize("task", ["button_pressing", "mouse_placement"])
 def test_source_demos_replay_with_maniskills_tool(source, task, tmp_path):
     out = subprocess.run(
         [

@@ -31,7 +31,8 @@ def _robomimic_dataset(path, obs_keys, seq_length=1):
     )
 
 
-@pytest.mark.parametrize("task", ["button_pressing", "storage_box_t0"])
+# T0's dataset takes 37 s idle to load step by step: make test-slow; button's stays in the default run
+@pytest.mark.parametrize("task", ["button_pressing", pytest.param("storage_box_t0", marks=pytest.mark.slow)])
 def test_a_generated_dataset_loads_in_robomimic_with_every_step(generated, tmp_path, task):
     info, episodes = read_dataset(generated[task])
     path = export_robomimic(generated[task], tmp_path)

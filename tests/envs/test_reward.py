@@ -33,7 +33,9 @@ def replay_rewards(folder, episode=0):
 
 
 @pytest.mark.parametrize(
-    "task", [t if t not in LARGE_STORAGE else pytest.param(t, marks=pytest.mark.slow) for t in task_names()]
+    # tea's 28 s idle and T1's and T2's longer runs go to make test-slow; the other five stay by default
+    "task",
+    [t if t not in (*LARGE_STORAGE, "tea_pouring") else pytest.param(t, marks=pytest.mark.slow) for t in task_names()],
 )
 def test_the_reward_rises_along_a_source_demo_and_peaks_at_success(source, task):
     rewards, success = replay_rewards(source[task])
