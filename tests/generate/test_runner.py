@@ -189,10 +189,11 @@ def test_generated_episodes_replay_with_maniskills_tool_and_succeed(reference, t
         (["--protective-stop", "1.5"], 2, "error: --protective-stop is a fraction of P_max below 1, got 1.5"),
     ],
 )
-def test_bad_input_is_one_clear_error(args, code, message, tmp_path):
-    out = atg("generate", TASK, "--out", tmp_path, *args)
-    assert out.returncode == code and out.stderr.strip().splitlines()[-1].startswith(message)
-    assert "Traceback" not in out.stderr
+def test_bad_input_is_one_clear_error(args, code, message, tmp_path, capsys):
+    from atg_maniskill.cli import main
+
+    assert main(["generate", TASK, "--out", str(tmp_path), *args]) == code  # in process: no 7 s interpreter start
+    assert capsys.readouterr().err.strip().splitlines()[-1].startswith(message)
 
 
 def test_an_output_folder_of_another_run_is_refused(reference, skills, tmp_path):

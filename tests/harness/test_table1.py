@@ -77,13 +77,11 @@ def test_smoke_table1_runs_end_to_end_with_real_numbers_and_a_rerun_computes_not
     pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "results" / "table1.csv"), table)
 
 
-def test_an_unknown_task_is_one_clear_error(tmp_path):
-    out = subprocess.run(
-        [sys.executable, "-m", "atg_maniskill.cli", "table1", "--tasks", "no_such_task", "--cache", str(tmp_path)],
-        capture_output=True,
-        text=True,
-    )
-    assert out.returncode == 2 and out.stderr.strip().splitlines()[-1].startswith("error: unknown task(s) no_such_task")
+def test_an_unknown_task_is_one_clear_error(tmp_path, capsys):
+    from atg_maniskill.cli import main
+
+    assert main(["table1", "--tasks", "no_such_task", "--cache", str(tmp_path)]) == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1].startswith("error: unknown task(s) no_such_task")
 
 
 def test_the_learning_bench_trains_the_policy_table1_evaluates():

@@ -1,8 +1,6 @@
 """`atg evaluate`: unseen seeds, independent episodes, crashes survived, interrupted runs resumed."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 
@@ -75,11 +73,11 @@ def test_an_interrupted_evaluation_resumes_from_its_finished_episodes(smoke_chec
     assert submitted == [0, 1]
 
 
-def test_evaluating_a_missing_checkpoint_is_one_clear_error(tmp_path):
-    out = subprocess.run(
-        [sys.executable, "-m", "atg_maniskill.cli", "evaluate", str(tmp_path)], capture_output=True, text=True
-    )
-    assert out.returncode == 2 and out.stderr.strip().splitlines()[-1].startswith("error: no checkpoint in")
+def test_evaluating_a_missing_checkpoint_is_one_clear_error(tmp_path, capsys):
+    from atg_maniskill.cli import main
+
+    assert main(["evaluate", str(tmp_path)]) == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1].startswith("error: no checkpoint in")
 
 
 def test_zero_workers_is_one_clear_error(smoke_checkpoint):
