@@ -72,13 +72,17 @@ SECOND_PRESET = "cpu-v2"
 """The second ``cpu`` recipe (the data recipe of 2026-12-20, 8000 iterations), where the lever that made
 the current one (20 000 iterations) was measured."""
 EARLIER_PRESETS = {
-    SECOND_PRESET: "the second CPU recipe: the current data recipe at the policy preset's 8000 iterations, "
-    "where the 20 000-iteration lever was measured",
-    COMPARISON_PRESET: "the first CPU recipe: each method's own data at 8000 iterations, where issue 30's first "
-    "comparisons stand",
+    SECOND_PRESET: (
+        "the second CPU recipe",
+        "the current data recipe at the policy preset's 8000 iterations, where the 20 000-iteration lever was measured",
+    ),
+    COMPARISON_PRESET: (
+        "the first CPU recipe",
+        "each method's own data at 8000 iterations, where issue 30's first comparisons stand",
+    ),
 }
-"""The ``cpu`` recipes before ``PRESET``, newest first, each with what it was: their Table I records stay in
-the ledger, and the results page and the claims show them beside the current one."""
+"""The ``cpu`` recipes before ``PRESET``, newest first: (its name in titles, what it was). Their Table I
+records stay in the ledger, and the results page and the claims show them beside the current one."""
 LEVER_BASELINE = "current recipe"
 Lever = tuple[tuple[str, ...], dict[str, Any], dict[str, Any]]
 """(the tasks where it should matter, its generation settings, its policy settings)."""

@@ -84,13 +84,13 @@ def sections(ledger: Path, img: Path | None = None) -> list[Section]:
     out.extend(
         Section(
             f"table1_{preset.replace('-', '_')}",
-            f"Table I at {what.split(':')[0]}",
-            f"{describe_preset(preset)} What the campaign measured at {what}. {TABLE1_DESCRIPTION}",
+            f"Table I at {recipe}",
+            f"{describe_preset(preset)} What the campaign measured at {recipe}: {what}. {TABLE1_DESCRIPTION}",
             _policy_command("table1", preset=preset),
             table1_frame(campaign.table1_plan(preset=preset), ledger),
             task_names(),
         )
-        for preset, what in campaign.EARLIER_PRESETS.items()
+        for preset, (recipe, what) in campaign.EARLIER_PRESETS.items()
     )
     out.append(
         Section(
