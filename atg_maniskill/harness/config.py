@@ -26,6 +26,8 @@ class HarnessPreset:
     """Policy preset (see docs/policy.md)."""
     seeds: tuple[int, ...]
     episodes: int
+    fig5_sizes: tuple[int, ...] = (50, 100)
+    """Fig. 5's dataset sizes where ``--sizes`` names none."""
     data: dict[str, dict[str, Any]] = field(default_factory=dict)
     """The data recipe: per method (``generate/methods.py``), generation settings over the method's own,
     for every dataset a policy trains on (generation-only runs, ``--attempts``, keep the method's)."""
@@ -61,7 +63,7 @@ CPU_ITERATIONS = 20_000
 iterations (bench/training_throughput.json); on tea, 20 000 placed 37/50 against 8000's 20/50 (issue 30)."""
 
 PRESETS: dict[HarnessPresetName, HarnessPreset] = {
-    "smoke": HarnessPreset(demos=10, policy="smoke", seeds=(0,), episodes=4),
+    "smoke": HarnessPreset(demos=10, policy="smoke", seeds=(0,), episodes=4, fig5_sizes=(5, 10)),
     "cpu": HarnessPreset(
         demos=100, policy="cpu", seeds=(0, 1, 2), episodes=20, data=CPU_DATA, recipe=dict(iters=CPU_ITERATIONS)
     ),
@@ -69,7 +71,7 @@ PRESETS: dict[HarnessPresetName, HarnessPreset] = {
     "cpu-v2": HarnessPreset(demos=100, policy="cpu", seeds=(0, 1, 2), episodes=20, data=CPU_DATA),
     # the first `cpu` recipe: each method's data as generate/methods.py has it, the `cpu` policy
     "cpu-v1": HarnessPreset(demos=100, policy="cpu", seeds=(0, 1, 2), episodes=20),
-    "paper": HarnessPreset(demos=500, policy="paper", seeds=(0, 1, 2), episodes=50),
+    "paper": HarnessPreset(demos=500, policy="paper", seeds=(0, 1, 2), episodes=50, fig5_sizes=(50, 100, 500, 1000)),
 }
 
 

@@ -24,13 +24,12 @@ from atg_maniskill.report import save_figure, write_tables
 from atg_maniskill.stats import wilson_interval
 
 LABELS = {"generated": "AutoTrialGen (generated)", "mimicgen": "MimicGen (generated)", "expert": "expert demos"}
-SIZES = {"smoke": [5, 10], "cpu": [50, 100], "cpu-v2": [50, 100], "cpu-v1": [50, 100], "paper": [50, 100, 500, 1000]}
 
 
 def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:
     """(task, source, size) -> evaluation jobs; source is generated (``autotrialgen``), mimicgen or expert."""
     preset, seeds, episodes = cfg.settings()
-    sizes = sorted(cfg.sizes or SIZES[cfg.preset])
+    sizes = sorted(cfg.sizes or preset.fig5_sizes)
     plan = {}
     for task in cfg.tasks:
         sources = {
