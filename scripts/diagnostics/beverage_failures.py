@@ -5,7 +5,8 @@ can down within millimetres of a slot's centre. This plays the evaluation's epis
 ``atg evaluate CKPT --seed 0``, so the same outcomes) and records, per episode:
 
 - ``descent_off_mm``: the can's xy offset from the nearest slot centre (rack frame) when the held
-  can first comes down to ``DESCENT_MM`` above the rack floor, after having been carried higher;
+  can first comes down to ``DESCENT_MM`` above the rack floor, after having been carried higher, and
+  ``descent_xy_mm`` the can's xy there (rack frame), which says which slot the descent aimed at;
 - the outcome class: success, no grasp, held to the end above the rack (the arm hovers),
   dropped or knocked off (can tilted over or off the table), other.
 
@@ -69,6 +70,7 @@ def episode(ro: Rollout, index: int, seed: int) -> dict:
         log.append(
             dict(
                 held=bool(out[-1]["subtask_0_grasp"][0]),
+                xy=local[:2] * 1000,
                 off=(local[:2] - nearest) * 1000,
                 z=(local[2] - floor) * 1000,
                 tilt=float(tilt),
@@ -100,6 +102,7 @@ def episode(ro: Rollout, index: int, seed: int) -> dict:
             if log[t]["z"] < DESCENT_MM < peak:
                 row.update(
                     descent_step=t,
+                    descent_xy_mm=np.round(log[t]["xy"], 1).tolist(),
                     descent_off_mm=np.round(log[t]["off"], 1).tolist(),
                     descent_tilt_deg=round(log[t]["tilt"], 1),
                 )
