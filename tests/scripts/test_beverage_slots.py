@@ -1,21 +1,15 @@
 """scripts/diagnostics/beverage_slots.py's slot reading and its nearest-neighbour guess, against
 hand-made cases."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "diagnostics" / "beverage_slots.py"
+from tests.scripts.diagnostics import load_diagnostic
 
 
 @pytest.fixture(scope="module")
 def beverage_slots():
-    spec = importlib.util.spec_from_file_location("beverage_slots", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_diagnostic("beverage_slots")
 
 
 def test_the_slot_is_the_nearest_centre(beverage_slots):

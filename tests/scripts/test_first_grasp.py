@@ -1,22 +1,15 @@
 """scripts/diagnostics/first_grasp.py's geometry against hand-computed cases."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from atg_maniskill.geometry import pose_in_frame
-
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "diagnostics" / "first_grasp.py"
+from tests.scripts.diagnostics import load_diagnostic
 
 
 @pytest.fixture(scope="module")
 def first_grasp():
-    spec = importlib.util.spec_from_file_location("first_grasp", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_diagnostic("first_grasp")
 
 
 def test_the_tcp_is_read_in_the_objects_frame(first_grasp):

@@ -1,29 +1,17 @@
 """scripts/diagnostics/first_place.py's choice of subtask and its reading of the demos' releases,
 against hand-made cases."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.inputs import InputError
-
-SCRIPTS = Path(__file__).resolve().parents[2] / "scripts" / "diagnostics"
+from tests.scripts.diagnostics import load_diagnostic
 
 
 @pytest.fixture(scope="module")
 def first_place():
-    sys.path.insert(0, str(SCRIPTS))  # as when run: it imports first_grasp beside it
-    try:
-        spec = importlib.util.spec_from_file_location("first_place", SCRIPTS / "first_place.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(SCRIPTS))
-    return module
+    return load_diagnostic("first_place")
 
 
 def test_the_release_is_the_first_opening_after_the_nth_close(first_place):
