@@ -193,7 +193,9 @@ def test_bad_input_is_one_clear_error(args, code, message, tmp_path, capsys):
     from atg_maniskill.cli import main
 
     assert main(["generate", TASK, "--out", str(tmp_path), *args]) == code  # in process: no 7 s interpreter start
-    assert capsys.readouterr().err.strip().splitlines()[-1].startswith(message)
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1].startswith(message)
+    assert "Traceback" not in err
 
 
 def test_an_output_folder_of_another_run_is_refused(reference, skills, tmp_path):
