@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from beverage_slots import slot_index
 
 from atg_maniskill.envs.objects import meta
 from atg_maniskill.files import write_json
@@ -65,7 +66,7 @@ def episode(ro: Rollout, index: int, seed: int) -> dict:
         out = step(action)
         can, rack_pose = pose_to_matrix(u.can.pose.raw_pose[0]), pose_to_matrix(u.rack.pose.raw_pose[0])
         local = (np.linalg.inv(rack_pose) @ can)[:3, 3]  # the can's origin in the rack frame
-        nearest = slots[np.argmin(np.linalg.norm(slots - local[:2], axis=1))]
+        nearest = slots[slot_index(local[:2], slots)]
         tilt = np.degrees(np.arccos(np.clip(can[2, 2], -1, 1)))  # the can's axis against the vertical
         log.append(
             dict(

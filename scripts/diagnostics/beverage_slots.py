@@ -25,7 +25,7 @@ import numpy as np
 from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.envs.objects import meta
 from atg_maniskill.files import write_json
-from atg_maniskill.geometry import pose_to_matrix
+from atg_maniskill.geometry import pose_in_frame, pose_to_matrix
 from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
 
 
@@ -50,12 +50,12 @@ def profile(folder: Path) -> dict:
     slots = np.asarray(meta("rack")["slots"])
     rows, layouts, in_rack = [], [], []
     for ep, arrays in zip(info["episodes"], episodes):
-        can, rack = (pose_to_matrix(arrays["object_poses"][name]) for name in ("can", "rack"))
-        end = (np.linalg.inv(rack[-1]) @ can[-1])[:2, 3]
-        start = (np.linalg.inv(rack[0]) @ can[0])[:2, 3]
-        yaw = np.arctan2(rack[0, 1, 0], rack[0, 0, 0])
+        can, rack = arrays["object_poses"]["can"], arrays["object_poses"]["rack"]
+        end, start = (pose_in_frame(can[t], rack[t])[:2, 3] for t in (-1, 0))
+        rack_start = pose_to_matrix(rack[0])
+        yaw = np.arctan2(rack_start[1, 0], rack_start[0, 0])
         rows.append(dict(episode=ep["episode_id"], skills=ep.get("skills"), slot=slot_index(end, slots)))
-        layouts.append([*can[0, :2, 3], *rack[0, :2, 3], yaw, *start])
+        layouts.append([*can[0, :2], *rack[0, :2], yaw, *start])
         in_rack.append(start)
     labels = np.array([r["slot"] for r in rows])
     counts = Counter(labels.tolist())
