@@ -10,7 +10,7 @@ largest storage boxes); the generation side of the ablation and of Table III at 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from atg_maniskill.envs.spec import task_names
 from atg_maniskill.generate.methods import METHODS
@@ -84,29 +84,39 @@ EARLIER_PRESETS = {
 """The ``cpu`` recipes before ``PRESET``, newest first: (its name in titles, what it was). Their Table I
 records stay in the ledger, and the results page and the claims show them beside the current one."""
 LEVER_BASELINE = "current recipe"
-Lever = tuple[tuple[str, ...], dict[str, Any], dict[str, Any]]
-"""(the tasks where it should matter, its generation settings, its policy settings)."""
+
+
+class Lever(NamedTuple):
+    """One change to a recipe, measured against it on the tasks where it should matter."""
+
+    tasks: tuple[str, ...]
+    data: dict[str, Any]
+    """Generation settings over the recipe's."""
+    policy: dict[str, Any]
+    """Training settings over the recipe's."""
+    demos: int | None = None
+    """Demos generated and trained on, where not the preset's."""
+
+
 LEVERS: dict[str, dict[str, Lever]] = {
     COMPARISON_PRESET: {
-        "phase cue": (("storage_box_t0",), {}, dict(phase_cue=True)),
+        "phase cue": Lever(("storage_box_t0",), {}, dict(phase_cue=True)),
         # on T0, because its policy closes on the demos' schedule far from the soap
         # (scripts/diagnostics/first_grasp.py), and in the soap's frame every demo grasps at one point
-        "object-frame actions": (("beverage_placement", "storage_box_t0"), {}, dict(action_frame="object")),
+        "object-frame actions": Lever(("beverage_placement", "storage_box_t0"), {}, dict(action_frame="object")),
         # on T0, because with object-frame actions alone its policy opens the gripper 8 to 40 steps into
         # the place, as the place's last steps do in the box's frame, by the soap's start
         # (scripts/diagnostics/first_place.py): the cue says which frame the chunk is in
-        "phase cue + object-frame actions": (
-            ("cup_hanging", "storage_box_t0"),
-            {},
-            dict(phase_cue=True, action_frame="object"),
+        "phase cue + object-frame actions": Lever(
+            ("cup_hanging", "storage_box_t0"), {}, dict(phase_cue=True, action_frame="object")
         ),
         # on button too, to tell which of the new `cpu` data recipe's two settings costs it its press
-        "noise 0.05 on the approach": (("mouse_placement", "cup_hanging", "button_pressing"), NOISE_ON_APPROACH, {}),
-        "hold 10 steps and rise 5 cm after success": (("mouse_placement", "button_pressing"), HOLD_AND_RISE, {}),
-        "noise 0.05 on the approach, hold 10 steps and rise 5 cm after success": (
-            ("mouse_placement", "button_pressing"),
-            {**NOISE_ON_APPROACH, **HOLD_AND_RISE},
-            {},
+        "noise 0.05 on the approach": Lever(
+            ("mouse_placement", "cup_hanging", "button_pressing"), NOISE_ON_APPROACH, {}
+        ),
+        "hold 10 steps and rise 5 cm after success": Lever(("mouse_placement", "button_pressing"), HOLD_AND_RISE, {}),
+        "noise 0.05 on the approach, hold 10 steps and rise 5 cm after success": Lever(
+            ("mouse_placement", "button_pressing"), {**NOISE_ON_APPROACH, **HOLD_AND_RISE}, {}
         ),
     },
     SECOND_PRESET: {
@@ -115,17 +125,20 @@ LEVERS: dict[str, dict[str, Lever]] = {
         # targets, tea first: its curve still rises at 8000 (bench/learning.json). Kept: it is the `cpu`
         # recipe's training length (config.CPU_ITERATIONS), so these trainings are Table I's cells for our
         # method on these tasks at policy seed 0
-        "20 000 iterations": (
-            ("tea_pouring", "beverage_placement", "cup_hanging", "storage_box_t0"),
-            {},
-            dict(iters=20_000),
+        "20 000 iterations": Lever(
+            ("tea_pouring", "beverage_placement", "cup_hanging", "storage_box_t0"), {}, dict(iters=20_000)
         )
     },
     PRESET: {
         # on T0, where at `cpu-v1` object-frame actions fixed the first grasp (29/50 against 4/50) and the
         # cue with them the first place (13/50 against 2/50), with T0 still at 0/50: measured again on the
         # data and training length of the current recipe
-        "phase cue + object-frame actions": (("storage_box_t0",), {}, dict(phase_cue=True, action_frame="object"))
+        "phase cue + object-frame actions": Lever(("storage_box_t0",), {}, dict(phase_cue=True, action_frame="object")),
+        # on beverage, whose policy brings the can down 3 to 13 mm off a slot with 3 mm of clearance
+        # (scripts/diagnostics/beverage_failures.py): precision, which more demos of the same place
+        # may buy; on cup, Fig. 5's 300-demo cell at policy seed 0 (the same jobs)
+        "300 demos": Lever(("beverage_placement", "cup_hanging"), {}, {}, demos=300),
+        "500 demos": Lever(("beverage_placement",), {}, {}, demos=500),
     },
 }
 """Preset -> lever -> its tasks and settings. Each lever is measured against the preset's recipe (Table I's
@@ -264,14 +277,16 @@ def lever_plan(
     preset = HARNESS_PRESETS[preset_name]
     plan = {}
     for name in levers or LEVERS[preset_name]:
-        tasks, data, policy = LEVERS[preset_name][name]
-        for task in tasks:
+        lever = LEVERS[preset_name][name]
+        demos = lever.demos or preset.demos
+        for task in lever.tasks:
             episodes = episodes_for(task)
             recipe_data = preset.data_for("autotrialgen", task) or {}
             base = method_job(task, "autotrialgen", preset.demos, recipe_data)
             plan[(task, LEVER_BASELINE)] = (base, policy_jobs(base, preset, LEVER_SEEDS, episodes))
-            gen = method_job(task, "autotrialgen", preset.demos, {**recipe_data, **data}) if data else base
-            plan[(task, name)] = (gen, policy_jobs(gen, preset, LEVER_SEEDS, episodes, recipe=policy))
+            changed = lever.data or demos != preset.demos
+            gen = method_job(task, "autotrialgen", demos, {**recipe_data, **lever.data}) if changed else base
+            plan[(task, name)] = (gen, policy_jobs(gen, preset, LEVER_SEEDS, episodes, demos, lever.policy))
     return plan
 
 

@@ -197,7 +197,7 @@ def sections(ledger: Path, img: Path | None = None) -> list[Section]:
                 f"Levers of the `{preset}` policy recipe, each on the task where it should matter",
                 campaign.LEVER_BASELINE,
                 campaign.lever_plan(preset),
-                sorted({task for lever_tasks, _, _ in levers.values() for task in lever_tasks}),
+                sorted({task for lever in levers.values() for task in lever.tasks}),
             )
             for preset, levers in campaign.LEVERS.items()
         ),

@@ -65,16 +65,29 @@ def test_each_lever_changes_only_its_own_setting_against_its_presets_recipe(pres
     from atg_maniskill.harness import campaign
 
     plan, table1 = lever_plan(preset), campaign.table1_plan(preset=preset)
-    for name, (tasks, data, policy) in LEVERS[preset].items():
-        for task in tasks:
+    for name, lever in LEVERS[preset].items():
+        demos = lever.demos or campaign.HARNESS_PRESETS[preset].demos
+        for task in lever.tasks:
             base_gen, (base_eval,) = plan[(task, LEVER_BASELINE)]
             gen, (evaluation,) = plan[(task, name)]
             cell_gen, cell_evals = table1[(task, "autotrialgen")]
             assert base_gen == cell_gen and base_eval == cell_evals[0]  # Table I's data, policy seed 0
             recipe_data = base_gen.params.get("settings", {})
-            assert (gen == base_gen) == (not data) and gen.params.get("settings", {}) == {**recipe_data, **data}
-            base_recipe, recipe = base_eval.needs[0].params["policy"], evaluation.needs[0].params["policy"]
-            assert {k: v for k, v in recipe.items() if base_recipe.get(k) != v} == policy
+            assert (gen == base_gen) == (not lever.data and not lever.demos)
+            assert gen.params.get("settings", {}) == {**recipe_data, **lever.data} and gen.params["num"] == demos
+            base_training, training = base_eval.needs[0], evaluation.needs[0]
+            assert training.params["demos"] == demos
+            base_recipe, recipe = base_training.params["policy"], training.params["policy"]
+            assert {k: v for k, v in recipe.items() if base_recipe.get(k) != v} == lever.policy
+
+
+def test_the_300_demo_lever_on_cup_is_fig_5s_300_demo_cell():
+    """Measured once, read by both: the lever's training on cup is Fig. 5's generated 300-demo cell at
+    policy seed 0."""
+    from atg_maniskill.harness import campaign
+
+    lever = lever_plan(campaign.PRESET, ["300 demos"])[("cup_hanging", "300 demos")][1][0]
+    assert lever in campaign.fig5_plan(["cup_hanging"])[("cup_hanging", "generated", 300)]
 
 
 def test_the_second_cpu_data_recipe_lever_is_table_1s_cpu_v2_cell():
@@ -124,7 +137,7 @@ def test_the_20000_iteration_lever_is_table_1s_cpu_cell_and_cpu_v2_keeps_the_key
     from atg_maniskill.harness.config import CPU_ITERATIONS, PRESETS
 
     assert PRESETS["cpu"] == replace(PRESETS[campaign.SECOND_PRESET], recipe=dict(iters=CPU_ITERATIONS))
-    tasks, _, policy = campaign.LEVERS[campaign.SECOND_PRESET]["20 000 iterations"]
+    tasks, _, policy, _ = campaign.LEVERS[campaign.SECOND_PRESET]["20 000 iterations"]
     assert policy == dict(iters=CPU_ITERATIONS)
     levers = lever_plan(campaign.SECOND_PRESET, ["20 000 iterations"])
     cpu, v2 = campaign.table1_plan(list(tasks)), campaign.table1_plan(list(tasks), preset=campaign.SECOND_PRESET)
