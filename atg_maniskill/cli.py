@@ -8,6 +8,7 @@ The one exception is ``atg replay``, which hands every flag to ManiSkill's own r
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -74,6 +75,8 @@ EXIT_USAGE = 2
 """Exit status of a command line that names no known command (as argparse and tyro exit on bad flags)."""
 EXIT_INTERRUPTED = 130
 """Exit status after Ctrl-C (128 + SIGINT, as shells report it)."""
+EXIT_BROKEN_PIPE = 141
+"""Exit status when the reader of the output closed it (128 + SIGPIPE, as shells report it)."""
 RESUME_HINTS = {
     "generate": "every attempt committed so far is kept: run the same command again to resume",
     "train": "run the same command again with --resume to go on from the last training state",
@@ -126,6 +129,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"\ninterrupted; {RESUME_HINTS.get(command, 'nothing was left half-written')}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader went away (`atg train --help | head`): stop quietly, as `cat` does
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so exit's flush cannot raise again
+        return EXIT_BROKEN_PIPE
     except Exception as e:
         if not isinstance(e, _known_failures()):
             raise

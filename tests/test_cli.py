@@ -28,6 +28,19 @@ def test_help_loads_no_heavy_module(argv):
     assert done.stdout.strip().splitlines()[-1] == "HEAVY", done.stdout.splitlines()[-1]
 
 
+def test_help_into_a_closed_pipe_ends_without_a_traceback():
+    """`atg train --help | head -1`: the reader has gone before atg writes (here from the start, so
+    that the write fails whatever the pipe's buffer holds); atg stops quietly."""
+    atg = subprocess.Popen(
+        [sys.executable, "-c", "import sys\nfrom atg_maniskill.cli import main\nsys.exit(main())", "train", "--help"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    atg.stdout.close()
+    err = atg.stderr.read().decode()
+    assert atg.wait() == 141 and err == "", err
+
+
 def _config_classes(config) -> list:
     """A command's config classes: the class itself, or each subcommand's of a Union of
     ``Annotated[Config, tyro.conf.subcommand(...)]``."""
