@@ -81,6 +81,9 @@ class AttemptOptions:
     """Put ``action_noise`` on the transitions' steps too (ours reaches each object by its transition, so
     only this puts noise on the free-space approach; MimicGen's ``apply_noise_during_interpolation``,
     False there, where the approach is in the segment)."""
+    noise_in_segments: bool = True
+    """Put ``action_noise`` on the segments' steps (MimicGen's only place for it). False with
+    ``noise_in_transitions``: noise on our free-space approach only, the contacts as the source did them."""
     executor: ExecutorName = "ik"
     """ik: our IK, aborting on a branch change; clipped_delta: MimicGen's clipped deltas from the
     measured pose (``generate/executors.py``)."""
@@ -237,7 +240,13 @@ class Attempter:
             )
             start = len(driver.rec.actions)
             if not driver.done:
-                driver.track(poses, grip, noise_rng.normal(0.0, opts.action_noise, (len(poses), 6)) if noisy else None)
+                driver.track(
+                    poses,
+                    grip,
+                    noise_rng.normal(0.0, opts.action_noise, (len(poses), 6))
+                    if noisy and opts.noise_in_segments
+                    else None,
+                )
             gripper, T_last_target = float(grip[-1]), poses[-1]
             if driver.done:
                 return self._succeeded(driver, outcome)

@@ -87,6 +87,9 @@ class GenerateConfig:
     noise_in_transitions: bool | None = None
     """Put the action noise on the transitions' steps too, the free-space approach of autotrialgen's demos
     (default: no, as MimicGen's ``apply_noise_during_interpolation=False``)."""
+    noise_in_segments: bool | None = None
+    """Put the action noise on the segments' steps (default: yes, MimicGen's only place for it); False
+    with --noise-in-transitions True: on the free-space approach only."""
     layout: Literal["default", "wide"] | None = None
     """The objects' randomization ranges: default, or wide (each object's wide_xy_half_range, out
     towards the workspace's edges, as the paper's 20-30 cm; issue 35)."""

@@ -41,6 +41,7 @@ def generation_options(cfg: GenerateConfig) -> AttemptOptions:
         fixed_steps=cfg.fixed_steps,
         action_noise=cfg.action_noise,
         noise_in_transitions=cfg.noise_in_transitions,
+        noise_in_segments=cfg.noise_in_segments,
         executor=cfg.executor,
         checks=cfg.checks,
         speed_scale=cfg.speed_scale,

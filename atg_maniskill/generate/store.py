@@ -58,6 +58,7 @@ SETTINGS_ADDED_LATER = {
     ("retreat_after_success_m",): 0.0,
     ("protective_stop",): 0.0,
     ("noise_in_transitions",): False,
+    ("noise_in_segments",): True,
 }
 """Settings that ``run.json`` files written before they existed lack, with the value every such run had."""
 

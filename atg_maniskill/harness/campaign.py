@@ -139,6 +139,11 @@ LEVERS: dict[str, dict[str, Lever]] = {
         # may buy; on cup, Fig. 5's 300-demo cell at policy seed 0 (the same jobs)
         "300 demos": Lever(("beverage_placement", "cup_hanging"), {}, {}, demos=300),
         "500 demos": Lever(("beverage_placement",), {}, {}, demos=500),
+        # on beverage and cup, whose places need millimetres: the recipe's noise (2.5 mm and 1.4 degrees
+        # per step) lands on the contact segments too, where generation already loses places to it
+        # (beverage: 23 of 124 attempts, against 2 of 102 without noise at `cpu-v1`), and the policy learns
+        # that spread; the approach keeps it, which is what made mouse's data trainable
+        "noise on the approach only": Lever(("beverage_placement", "cup_hanging"), dict(noise_in_segments=False), {}),
     },
 }
 """Preset -> lever -> its tasks and settings. Each lever is measured against the preset's recipe (Table I's

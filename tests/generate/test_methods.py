@@ -155,6 +155,17 @@ def test_noise_in_transitions_puts_it_on_our_free_space_approach_too(skills, mon
     assert len(noise) > 50 and noise.std() == pytest.approx(options.action_noise, rel=0.15)
 
 
+def test_noise_on_the_approach_only_leaves_the_segments_as_the_source_did_them(skills, monkeypatch):
+    options = method_options(
+        "autotrialgen", executor="clipped_delta", action_noise=0.05, noise_in_transitions=True, noise_in_segments=False
+    )
+    outcome, _, transitions, segments = spied_mouse_attempt(skills, monkeypatch, options)
+    assert outcome.success, outcome.detail
+    assert segments and all(noise is None for _, noise in segments)
+    noise = np.concatenate([s for _, s in transitions])
+    assert len(noise) > 50 and noise.std() == pytest.approx(options.action_noise, rel=0.15)
+
+
 def pose_from_pq(pq):
     T = np.eye(4)
     T[:3, :3] = Rotation.from_quat(pq[3:7], scalar_first=True).as_matrix()
