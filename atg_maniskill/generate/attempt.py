@@ -195,6 +195,11 @@ class Attempter:
         # One random stream per purpose, so that adding one (noise, offsets) leaves the others' draws alone.
         select_rng = np.random.default_rng([seed, 1])
         offset_rng, noise_rng = np.random.default_rng([seed, 2]), np.random.default_rng([seed, 3])
+
+        def noise(steps: int, here: bool) -> np.ndarray | None:
+            """The action noise for ``steps`` commands, where the settings put it (drawn only there)."""
+            return noise_rng.normal(0.0, opts.action_noise, (steps, 6)) if here and opts.action_noise > 0 else None
+
         ends = draw_ends(self.library.sources, opts.term_offset, offset_rng) if opts.segments == "contiguous" else None
         gripper, demo = None, None
         T_last_target = driver.T_cmd
@@ -230,23 +235,10 @@ class Attempter:
                 transition = plan_transition(
                     driver.T_cmd, poses[0], driver.q, driver.T_base_world, dt, opts.speed_scale
                 )
-            noisy = opts.action_noise > 0
-            driver.track(
-                transition,
-                hold_gripper,
-                noise_rng.normal(0.0, opts.action_noise, (len(transition), 6))
-                if noisy and opts.noise_in_transitions
-                else None,
-            )
+            driver.track(transition, hold_gripper, noise(len(transition), opts.noise_in_transitions))
             start = len(driver.rec.actions)
             if not driver.done:
-                driver.track(
-                    poses,
-                    grip,
-                    noise_rng.normal(0.0, opts.action_noise, (len(poses), 6))
-                    if noisy and opts.noise_in_segments
-                    else None,
-                )
+                driver.track(poses, grip, noise(len(poses), opts.noise_in_segments))
             gripper, T_last_target = float(grip[-1]), poses[-1]
             if driver.done:
                 return self._succeeded(driver, outcome)
