@@ -34,18 +34,26 @@ REQUIRED_INFO = {
 INDEX_FEATURES = {"timestamp": "float32", "frame_index": "int64", "episode_index": "int64", "index": "int64"}
 
 
+# Button with its video; mouse (two objects) state-only. T0 (four objects) is the same check on demos that
+# take 48 s to generate, so it runs in make test-slow.
+TASKS = ["button_pressing", "mouse_placement", pytest.param("storage_box_t0", marks=pytest.mark.slow)]
+
+
 @pytest.fixture(scope="module")
 def exported(generated, tmp_path_factory):
-    """task -> (source folder, export root): T0 state-only, button with its video."""
-    out = {}
-    for task, video in (("storage_box_t0", False), ("button_pressing", True)):
-        root = tmp_path_factory.mktemp(f"lerobot_{task}") / "export"
-        export_lerobot(generated[task], root, video=video)
-        out[task] = (generated[task], root)
-    return out
+    """task -> (source folder, export root), exported on first use: button with its video, the rest state-only."""
+
+    class Lazy(dict):
+        def __missing__(self, task):
+            root = tmp_path_factory.mktemp(f"lerobot_{task}") / "export"
+            export_lerobot(generated[task], root, video=task == "button_pressing")
+            self[task] = (generated[task], root)
+            return self[task]
+
+    return Lazy()
 
 
-@pytest.mark.parametrize("task", ["storage_box_t0", "button_pressing"])
+@pytest.mark.parametrize("task", TASKS)
 def test_info_json_has_every_v3_field_and_the_features_say_dtype_shape_and_names(exported, task):
     source, root = exported[task]
     info = json.loads((root / "meta" / "info.json").read_text())
@@ -67,7 +75,7 @@ def test_info_json_has_every_v3_field_and_the_features_say_dtype_shape_and_names
     assert list(tasks.index) == [load_spec(task).goal] and list(tasks.task_index) == [0]
 
 
-@pytest.mark.parametrize("task", ["storage_box_t0", "button_pressing"])
+@pytest.mark.parametrize("task", TASKS)
 def test_the_parquet_schema_and_the_episode_ranges_follow_the_v3_layout(exported, task):
     source, root = exported[task]
     info = json.loads((root / "meta" / "info.json").read_text())
@@ -127,7 +135,7 @@ def test_exporting_a_folder_that_is_not_a_dataset_is_one_line_and_exit_2(tmp_pat
 
 
 def test_an_export_never_overwrites_a_folder_of_other_data(exported, tmp_path):
-    source, _ = exported["storage_box_t0"]
+    source, _ = exported["mouse_placement"]
     (tmp_path / "mine.txt").write_text("keep")
     command = [sys.executable, "-m", "atg_maniskill.cli", "export", str(source), "--to", "lerobot"]
     out = subprocess.run([*command, "--out", str(tmp_path)], capture_output=True, text=True)
