@@ -80,7 +80,13 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
     demos = args.demos or preset.demos
     episodes = args.episodes or campaign.episodes_for(task)
     gen = method_job(task, "autotrialgen", demos, preset.data_for("autotrialgen", task))
-    harness = HarnessConfig(tasks=[task], workers=args.workers, cache=args.cache, ledger=args.ledger)
+    harness = HarnessConfig(
+        tasks=[task],
+        workers=args.workers,
+        cache=args.cache,
+        ledger=args.ledger,
+        accept_rebuilt_elsewhere=args.accept_rebuilt_elsewhere,
+    )
     run_jobs([gen], harness, f"{task}: generate", artifacts=True)
     dataset = gen.folder(args.cache)
     (evaluation,) = policy_jobs(gen, preset, [0], episodes, demos, recipe={"iters": args.iters} if args.iters else None)
@@ -227,6 +233,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--cache", type=Path, default=Path("results/cache"))
     parser.add_argument("--ledger", type=Path, default=Path("results/ledger"), help="results ledger (committed)")
+    parser.add_argument("--accept-rebuilt-elsewhere", action="store_true", help=campaign.ACCEPT_REBUILT_HELP)
     parser.add_argument("--out", type=Path, default=Path("bench/learning.json"))
     parser.add_argument("--note", default="", help="what else ran on the machine, recorded beside these tasks' numbers")
     args = parser.parse_args()

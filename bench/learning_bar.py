@@ -10,13 +10,16 @@ The report, ``bench/learning_bar.json``, holds the seeds, the success with its 9
 one-sided binomial p against the bar, whether the bar is met, the training time, threads and what ran
 beside it (``--note``).
 
-It also crosses the bar's policy with Table I's (the preset's ``autotrialgen`` cell at policy seed 0,
-trained on the demos generated from seed 0): each policy is evaluated on the other's episodes too, so
+It also crosses the bar's policy with Table I's (the preset's ``autotrialgen`` cell at the same policy
+seed, trained on the demos generated from seed 0): each policy is evaluated on the other's episodes too, so
 that a gap between the two says whether the data or the episodes cost it (``cross``: the four
 evaluations, and Fisher's two-sided p between the two policies on each episode set).
 
-    python bench/learning_bar.py [--generation-seed S] [--eval-seed E] [--setting KEY=VALUE ...]
-        [--recipe KEY=VALUE ...] [--table1-episodes N] [--note "..."]
+    python bench/learning_bar.py [--generation-seed S] [--eval-seed E] [--policy-seed P]
+        [--setting KEY=VALUE ...] [--recipe KEY=VALUE ...] [--table1-episodes N] [--out F] [--note "..."]
+
+A second policy seed on the same two datasets (``--policy-seed 1 --out ...``) tells the data draw from the
+training's randomness: a gap that stays with the data is the data's.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import torch
 from scipy.stats import binomtest, fisher_exact
 
 from atg_maniskill.files import write_json
-from atg_maniskill.harness.campaign import episodes_for
+from atg_maniskill.harness.campaign import ACCEPT_REBUILT_HELP, episodes_for
 from atg_maniskill.harness.config import PRESETS, HarnessConfig, Table1Config
 from atg_maniskill.harness.jobs import Job, generation_job, train_job
 from atg_maniskill.harness.launch import run_jobs
@@ -85,6 +88,9 @@ def main() -> None:
     parser.add_argument("--task", default="mouse_placement")
     parser.add_argument("--generation-seed", type=int, help="default: drawn at random in [100 000, 900 000)")
     parser.add_argument("--eval-seed", type=int, help="default: drawn at random in [3, 10 000)")
+    parser.add_argument(
+        "--policy-seed", type=int, default=0, help="the training seed of both policies (Table I's cell at it)"
+    )
     parser.add_argument("--demos", type=int, default=100)
     parser.add_argument("--episodes", type=int, default=30)
     parser.add_argument(
@@ -102,6 +108,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--cache", type=Path, default=Path("results/cache"))
     parser.add_argument("--ledger", type=Path, default=Path("results/ledger"))
+    parser.add_argument("--accept-rebuilt-elsewhere", action="store_true", help=ACCEPT_REBUILT_HELP)
     parser.add_argument("--out", type=Path, default=Path("bench/learning_bar.json"))
     parser.add_argument("--note", default="", help="what else ran on the machine")
     args = parser.parse_args()
@@ -117,15 +124,23 @@ def main() -> None:
     settings = {**(preset.data_for("autotrialgen", args.task) or {}), **_pairs(args.setting, "--setting")}
     recipe = {**preset.recipe, **_pairs(args.recipe, "--recipe")}
     gen = generation_job(args.task, "weighted", args.demos, settings=settings or None, seed=gen_seed)
-    training = train_job(gen, preset.policy, args.demos, 0, **recipe)
+    training = train_job(gen, preset.policy, args.demos, args.policy_seed, **recipe)
     evaluation = Job("evaluate", dict(episodes=args.episodes, seed=eval_seed), (training,))
     table1_cfg = Table1Config(
-        preset=args.preset, tasks=[args.task], seeds=[0], episodes=args.table1_episodes or episodes_for(args.task)
+        preset=args.preset,
+        tasks=[args.task],
+        seeds=[args.policy_seed],
+        episodes=args.table1_episodes or episodes_for(args.task),
     )
     cross = cross_evaluations(evaluation, table1_jobs(table1_cfg)[(args.task, "autotrialgen")][1][0])
     print(f"{args.task}: generation seed {gen_seed}, evaluation seed {eval_seed}")
     started = time.perf_counter()
-    cfg = HarnessConfig(workers=args.workers, cache=args.cache, ledger=args.ledger)
+    cfg = HarnessConfig(
+        workers=args.workers,
+        cache=args.cache,
+        ledger=args.ledger,
+        accept_rebuilt_elsewhere=args.accept_rebuilt_elsewhere,
+    )
     run_jobs([evaluation], cfg, "learning bar")
     run_jobs(list(cross.values()), cfg, "crossed with Table I's policy")
     crossed = {name: _successes(job, args.ledger) for name, job in cross.items()}
@@ -143,6 +158,7 @@ def main() -> None:
         task=args.task,
         generation_seed=gen_seed,
         eval_seed=eval_seed,
+        policy_seed=args.policy_seed,
         demos=args.demos,
         generation_settings=settings,
         preset=args.preset,
