@@ -141,6 +141,10 @@ def main() -> None:
         ledger=args.ledger,
         accept_rebuilt_elsewhere=args.accept_rebuilt_elsewhere,
     )
+    # Table I's policy first: its checkpoint may be cached already, and a stop during the bar's training
+    # then keeps its evaluations
+    table1_side = [cross["table1_policy_at_table1_episodes"], cross["table1_policy_at_bar_episodes"]]
+    run_jobs(table1_side, cfg, "Table I's policy on both episode sets")
     run_jobs([evaluation], cfg, "learning bar")
     run_jobs(list(cross.values()), cfg, "crossed with Table I's policy")
     crossed = {name: _successes(job, args.ledger) for name, job in cross.items()}
