@@ -5,8 +5,10 @@ can down within millimetres of a slot's centre. This plays the evaluation's epis
 ``atg evaluate CKPT --seed 0``, so the same outcomes) and records, per episode:
 
 - ``descent_off_mm``: the can's xy offset from the nearest slot centre (rack frame) when the held
-  can first comes down to ``DESCENT_MM`` above the rack floor, after having been carried higher, and
-  ``descent_xy_mm`` the can's xy there (rack frame), which says which slot the descent aimed at;
+  can first comes down to ``DESCENT_MM`` above the rack floor, after having been carried higher,
+  ``descent_xy_mm`` the can's xy there (rack frame), which says which slot the descent aimed at, and
+  ``descent_can_in_tcp_mm`` the can's position in the tcp's frame there (the grasp's offset, against
+  the demos' from ``beverage_slots.py``);
 - the outcome class: success, no grasp, held to the end above the rack (the arm hovers),
   dropped or knocked off (can tilted over or off the table), other.
 
@@ -25,7 +27,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from beverage_slots import slot_index
+from beverage_slots import DESCENT_MM, can_in_tcp_mm, descent_step, slot_index
 
 from atg_maniskill.envs.objects import meta
 from atg_maniskill.files import write_json
@@ -34,8 +36,6 @@ from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
 from atg_maniskill.policy.config import EvaluateConfig
 from atg_maniskill.policy.rollout import Rollout, episode_seed
 
-DESCENT_MM = 75.0
-"""Can bottom above the rack floor at which the descent's offset is read (the walls stand 60 mm above it)."""
 SLOT_CLEARANCE_MM = (meta("rack")["slot_inner"] / 2 - meta("can")["radius"]) * 1000
 """Gap between the can and a slot's wall when the can is centred (3 mm)."""
 OUTCOMES = ("success", "no grasp", "held to the end above the rack", "dropped or knocked off", "other")
@@ -64,7 +64,8 @@ def episode(ro: Rollout, index: int, seed: int) -> dict:
 
     def logged_step(action):
         out = step(action)
-        can, rack_pose = pose_to_matrix(u.can.pose.raw_pose[0]), pose_to_matrix(u.rack.pose.raw_pose[0])
+        can_pose = u.can.pose.raw_pose[0].numpy()
+        can, rack_pose = pose_to_matrix(can_pose), pose_to_matrix(u.rack.pose.raw_pose[0])
         local = (np.linalg.inv(rack_pose) @ can)[:3, 3]  # the can's origin in the rack frame
         nearest = slots[slot_index(local[:2], slots)]
         tilt = np.degrees(np.arccos(np.clip(can[2, 2], -1, 1)))  # the can's axis against the vertical
@@ -75,6 +76,7 @@ def episode(ro: Rollout, index: int, seed: int) -> dict:
                 off=(local[:2] - nearest) * 1000,
                 z=(local[2] - floor) * 1000,
                 tilt=float(tilt),
+                in_hand=can_in_tcp_mm(can_pose, u.agent.tcp_pose.raw_pose[0].numpy()),
             )
         )
         return out
@@ -97,17 +99,15 @@ def episode(ro: Rollout, index: int, seed: int) -> dict:
     )
     if held:
         row["max_tilt_held_deg"] = round(max(log[t]["tilt"] for t in held), 1)
-        peak = -np.inf
-        for t in held:
-            peak = max(peak, log[t]["z"])
-            if log[t]["z"] < DESCENT_MM < peak:
-                row.update(
-                    descent_step=t,
-                    descent_xy_mm=np.round(log[t]["xy"], 1).tolist(),
-                    descent_off_mm=np.round(log[t]["off"], 1).tolist(),
-                    descent_tilt_deg=round(log[t]["tilt"], 1),
-                )
-                break
+        t = descent_step(np.array([s["z"] for s in log]), np.array([s["held"] for s in log]))
+        if t is not None:
+            row.update(
+                descent_step=t,
+                descent_xy_mm=np.round(log[t]["xy"], 1).tolist(),
+                descent_off_mm=np.round(log[t]["off"], 1).tolist(),
+                descent_tilt_deg=round(log[t]["tilt"], 1),
+                descent_can_in_tcp_mm=np.round(log[t]["in_hand"], 1).tolist(),
+            )
     row["outcome"] = classify(row)
     return row
 

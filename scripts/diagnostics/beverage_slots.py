@@ -1,5 +1,5 @@
-"""Which of the rack's slots a beverage-placement dataset puts the can in, and whether the layout
-tells which (docs/policy.md, "Beverage placement, diagnosed").
+"""Which of the rack's slots a beverage-placement dataset puts the can in, whether the layout tells
+which, and how the demos hold the can as it comes down (docs/policy.md, "Beverage placement, diagnosed").
 
 The two source demos place into diagonally opposite slots, so generated demos are a mixture of two
 place targets 17 cm apart. A policy that cannot tell from its observation which target a demo went
@@ -7,7 +7,10 @@ for must pick one itself; if it blended them, its descents would come down betwe
 reads, per demo, the slot the can ends in (rack frame, last step), the skills it was stitched from,
 and how well the initial layout predicts the slot: the leave-one-out accuracy of a nearest-neighbour
 guess on the can's position in the rack's frame, and on every pose together, against always guessing
-the commonest slot.
+the commonest slot. At each demo's descent (the held can first below ``DESCENT_MM`` above the rack floor
+after having been carried higher) it reads the can's offset from its slot and the can's position in the
+tcp's frame: how far the grasp leaves the can from where the gripper is, which a policy commanding
+tcp poses must allow for. ``beverage_failures.py`` reads the same at a policy's descents.
 
     python scripts/diagnostics/beverage_slots.py DATASET [DATASET ...] --out R.json
 """
@@ -29,6 +32,26 @@ from atg_maniskill.geometry import pose_in_frame, pose_to_matrix
 from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
 
 
+DESCENT_MM = 75.0
+"""Can origin above the rack floor at which a descent is read (the walls stand 60 mm above the floor)."""
+
+
+def descent_step(heights_mm: np.ndarray, held: np.ndarray) -> int | None:
+    """The first step at which the held can is below ``DESCENT_MM`` after having been carried above
+    it, or None."""
+    peak = -np.inf
+    for t in np.flatnonzero(held):
+        peak = max(peak, heights_mm[t])
+        if heights_mm[t] < DESCENT_MM < peak:
+            return int(t)
+    return None
+
+
+def can_in_tcp_mm(can: np.ndarray, tcp: np.ndarray) -> np.ndarray:
+    """The can's origin in the tcp's frame, in mm (both poses (7,): xyz + wxyz)."""
+    return pose_in_frame(can, tcp)[:3, 3] * 1000
+
+
 def slot_index(xy: np.ndarray, slots: np.ndarray) -> int:
     """Index of the slot centre nearest ``xy`` (both in the rack's frame)."""
     return int(np.argmin(np.linalg.norm(slots - xy, axis=1)))
@@ -47,11 +70,17 @@ def profile(folder: Path) -> dict:
     info, episodes = read_dataset(folder)
     if info["env_info"]["env_id"] != "ATG-BeveragePlacement-v1":
         raise InputError(f"{folder}: a dataset of {info['env_info']['env_id']}, not of beverage placement")
-    slots = np.asarray(meta("rack")["slots"])
-    rows, layouts, in_rack = [], [], []
+    slots, floor = np.asarray(meta("rack")["slots"]), meta("rack")["base_height"]
+    rows, layouts, in_rack, offsets, in_hand = [], [], [], [], []
     for ep, arrays in zip(info["episodes"], episodes):
         can, rack = arrays["object_poses"]["can"], arrays["object_poses"]["rack"]
         end, start = (pose_in_frame(can[t], rack[t])[:2, 3] for t in (-1, 0))
+        # the state after action t is pose t + 1, with the flags of step t
+        local = np.array([pose_in_frame(c, r)[:3, 3] for c, r in zip(can[1:], rack[1:])])
+        t = descent_step((local[:, 2] - floor) * 1000, arrays["subtask_flags"][:, 0])
+        if t is not None:
+            offsets.append((local[t, :2] - slots[slot_index(local[t, :2], slots)]) * 1000)
+            in_hand.append(can_in_tcp_mm(can[t + 1], arrays["tcp_pose"][t + 1]))
         rack_start = pose_to_matrix(rack[0])
         yaw = np.arctan2(rack_start[1, 0], rack_start[0, 0])
         rows.append(dict(episode=ep["episode_id"], skills=ep.get("skills"), slot=slot_index(end, slots)))
@@ -69,7 +98,17 @@ def profile(folder: Path) -> dict:
         guess_commonest_slot=max(counts.values()) / len(rows),
         nearest_neighbour_can_in_rack_frame=nearest_neighbour_accuracy(np.array(in_rack), labels),
         nearest_neighbour_all_poses=nearest_neighbour_accuracy(np.array(layouts), labels),
+        descents=len(offsets),
+        descent_off_mm=spread(np.abs(np.array(offsets)).max(axis=1)) if offsets else None,
+        descent_can_in_tcp_mm=spread(np.array(in_hand)) if in_hand else None,
     )
+
+
+def spread(values: np.ndarray) -> dict:
+    """Median, mean, standard deviation and range of ``values`` (per column), rounded to 0.1."""
+    stats = dict(median=np.median(values, 0), mean=values.mean(0), std=values.std(0))
+    stats |= dict(min=values.min(0), max=values.max(0))
+    return {k: np.round(v, 1).tolist() for k, v in stats.items()}
 
 
 def main() -> None:

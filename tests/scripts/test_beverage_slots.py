@@ -28,3 +28,20 @@ def test_nearest_neighbour_accuracy_leaves_each_sample_out(beverage_slots):
     # a constant column is left as it is, not divided by zero
     constant = np.column_stack([features[:, 0], np.ones(4)])
     assert beverage_slots.nearest_neighbour_accuracy(constant, np.array([0, 0, 1, 1])) == 1.0
+
+
+def test_the_descent_is_the_first_held_step_below_the_line_after_a_carry_above_it(beverage_slots):
+    line = beverage_slots.DESCENT_MM
+    heights = np.array([10, 10, 50, 120, 150, 90, 70, 40, 60])
+    held = np.array([False, True, True, True, True, True, True, True, True])
+    assert beverage_slots.descent_step(heights, held) == 6  # 70 < 75, after the carry to 150
+    assert beverage_slots.descent_step(heights, held & (np.arange(9) != 6)) == 7  # not held at 6: the next
+    assert beverage_slots.descent_step(np.minimum(heights, line - 1), held) is None  # never carried above
+    assert beverage_slots.descent_step(heights, held & (np.arange(9) < 5)) is None  # let go before coming down
+
+
+def test_the_can_in_the_tcps_frame_turns_with_the_tcp(beverage_slots):
+    # tcp at (1, 0, 0), turned 90 deg about z (w, x, y, z = cos 45, 0, 0, sin 45); the can 2 cm along world +y
+    tcp = np.array([1.0, 0.0, 0.0, np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
+    can = np.array([1.0, 0.02, 0.0, 1.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(beverage_slots.can_in_tcp_mm(can, tcp), [20.0, 0.0, 0.0], atol=1e-9)  # tcp's +x
