@@ -27,7 +27,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from beverage_slots import DESCENT_MM, can_in_tcp_mm, descent_step, slot_index
+from beverage_slots import can_in_tcp_mm, descent_step, slot_index
 
 from atg_maniskill.envs.objects import meta
 from atg_maniskill.files import write_json

@@ -31,7 +31,6 @@ from atg_maniskill.files import write_json
 from atg_maniskill.geometry import pose_in_frame, pose_to_matrix
 from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
 
-
 DESCENT_MM = 75.0
 """Can origin above the rack floor at which a descent is read (the walls stand 60 mm above the floor)."""
 
