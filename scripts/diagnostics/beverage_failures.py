@@ -8,11 +8,13 @@ can down within millimetres of a slot's centre. This plays the evaluation's epis
   can first comes down to ``DESCENT_MM`` above the rack floor, after having been carried higher,
   ``descent_xy_mm`` the can's xy there (rack frame), which says which slot the descent aimed at, and
   ``descent_can_in_tcp_mm`` the can's position in the tcp's frame there (the grasp's offset, against
-  the demos' from ``beverage_slots.py``);
+  the demos' from ``beverage_slots.py``), and with ``--demos DATASET`` ``descent_off_demos_grasp_mm``,
+  the offset the can would have had there in the demos' grasp (their median can-in-tcp position):
+  the arm's share of the miss, the rest being the grasp's;
 - the outcome class: success, no grasp, held to the end above the rack (the arm hovers),
   dropped or knocked off (can tilted over or off the table), other.
 
-    python scripts/diagnostics/beverage_failures.py CKPT --episodes 30 --out results/beverage_failures.json
+    python scripts/diagnostics/beverage_failures.py CKPT --episodes 30 [--demos DATASET] --out R.json
 
 ``--inference-steps`` and ``--action-horizon`` replay the same checkpoint with other sampler
 settings (evaluation-time levers).
@@ -27,7 +29,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from beverage_slots import can_in_tcp_mm, descent_step, slot_index
+from beverage_slots import can_in_tcp_mm, descent_step, profile, slot_index
 
 from atg_maniskill.envs.objects import meta
 from atg_maniskill.files import write_json
@@ -54,8 +56,9 @@ def classify(row: dict) -> str:
     return OUTCOMES[4]
 
 
-def episode(ro: Rollout, index: int, seed: int) -> dict:
-    """Play evaluation episode ``index`` and read the can against the slots at every step."""
+def episode(ro: Rollout, index: int, seed: int, demos_grasp_mm: np.ndarray | None = None) -> dict:
+    """Play evaluation episode ``index`` and read the can against the slots at every step; with
+    ``demos_grasp_mm`` (the can in the tcp's frame), also where that grasp would have put the can."""
     u = ro.env.unwrapped
     rack = meta("rack")
     slots, floor = np.asarray(rack["slots"]), rack["base_height"]
@@ -69,6 +72,7 @@ def episode(ro: Rollout, index: int, seed: int) -> dict:
         local = (np.linalg.inv(rack_pose) @ can)[:3, 3]  # the can's origin in the rack frame
         nearest = slots[slot_index(local[:2], slots)]
         tilt = np.degrees(np.arccos(np.clip(can[2, 2], -1, 1)))  # the can's axis against the vertical
+        tcp = np.linalg.inv(rack_pose) @ pose_to_matrix(u.agent.tcp_pose.raw_pose[0])  # in the rack frame
         log.append(
             dict(
                 held=bool(out[-1]["subtask_0_grasp"][0]),
@@ -77,6 +81,7 @@ def episode(ro: Rollout, index: int, seed: int) -> dict:
                 z=(local[2] - floor) * 1000,
                 tilt=float(tilt),
                 in_hand=can_in_tcp_mm(can_pose, u.agent.tcp_pose.raw_pose[0].numpy()),
+                tcp=tcp,
             )
         )
         return out
@@ -108,12 +113,21 @@ def episode(ro: Rollout, index: int, seed: int) -> dict:
                 descent_tilt_deg=round(log[t]["tilt"], 1),
                 descent_can_in_tcp_mm=np.round(log[t]["in_hand"], 1).tolist(),
             )
+            if demos_grasp_mm is not None:
+                xy = (log[t]["tcp"] @ np.r_[demos_grasp_mm / 1000, 1.0])[:2]
+                off = (xy - slots[slot_index(xy, slots)]) * 1000
+                row["descent_off_demos_grasp_mm"] = np.round(off, 1).tolist()
     row["outcome"] = classify(row)
     return row
 
 
+def _larger_axis(rows: list[dict], key: str) -> list[float]:
+    return sorted(float(np.abs(r[key]).max()) for r in rows if key in r)
+
+
 def summary(rows: list[dict]) -> dict:
-    descents = sorted(float(np.abs(r["descent_off_mm"]).max()) for r in rows if "descent_off_mm" in r)
+    descents = _larger_axis(rows, "descent_off_mm")
+    arm = _larger_axis(rows, "descent_off_demos_grasp_mm")
     return dict(
         episodes=len(rows),
         outcomes={k: sum(r["outcome"] == k for r in rows) for k in OUTCOMES},
@@ -121,6 +135,14 @@ def summary(rows: list[dict]) -> dict:
         descent_max_axis_off_mm=[round(d, 1) for d in descents],
         descent_median_mm=round(float(np.median(descents)), 1) if descents else None,
         descent_within_3mm=sum(d <= SLOT_CLEARANCE_MM for d in descents),
+        **(
+            dict(
+                descent_demos_grasp_median_mm=round(float(np.median(arm)), 1),
+                descent_demos_grasp_within_3mm=sum(d <= SLOT_CLEARANCE_MM for d in arm),
+            )
+            if arm
+            else {}
+        ),
     )
 
 
@@ -131,9 +153,13 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed, as atg evaluate's")
     parser.add_argument("--inference-steps", type=int, help="DDIM steps (default: the checkpoint's)")
     parser.add_argument("--action-horizon", type=int, help="actions executed per chunk (default: the checkpoint's)")
+    parser.add_argument(
+        "--demos", type=Path, help="the policy's training dataset: also where the demos' grasp would have put the can"
+    )
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
     try:
+        demos = profile(args.demos) if args.demos else None
         ro = Rollout(EvaluateConfig(args.checkpoint, episodes=args.episodes, seed=args.seed, workers=1), threads=1)
     except InputError as e:  # a missing, damaged or foreign checkpoint: one line, no traceback
         print(f"error: {e}", file=sys.stderr)
@@ -142,13 +168,18 @@ def main() -> None:
         parser.error(f"{args.checkpoint}: a {ro.summary['task']} policy; this script reads beverage placement's rack")
     overrides = dict(inference_steps=args.inference_steps, action_horizon=args.action_horizon)
     ro.policy.cfg = dataclasses.replace(ro.policy.cfg, **{k: v for k, v in overrides.items() if v})
+    grasp = np.asarray(demos["descent_can_in_tcp_mm"]["median"]) if demos else None
     rows = []
     for i in range(args.episodes):
-        rows.append(episode(ro, i, episode_seed(args.seed, i)))
+        rows.append(episode(ro, i, episode_seed(args.seed, i), grasp))
         print(json.dumps(rows[-1]), flush=True)
     ro.close()
     result = dict(
-        checkpoint=str(args.checkpoint), policy=dataclasses.asdict(ro.policy.cfg), summary=summary(rows), episodes=rows
+        checkpoint=str(args.checkpoint),
+        policy=dataclasses.asdict(ro.policy.cfg),
+        demos_can_in_tcp_mm=demos["descent_can_in_tcp_mm"] if demos else None,
+        summary=summary(rows),
+        episodes=rows,
     )
     write_json(args.out, result)
     print(json.dumps(result["summary"]))
