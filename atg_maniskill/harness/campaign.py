@@ -144,6 +144,14 @@ LEVERS: dict[str, dict[str, Lever]] = {
         # (beverage: 23 of 124 attempts, against 2 of 102 without noise at `cpu-v1`), and the policy learns
         # that spread; the approach keeps it, which is what made mouse's data trainable
         "noise on the approach only": Lever(("beverage_placement", "cup_hanging"), dict(noise_in_segments=False), {}),
+        # on beverage, whose approach-only policy misses its slots by 9.3 mm (median) even where its grasp
+        # is the demos' (beverage_failures.py --demos): every demo's place is one path in the rack's frame,
+        # which object-frame actions predict, and the cue says which frame a chunk is in (on T0 at `cpu-v1`
+        # the two together fixed the first place where object-frame actions alone did not); its data are
+        # those of "noise on the approach only", so that lever's policy is the like-for-like comparison
+        "noise on the approach only + phase cue + object-frame actions": Lever(
+            ("beverage_placement",), dict(noise_in_segments=False), dict(phase_cue=True, action_frame="object")
+        ),
     },
 }
 """Preset -> lever -> its tasks and settings. Each lever is measured against the preset's recipe (Table I's
