@@ -67,12 +67,11 @@ def episode(ro: Rollout, index: int, seed: int, demos_grasp_mm: np.ndarray | Non
 
     def logged_step(action):
         out = step(action)
-        can_pose = u.can.pose.raw_pose[0].numpy()
-        can, rack_pose = pose_to_matrix(can_pose), pose_to_matrix(u.rack.pose.raw_pose[0])
-        local = (np.linalg.inv(rack_pose) @ can)[:3, 3]  # the can's origin in the rack frame
+        can_pose, tcp_pose = u.can.pose.raw_pose[0].numpy(), u.agent.tcp_pose.raw_pose[0].numpy()
+        can, world_to_rack = pose_to_matrix(can_pose), np.linalg.inv(pose_to_matrix(u.rack.pose.raw_pose[0]))
+        local = (world_to_rack @ can)[:3, 3]  # the can's origin in the rack frame
         nearest = slots[slot_index(local[:2], slots)]
         tilt = np.degrees(np.arccos(np.clip(can[2, 2], -1, 1)))  # the can's axis against the vertical
-        tcp = np.linalg.inv(rack_pose) @ pose_to_matrix(u.agent.tcp_pose.raw_pose[0])  # in the rack frame
         log.append(
             dict(
                 held=bool(out[-1]["subtask_0_grasp"][0]),
@@ -80,8 +79,8 @@ def episode(ro: Rollout, index: int, seed: int, demos_grasp_mm: np.ndarray | Non
                 off=(local[:2] - nearest) * 1000,
                 z=(local[2] - floor) * 1000,
                 tilt=float(tilt),
-                in_hand=can_in_tcp_mm(can_pose, u.agent.tcp_pose.raw_pose[0].numpy()),
-                tcp=tcp,
+                in_hand=can_in_tcp_mm(can_pose, tcp_pose),
+                tcp=world_to_rack @ pose_to_matrix(tcp_pose),  # in the rack frame
             )
         )
         return out

@@ -73,12 +73,12 @@ def profile(folder: Path) -> dict:
     rows, layouts, in_rack, offsets, in_hand = [], [], [], [], []
     for ep, arrays in zip(info["episodes"], episodes):
         can, rack = arrays["object_poses"]["can"], arrays["object_poses"]["rack"]
-        end, start = (pose_in_frame(can[t], rack[t])[:2, 3] for t in (-1, 0))
+        local = np.array([pose_in_frame(c, r)[:3, 3] for c, r in zip(can, rack)])  # the can in the rack frame
+        start, end = local[0, :2], local[-1, :2]
         # the state after action t is pose t + 1, with the flags of step t
-        local = np.array([pose_in_frame(c, r)[:3, 3] for c, r in zip(can[1:], rack[1:])])
-        t = descent_step((local[:, 2] - floor) * 1000, arrays["subtask_flags"][:, 0])
+        t = descent_step((local[1:, 2] - floor) * 1000, arrays["subtask_flags"][:, 0])
         if t is not None:
-            offsets.append((local[t, :2] - slots[slot_index(local[t, :2], slots)]) * 1000)
+            offsets.append((local[t + 1, :2] - slots[slot_index(local[t + 1, :2], slots)]) * 1000)
             in_hand.append(can_in_tcp_mm(can[t + 1], arrays["tcp_pose"][t + 1]))
         rack_start = pose_to_matrix(rack[0])
         yaw = np.arctan2(rack_start[1, 0], rack_start[0, 0])
