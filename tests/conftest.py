@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -11,6 +12,7 @@ from scipy.spatial.transform import Rotation
 
 import atg_maniskill  # noqa: F401  (registers the envs)
 from atg_maniskill.agents import kinematics as kin
+from tests.per_task import PerTask
 
 
 def pytest_configure(config):
@@ -90,14 +92,12 @@ def source(tmp_path_factory):
     """Source datasets of every task, recorded once per test session: task -> folder."""
     from atg_maniskill.demos.collect import collect_source
 
-    class Lazy(dict):
-        def __missing__(self, task):
-            folder = tmp_path_factory.mktemp(task)
-            collect_source(task, folder)
-            self[task] = folder
-            return folder
+    def record(task: str) -> Path:
+        folder = tmp_path_factory.mktemp(task)
+        collect_source(task, folder)
+        return folder
 
-    return Lazy()
+    return PerTask(record)
 
 
 @pytest.fixture(scope="session")
@@ -106,14 +106,12 @@ def skills(source, tmp_path_factory):
     from atg_maniskill.decompose.pipeline import decompose
     from atg_maniskill.envs.spec import load_spec
 
-    class Lazy(dict):
-        def __missing__(self, task):
-            out = tmp_path_factory.mktemp(f"skills_{task}")
-            decompose(load_spec(task), source[task], out)
-            self[task] = out
-            return out
+    def decompose_one(task: str) -> Path:
+        out = tmp_path_factory.mktemp(f"skills_{task}")
+        decompose(load_spec(task), source[task], out)
+        return out
 
-    return Lazy()
+    return PerTask(decompose_one)
 
 
 @pytest.fixture(scope="session")
@@ -122,14 +120,12 @@ def generated(skills, tmp_path_factory):
     from atg_maniskill.generate.config import GenerateConfig
     from atg_maniskill.generate.runner import generate
 
-    class Lazy(dict):
-        def __missing__(self, task):
-            out = tmp_path_factory.mktemp(f"generated_{task}")
-            generate(GenerateConfig(task, num=2, seed=0, skills=skills[task], out=out, progress=False))
-            self[task] = out
-            return out
+    def generate_two(task: str) -> Path:
+        out = tmp_path_factory.mktemp(f"generated_{task}")
+        generate(GenerateConfig(task, num=2, seed=0, skills=skills[task], out=out, progress=False))
+        return out
 
-    return Lazy()
+    return PerTask(generate_two)
 
 
 @pytest.fixture(scope="session")

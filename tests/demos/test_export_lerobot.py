@@ -6,6 +6,7 @@ line."""
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import av
 import numpy as np
@@ -16,6 +17,7 @@ from atg_maniskill.demos.dataset_reader import read_dataset
 from atg_maniskill.demos.export_lerobot import CAMERA_KEY, export_lerobot
 from atg_maniskill.envs.limits import CONTROL_FREQ
 from atg_maniskill.envs.spec import load_spec
+from tests.per_task import PerTask
 
 REQUIRED_INFO = {
     "codebase_version": str,
@@ -43,14 +45,12 @@ TASKS = ["button_pressing", "mouse_placement", pytest.param("storage_box_t0", ma
 def exported(generated, tmp_path_factory):
     """task -> (source folder, export root), exported on first use: button with its video, the rest state-only."""
 
-    class Lazy(dict):
-        def __missing__(self, task):
-            root = tmp_path_factory.mktemp(f"lerobot_{task}") / "export"
-            export_lerobot(generated[task], root, video=task == "button_pressing")
-            self[task] = (generated[task], root)
-            return self[task]
+    def export(task: str) -> tuple[Path, Path]:
+        root = tmp_path_factory.mktemp(f"lerobot_{task}") / "export"
+        export_lerobot(generated[task], root, video=task == "button_pressing")
+        return generated[task], root
 
-    return Lazy()
+    return PerTask(export)
 
 
 @pytest.mark.parametrize("task", TASKS)
