@@ -191,15 +191,24 @@ def selection_report(cfg: SelectionReportConfig) -> int:
     return _printed("selection_report", cfg.out or cfg.run)
 
 
-def harness(name: str, runner: str) -> Callable[[Any], int]:
-    """A table or figure: ``runner`` (``module:function``) plans and runs its jobs and writes
-    ``name``.md and its other files into ``cfg.out``, which are then printed and named."""
+def harness(name: str, module: str) -> Callable[[Any], int]:
+    """A table or figure: ``module``'s ``run_<name>`` plans and runs its jobs and writes ``name``.md and
+    its other files into ``cfg.out``, which are then printed and named; with ``--dry-run``, its
+    ``<name>_jobs`` plan is priced instead (``harness.estimate``) and nothing runs."""
 
     def run(cfg: Any) -> int:
         import importlib
 
-        module, function = runner.split(":")
-        getattr(importlib.import_module(module), function)(cfg)
+        table = importlib.import_module(module)
+        if cfg.dry_run:
+            from atg_maniskill.harness.estimate import describe_plan
+            from atg_maniskill.harness.jobs import plan_jobs
+
+            jobs = plan_jobs(getattr(table, f"{name}_jobs")(cfg))
+            print(describe_plan(jobs, cfg.cache, cfg.ledger, f"atg {name} --preset {cfg.preset}"))
+            print("nothing ran (--dry-run)")
+            return 0
+        getattr(table, f"run_{name}")(cfg)
         return _printed(name, cfg.out)
 
     return run

@@ -78,7 +78,7 @@ def evaluated(cfg: EvaluateConfig) -> dict:
 def bench_task(task: str, args: argparse.Namespace) -> dict:
     preset = PRESETS[args.preset]
     demos = args.demos or preset.demos
-    episodes = args.episodes or campaign.episodes_for(task)
+    episodes = args.episodes or preset.episodes_for(task)
     gen = method_job(task, "autotrialgen", demos, preset.data_for("autotrialgen", task))
     harness = HarnessConfig(
         tasks=[task],
@@ -222,7 +222,7 @@ def main() -> None:
     parser.add_argument("--iters", type=int, help="override the preset's iteration count")
     parser.add_argument("--demos", type=int, help="generated demos to train on (default: the preset's)")
     parser.add_argument(
-        "--episodes", type=int, help="evaluation episodes of the final policy, seed 0 (default: the campaign's)"
+        "--episodes", type=int, help="evaluation episodes of the final policy, seed 0 (default: the preset's)"
     )
     parser.add_argument(
         "--curve-points", type=int, default=4, help="evaluations along training (the last is the final one)"

@@ -34,7 +34,7 @@ import torch
 from scipy.stats import binomtest, fisher_exact
 
 from atg_maniskill.files import write_json
-from atg_maniskill.harness.campaign import ACCEPT_REBUILT_HELP, episodes_for
+from atg_maniskill.harness.campaign import ACCEPT_REBUILT_HELP
 from atg_maniskill.harness.config import PRESETS, HarnessConfig, Table1Config
 from atg_maniskill.harness.jobs import Job, generation_job, train_job
 from atg_maniskill.harness.launch import run_jobs
@@ -93,9 +93,7 @@ def main() -> None:
     )
     parser.add_argument("--demos", type=int, default=100)
     parser.add_argument("--episodes", type=int, default=30)
-    parser.add_argument(
-        "--table1-episodes", type=int, help="episodes of Table I's evaluation (default: the campaign's)"
-    )
+    parser.add_argument("--table1-episodes", type=int, help="episodes of Table I's evaluation (default: the preset's)")
     parser.add_argument(
         "--preset", default="cpu", choices=sorted(PRESETS), help="harness preset: data and policy recipe"
     )
@@ -127,10 +125,7 @@ def main() -> None:
     training = train_job(gen, preset.policy, args.demos, args.policy_seed, **recipe)
     evaluation = Job("evaluate", dict(episodes=args.episodes, seed=eval_seed), (training,))
     table1_cfg = Table1Config(
-        preset=args.preset,
-        tasks=[args.task],
-        seeds=[args.policy_seed],
-        episodes=args.table1_episodes or episodes_for(args.task),
+        preset=args.preset, tasks=[args.task], seeds=[args.policy_seed], episodes=args.table1_episodes
     )
     cross = cross_evaluations(evaluation, table1_jobs(table1_cfg)[(args.task, "autotrialgen")][1][0])
     print(f"{args.task}: generation seed {gen_seed}, evaluation seed {eval_seed}")

@@ -26,7 +26,7 @@ import pandas as pd
 
 from atg_maniskill.generate.methods import METHODS, mixed
 from atg_maniskill.harness.config import AblationConfig
-from atg_maniskill.harness.jobs import Job, generation_job, policy_jobs
+from atg_maniskill.harness.jobs import Job, generation_job, plan_jobs, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import (
     episode_outcomes,
@@ -81,7 +81,7 @@ def ablation_job(
 
 def ablation_jobs(cfg: AblationConfig) -> dict[tuple[str, str, str], tuple[Job, list[Job]]]:
     """(task, selection, pipeline) -> (generation job, evaluation jobs; none with ``attempts``)."""
-    preset, seeds, episodes = cfg.settings()
+    preset, seeds = cfg.settings()
     if cfg.attempts is not None and cfg.attempts < 1:
         raise ValueError(f"--attempts must be at least 1, got {cfg.attempts}")
     plan = {}
@@ -92,14 +92,14 @@ def ablation_jobs(cfg: AblationConfig) -> dict[tuple[str, str, str], tuple[Job, 
                 gen = ablation_job(task, selection, pipeline, cfg.attempts or preset.demos, cfg.attempts, data=data)
                 plan[(task, selection, pipeline)] = (
                     gen,
-                    [] if cfg.attempts else policy_jobs(gen, preset, seeds, episodes),
+                    [] if cfg.attempts else policy_jobs(gen, preset, seeds, cfg.episodes_for(task)),
                 )
     return plan
 
 
 def run_ablation(cfg: AblationConfig) -> pd.DataFrame:
     plan = ablation_jobs(cfg)
-    run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg, "ablation jobs")
+    run_jobs(plan_jobs(plan), cfg, "ablation jobs")
     table, per_episode = ablation_frame(plan, cfg.ledger)
     scale = f"{cfg.attempts} attempts per cell" if cfg.attempts else f"preset {cfg.preset}"
     write_tables(table, Path(cfg.out), "ablation", f"Selection x pipeline ({scale}, seed 0)")

@@ -29,21 +29,13 @@ from atg_maniskill.harness.config import (
 )
 from atg_maniskill.harness.config import PRESETS as HARNESS_PRESETS
 from atg_maniskill.harness.fig5 import fig5_jobs
-from atg_maniskill.harness.jobs import Job, generation_job, policy_jobs
+from atg_maniskill.harness.jobs import Job, generation_job, plan_jobs, policy_jobs
 from atg_maniskill.harness.table1 import method_job, table1_jobs
 from atg_maniskill.harness.table2 import table2_jobs
 from atg_maniskill.harness.table3 import table3_jobs
 
 PRESET = "cpu"
-SEEDS = [0, 1]
-DEFAULT_EPISODES = 50
-EPISODES = {"storage_box_t1": 30, "storage_box_t2": 30}
-"""Evaluation episodes per seed where not ``DEFAULT_EPISODES``."""
-
-
-def episodes_for(task: str) -> int:
-    """Evaluation episodes per policy seed of ``task`` in the campaign."""
-    return EPISODES.get(task, DEFAULT_EPISODES)
+SEEDS = list(HARNESS_PRESETS[PRESET].seeds)
 
 
 ABLATION_POLICY_TASKS = ["mouse_placement", "cup_hanging"]
@@ -198,12 +190,8 @@ READINGS = ("normalized", "printed")
 
 
 def _merged(make, config: type, tasks: list[str], preset: str = PRESET, **settings: Any) -> dict:
-    """``make``'s plan over ``tasks`` at ``preset``, one config per evaluation-episode count."""
-    plan: dict = {}
-    for episodes in sorted({episodes_for(t) for t in tasks}):
-        group = [t for t in tasks if episodes_for(t) == episodes]
-        plan.update(make(config(preset=preset, tasks=group, seeds=SEEDS, episodes=episodes, **settings)))
-    return plan
+    """``make``'s plan over ``tasks`` at ``preset``, at the campaign's seeds and the preset's episodes."""
+    return make(config(preset=preset, tasks=tasks, seeds=SEEDS, **settings))
 
 
 def policy_tasks(table: str) -> list[str]:
@@ -276,7 +264,7 @@ def trainability_plan(tasks: list[str] | None = None) -> dict[tuple[str, str], t
                 task, "weighted", preset.demos, settings=settings
             )
         for name, gen in sources.items():
-            episodes = episodes_for(task)
+            episodes = preset.episodes_for(task)
             plan[(task, name)] = (gen, policy_jobs(gen, preset, SEEDS, episodes))
     return plan
 
@@ -293,7 +281,7 @@ def lever_plan(
         lever = LEVERS[preset_name][name]
         demos = lever.demos or preset.demos
         for task in lever.tasks:
-            episodes = episodes_for(task)
+            episodes = preset.episodes_for(task)
             recipe_data = preset.data_for("autotrialgen", task) or {}
             base = method_job(task, "autotrialgen", preset.demos, recipe_data)
             plan[(task, LEVER_BASELINE)] = (base, policy_jobs(base, preset, LEVER_SEEDS, episodes))
@@ -324,21 +312,6 @@ def selection_study_plan(
     }
 
 
-def cell_jobs(value: tuple[Job, list[Job]] | list[Job]) -> tuple[Job | None, list[Job]]:
-    """A plan cell's (generation job or None, evaluations): Table I's, the ablation's and Table III's cells
-    hold their dataset beside their evaluations, Table II's and Fig. 5's the evaluations only."""
-    return value if isinstance(value, tuple) else (None, value)
-
-
-def _evaluations(plan: dict) -> list[Job]:
-    out = []
-    for value in plan.values():
-        gen, evals = cell_jobs(value)
-        out += [gen] if gen is not None else []
-        out += evals
-    return out
-
-
 POLICY_PLANS = dict(
     table1=table1_plan, ablation=ablation_policy_plan, table3=table3_policy_plan, fig5=fig5_plan, table2=table2_plan
 )
@@ -348,12 +321,7 @@ read Table I's trainings)."""
 
 def policy_side_jobs(tasks: list[str]) -> list[Job]:
     """The jobs of every policy table and figure of the campaign on ``tasks``."""
-    return [j for make in POLICY_PLANS.values() for j in _evaluations(make(tasks))]
-
-
-def task_of(job: Job) -> str:
-    """The task a job is for: its own, or the first input's that names one (a training's dataset)."""
-    return job.params["task"] if "task" in job.params else task_of(job.needs[0])
+    return [j for make in POLICY_PLANS.values() for j in plan_jobs(make(tasks))]
 
 
 def data_jobs(tasks: list[str]) -> list[Job]:
@@ -375,7 +343,7 @@ def data_jobs(tasks: list[str]) -> list[Job]:
 def generation_side_jobs(tasks: list[str]) -> list[Job]:
     """The generation-side tables' jobs (ablation and Table III at ``GENERATION_ATTEMPTS``)."""
     plans = [ablation_generation_plan(tasks)] + [table3_generation_plan(r, tasks) for r in READINGS]
-    return list({j.key: j for plan in plans for j in _evaluations(plan)}.values())
+    return list({j.key: j for plan in plans for j in plan_jobs(plan)}.values())
 
 
 def harness_config(

@@ -25,7 +25,11 @@ class HarnessPreset:
     policy: PolicyPreset
     """Policy preset (see docs/policy.md)."""
     seeds: tuple[int, ...]
+    """Policy seeds."""
     episodes: int
+    """Evaluation episodes per policy seed."""
+    episodes_by_task: dict[str, int] = field(default_factory=dict)
+    """Evaluation episodes per policy seed of the tasks whose count differs from ``episodes``."""
     fig5_sizes: tuple[int, ...] = (50, 100)
     """Fig. 5's dataset sizes where ``--sizes`` names none."""
     data: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -33,6 +37,9 @@ class HarnessPreset:
     for every dataset a policy trains on (generation-only runs, ``--attempts``, keep the method's)."""
     recipe: dict[str, Any] = field(default_factory=dict)
     """Policy settings over the ``policy`` preset's (``atg train``'s options), for every training."""
+
+    def episodes_for(self, task: str) -> int:
+        return self.episodes_by_task.get(task, self.episodes)
 
     def data_for(self, method: str, task: str, attempts: int | None = None) -> dict[str, Any] | None:
         """The data recipe's settings for ``method``'s datasets of ``task``, or none for a
@@ -62,15 +69,17 @@ CPU_ITERATIONS = 20_000
 """The CPU recipe's training length (since 2026-12-21): 45 minutes at two idle threads train 22 751
 iterations (bench/training_throughput.json); on tea, 20 000 placed 37/50 against 8000's 20/50 (issue 30)."""
 
+CPU_EVALUATION = dict(seeds=(0, 1), episodes=50, episodes_by_task={"storage_box_t1": 30, "storage_box_t2": 30})
+"""The CPU presets' evaluation (issue 31's campaign): policy seeds 0 and 1, 50 episodes each, 30 on the
+long T1 and T2."""
+
 PRESETS: dict[HarnessPresetName, HarnessPreset] = {
     "smoke": HarnessPreset(demos=10, policy="smoke", seeds=(0,), episodes=4, fig5_sizes=(5, 10)),
-    "cpu": HarnessPreset(
-        demos=100, policy="cpu", seeds=(0, 1, 2), episodes=20, data=CPU_DATA, recipe=dict(iters=CPU_ITERATIONS)
-    ),
+    "cpu": HarnessPreset(demos=100, policy="cpu", **CPU_EVALUATION, data=CPU_DATA, recipe=dict(iters=CPU_ITERATIONS)),
     # the second `cpu` recipe: its data, the `cpu` policy preset's 8000 iterations
-    "cpu-v2": HarnessPreset(demos=100, policy="cpu", seeds=(0, 1, 2), episodes=20, data=CPU_DATA),
+    "cpu-v2": HarnessPreset(demos=100, policy="cpu", **CPU_EVALUATION, data=CPU_DATA),
     # the first `cpu` recipe: each method's data as generate/methods.py has it, the `cpu` policy
-    "cpu-v1": HarnessPreset(demos=100, policy="cpu", seeds=(0, 1, 2), episodes=20),
+    "cpu-v1": HarnessPreset(demos=100, policy="cpu", **CPU_EVALUATION),
     "paper": HarnessPreset(demos=500, policy="paper", seeds=(0, 1, 2), episodes=50, fig5_sizes=(50, 100, 500, 1000)),
 }
 
@@ -100,7 +109,7 @@ class HarnessConfig:
     seeds: list[int] | None = None
     """Policy seeds (default: the preset's)."""
     episodes: int | None = None
-    """Evaluation episodes per seed (default: the preset's)."""
+    """Evaluation episodes per seed, on every task (default: the preset's, per task)."""
     workers: int = 2
     """Worker processes inside each generation and each evaluation job."""
     parallel: int = 1
@@ -119,12 +128,19 @@ class HarnessConfig:
     than its record made on another machine (another CPU or package versions): its rebuild's record goes
     under LEDGER/rebuilt/, and each job made from it names it in ``made.rebuilt_inputs``. Off, such a job
     stops the harness, as any difference in the same environment does."""
+    dry_run: bool = False
+    """Say which jobs the command would run and about how long they would take at the ledger's pace,
+    and stop: nothing runs and no table is written."""
 
-    def settings(self) -> tuple[HarnessPreset, list[int], int]:
-        """The preset, the policy seeds and the episodes per seed (this config's own, else the preset's)."""
+    def settings(self) -> tuple[HarnessPreset, list[int]]:
+        """The preset and the policy seeds (this config's own, else the preset's)."""
         check_tasks(self.tasks)
         preset = PRESETS[self.preset]
-        return preset, list(self.seeds or preset.seeds), self.episodes or preset.episodes
+        return preset, list(self.seeds or preset.seeds)
+
+    def episodes_for(self, task: str) -> int:
+        """Evaluation episodes per seed of ``task``: this config's, else the preset's."""
+        return self.episodes or PRESETS[self.preset].episodes_for(task)
 
 
 def check_tasks(tasks: list[str]) -> None:

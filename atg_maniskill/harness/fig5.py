@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from atg_maniskill.harness.config import Fig5Config
-from atg_maniskill.harness.jobs import Job, policy_jobs
+from atg_maniskill.harness.jobs import Job, plan_jobs, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import episode_outcomes, pooled_percent, record_names, success_percent, with_records
 from atg_maniskill.harness.table1 import method_job
@@ -28,7 +28,7 @@ LABELS = {"generated": "AutoTrialGen (generated)", "mimicgen": "MimicGen (genera
 
 def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:
     """(task, source, size) -> evaluation jobs; source is generated (``autotrialgen``), mimicgen or expert."""
-    preset, seeds, episodes = cfg.settings()
+    preset, seeds = cfg.settings()
     sizes = sorted(cfg.sizes or preset.fig5_sizes)
     plan = {}
     for task in cfg.tasks:
@@ -39,13 +39,13 @@ def fig5_jobs(cfg: Fig5Config) -> dict[tuple[str, str, int], list[Job]]:
         }
         for source, dataset in sources.items():
             for n in sizes:
-                plan[(task, source, n)] = policy_jobs(dataset, preset, seeds, episodes, demos=n)
+                plan[(task, source, n)] = policy_jobs(dataset, preset, seeds, cfg.episodes_for(task), demos=n)
     return plan
 
 
 def run_fig5(cfg: Fig5Config) -> pd.DataFrame:
     plan = fig5_jobs(cfg)
-    run_jobs([e for evals in plan.values() for e in evals], cfg, "fig5 jobs")
+    run_jobs(plan_jobs(plan), cfg, "fig5 jobs")
     table = fig5_frame(plan, cfg.ledger)
     write_tables(table, Path(cfg.out), "fig5")
     plot_fig5(table, Path(cfg.out) / "fig5.png")

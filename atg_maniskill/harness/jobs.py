@@ -50,6 +50,11 @@ class Job:
         blob = json.dumps(dict(kind=kind, params=params, needs=need_keys), sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
+    @property
+    def task(self) -> str:
+        """The task the job is for: its own, or the first input's that names one (a training's dataset)."""
+        return self.params["task"] if "task" in self.params else self.needs[0].task
+
     def folder(self, cache: Path) -> Path:
         return Path(cache) / self.kind / self.key
 
@@ -59,6 +64,22 @@ class Job:
     @classmethod
     def from_dict(cls, d: dict) -> Job:
         return cls(d["kind"], d["params"], tuple(cls.from_dict(n) for n in d["needs"]))
+
+
+def cell_jobs(value: tuple[Job, list[Job]] | list[Job]) -> tuple[Job | None, list[Job]]:
+    """A plan cell's (generation job or None, evaluations): Table I's, the ablation's and Table III's cells
+    hold their dataset beside their evaluations, Table II's and Fig. 5's the evaluations only."""
+    return value if isinstance(value, tuple) else (None, value)
+
+
+def plan_jobs(plan: dict) -> list[Job]:
+    """Every job a table's plan (cell -> its jobs) names, each cell's dataset before its evaluations."""
+    out = []
+    for value in plan.values():
+        gen, evals = cell_jobs(value)
+        out += [gen] if gen is not None else []
+        out += evals
+    return out
 
 
 class JobError(RuntimeError):

@@ -271,6 +271,22 @@ def all_records(ledger: Path) -> list[Path]:
     return sorted(p for p in Path(ledger).glob("*/*.json") if not p.name.startswith("."))
 
 
+def read_ledger(ledger: Path) -> dict[str, dict]:
+    """Every record, checked, by name (``kind/key``)."""
+    return {f"{p.parent.name}/{p.stem}": read_record(p) for p in all_records(ledger)}
+
+
+def job_of(name: str, records: dict[str, dict]) -> Job:
+    """The job a record describes, its inputs rebuilt from their own records."""
+    record = records.get(name)
+    if record is None:
+        raise LedgerError(f"the ledger has no record of {name}, an input of another record")
+    job = Job(record["kind"], record["params"], tuple(job_of(n, records) for n in record["needs"]))
+    if job.key != record["key"]:
+        raise LedgerError(f"{name}: its inputs' records do not rebuild its key")
+    return job
+
+
 def merge(ledger: Path, sources: list[Path]) -> dict[str, list[str]]:
     """Add the records of other ledgers (other machines, a Ray cluster's nodes) to ``ledger``. Returns
     the records added, those already there and equal, and the conflicts: the same job with other

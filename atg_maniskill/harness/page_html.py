@@ -11,7 +11,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from atg_maniskill.harness import campaign
 from atg_maniskill.stats import DISTINGUISHABLE
 
 POLICY_WORDS = ("policy", "seeds", "episodes", "crashed")
@@ -22,9 +21,8 @@ DATA_WORDS = ("generation", "smoothness", "demo_steps")
 
 @dataclass
 class Section:
-    """One table: its frame, the campaign's tasks for it, the command that reproduces it (an
-    ``{episodes}`` slot, filled per task), whether every number comes from evaluation records, and
-    the figures drawn beside it (file names in the page's img/)."""
+    """One table: its frame, the campaign's tasks for it, the command that reproduces it, whether every
+    number comes from evaluation records, and the figures drawn beside it (file names in the page's img/)."""
 
     name: str
     title: str
@@ -43,19 +41,9 @@ class Section:
         return bool(len(self.frame)) and bool(self.frame["records"].fillna("").str.contains(kind).any())
 
     def command_for(self, tasks: list[str]) -> str:
-        """The command(s) that reproduce ``tasks``' rows: one per evaluation-episode count; the bare
-        command for a section of no tasks of its own (the claims, read from the other tables' records)."""
-        if not tasks:
-            return self.command
-        if "{episodes}" not in self.command:
-            return f"{self.command} --tasks {' '.join(tasks)}"
-        groups: dict[int, list[str]] = {}
-        for task in tasks:
-            groups.setdefault(campaign.episodes_for(task), []).append(task)
-        return "; ".join(
-            self.command.format(episodes=f"--episodes {n}") + f" --tasks {' '.join(group)}"
-            for n, group in sorted(groups.items())
-        )
+        """The command that reproduces ``tasks``' rows; the bare command for a section of no tasks of its
+        own (the claims, read from the other tables' records)."""
+        return f"{self.command} --tasks {' '.join(tasks)}" if tasks else self.command
 
 
 def _row_records(records: str, kind: str) -> str | None:

@@ -36,7 +36,7 @@ from atg_maniskill.stats import DISTINGUISHABLE
 
 
 def _policy_command(name: str, extra: str = "", preset: str = campaign.PRESET) -> str:
-    return f"atg {name} --preset {preset} --seeds {' '.join(map(str, campaign.SEEDS))} {{episodes}}{extra}"
+    return f"atg {name} --preset {preset} --seeds {' '.join(map(str, campaign.SEEDS))}{extra}"
 
 
 def _draw(img: Path | None, name: str, plot) -> list[str]:

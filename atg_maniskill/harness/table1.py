@@ -17,7 +17,7 @@ import pandas as pd
 
 from atg_maniskill.generate.methods import METHODS as PROFILES
 from atg_maniskill.harness.config import Table1Config, describe_preset
-from atg_maniskill.harness.jobs import Job, generation_job, policy_jobs
+from atg_maniskill.harness.jobs import Job, generation_job, plan_jobs, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import (
     episode_outcomes,
@@ -46,18 +46,18 @@ def method_job(task: str, method: str, num: int, data: dict | None = None) -> Jo
 
 def table1_jobs(cfg: Table1Config) -> dict[tuple[str, str], tuple[Job, list[Job]]]:
     """(task, method) -> (its generation job, its evaluation jobs: one per seed)."""
-    preset, seeds, episodes = cfg.settings()
+    preset, seeds = cfg.settings()
     plan = {}
     for task in cfg.tasks:
         for method in METHODS:
             gen = method_job(task, method, preset.demos, preset.data_for(method, task))
-            plan[(task, method)] = (gen, policy_jobs(gen, preset, seeds, episodes))
+            plan[(task, method)] = (gen, policy_jobs(gen, preset, seeds, cfg.episodes_for(task)))
     return plan
 
 
 def run_table1(cfg: Table1Config) -> pd.DataFrame:
     plan = table1_jobs(cfg)
-    run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg, "table1 jobs")
+    run_jobs(plan_jobs(plan), cfg, "table1 jobs")
     table = table1_frame(plan, cfg.ledger)
     write_tables(table, Path(cfg.out), "table1", describe_preset(cfg.preset))
     return table

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from atg_maniskill.harness.config import Table2Config
-from atg_maniskill.harness.jobs import policy_jobs
+from atg_maniskill.harness.jobs import plan_jobs, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import episode_outcomes, pooled_percent, record_names, success_percent, with_records
 from atg_maniskill.harness.table1 import METHODS, REFERENCE, method_job
@@ -19,13 +19,13 @@ from atg_maniskill.report import with_averaged_row, write_tables
 
 
 def table2_jobs(cfg: Table2Config) -> dict:
-    preset, seeds, episodes = cfg.settings()
+    preset, seeds = cfg.settings()
     return {
         (task, method): policy_jobs(
             method_job(task, method, preset.demos, preset.data_for(method, task)),
             preset,
             seeds,
-            episodes,
+            cfg.episodes_for(task),
             obs_noise_m=cfg.obs_noise_m,
             obs_noise_deg=cfg.obs_noise_deg,
             dynamics="held_out",
@@ -37,7 +37,7 @@ def table2_jobs(cfg: Table2Config) -> dict:
 
 def run_table2(cfg: Table2Config) -> pd.DataFrame:
     plan = table2_jobs(cfg)
-    run_jobs([e for evals in plan.values() for e in evals], cfg, "table2 jobs")
+    run_jobs(plan_jobs(plan), cfg, "table2 jobs")
     table = table2_frame(plan, cfg.ledger)
     write_tables(
         table,

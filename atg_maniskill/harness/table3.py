@@ -16,7 +16,7 @@ import pandas as pd
 from atg_maniskill.envs.spec import load_spec
 from atg_maniskill.generate.config import TABLE3_RATIOS
 from atg_maniskill.harness.config import Table3Config
-from atg_maniskill.harness.jobs import generation_job, policy_jobs
+from atg_maniskill.harness.jobs import generation_job, plan_jobs, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import has_record, job_result, record_names, success_percent, with_records
 from atg_maniskill.harness.table1 import REFERENCE
@@ -26,7 +26,7 @@ from atg_maniskill.stats import fisher_p, wilson_interval
 
 def table3_jobs(cfg: Table3Config) -> dict[tuple[str, str], tuple]:
     """(task, "l1:l2") -> (generation job, evaluation jobs; none with ``attempts``)."""
-    preset, seeds, episodes = cfg.settings()
+    preset, seeds = cfg.settings()
     if cfg.attempts is not None and cfg.attempts < 1:
         raise ValueError(f"--attempts must be at least 1, got {cfg.attempts}")
     plan = {}
@@ -44,14 +44,14 @@ def table3_jobs(cfg: Table3Config) -> dict[tuple[str, str], tuple]:
                 max_attempts=cfg.attempts,
                 settings=preset.data_for("autotrialgen", task, cfg.attempts),
             )
-            evals = [] if cfg.attempts else policy_jobs(gen, preset, seeds, episodes)
+            evals = [] if cfg.attempts else policy_jobs(gen, preset, seeds, cfg.episodes_for(task))
             plan[(task, f"{l1}:{l2}")] = (gen, evals)
     return plan
 
 
 def run_table3(cfg: Table3Config) -> pd.DataFrame:
     plan = table3_jobs(cfg)
-    run_jobs([j for gen, evals in plan.values() for j in (gen, *evals)], cfg, "table3 jobs")
+    run_jobs(plan_jobs(plan), cfg, "table3 jobs")
     if cfg.attempts:
         table = table3_generation_frame(plan, cfg.ledger)
         title = f"Table III, generation side: {cfg.attempts} attempts per cell, seed 0, eq. 1 {cfg.manip_penalty}"

@@ -13,29 +13,17 @@ import tempfile
 from pathlib import Path
 
 from atg_maniskill.harness.config import HarnessConfig, LedgerVerifyConfig
-from atg_maniskill.harness.jobs import Job
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import (
     LedgerError,
-    all_records,
     differences,
     environment,
     environment_differences,
     find_record,
-    read_record,
+    job_of,
+    read_ledger,
     record_made_in,
 )
-
-
-def _job(name: str, records: dict[str, dict]) -> Job:
-    """The job a record describes, its inputs rebuilt from their own records."""
-    record = records.get(name)
-    if record is None:
-        raise LedgerError(f"the ledger has no record of {name}, an input of another record")
-    job = Job(record["kind"], record["params"], tuple(_job(n, records) for n in record["needs"]))
-    if job.key != record["key"]:
-        raise LedgerError(f"{name}: its inputs' records do not rebuild its key")
-    return job
 
 
 def _inputs(name: str, records: dict[str, dict]) -> set[str]:
@@ -61,7 +49,7 @@ def verify(cfg: LedgerVerifyConfig) -> dict:
     picks, per rerun record its differences from the record (with ``made_here``, from what this
     environment measured, where it did: ``against_rebuilt`` names those held against a filed rebuild) and,
     where it differs, how the environments do (empty for the same one)."""
-    records = {f"{p.parent.name}/{p.stem}": read_record(p) for p in all_records(cfg.ledger)}
+    records = read_ledger(cfg.ledger)
     if not records:
         raise LedgerError(f"{cfg.ledger}: no records to verify")
     here = environment()
@@ -81,10 +69,10 @@ def verify(cfg: LedgerVerifyConfig) -> dict:
     with tempfile.TemporaryDirectory(prefix="atg-verify-") as tmp:
         fresh = HarnessConfig(cache=Path(tmp) / "cache", ledger=Path(tmp) / "ledger", workers=cfg.workers)
         for name in picks:
-            job = _job(name, records)
+            job = job_of(name, records)
             run_jobs([job], fresh, f"verify {name}")
             for rerun in sorted(_inputs(name, records)):
-                new = find_record(fresh.ledger, _job(rerun, records))
+                new = find_record(fresh.ledger, job_of(rerun, records))
                 checked[rerun] = differences(expected[rerun], new) if new else ["not rerun"]
                 if new and checked[rerun]:
                     elsewhere[rerun] = environment_differences(expected[rerun]["made"], new["made"])

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from atg_maniskill.envs.spec import load_spec, task_names
 from atg_maniskill.harness import campaign
+from atg_maniskill.harness.estimate import describe_plan
 from atg_maniskill.harness.launch import plan, run_jobs
 
 
@@ -30,7 +31,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--cache", type=Path, default=Path("results/cache"))
     parser.add_argument("--ledger", type=Path, default=Path("results/ledger"))
-    parser.add_argument("--dry-run", action="store_true", help="list the jobs left, run nothing")
+    parser.add_argument("--dry-run", action="store_true", help="price the jobs left from the ledger; run nothing")
     parser.add_argument("--accept-rebuilt-elsewhere", action="store_true", help=campaign.ACCEPT_REBUILT_HELP)
     args = parser.parse_args()
     short_first = sorted(args.tasks, key=lambda t: (load_spec(t).horizon != "short", t))
@@ -43,10 +44,12 @@ def main() -> None:
     )[args.part]
     for task in short_first:
         jobs = jobs_of([task])
+        if args.dry_run:
+            print(describe_plan(jobs, args.cache, args.ledger, task))
+            continue
         print(f"{task}: {len(jobs)} jobs, {len(plan(jobs, args.cache, args.ledger).run)} to run")
-        if not args.dry_run:
-            for job in jobs:  # one at a time, so that each record lands as soon as its job is done
-                run_jobs([job], cfg, f"{task} {job.kind}")
+        for job in jobs:  # one at a time, so that each record lands as soon as its job is done
+            run_jobs([job], cfg, f"{task} {job.kind}")
 
 
 if __name__ == "__main__":

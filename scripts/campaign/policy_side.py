@@ -18,6 +18,8 @@ from pathlib import Path
 from atg_maniskill.envs.spec import load_spec, task_names
 from atg_maniskill.generate.methods import METHODS
 from atg_maniskill.harness import campaign
+from atg_maniskill.harness.estimate import describe_plan
+from atg_maniskill.harness.jobs import cell_jobs
 from atg_maniskill.harness.launch import plan, run_jobs
 
 
@@ -30,7 +32,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=1, help="evaluation workers per job")
     parser.add_argument("--cache", type=Path, default=Path("results/cache"))
     parser.add_argument("--ledger", type=Path, default=Path("results/ledger"))
-    parser.add_argument("--dry-run", action="store_true", help="list the jobs left, run nothing")
+    parser.add_argument("--dry-run", action="store_true", help="price the jobs left from the ledger; run nothing")
     parser.add_argument("--accept-rebuilt-elsewhere", action="store_true", help=campaign.ACCEPT_REBUILT_HELP)
     args = parser.parse_args()
     evaluations = []
@@ -38,19 +40,21 @@ def main() -> None:
         for cell, value in campaign.POLICY_PLANS[table](args.tasks).items():
             if table in ("table1", "table2") and cell[1] not in args.methods:
                 continue
-            evaluations += [j for j in campaign.cell_jobs(value)[1] if j.params["seed"] in args.seeds]
+            evaluations += [j for j in cell_jobs(value)[1] if j.params["seed"] in args.seeds]
     order = sorted(
         {j.key: j for j in evaluations}.values(),
-        key=lambda j: (load_spec(campaign.task_of(j)).horizon != "short", j.params["seed"], campaign.task_of(j)),
+        key=lambda j: (load_spec(j.task).horizon != "short", j.params["seed"], j.task),
     )
     cfg = campaign.harness_config(args.tasks, args.workers, args.cache, args.ledger, args.accept_rebuilt_elsewhere)
     left = plan(order, args.cache, args.ledger).run
     print(f"{len(order)} evaluations; {len(left)} jobs to run, trainings and data included")
     for job in order:
         if job in left:
-            print(f"  {campaign.task_of(job)} seed {job.params['seed']}: evaluate/{job.key}")
+            print(f"  {job.task} seed {job.params['seed']}: evaluate/{job.key}")
             if not args.dry_run:  # one at a time, so that each record lands as soon as its job is done
-                run_jobs([job], cfg, f"{campaign.task_of(job)} seed {job.params['seed']}")
+                run_jobs([job], cfg, f"{job.task} seed {job.params['seed']}")
+    if args.dry_run:
+        print(describe_plan(order, args.cache, args.ledger, "what they take"))
 
 
 if __name__ == "__main__":

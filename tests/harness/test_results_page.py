@@ -81,7 +81,7 @@ def test_a_page_from_an_empty_ledger_names_what_fills_each_table(tmp_path):
     # and cpu, Fig. 5
     assert text.count("No records yet") == 17
     for preset in ("cpu", "cpu-v2", "cpu-v1"):
-        assert f"atg table1 --preset {preset} --seeds 0 1 --episodes 50" in text
+        assert f"atg table1 --preset {preset} --seeds 0 1 --tasks " in text  # the preset's episodes, per task
 
 
 @pytest.mark.slow
