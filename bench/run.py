@@ -143,7 +143,8 @@ def generator_vs_ceiling(task: str, skills: Path, attempts: int) -> dict[str, fl
     runs its own lean env (no observations, no reward), which is part of what is measured. Each
     success is replayed right after its attempt, so a change in machine load hits both sides alike."""
     from atg_maniskill.demos.collect import demo_env_kwargs
-    from atg_maniskill.generate.attempt import Attempter, AttemptOptions
+    from atg_maniskill.generate.attempt import Attempter
+    from atg_maniskill.generate.config import AttemptOptions
     from atg_maniskill.generate.skills import load_library
 
     spec = load_spec(task)

@@ -1,6 +1,7 @@
 """The typed settings of generation, with no heavy imports: ``atg generate --help`` and
-``atg selection-report --help`` read them without loading the simulator, and every module that names
-a strategy, a method or a reading of eq. 1 takes its type from here."""
+``atg selection-report --help`` read them without loading the simulator, the harness plans its jobs
+from the methods' ``AttemptOptions`` without it, and every module that names a strategy, a method or
+a reading of eq. 1 takes its type from here."""
 
 from __future__ import annotations
 
@@ -28,6 +29,79 @@ ExecutorName = Literal["ik", "clipped_delta"]
 """The keys of ``executors.EXECUTORS``."""
 TABLE3_RATIOS = ((0, 1), (1, 5), (1, 2), (1, 1), (2, 1), (5, 1), (1, 0))
 """lambda_1 (manipulability) : lambda_2 (pose proximity), the paper's seven (Table III)."""
+
+
+@dataclass(frozen=True)
+class Weights:
+    """lambda_1 : lambda_2 and alpha, beta of eq. 4 (the paper's defaults: all equal), and the reading
+    of eq. 1."""
+
+    lambda_manip: float = 1.0
+    lambda_prox: float = 1.0
+    alpha: float = 1.0
+    beta: float = 1.0
+    manip_penalty: ManipPenalty = DEFAULT_MANIP_PENALTY
+
+
+@dataclass(frozen=True)
+class AttemptOptions:
+    """Everything an attempt depends on besides its seed (picklable: sent to workers). The defaults
+    are our method, ``autotrialgen``; ``generate/methods.py`` names the bundles and cites MimicGen's."""
+
+    strategy: Strategy = "weighted"
+    """Skill selection (``selection.STRATEGIES``)."""
+    select_per_subtask: bool = True
+    """Select for every subtask; False: select a source demo for the first subtask and use its
+    segments for all the others (MimicGen's ``select_src_per_subtask=False``)."""
+    weights: Weights = Weights()
+    segments: Segments = "object_centric"
+    """object_centric: the library's skills, free-space approach cut off (ours); contiguous: the whole
+    source demo cut at the subtask ends, approach included (MimicGen's, ``generate/segments.py``)."""
+    term_offset: tuple[int, int] = (0, 0)
+    """Contiguous segments: each non-final end moves later by a uniform draw from this range (steps)."""
+    transition: Transition = "ruckig"
+    """ruckig: our jerk-limited line timed from the joint limits, with a retreat; interpolate: MimicGen's
+    fixed number of interpolated steps from the last target pose."""
+    interpolation_steps: int = 5
+    """interpolate: poses strictly between the last target and the segment's first (MimicGen's
+    ``num_interpolation_steps``)."""
+    fixed_steps: int = 0
+    """interpolate: steps then held at the segment's first pose (MimicGen's ``num_fixed_steps``)."""
+    action_noise: float = 0.0
+    """Std of Gaussian noise on each segment step's command, in MimicGen's normalized units
+    (x 0.05 m, x 0.5 rad per component; ``executors.POS_CLIP``/``ROT_CLIP``)."""
+    noise_in_transitions: bool = False
+    """Put ``action_noise`` on the transitions' steps too (ours reaches each object by its transition, so
+    only this puts noise on the free-space approach; MimicGen's ``apply_noise_during_interpolation``,
+    False there, where the approach is in the segment)."""
+    noise_in_segments: bool = True
+    """Put ``action_noise`` on the segments' steps (MimicGen's only place for it). False with
+    ``noise_in_transitions``: noise on our free-space approach only, the contacts as the source did them."""
+    executor: ExecutorName = "ik"
+    """ik: our IK, aborting on a branch change; clipped_delta: MimicGen's clipped deltas from the
+    measured pose (``generate/executors.py``)."""
+    checks: bool = True
+    """Check each subtask's discriminator after its segment and stop the attempt when it does not
+    fire (ours); False: run every segment to its end and judge only the task (MimicGen's)."""
+    speed_scale: float = 0.5
+    """ruckig transitions: fraction of the UR10's joint speed (and its square/cube of acceleration/jerk)."""
+    randomize_dynamics: bool = True
+    layout: str = "default"
+    """The objects' randomization ranges (``envs/table_top.LAYOUTS``): default, or wide (issue 35)."""
+    hold_after_success: int = 0
+    """Control steps recorded after the task first succeeds, the last commanded pose and gripper held,
+    so that a policy sees what follows success (0: the demo ends at its first successful step)."""
+    retreat_after_success_m: float = 0.0
+    """Then the tcp rises this far (m) at ``attempt.RETREAT_SPEED``, recorded too."""
+
+    protective_stop: float = 0.0
+    """A twin of a real UR10 controller's stop near a singularity: a commanded configuration whose
+    manipulability is below this fraction of P_max fails the attempt as ``singular``, in segments and
+    transitions alike, whatever the executor (0: off, the default; issue 35)."""
+
+    @property
+    def records_after_success(self) -> bool:
+        return bool(self.hold_after_success or self.retreat_after_success_m)
 
 
 @dataclass

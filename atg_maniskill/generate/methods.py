@@ -39,8 +39,7 @@ from __future__ import annotations
 from dataclasses import fields, replace
 from typing import Any
 
-from atg_maniskill.generate.attempt import AttemptOptions
-from atg_maniskill.generate.config import Method
+from atg_maniskill.generate.config import AttemptOptions, Method
 
 METHODS: dict[Method, AttemptOptions] = {
     "autotrialgen": AttemptOptions(),

@@ -11,10 +11,9 @@ from tqdm import tqdm
 
 from atg_maniskill.demos.collect import demo_env_kwargs
 from atg_maniskill.envs.spec import load_spec
-from atg_maniskill.generate.attempt import AttemptOptions, check_library
-from atg_maniskill.generate.config import GenerateConfig
+from atg_maniskill.generate.attempt import check_library
+from atg_maniskill.generate.config import AttemptOptions, GenerateConfig, Weights
 from atg_maniskill.generate.methods import method_options
-from atg_maniskill.generate.selection import Weights
 from atg_maniskill.generate.skills import load_library
 from atg_maniskill.generate.store import RunStore, run_stats, settle
 from atg_maniskill.generate.workers import Backend, RayPool, local_pool

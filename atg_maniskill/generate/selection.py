@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from atg_maniskill.agents import kinematics as kin
-from atg_maniskill.generate.config import DEFAULT_MANIP_PENALTY, MANIP_PENALTIES, STRATEGIES, ManipPenalty
+from atg_maniskill.generate.config import MANIP_PENALTIES, STRATEGIES, ManipPenalty, Weights
 from atg_maniskill.generate.skills import Skill
 from atg_maniskill.geometry import rotation_angle
 
@@ -36,18 +36,6 @@ D_TRANS_MAX = 2 * kin.REACH
 D_ROT_MAX = np.pi
 TOP_K = 3
 """MimicGen's ``nn_k``: the nearest-neighbour strategies pick uniformly among this many."""
-
-
-@dataclass(frozen=True)
-class Weights:
-    """lambda_1 : lambda_2 and alpha, beta of eq. 4 (the paper's defaults: all equal), and the reading
-    of eq. 1."""
-
-    lambda_manip: float = 1.0
-    lambda_prox: float = 1.0
-    alpha: float = 1.0
-    beta: float = 1.0
-    manip_penalty: ManipPenalty = DEFAULT_MANIP_PENALTY
 
 
 @dataclass

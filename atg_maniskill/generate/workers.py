@@ -11,7 +11,8 @@ from functools import partial
 from typing import Protocol
 
 from atg_maniskill.demos.dataset import Episode
-from atg_maniskill.generate.attempt import Attempter, AttemptOptions, Outcome
+from atg_maniskill.generate.attempt import Attempter, Outcome
+from atg_maniskill.generate.config import AttemptOptions
 from atg_maniskill.generate.skills import SkillLibrary
 from atg_maniskill.process_pool import LocalPool, connect_ray, crash_points, run_or_crash
 

@@ -7,7 +7,8 @@ from scipy.spatial.transform import Rotation
 from atg_maniskill.agents import kinematics as kin
 from atg_maniskill.agents.ur10_robotiq import REST_QPOS
 from atg_maniskill.envs.table_top import ROBOT_MOUNT
-from atg_maniskill.generate.selection import TOP_K, Weights, select
+from atg_maniskill.generate.config import Weights
+from atg_maniskill.generate.selection import TOP_K, select
 from atg_maniskill.generate.skills import Skill
 
 Q_NOW = REST_QPOS.copy()
