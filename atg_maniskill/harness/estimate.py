@@ -63,12 +63,11 @@ def describe_plan(jobs: list[Job], cache: Path, ledger: Path, title: str) -> str
     rebuilds = 0
     for job in todo.run:
         record = records.get(f"{job.kind}/{job.key}")
-        if record is not None and record["made"].get("wall_s") is not None:
-            rebuilds += 1
-            groups[(job.kind, job.task)].append(record["made"]["wall_s"])
-            continue
+        rebuilds += record is not None
+        own = record["made"].get("wall_s") if record is not None else None
         known = paces.get((job.kind, job.task))
-        groups[(job.kind, job.task)].append(statistics.median(known) * work_units(job) if known else None)
+        estimate = statistics.median(known) * work_units(job) if known else None
+        groups[(job.kind, job.task)].append(own if own is not None else estimate)
     rebuilt = f", {rebuilds} of them recorded jobs rebuilt for their artifacts" if rebuilds else ""
     done = len(todo.order) - len(todo.run)
     lines = [f"{title}: {len(todo.order)} jobs, {done} done, {len(todo.run)} to run{rebuilt}"]
