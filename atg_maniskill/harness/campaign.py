@@ -124,8 +124,12 @@ LEVERS: dict[str, dict[str, Lever]] = {
     PRESET: {
         # on T0, where at `cpu-v1` object-frame actions fixed the first grasp (29/50 against 4/50) and the
         # cue with them the first place (13/50 against 2/50), with T0 still at 0/50: measured again on the
-        # data and training length of the current recipe
-        "phase cue + object-frame actions": Lever(("storage_box_t0",), {}, dict(phase_cue=True, action_frame="object")),
+        # data and training length of the current recipe; on beverage and cup, since on beverage the two on
+        # the approach-only data placed 40/50 against those data's 9/50 (below): on the recipe's own data
+        # they say whether the policy change alone does it, and so whether it can be every task's recipe
+        "phase cue + object-frame actions": Lever(
+            ("storage_box_t0", "beverage_placement", "cup_hanging"), {}, dict(phase_cue=True, action_frame="object")
+        ),
         # on beverage, whose policy brings the can down 3 to 13 mm off a slot with 3 mm of clearance
         # (scripts/diagnostics/beverage_failures.py): precision, which more demos of the same place
         # may buy; on cup, Fig. 5's 300-demo cell at policy seed 0 (the same jobs)
