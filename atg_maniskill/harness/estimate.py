@@ -84,10 +84,10 @@ def describe_plan(jobs: list[Job], cache: Path, ledger: Path, title: str) -> str
         if priced and len(priced) < len(times):
             cost += f" for {len(priced)} of them; the rest unknown"
         lines.append(f"  {kind:9s}{task:{width + 2}s}{len(times):5d}  {cost}")
-    priced = [t for times in groups.values() for t in times if t is not None]
-    if not priced:
+    if unpriced == len(todo.run):
         lines.append("no estimate: the ledger has no record of these kinds of job on these tasks")
     else:
+        total = sum(t for times in groups.values() for t in times if t is not None)
         unknown = f", and {unpriced} more of unknown cost" if unpriced else ""
-        lines.append(f"about {_duration(sum(priced))} one job at a time{unknown}")
+        lines.append(f"about {_duration(total)} one job at a time{unknown}")
     return "\n".join(lines)

@@ -42,11 +42,12 @@ def main() -> None:
         selection=lambda tasks: [gen for gen, _ in campaign.selection_study_plan(tasks).values()],
         **{"selection-stop": lambda tasks: [gen for gen, _ in campaign.selection_study_plan(tasks, True).values()]},
     )[args.part]
+    if args.dry_run:  # one table for every task (it groups by task): the ledger read once
+        jobs = [job for task in short_first for job in jobs_of([task])]
+        print(describe_plan(jobs, args.cache, args.ledger, f"--part {args.part}"))
+        return
     for task in short_first:
         jobs = jobs_of([task])
-        if args.dry_run:
-            print(describe_plan(jobs, args.cache, args.ledger, task))
-            continue
         print(f"{task}: {len(jobs)} jobs, {len(plan(jobs, args.cache, args.ledger).run)} to run")
         for job in jobs:  # one at a time, so that each record lands as soon as its job is done
             run_jobs([job], cfg, f"{task} {job.kind}")
