@@ -4,7 +4,8 @@ A worker process builds one runner (an env, plus whatever the work needs) and th
 seed) jobs on it, one at a time. A worker that dies mid-job (a simulator segfault included) turns
 that job into a crash result and is replaced; the run goes on. ``ATG_CRASH_AT`` (comma-separated
 job indices, read when a pool starts) makes a worker kill itself with SIGSEGV at those jobs: the
-fault injection the tests use.
+fault injection the tests use. While a pool is open, SIGTERM to its owner is a Ctrl-C, so that the
+owner's cleanup closes the workers instead of leaving them to finish their job as orphans.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import signal
+import threading
 from collections.abc import Callable
 from multiprocessing.connection import Connection, wait
 from typing import Any, Protocol
@@ -35,6 +37,22 @@ def run_or_crash(runner: Runner, index: int, seed: int, crash_at: set[int]) -> A
     if index in crash_at:
         os.kill(os.getpid(), signal.SIGSEGV)
     return runner.run(index, seed)
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def _interrupt_on_sigterm() -> bool:
+    """Make SIGTERM raise KeyboardInterrupt in this process, where it still has the default handler
+    (which exits at once, skipping every ``finally`` that would close a pool) and this is the main
+    thread (the only one that may set handlers); whether it did."""
+    if threading.current_thread() is not threading.main_thread():
+        return False
+    if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        return False
+    signal.signal(signal.SIGTERM, _interrupt)
+    return True
 
 
 def _worker_main(conn: Connection, make_runner: Callable[[], Runner], crash_at: set[int]) -> None:
@@ -83,6 +101,7 @@ class LocalPool:
         self._on_crash = on_crash
         self._workers = [_Worker(self._ctx, self._args) for _ in range(workers)]
         self._queue: list[tuple[int, int]] = []
+        self._owns_sigterm = _interrupt_on_sigterm()
 
     def submit(self, index: int, seed: int) -> None:
         self._queue.append((index, seed))
@@ -137,6 +156,9 @@ class LocalPool:
                 w.proc.kill()
             w.proc.join()
             w.conn.close()
+        if self._owns_sigterm:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            self._owns_sigterm = False
 
 
 def connect_ray(address: str):

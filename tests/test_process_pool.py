@@ -1,7 +1,12 @@
 """The worker pool under generation and evaluation, with plain runners: results, crashes, bad starts."""
 
 import os
+import signal
+import subprocess
+import sys
+import time
 from functools import partial
+from pathlib import Path
 
 import pytest
 
@@ -13,6 +18,17 @@ class Product:
 
     def run(self, index: int, seed: int):
         return index, index * seed, os.getpid()
+
+    def close(self) -> None:
+        pass
+
+
+class Sleeper:
+    """A runner whose jobs outlast any test: its worker is busy when the owner is stopped."""
+
+    def run(self, index: int, seed: int):
+        print(os.getpid(), flush=True)  # the worker's stdout is its owner's
+        time.sleep(600)
 
     def close(self) -> None:
         pass
@@ -58,3 +74,43 @@ def test_a_runner_that_cannot_be_built_stops_the_pool_with_its_reason():
     with pytest.raises(WorkerStartError, match="RuntimeError: no such task"):
         pool.next_result()
     pool.close()
+
+
+OWNER = """
+from tests.test_process_pool import LocalPool, Sleeper, crashed
+pool = LocalPool(1, Sleeper, preload="tests.test_process_pool", on_crash=crashed)
+pool.submit(0, 0)
+try:
+    pool.next_result()
+finally:
+    pool.close()
+"""
+"""A pool's owner, busy with one Sleeper job until it is stopped."""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"  # a zombie has exited
+
+
+def test_sigterm_to_the_owner_closes_its_busy_workers():
+    root = Path(__file__).resolve().parents[1]
+    owner = subprocess.Popen([sys.executable, "-c", OWNER], cwd=root, stdout=subprocess.PIPE, text=True)
+    worker = int(owner.stdout.readline())
+    assert _alive(worker)
+    owner.send_signal(signal.SIGTERM)
+    assert owner.wait(timeout=30) != 0
+    deadline = time.monotonic() + 10
+    while _alive(worker) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(worker), "the busy worker outlived its owner"
+
+
+def test_a_closed_pool_gives_sigterm_back():
+    pool = LocalPool(1, Product, preload=__name__, on_crash=crashed)
+    assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
+    pool.close()
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
