@@ -62,8 +62,16 @@ the first ``cpu`` recipe, against its Table I ``autotrialgen`` data; they stay t
 recipes are measured at theirs (``LEVERS``)."""
 SECOND_PRESET = "cpu-v2"
 """The second ``cpu`` recipe (the data recipe of 2026-12-20, 8000 iterations), where the lever that made
-the current one (20 000 iterations) was measured."""
+the third (20 000 iterations) was measured."""
+THIRD_PRESET = "cpu-v3"
+"""The third ``cpu`` recipe (that data recipe, 20 000 iterations, world-frame actions without the phase
+cue), where the lever that made the current one (the phase cue and object-frame actions) was measured."""
 EARLIER_PRESETS = {
+    THIRD_PRESET: (
+        "the third CPU recipe",
+        "the current data and training length without the phase cue and object-frame actions, where the lever "
+        "that added them was measured",
+    ),
     SECOND_PRESET: (
         "the second CPU recipe",
         "the current data recipe at the policy preset's 8000 iterations, where the 20 000-iteration lever was measured",
@@ -121,12 +129,14 @@ LEVERS: dict[str, dict[str, Lever]] = {
             ("tea_pouring", "beverage_placement", "cup_hanging", "storage_box_t0"), {}, dict(iters=20_000)
         )
     },
-    PRESET: {
+    THIRD_PRESET: {
         # on T0, where at `cpu-v1` object-frame actions fixed the first grasp (29/50 against 4/50) and the
         # cue with them the first place (13/50 against 2/50), with T0 still at 0/50: measured again on the
-        # data and training length of the current recipe; on beverage and cup, since on beverage the two on
-        # the approach-only data placed 40/50 against those data's 9/50 (below): on the recipe's own data
-        # they say whether the policy change alone does it, and so whether it can be every task's recipe
+        # data and training length of this recipe; on beverage and cup, since on beverage the two on the
+        # approach-only data placed 40/50 against those data's 9/50 (below): on the recipe's own data they
+        # say whether the policy change alone does it, and so whether it can be every task's recipe. Kept
+        # (docs/policy.md): they are the `cpu` recipe's policy options (config.SUBTASK_IN_PROGRESS), so
+        # these trainings are Table I's `cpu` cells for our method on these tasks at policy seed 0
         "phase cue + object-frame actions": Lever(
             ("storage_box_t0", "beverage_placement", "cup_hanging"), {}, dict(phase_cue=True, action_frame="object")
         ),
@@ -152,8 +162,8 @@ LEVERS: dict[str, dict[str, Lever]] = {
 }
 """Preset -> lever -> its tasks and settings. Each lever is measured against the preset's recipe (Table I's
 ``autotrialgen`` cell) on each of its tasks: issue 30's lever tables, at the first recipe (``cpu-v1``), the
-second (``cpu-v2``) and the current one."""
-LEVER_TABLES = {COMPARISON_PRESET: "levers", SECOND_PRESET: "levers_cpu_v2", PRESET: "levers_cpu"}
+second (``cpu-v2``) and the third (``cpu-v3``); none at the current one yet."""
+LEVER_TABLES = {COMPARISON_PRESET: "levers", SECOND_PRESET: "levers_cpu_v2", THIRD_PRESET: "levers_cpu_v3"}
 """Preset -> the name of its lever table (docs/results/<name>.md, the results page's section, the
 ``policy_comparisons.py`` table)."""
 LEVER_SEEDS = [0]

@@ -14,7 +14,7 @@ from atg_maniskill.envs.spec import SpecError, load_spec, task_names
 from atg_maniskill.generate.config import DEFAULT_MANIP_PENALTY, TABLE3_RATIOS, ManipPenalty
 from atg_maniskill.policy.config import PolicyPreset
 
-HarnessPresetName = Literal["smoke", "cpu", "cpu-v2", "cpu-v1", "paper"]
+HarnessPresetName = Literal["smoke", "cpu", "cpu-v3", "cpu-v2", "cpu-v1", "paper"]
 """The keys of ``PRESETS``."""
 
 
@@ -69,13 +69,28 @@ CPU_ITERATIONS = 20_000
 """The CPU recipe's training length (since 2026-12-21): 45 minutes at two idle threads train 22 751
 iterations (bench/training_throughput.json); on tea, 20 000 placed 37/50 against 8000's 20/50 (issue 30)."""
 
+SUBTASK_IN_PROGRESS = dict(phase_cue=True, action_frame="object")
+"""The CPU recipe's policy options (since 2026-12-21): the phase cue, and each chunk's tcp poses in the
+frame of the subtask's reference object (policy/phase.py). On beverage they placed ... (issue 30's
+`cpu-v3` levers, docs/policy.md)."""
+
 CPU_EVALUATION = dict(seeds=(0, 1), episodes=50, episodes_by_task={"storage_box_t1": 30, "storage_box_t2": 30})
 """The CPU presets' evaluation (issue 31's campaign): policy seeds 0 and 1, 50 episodes each, 30 on the
 long T1 and T2."""
 
 PRESETS: dict[HarnessPresetName, HarnessPreset] = {
     "smoke": HarnessPreset(demos=10, policy="smoke", seeds=(0,), episodes=4, fig5_sizes=(5, 10)),
-    "cpu": HarnessPreset(demos=100, policy="cpu", **CPU_EVALUATION, data=CPU_DATA, recipe=dict(iters=CPU_ITERATIONS)),
+    "cpu": HarnessPreset(
+        demos=100,
+        policy="cpu",
+        **CPU_EVALUATION,
+        data=CPU_DATA,
+        recipe=dict(iters=CPU_ITERATIONS, **SUBTASK_IN_PROGRESS),
+    ),
+    # the third `cpu` recipe: its data and training length, world-frame actions without the phase cue
+    "cpu-v3": HarnessPreset(
+        demos=100, policy="cpu", **CPU_EVALUATION, data=CPU_DATA, recipe=dict(iters=CPU_ITERATIONS)
+    ),
     # the second `cpu` recipe: its data, the `cpu` policy preset's 8000 iterations
     "cpu-v2": HarnessPreset(demos=100, policy="cpu", **CPU_EVALUATION, data=CPU_DATA),
     # the first `cpu` recipe: each method's data as generate/methods.py has it, the `cpu` policy
@@ -99,10 +114,11 @@ class HarnessConfig:
     """The settings every table and figure shares; each adds its own fields."""
 
     preset: HarnessPresetName = "smoke"
-    """smoke: minutes (CI); cpu: one 2-core machine, hours to days, with the CPU data recipe (noise on
-    our approach, a hold and a rise after success except after a press) and 20 000 training iterations
-    (docs/policy.md); cpu-v2: the same with the policy preset's 8000 iterations (the recipe of
-    2026-12-20); cpu-v1: 8000 iterations on each method's own data (the recipe before 2026-12-20);
+    """smoke: minutes (CI); cpu: one 2-core machine, hours to days, with the CPU data recipe (noise on our
+    approach, a hold and a rise after success except after a press), 20 000 training iterations, the phase
+    cue and object-frame actions (docs/policy.md); cpu-v3: the same without the cue and object-frame actions
+    (the recipe of 2026-12-21 before them); cpu-v2: that with the policy preset's 8000 iterations (the
+    recipe of 2026-12-20); cpu-v1: 8000 iterations on each method's own data (the recipe before 2026-12-20);
     paper: the paper's scale and recipe (GPU / cluster)."""
     tasks: list[str] = field(default_factory=task_names)
     """Task variants to run (default: all eight)."""

@@ -81,13 +81,15 @@ def test_each_lever_changes_only_its_own_setting_against_its_presets_recipe(pres
             assert {k: v for k, v in recipe.items() if base_recipe.get(k) != v} == lever.policy
 
 
-def test_the_300_demo_lever_on_cup_is_fig_5s_300_demo_cell():
-    """Measured once, read by both: the lever's training on cup is Fig. 5's generated 300-demo cell at
-    policy seed 0."""
+def test_the_300_demo_lever_on_cup_trains_on_fig_5s_300_demo_data():
+    """Generated once, read by both: the `cpu-v3` lever's 300 demos on cup are Fig. 5's generated
+    300-demo cell's (its policy is trained at the current recipe, the lever's at `cpu-v3`)."""
     from atg_maniskill.harness import campaign
 
-    lever = lever_plan(campaign.PRESET, ["300 demos"])[("cup_hanging", "300 demos")][1][0]
-    assert lever in campaign.fig5_plan(["cup_hanging"])[("cup_hanging", "generated", 300)]
+    lever = lever_plan(campaign.THIRD_PRESET, ["300 demos"])[("cup_hanging", "300 demos")][1][0]
+    fig5 = campaign.fig5_plan(["cup_hanging"])[("cup_hanging", "generated", 300)][0]
+    assert lever.needs[0].needs[0] == fig5.needs[0].needs[0]
+    assert lever.needs[0] != fig5.needs[0]
 
 
 def test_the_second_cpu_data_recipe_lever_is_table_1s_cpu_v2_cell():
@@ -127,21 +129,47 @@ def test_the_cpu_data_recipe_carries_mimicgens_own_noise_and_the_comparisons_sta
     assert PRESETS[campaign.COMPARISON_PRESET] == PRESETS["cpu-v1"] and not PRESETS["cpu-v1"].data
 
 
-def test_the_20000_iteration_lever_is_table_1s_cpu_cell_and_cpu_v2_keeps_the_keys_of_8000():
-    """`cpu` is `cpu-v2` with 20 000 iterations: the lever measured at `cpu-v2` trained Table I's `cpu`
-    cells for our method on its tasks, and `cpu-v2`'s trainings are those the `cpu` preset had before the
-    change (a record's key, from the ledger: tea's Table I training at 8000 iterations)."""
+def test_the_20000_iteration_lever_is_table_1s_cpu_v3_cell_and_cpu_v2_keeps_the_keys_of_8000():
+    """`cpu-v3` is `cpu-v2` with 20 000 iterations: the lever measured at `cpu-v2` trained Table I's
+    `cpu-v3` cells for our method on its tasks, and `cpu-v2`'s trainings are those the `cpu` preset had
+    before the change (a record's key, from the ledger: tea's Table I training at 8000 iterations)."""
     from dataclasses import replace
 
     from atg_maniskill.harness import campaign
     from atg_maniskill.harness.config import CPU_ITERATIONS, PRESETS
 
-    assert PRESETS["cpu"] == replace(PRESETS[campaign.SECOND_PRESET], recipe=dict(iters=CPU_ITERATIONS))
+    assert PRESETS[campaign.THIRD_PRESET] == replace(PRESETS[campaign.SECOND_PRESET], recipe=dict(iters=CPU_ITERATIONS))
     tasks, _, policy, _ = campaign.LEVERS[campaign.SECOND_PRESET]["20 000 iterations"]
     assert policy == dict(iters=CPU_ITERATIONS)
     levers = lever_plan(campaign.SECOND_PRESET, ["20 000 iterations"])
-    cpu, v2 = campaign.table1_plan(list(tasks)), campaign.table1_plan(list(tasks), preset=campaign.SECOND_PRESET)
+    v3 = campaign.table1_plan(list(tasks), preset=campaign.THIRD_PRESET)
+    v2 = campaign.table1_plan(list(tasks), preset=campaign.SECOND_PRESET)
     for task in tasks:
-        assert levers[(task, "20 000 iterations")][1][0] == cpu[(task, "autotrialgen")][1][0]
+        assert levers[(task, "20 000 iterations")][1][0] == v3[(task, "autotrialgen")][1][0]
         assert levers[(task, campaign.LEVER_BASELINE)][1][0] == v2[(task, "autotrialgen")][1][0]
     assert v2[("tea_pouring", "autotrialgen")][1][0].needs[0].key == "fabc36bcb23ca024"
+
+
+def test_the_subtask_lever_is_table_1s_cpu_cell_and_cpu_v3_keeps_the_keys_of_world_frame_actions():
+    """`cpu` is `cpu-v3` with the phase cue and object-frame actions: the lever measured at `cpu-v3`
+    trained Table I's `cpu` cells for our method on its tasks, and `cpu-v3`'s trainings are those the
+    `cpu` preset had before the change (records' keys, from the ledger: cup's and beverage's Table I
+    trainings at 20 000 iterations)."""
+    from dataclasses import replace
+
+    from atg_maniskill.harness import campaign
+    from atg_maniskill.harness.config import CPU_ITERATIONS, PRESETS, SUBTASK_IN_PROGRESS
+
+    assert PRESETS["cpu"] == replace(
+        PRESETS[campaign.THIRD_PRESET], recipe=dict(iters=CPU_ITERATIONS, **SUBTASK_IN_PROGRESS)
+    )
+    lever = "phase cue + object-frame actions"
+    tasks, _, policy, _ = campaign.LEVERS[campaign.THIRD_PRESET][lever]
+    assert policy == SUBTASK_IN_PROGRESS
+    levers = lever_plan(campaign.THIRD_PRESET, [lever])
+    cpu, v3 = campaign.table1_plan(list(tasks)), campaign.table1_plan(list(tasks), preset=campaign.THIRD_PRESET)
+    for task in tasks:
+        assert levers[(task, lever)][1][0] == cpu[(task, "autotrialgen")][1][0]
+        assert levers[(task, campaign.LEVER_BASELINE)][1][0] == v3[(task, "autotrialgen")][1][0]
+    assert v3[("cup_hanging", "autotrialgen")][1][0].needs[0].key == "d450c908e23eb253"
+    assert v3[("beverage_placement", "autotrialgen")][1][0].needs[0].key == "f15f1e4b55e674fb"
