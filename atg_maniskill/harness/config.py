@@ -71,7 +71,8 @@ iterations (bench/training_throughput.json); on tea, 20 000 placed 37/50 against
 
 SUBTASK_IN_PROGRESS = dict(phase_cue=True, action_frame="object")
 """The CPU recipe's policy options (since 2026-12-21): the phase cue, and each chunk's tcp poses in the
-frame of the subtask's reference object (policy/phase.py). On beverage they placed ... (issue 30's
+frame of the subtask's reference object (policy/phase.py). On the `cpu-v3` recipe's own data, policy seed
+0: beverage 38/50 against 3/50 (Fisher p = 2e-13), cup 49/50 against 39/50 (p = 0.0038) (issue 30's
 `cpu-v3` levers, docs/policy.md)."""
 
 CPU_EVALUATION = dict(seeds=(0, 1), episodes=50, episodes_by_task={"storage_box_t1": 30, "storage_box_t2": 30})
