@@ -76,7 +76,9 @@ class TrainConfig:
     out: Path
     """Checkpoint folder (policy.safetensors + config.json)."""
     preset: PolicyPreset = "cpu"
-    """Network size and schedule: smoke (seconds), cpu (minutes on 2 cores), paper (GPU)."""
+    """Network size and schedule: smoke (seconds), cpu (minutes on 2 cores), paper (GPU). The harness's
+    `cpu` recipe trains this `cpu` preset with --iters 20000 --phase-cue --action-frame object
+    (docs/policy.md)."""
     demos: int | None = None
     """Use only the first N episodes."""
     seed: int = 0
