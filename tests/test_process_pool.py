@@ -110,7 +110,25 @@ def test_sigterm_to_the_owner_closes_its_busy_workers():
 
 
 def test_a_closed_pool_gives_sigterm_back():
-    pool = LocalPool(1, Product, preload=__name__, on_crash=crashed)
-    assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
-    pool.close()
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    previous = signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a test runner may have set its own
+    try:
+        pool = LocalPool(1, Product, preload=__name__, on_crash=crashed)
+        assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
+        pool.close()
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def test_a_pool_leaves_a_sigterm_handler_it_did_not_set():
+    def handler(signum, frame):
+        pass
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        pool = LocalPool(1, Product, preload=__name__, on_crash=crashed)
+        assert signal.getsignal(signal.SIGTERM) is handler
+        pool.close()
+        assert signal.getsignal(signal.SIGTERM) is handler
+    finally:
+        signal.signal(signal.SIGTERM, previous)
