@@ -123,8 +123,8 @@ LEVERS: dict[str, dict[str, Lever]] = {
         # within issue 30's budget: 45 minutes at two idle threads train 22 751 iterations
         # (bench/training_throughput.json), where the preset's 8000 take 16; on the tasks below their
         # targets, tea first: its curve still rises at 8000 (bench/learning.json). Kept: it is the `cpu`
-        # recipe's training length (config.CPU_ITERATIONS), so these trainings are Table I's cells for our
-        # method on these tasks at policy seed 0
+        # and `cpu-v3` recipes' training length (config.CPU_ITERATIONS), so these trainings are Table I's
+        # `cpu-v3` cells for our method on these tasks at policy seed 0
         "20 000 iterations": Lever(
             ("tea_pouring", "beverage_placement", "cup_hanging", "storage_box_t0"), {}, dict(iters=20_000)
         )
