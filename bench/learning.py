@@ -27,7 +27,7 @@ import torch
 from atg_maniskill.files import locked, write_json
 from atg_maniskill.harness import campaign
 from atg_maniskill.harness.config import PRESETS, HarnessConfig
-from atg_maniskill.harness.jobs import TRAIN_RESULT, building, cached_result, commit_result, policy_jobs
+from atg_maniskill.harness.jobs import TRAIN_RESULT, building, cached_result, commit_result, earlier_work_s, policy_jobs
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import machine, record_job
 from atg_maniskill.harness.table1 import method_job
@@ -97,7 +97,7 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
     with building(training, args.cache):
         trained_here = cached_result(training, args.cache) is None
         if trained_here:
-            load, start = os.getloadavg(), time.perf_counter()
+            load, start, earlier = os.getloadavg(), time.perf_counter(), earlier_work_s(training, args.cache)
             summary = train(
                 TrainConfig(
                     dataset,
@@ -113,7 +113,7 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
                 policy,
             )
             commit_result(training, args.cache, {k: summary[k] for k in TRAIN_RESULT})
-            made = machine(time.perf_counter() - start, load, 1, torch.get_num_threads())
+            made = machine(time.perf_counter() - start, load, 1, torch.get_num_threads(), earlier)
             record_job(training, args.cache, args.ledger, made)
     if not trained_here and not (ckpt / "snapshots").is_dir():
         print(

@@ -132,6 +132,27 @@ def building(job: Job, cache: Path) -> Iterator[None]:
         yield
 
 
+def earlier_work_s(job: Job, cache: Path) -> float:
+    """Seconds that earlier, interrupted runs of the job spent on work this run resumes from, by the
+    job's own clock: a generation's attempting time (``wall_time.json``), a training's time up to its
+    saved state. 0 for a job that starts afresh, and for an evaluation, whose episode log keeps no
+    times. A record's wall time adds it, so a job resumed across sessions is priced whole."""
+    out = job.folder(cache)
+    if (out / "job.json").is_file():
+        return 0.0
+    if job.kind == "generate":
+        path, read = out / "wall_time.json", lambda state: state["wall_s"]
+    elif job.kind == "train":
+        path, read = out / "train_state.json", lambda state: state["rest"]["train_s"]
+    else:
+        return 0.0
+    try:
+        seconds = read(json.loads(path.read_text()))
+    except (OSError, ValueError, KeyError, TypeError):  # absent, or torn by a kill: nothing to count
+        return 0.0
+    return float(seconds) if isinstance(seconds, (int, float)) and seconds > 0 else 0.0
+
+
 def run_job(job: Job, cache: Path, workers: int = 1) -> dict:
     """Run one job (its inputs already done) and commit its result; returns the result. A job another
     process finished meanwhile is not run again (``building``)."""

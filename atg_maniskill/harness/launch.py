@@ -17,7 +17,7 @@ from typing import Any
 from tqdm import tqdm
 
 from atg_maniskill.harness.config import HarnessConfig
-from atg_maniskill.harness.jobs import Job, JobError, cached_result, run_job
+from atg_maniskill.harness.jobs import Job, JobError, cached_result, earlier_work_s, run_job
 from atg_maniskill.harness.ledger import check_cached, checkout_state, find_record, machine, record_job
 from atg_maniskill.process_pool import connect_ray
 
@@ -92,9 +92,9 @@ def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str, artifacts: bool = F
 
             for job in todo.run:
                 bar.set_postfix_str(f"{job.kind} {job.params.get('task', '')}".strip())
-                load, start = os.getloadavg(), time.perf_counter()
+                load, start, earlier = os.getloadavg(), time.perf_counter(), earlier_work_s(job, cache)
                 run_job(job, cache, workers)
-                made = machine(time.perf_counter() - start, load, 1, torch.get_num_threads())
+                made = machine(time.perf_counter() - start, load, 1, torch.get_num_threads(), earlier)
                 record_job(job, cache, ledger, made, accept)
                 bar.update()
             return
@@ -167,7 +167,7 @@ class RayLauncher:
 def _run_launched(
     todo: list[Job], cache: Path, ledger: Path, workers: int, parallel: int, launcher, bar: tqdm, accept: bool
 ) -> None:
-    running: dict[str, tuple[Job, Any, Path, tuple[float, ...], float]] = {}
+    running: dict[str, tuple[Job, Any, Path, tuple[float, ...], float, float]] = {}
     pending = list(todo)
     try:
         while pending or running:
@@ -177,12 +177,12 @@ def _run_launched(
                 pending.remove(job)
                 log = job.folder(cache).with_suffix(".log")  # the job's own output, beside its folder
                 log.parent.mkdir(parents=True, exist_ok=True)
-                load, start = os.getloadavg(), time.perf_counter()
-                running[job.key] = (job, launcher.start(job, cache, workers, log), log, load, start)
+                load, start, earlier = os.getloadavg(), time.perf_counter(), earlier_work_s(job, cache)
+                running[job.key] = (job, launcher.start(job, cache, workers, log), log, load, start, earlier)
             if not running:
                 raise JobError("jobs left whose inputs can never be ready: " + ", ".join(j.kind for j in pending))
             time.sleep(0.2)
-            for key, (job, handle, log, load, start) in list(running.items()):
+            for key, (job, handle, log, load, start, earlier) in list(running.items()):
                 code = launcher.exit_code(handle)
                 if code is None:
                     continue
@@ -193,7 +193,7 @@ def _run_launched(
                         f"{job.kind} job {job.key} failed (exit {code}; log {log}): "
                         f"{lines[-1] if lines else 'no output'}"
                     )
-                made = machine(time.perf_counter() - start, load, parallel, launcher.threads(job))
+                made = machine(time.perf_counter() - start, load, parallel, launcher.threads(job), earlier)
                 record_job(job, cache, ledger, made, accept)
                 bar.update()
     finally:

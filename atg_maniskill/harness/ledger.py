@@ -163,23 +163,29 @@ def environment() -> dict[str, Any]:
     )
 
 
-def machine(wall_s: float, load_before: tuple[float, ...], parallel: int, threads: int | None) -> dict[str, Any]:
+def machine(
+    wall_s: float, load_before: tuple[float, ...], parallel: int, threads: int | None, resumed_s: float = 0.0
+) -> dict[str, Any]:
     """``made``: the commit (and whether the checkout had uncommitted changes), torch's threads in the
-    job's process (None where the runner cannot know, a Ray node), the cores, the wall time, how many
-    harness jobs ran at once, the load average before and after (what else the machine was doing), and
-    the ``environment``."""
+    job's process (None where the runner cannot know, a Ray node), the cores, the wall time (this run's
+    ``wall_s`` plus the ``resumed_s`` that earlier, interrupted runs spent, which is also kept on its
+    own where there was any), how many harness jobs ran at once, the load average before and after
+    (what else the machine was doing), and the ``environment``."""
     commit, dirty = checkout_state()
-    return dict(
+    made = dict(
         commit=commit,
         dirty=dirty,
         threads=threads,
         cpus=os.cpu_count(),
-        wall_s=round(wall_s, 1),
+        wall_s=round(wall_s + resumed_s, 1),
         parallel=parallel,
         load_before=[round(x, 2) for x in load_before],
         load_after=[round(x, 2) for x in os.getloadavg()],
         environment=environment(),
     )
+    if resumed_s:
+        made["resumed_s"] = round(resumed_s, 1)
+    return made
 
 
 def make_record(job: Job, result: dict, outcomes: list[dict] | None, made: dict) -> dict:

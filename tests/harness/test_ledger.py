@@ -8,7 +8,7 @@ import pytest
 
 from atg_maniskill.cli import main as atg
 from atg_maniskill.harness.config import HarnessConfig, LedgerVerifyConfig
-from atg_maniskill.harness.jobs import generation_job, train_job
+from atg_maniskill.harness.jobs import earlier_work_s, generation_job, train_job
 from atg_maniskill.harness.launch import plan, run_jobs
 from atg_maniskill.harness.ledger import (
     REBUILT,
@@ -220,3 +220,33 @@ def test_a_train_job_stopped_before_it_saved_a_state_starts_over(recorded, tmp_p
     run_jobs([training], HarnessConfig(cache=cache, ledger=tmp_path / "ledger", workers=1), "jobs")
     assert find_record(tmp_path / "ledger", training)["result"]["episodes"] == 2
     assert not leftover.exists()
+
+
+def test_a_job_resumed_from_an_interrupted_run_records_the_earlier_runs_time(recorded, tmp_path):
+    """A generation stopped part way (no ``job.json``) and finished by a later command: its record's
+    wall time holds the earlier run's attempting time too, so its price is the whole job's."""
+    gen, cache, _ = recorded
+    resumed = tmp_path / "cache"
+    shutil.copytree(cache, resumed)
+    folder = gen.folder(resumed)
+    (folder / "job.json").unlink()  # as if the command had been stopped before it committed
+    (folder / "wall_time.json").write_text(json.dumps(dict(wall_s=1234.5)))
+    assert earlier_work_s(gen, resumed) == 1234.5
+    run_jobs([gen], HarnessConfig(cache=resumed, ledger=tmp_path / "ledger", workers=1), "jobs")
+    made = find_record(tmp_path / "ledger", gen)["made"]
+    assert made["resumed_s"] == 1234.5 and 1234.5 <= made["wall_s"] < 1234.5 + 120  # this run: assembling only
+    assert "resumed_s" not in find_record(tmp_path / "ledger", gen.needs[0])["made"]  # its skills: cached
+
+
+def test_earlier_work_is_a_trainings_time_up_to_its_saved_state_and_nothing_once_done(tmp_path):
+    gen = generation_job(TASK, "weighted", 2, max_attempts=3)
+    training = train_job(gen, "smoke", 2, seed=0, iters=10)
+    folder = training.folder(tmp_path)
+    assert earlier_work_s(training, tmp_path) == 0.0  # never started
+    folder.mkdir(parents=True)
+    (folder / "train_state.json").write_text('{"iteration": 5, "rest": {"train_s": 7')  # torn by a kill
+    assert earlier_work_s(training, tmp_path) == 0.0
+    (folder / "train_state.json").write_text(json.dumps(dict(iteration=5, rest=dict(train_s=61.25))))
+    assert earlier_work_s(training, tmp_path) == 61.25
+    (folder / "job.json").write_text("{}")  # finished: nothing is resumed
+    assert earlier_work_s(training, tmp_path) == 0.0
