@@ -183,13 +183,7 @@ class RunStore:
         write_json(self.out / "wall_time.json", dict(wall_s=self.wall_time() + seconds))
 
     def wall_time(self) -> float:
-        path = self.out / "wall_time.json"
-        recorded = self._optional_json(path)
-        return (
-            float(recorded["wall_s"])
-            if isinstance(recorded, dict) and isinstance(recorded.get("wall_s"), (int, float))
-            else 0.0
-        )
+        return recorded_wall_time(self.out)
 
     @staticmethod
     def _optional_json(path: Path) -> Any:
@@ -201,6 +195,16 @@ class RunStore:
         except InputError as e:
             log.warning("warning: %s; it is written anew", e)
             return None
+
+
+def recorded_wall_time(out: Path) -> float:
+    """The attempting time a generation run in ``out`` has recorded so far (0 if none, or damaged)."""
+    recorded = RunStore._optional_json(out / "wall_time.json")
+    return (
+        float(recorded["wall_s"])
+        if isinstance(recorded, dict) and isinstance(recorded.get("wall_s"), (int, float))
+        else 0.0
+    )
 
 
 def committed_outcomes(out: Path) -> list[dict]:

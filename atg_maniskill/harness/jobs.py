@@ -141,16 +141,14 @@ def earlier_work_s(job: Job, cache: Path) -> float:
     if (out / "job.json").is_file():
         return 0.0
     if job.kind == "generate":
-        path, read = out / "wall_time.json", lambda state: state["wall_s"]
-    elif job.kind == "train":
-        path, read = out / "train_state.json", lambda state: state["rest"]["train_s"]
-    else:
-        return 0.0
-    try:
-        seconds = read(json.loads(path.read_text()))
-    except (OSError, ValueError, KeyError, TypeError):  # absent, or torn by a kill: nothing to count
-        return 0.0
-    return float(seconds) if isinstance(seconds, (int, float)) and seconds > 0 else 0.0
+        from atg_maniskill.generate.store import recorded_wall_time
+
+        return recorded_wall_time(out)
+    if job.kind == "train":
+        from atg_maniskill.policy.training_state import saved_train_s
+
+        return saved_train_s(out)
+    return 0.0
 
 
 def run_job(job: Job, cache: Path, workers: int = 1) -> dict:

@@ -148,6 +148,17 @@ class TrainingRun:
             (self.out / name).unlink(missing_ok=True)
 
 
+def saved_train_s(out: Path) -> float:
+    """The training time up to the state saved in ``out`` (0 if none, or torn by a kill): what an
+    interrupted run has done that a resumed one goes on from."""
+    try:
+        state = read_json(Path(out) / TrainingRun.STATE, CheckpointError, 64 * MAX_CONFIG_BYTES)
+        seconds = state["rest"]["train_s"]
+    except (CheckpointError, KeyError, TypeError):
+        return 0.0
+    return float(seconds) if isinstance(seconds, (int, float)) and seconds > 0 else 0.0
+
+
 def training_tensors(policy, optimizer, ema) -> dict[str, torch.Tensor]:
     tensors = {f"policy.{k}": v for k, v in policy.state_dict().items()}
     for i, moments in optimizer.state_dict()["state"].items():
