@@ -115,19 +115,25 @@ def _known_failures() -> tuple[type[Exception], ...]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one subcommand. A bad input file is one line on stderr and exit status 2
-    (``inputs.EXIT_BAD_INPUT``); any other known failure is one line and status 1."""
-    from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
-
+    """Run one subcommand (see ``reported``)."""
     argv = sys.argv[1:] if argv is None else argv
     command = argv[0] if argv else ""
+    return reported(lambda: _dispatch(argv), RESUME_HINTS.get(command, "nothing was left half-written"))
+
+
+def reported(run: Callable[[], int | None], resume_hint: str) -> int:
+    """``run``'s exit status, its known failures made one line on stderr: a bad input file exits
+    with status 2 (``inputs.EXIT_BAD_INPUT``), any other known failure with 1, Ctrl-C or SIGTERM
+    with 130 and ``resume_hint``. For ``atg`` and for the long scripts (benches, campaigns) alike."""
+    from atg_maniskill.inputs import EXIT_BAD_INPUT, InputError
+
     try:
-        return _dispatch(argv)
+        return run() or 0
     except (InputError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print(f"\ninterrupted; {RESUME_HINTS.get(command, 'nothing was left half-written')}", file=sys.stderr)
+        print(f"\ninterrupted; {resume_hint}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except BrokenPipeError:  # the reader went away (`atg train --help | head`): stop quietly, as `cat` does
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so exit's flush cannot raise again
@@ -137,6 +143,11 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"error: {e}", file=sys.stderr)
         return 1
+
+
+JOBS_RESUME_HINT = "every job finished so far is kept (ledger and cache): run the same command again to resume"
+"""What an interrupted harness script (a bench, a campaign) keeps: each job commits when it is done,
+and a training or generation under way resumes from its saved state."""
 
 
 if __name__ == "__main__":

@@ -18,12 +18,14 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from atg_maniskill.cli import JOBS_RESUME_HINT, reported
 from atg_maniskill.files import locked, write_json
 from atg_maniskill.harness import campaign
 from atg_maniskill.harness.config import PRESETS, HarnessConfig
@@ -249,4 +251,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(reported(main, JOBS_RESUME_HINT))

@@ -27,12 +27,14 @@ from __future__ import annotations
 import argparse
 import json
 import secrets
+import sys
 import time
 from pathlib import Path
 
 import torch
 from scipy.stats import binomtest, fisher_exact
 
+from atg_maniskill.cli import JOBS_RESUME_HINT, reported
 from atg_maniskill.files import write_json
 from atg_maniskill.harness.campaign import ACCEPT_REBUILT_HELP
 from atg_maniskill.harness.config import PRESETS, HarnessConfig, Table1Config
@@ -190,4 +192,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(reported(main, JOBS_RESUME_HINT))

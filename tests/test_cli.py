@@ -7,7 +7,7 @@ from typing import get_args
 
 import pytest
 
-from atg_maniskill.cli import COMMANDS, main
+from atg_maniskill.cli import COMMANDS, EXIT_INTERRUPTED, main, reported
 
 HEAVY = ("torch", "mani_skill", "sapien", "pandas", "diffusers", "h5py", "scipy")
 """What ``atg --help`` must not import: each costs seconds (torch alone about 2 s on this machine)."""
@@ -78,3 +78,15 @@ def test_the_literal_types_name_exactly_the_tables_they_mirror():
     assert set(POLICY_PRESETS) == set(get_args(PolicyPreset))
     assert {p.policy for p in HARNESS_PRESETS.values()} <= set(POLICY_PRESETS)
     assert "weighted" in STRATEGIES
+
+
+def test_an_interrupted_script_ends_with_its_resume_hint_not_a_traceback(capsys):
+    """SIGTERM raises KeyboardInterrupt while a pool is open (process_pool); a bench or campaign
+    script run through ``reported`` then says how to resume and exits 130."""
+
+    def stopped() -> int:
+        raise KeyboardInterrupt
+
+    assert reported(stopped, "run it again") == EXIT_INTERRUPTED
+    assert capsys.readouterr().err.strip().splitlines() == ["interrupted; run it again"]
+    assert reported(lambda: None, "unused") == 0

@@ -16,8 +16,10 @@ stop near singularities (``campaign.PROTECTIVE_STOP``). The scope is ``atg_manis
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
+from atg_maniskill.cli import JOBS_RESUME_HINT, reported
 from atg_maniskill.envs.spec import load_spec, task_names
 from atg_maniskill.harness import campaign
 from atg_maniskill.harness.estimate import describe_plan
@@ -54,4 +56,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(reported(main, JOBS_RESUME_HINT))

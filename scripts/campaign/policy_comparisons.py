@@ -15,10 +15,12 @@ and not trained: its policy would be that source's.
 from __future__ import annotations
 
 import argparse
+import sys
 from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
+from atg_maniskill.cli import JOBS_RESUME_HINT, reported
 from atg_maniskill.demos.dataset_reader import demo_difference, read_dataset
 from atg_maniskill.harness import campaign
 from atg_maniskill.harness.config import HarnessConfig
@@ -125,4 +127,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(reported(main, JOBS_RESUME_HINT))

@@ -13,8 +13,10 @@ cells). The scope is ``atg_maniskill/harness/campaign.py``.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
+from atg_maniskill.cli import JOBS_RESUME_HINT, reported
 from atg_maniskill.envs.spec import load_spec, task_names
 from atg_maniskill.generate.methods import METHODS
 from atg_maniskill.harness import campaign
@@ -58,4 +60,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(reported(main, JOBS_RESUME_HINT))
