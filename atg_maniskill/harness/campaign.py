@@ -159,11 +159,25 @@ LEVERS: dict[str, dict[str, Lever]] = {
             ("beverage_placement",), dict(noise_in_segments=False), dict(phase_cue=True, action_frame="object")
         ),
     },
+    PRESET: {
+        # on button, whose policy at this recipe presses in 50/50 but holds the cap down at the end in
+        # 35/50, where the `cpu-v2` policy on the same data held it in 50/50: the demos end at the press,
+        # so the cue's last phase ("every subtask done") is in 1 of their 8597 training observations
+        # (scripts/diagnostics/phase_coverage.py). Without the cue the policy never sees that phase change;
+        # with a hold after the press (and no rise, which lets the cap up) the demos show it with the cap down
+        "no phase cue": Lever(("button_pressing",), {}, dict(phase_cue=False)),
+        "hold 10 steps after the press": Lever(("button_pressing",), dict(hold_after_success=10), {}),
+    },
 }
 """Preset -> lever -> its tasks and settings. Each lever is measured against the preset's recipe (Table I's
 ``autotrialgen`` cell) on each of its tasks: issue 30's lever tables, at the first recipe (``cpu-v1``), the
-second (``cpu-v2``) and the third (``cpu-v3``); none at the current one yet."""
-LEVER_TABLES = {COMPARISON_PRESET: "levers", SECOND_PRESET: "levers_cpu_v2", THIRD_PRESET: "levers_cpu_v3"}
+second (``cpu-v2``), the third (``cpu-v3``) and the current one (``cpu``)."""
+LEVER_TABLES = {
+    COMPARISON_PRESET: "levers",
+    SECOND_PRESET: "levers_cpu_v2",
+    THIRD_PRESET: "levers_cpu_v3",
+    PRESET: "levers_cpu",
+}
 """Preset -> the name of its lever table (docs/results/<name>.md, the results page's section, the
 ``policy_comparisons.py`` table)."""
 LEVER_SEEDS = [0]

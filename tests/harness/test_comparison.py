@@ -7,6 +7,7 @@ import pytest
 from atg_maniskill.harness.campaign import LEVER_BASELINE, LEVERS, lever_plan, trainability_plan
 from atg_maniskill.harness.campaign import TRAINABILITY_BASELINE as BASELINE
 from atg_maniskill.harness.comparison import comparison_frame
+from atg_maniskill.harness.jobs import POLICY_SETTINGS_ADDED_LATER
 from atg_maniskill.harness.ledger import make_record, write_record
 from atg_maniskill.stats import bootstrap_difference_p
 
@@ -77,7 +78,10 @@ def test_each_lever_changes_only_its_own_setting_against_its_presets_recipe(pres
             assert gen.params.get("settings", {}) == {**recipe_data, **lever.data} and gen.params["num"] == demos
             base_training, training = base_eval.needs[0], evaluation.needs[0]
             assert training.params["demos"] == demos
-            base_recipe, recipe = base_training.params["policy"], training.params["policy"]
+            # a setting at its value from before it existed is left out of a key (jobs.train_job)
+            base_recipe, recipe = (
+                {**POLICY_SETTINGS_ADDED_LATER, **t.params["policy"]} for t in (base_training, training)
+            )
             assert {k: v for k, v in recipe.items() if base_recipe.get(k) != v} == lever.policy
 
 
