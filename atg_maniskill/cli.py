@@ -77,6 +77,8 @@ EXIT_INTERRUPTED = 130
 """Exit status after Ctrl-C (128 + SIGINT, as shells report it)."""
 EXIT_BROKEN_PIPE = 141
 """Exit status when the reader of the output closed it (128 + SIGPIPE, as shells report it)."""
+NOTHING_HALF_WRITTEN = "nothing was left half-written"
+"""What an interrupted command that keeps no partial work says (every file it writes is written whole)."""
 RESUME_HINTS = {
     "generate": "every attempt committed so far is kept: run the same command again to resume",
     "train": "run the same command again with --resume to go on from the last training state",
@@ -118,10 +120,10 @@ def main(argv: list[str] | None = None) -> int:
     """Run one subcommand (see ``reported``)."""
     argv = sys.argv[1:] if argv is None else argv
     command = argv[0] if argv else ""
-    return reported(lambda: _dispatch(argv), RESUME_HINTS.get(command, "nothing was left half-written"))
+    return reported(lambda: _dispatch(argv), RESUME_HINTS.get(command, NOTHING_HALF_WRITTEN))
 
 
-def reported(run: Callable[[], int | None], resume_hint: str) -> int:
+def reported(run: Callable[[], int | None], resume_hint: str = NOTHING_HALF_WRITTEN) -> int:
     """``run``'s exit status, its known failures made one line on stderr: a bad input file exits
     with status 2 (``inputs.EXIT_BAD_INPUT``), any other known failure with 1, Ctrl-C or SIGTERM
     with 130 and ``resume_hint``. For ``atg`` and for the long scripts (benches, campaigns) alike."""

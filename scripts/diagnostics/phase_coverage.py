@@ -67,4 +67,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(reported(main, "nothing was left half-written"))
+    sys.exit(reported(main))
