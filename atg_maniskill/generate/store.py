@@ -19,7 +19,7 @@ import json
 import logging
 import os
 import shutil
-from dataclasses import asdict
+from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any
 
@@ -212,6 +212,33 @@ def committed_outcomes(out: Path) -> list[dict]:
     return sorted(
         (read_json(f) for f in (Path(out) / "attempts").glob("*.json") if f.stem.isdigit()), key=lambda o: o["index"]
     )
+
+
+def adopt_failures(out: Path, run: dict[str, Any], failures: list[dict], wall_s: float) -> int:
+    """Commit failed attempts that a run of the same job made elsewhere (another machine, whose cache is
+    gone) into the empty run folder ``out``, with that run's ``run.json`` settings and the ``wall_s``
+    it had spent, so that resuming it here skips them (a resume with other settings is refused as
+    any is). A success needs its episode, so it is not adopted and runs again. Returns how many were
+    adopted; none into a folder that already holds attempts, which knows its own run better."""
+    attempts = Path(out) / "attempts"
+    if attempts.is_dir() and any(f.stem.isdigit() for f in attempts.glob("*.json")):
+        return 0
+    names = {f.name for f in fields(Outcome)}
+    adopted = [Outcome(**{k: v for k, v in failure.items() if k in names}) for failure in failures]
+    if any(outcome.success for outcome in adopted):
+        raise ValueError("only failures are adopted: a success needs its episode")
+    if not adopted:
+        return 0
+    write_json(Path(out) / "run.json", run)
+    for outcome in adopted:
+        write_json(attempts / f"{outcome.index:06d}.json", asdict(outcome))
+    write_json(Path(out) / "wall_time.json", dict(wall_s=wall_s))
+    return len(adopted)
+
+
+def run_settings(out: Path) -> dict[str, Any]:
+    """The settings a run's attempts were made with (its ``run.json``)."""
+    return read_json(Path(out) / "run.json", RunConfigError)
 
 
 def settle(outcomes: dict[int, dict], num: int, max_attempts: int) -> tuple[list[int], int] | None:

@@ -10,6 +10,7 @@ import os
 import subprocess
 import sys
 import time
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,7 +19,8 @@ from tqdm import tqdm
 
 from atg_maniskill.harness.config import HarnessConfig
 from atg_maniskill.harness.jobs import Job, JobError, cached_result, earlier_work_s, run_job
-from atg_maniskill.harness.ledger import check_cached, checkout_state, find_record, machine, record_job
+from atg_maniskill.harness.ledger import check_cached, checkout_state, environment, find_record, machine, record_job
+from atg_maniskill.harness.progress import adopt_progress, kept_progress
 from atg_maniskill.process_pool import connect_ray
 
 
@@ -92,15 +94,28 @@ def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str, artifacts: bool = F
 
             for job in todo.run:
                 bar.set_postfix_str(f"{job.kind} {job.params.get('task', '')}".strip())
+                adopted = adopt_progress(job, cache, ledger)
                 load, start, earlier = os.getloadavg(), time.perf_counter(), earlier_work_s(job, cache)
-                run_job(job, cache, workers)
+                with kept_progress(job, cache, ledger, where_made(), earlier):
+                    run_job(job, cache, workers)
                 made = machine(time.perf_counter() - start, load, 1, torch.get_num_threads(), earlier)
-                record_job(job, cache, ledger, made, accept)
+                record_job(job, cache, ledger, _with_adopted(made, adopted), accept)
                 bar.update()
             return
         parallel = max(cfg.parallel, 1)
         launcher = RayLauncher(cfg.ray_address) if cfg.ray_address else LocalLauncher(parallel)
         _run_launched(todo.run, cache, ledger, workers, parallel, launcher, bar, accept)
+
+
+def where_made() -> dict[str, Any]:
+    """What a progress record says of where it was made: the commit and the environment."""
+    commit, dirty = checkout_state()
+    return dict(commit=commit, dirty=dirty, environment=environment())
+
+
+def _with_adopted(made: dict[str, Any], adopted: dict[str, Any] | None) -> dict[str, Any]:
+    """A record's ``made``, naming the attempts it adopted from a progress record made elsewhere."""
+    return made if adopted is None else {**made, "adopted": adopted}
 
 
 def _job_command(cache: Path, workers: int, job: Job) -> list[str]:
@@ -168,6 +183,7 @@ def _run_launched(
     todo: list[Job], cache: Path, ledger: Path, workers: int, parallel: int, launcher, bar: tqdm, accept: bool
 ) -> None:
     running: dict[str, tuple[Job, Any, Path, tuple[float, ...], float, float]] = {}
+    progress: dict[str, tuple[ExitStack, dict | None]] = {}  # each running job's kept progress record
     pending = list(todo)
     try:
         while pending or running:
@@ -177,7 +193,10 @@ def _run_launched(
                 pending.remove(job)
                 log = job.folder(cache).with_suffix(".log")  # the job's own output, beside its folder
                 log.parent.mkdir(parents=True, exist_ok=True)
+                adopted = adopt_progress(job, cache, ledger)
                 load, start, earlier = os.getloadavg(), time.perf_counter(), earlier_work_s(job, cache)
+                progress[job.key] = (stack := ExitStack(), adopted)
+                stack.enter_context(kept_progress(job, cache, ledger, where_made(), earlier))
                 running[job.key] = (job, launcher.start(job, cache, workers, log), log, load, start, earlier)
             if not running:
                 raise JobError("jobs left whose inputs can never be ready: " + ", ".join(j.kind for j in pending))
@@ -187,6 +206,8 @@ def _run_launched(
                 if code is None:
                     continue
                 del running[key]
+                stack, adopted = progress.pop(key)
+                stack.close()
                 if code != 0 or cached_result(job, cache) is None:
                     lines = log.read_text().strip().splitlines() if log.is_file() else []
                     raise JobError(
@@ -194,11 +215,13 @@ def _run_launched(
                         f"{lines[-1] if lines else 'no output'}"
                     )
                 made = machine(time.perf_counter() - start, load, parallel, launcher.threads(job), earlier)
-                record_job(job, cache, ledger, made, accept)
+                record_job(job, cache, ledger, _with_adopted(made, adopted), accept)
                 bar.update()
     finally:
         for running_job in running.values():
             launcher.stop(running_job[1])
+        for stack, _ in progress.values():
+            stack.close()
 
 
 if __name__ == "__main__":  # one job in its own process: python -m atg_maniskill.harness.launch CACHE WORKERS JOB_JSON

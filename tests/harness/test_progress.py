@@ -1,0 +1,112 @@
+"""Progress records: a generation still running keeps its attempts in the ledger, and a fresh machine
+resumes it from there, running again only its successes."""
+
+import json
+import shutil
+import time
+
+import pytest
+
+from atg_maniskill.generate.store import adopt_failures, committed_outcomes, run_settings
+from atg_maniskill.harness.config import HarnessConfig
+from atg_maniskill.harness.jobs import generation_job
+from atg_maniskill.harness.launch import run_jobs
+from atg_maniskill.harness.ledger import all_records, find_record
+from atg_maniskill.harness.progress import (
+    ProgressError,
+    adopt_progress,
+    kept_progress,
+    progress_path,
+    read_progress,
+    save_progress,
+)
+
+TASK = "button_pressing"
+MADE = dict(commit="abc123", environment=dict(cpu="the other machine's CPU"))
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    """A 3-attempt generation job and its skills job, run once: (job, cache, ledger)."""
+    root = tmp_path_factory.mktemp("progress_run")
+    gen = generation_job(TASK, "weighted", 2, max_attempts=3)
+    cfg = HarnessConfig(cache=root / "cache", ledger=root / "ledger", workers=1)
+    run_jobs([gen], cfg, "jobs")
+    return gen, cfg.cache, cfg.ledger
+
+
+def interrupted_copy(gen, cache, dest):
+    """The job's cache entry as a run stopped part way leaves it (no job.json, no assembled dataset),
+    with attempt 0 turned into a failure, so that there is one to adopt."""
+    folder = gen.folder(dest)
+    shutil.copytree(gen.folder(cache), folder)
+    for name in ("job.json", "trajectory.h5", "trajectory.json", "stats.json"):
+        (folder / name).unlink()
+    shutil.rmtree(folder / "attempts" / "000000", ignore_errors=True)
+    first = folder / "attempts" / "000000.json"
+    first.write_text(json.dumps({**json.loads(first.read_text()), "success": False, "reason": "adopted:test"}))
+    return folder
+
+
+def test_a_fresh_machine_resumes_a_generation_from_its_progress_record(finished, tmp_path):
+    """The failures come from the record, the successes run again, and the final record says so."""
+    gen, cache, ledger = finished
+    elsewhere = interrupted_copy(gen, cache, tmp_path / "elsewhere")
+    ours = tmp_path / "ledger"
+    committed = len(committed_outcomes(elsewhere))
+    assert save_progress(gen, tmp_path / "elsewhere", ours, MADE, wall_s=321.0) == committed >= 2
+    progress = read_progress(ours, gen)
+    assert [o["index"] for o in progress["outcomes"]] == [0] and 0 not in progress["successes"]
+    assert "vel_change_deg_s" not in progress["outcomes"][0]
+    assert all_records(ours) == []  # tables never read it
+    shutil.rmtree(elsewhere)  # that machine is gone
+    fresh = tmp_path / "cache"
+    shutil.copytree(gen.needs[0].folder(cache), gen.needs[0].folder(fresh))  # its skills, to save their time
+    run_jobs([gen], HarnessConfig(cache=fresh, ledger=ours, workers=1), "jobs")
+    record, original = find_record(ours, gen), find_record(ledger, gen)
+    assert record["outcomes"][0]["reason"] == "adopted:test"  # adopted, not run again
+    assert record["outcomes"][1:committed] == original["outcomes"][1:]  # the successes ran again, as themselves
+    assert record["made"]["adopted"] == dict(attempts=1, **MADE)
+    assert record["made"]["resumed_s"] == 321.0 <= record["made"]["wall_s"]
+    assert not progress_path(ours, gen).exists()  # the final record replaces it
+
+
+def test_a_running_generation_rewrites_its_progress_record_and_leaves_one_when_stopped(finished, tmp_path):
+    gen, cache, _ = finished
+    folder = interrupted_copy(gen, cache, tmp_path / "cache")
+    ledger = tmp_path / "ledger"
+    with kept_progress(gen, tmp_path / "cache", ledger, MADE, earlier_s=100.0, every_s=0.05):
+        deadline = time.monotonic() + 10
+        while not progress_path(ledger, gen).is_file() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert read_progress(ledger, gen)["wall_s"] >= 100.0  # written by the thread, while running
+        committed = len(committed_outcomes(folder))
+        (folder / "attempts" / f"{committed - 1:06d}.json").unlink()  # as if that attempt were redone
+    assert read_progress(ledger, gen)["attempts"] == committed - 1  # the last snapshot, taken when it stopped
+    with kept_progress(gen, cache, ledger, MADE, earlier_s=0.0):
+        pass  # a job that has its result: its record replaces the progress record
+    assert not progress_path(ledger, gen).exists()
+
+
+def test_a_progress_record_filed_under_another_job_is_refused_with_one_line(finished, tmp_path):
+    gen, cache, _ = finished
+    save_progress(gen, cache, tmp_path, MADE, wall_s=1.0)
+    other = generation_job(TASK, "weighted", 3, max_attempts=3)
+    progress_path(tmp_path, other).write_text(progress_path(tmp_path, gen).read_text())
+    with pytest.raises(ProgressError, match=f"{other.key}.json: the progress record of another job"):
+        adopt_progress(other, tmp_path / "cache", tmp_path)
+
+
+def test_only_failures_are_adopted_and_only_into_a_run_that_has_no_attempts(finished, tmp_path):
+    gen, cache, _ = finished
+    outcomes = committed_outcomes(gen.folder(cache))
+    success = next(o for o in outcomes if o["success"])
+    run = run_settings(gen.folder(cache))
+    with pytest.raises(ValueError, match="only failures are adopted"):
+        adopt_failures(tmp_path / "run", run, [success], 1.0)
+    assert not (tmp_path / "run").exists()
+    failure = {**success, "success": False, "reason": "ik", "smoothness": None}  # a record's row: extra fields
+    assert adopt_failures(tmp_path / "run", run, [failure], 12.5) == 1
+    assert json.loads((tmp_path / "run" / "wall_time.json").read_text()) == dict(wall_s=12.5)
+    assert committed_outcomes(tmp_path / "run")[0]["reason"] == "ik" and run_settings(tmp_path / "run") == run
+    assert adopt_failures(tmp_path / "run", run, [{**failure, "index": 7}], 99.0) == 0  # it has attempts now
