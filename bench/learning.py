@@ -88,6 +88,7 @@ def bench_task(task: str, args: argparse.Namespace) -> dict:
         cache=args.cache,
         ledger=args.ledger,
         accept_rebuilt_elsewhere=args.accept_rebuilt_elsewhere,
+        rebuild_successes_only=args.rebuild_successes_only,
     )
     run_jobs([gen], harness, f"{task}: generate", artifacts=True)
     dataset = gen.folder(args.cache)
@@ -236,6 +237,7 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, default=Path("results/cache"))
     parser.add_argument("--ledger", type=Path, default=Path("results/ledger"), help="results ledger (committed)")
     parser.add_argument("--accept-rebuilt-elsewhere", action="store_true", help=campaign.ACCEPT_REBUILT_HELP)
+    parser.add_argument("--rebuild-successes-only", action="store_true", help=campaign.SUCCESSES_ONLY_HELP)
     parser.add_argument("--out", type=Path, default=Path("bench/learning.json"))
     parser.add_argument("--note", default="", help="what else ran on the machine, recorded beside these tasks' numbers")
     args = parser.parse_args()

@@ -190,6 +190,10 @@ class GenerateConfig:
     """Output folder (default runs/<task>/<strategy> for autotrialgen, runs/<task>/<method> otherwise)."""
     progress: bool = True
     """Show a progress bar."""
+    adopt: Path | None = None
+    """A JSON file of failed attempts that a run with these settings made elsewhere (``{"wall_s": s,
+    "outcomes": [...]}``, as the harness writes it from a progress record or a ledger record), committed
+    before attempting when the output folder holds none, so that only the other attempts run here."""
 
 
 @dataclass

@@ -15,7 +15,7 @@ from atg_maniskill.generate.attempt import check_library
 from atg_maniskill.generate.config import AttemptOptions, GenerateConfig, Weights
 from atg_maniskill.generate.methods import method_options
 from atg_maniskill.generate.skills import load_library
-from atg_maniskill.generate.store import RunStore, run_stats, settle
+from atg_maniskill.generate.store import RunStore, read_adoption, run_stats, settle
 from atg_maniskill.generate.workers import Backend, RayPool, local_pool
 from atg_maniskill.inputs import UsageError, cap_workers, check_seed_range, output_folder
 
@@ -96,6 +96,10 @@ def generate(cfg: GenerateConfig) -> dict:
     store = RunStore(
         out, dict(task=cfg.task, env_id=spec.env_id, seed=cfg.seed, library=library.digest, **asdict(options))
     )
+    if cfg.adopt is not None:
+        adopted = store.adopt(*read_adoption(cfg.adopt))
+        if adopted and cfg.progress:
+            print(f"{out}: {adopted} failed attempts adopted from {cfg.adopt}", flush=True)
     env_kwargs = demo_env_kwargs(cfg.dynamics, options.layout)
     subtasks = [s.name for s in spec.subtasks]
     outcomes = store.done()

@@ -138,6 +138,22 @@ class RunStore:
         os.replace(outcome_json, dest / outcome_json.name)
         log.warning("warning: %s; moved to %s, the attempt runs again", problem, dest)
 
+    def adopt(self, failures: list[dict], wall_s: float) -> int:
+        """Commit failed attempts that a run with these settings made elsewhere (another machine, whose
+        folder is gone), with the ``wall_s`` seconds it had spent, so that only the other attempts run
+        here. A success is never adopted: it needs its episode, and runs again as itself, its seed being
+        its index's. Returns how many were adopted; none into a run that holds attempts already, which
+        knows its own attempts better."""
+        if any(f.stem.isdigit() for f in self.attempts.glob("*.json")):
+            return 0
+        names = {f.name for f in fields(Outcome)}
+        for failure in failures:
+            outcome = Outcome(**{k: v for k, v in failure.items() if k in names})
+            write_json(self.attempts / f"{outcome.index:06d}.json", asdict(outcome))
+        if failures:
+            self.add_wall_time(wall_s)
+        return len(failures)
+
     def commit(
         self,
         outcome: Outcome,
@@ -214,31 +230,15 @@ def committed_outcomes(out: Path) -> list[dict]:
     )
 
 
-def adopt_failures(out: Path, run: dict[str, Any], failures: list[dict], wall_s: float) -> int:
-    """Commit failed attempts that a run of the same job made elsewhere (another machine, whose cache is
-    gone) into the empty run folder ``out``, with that run's ``run.json`` settings and the ``wall_s``
-    it had spent, so that resuming it here skips them (a resume with other settings is refused as
-    any is). A success needs its episode, so it is not adopted and runs again. Returns how many were
-    adopted; none into a folder that already holds attempts, which knows its own run better."""
-    attempts = Path(out) / "attempts"
-    if attempts.is_dir() and any(f.stem.isdigit() for f in attempts.glob("*.json")):
-        return 0
-    names = {f.name for f in fields(Outcome)}
-    adopted = [Outcome(**{k: v for k, v in failure.items() if k in names}) for failure in failures]
-    if any(outcome.success for outcome in adopted):
-        raise ValueError("only failures are adopted: a success needs its episode")
-    if not adopted:
-        return 0
-    write_json(Path(out) / "run.json", run)
-    for outcome in adopted:
-        write_json(attempts / f"{outcome.index:06d}.json", asdict(outcome))
-    write_json(Path(out) / "wall_time.json", dict(wall_s=wall_s))
-    return len(adopted)
-
-
-def run_settings(out: Path) -> dict[str, Any]:
-    """The settings a run's attempts were made with (its ``run.json``)."""
-    return read_json(Path(out) / "run.json", RunConfigError)
+def read_adoption(path: Path) -> tuple[list[dict], float]:
+    """The failed attempts and attempting seconds in an adoption file (``GenerateConfig.adopt``)."""
+    data = read_json(path)
+    require(data, path, {"outcomes": list, "wall_s": (int, float)})
+    for i, outcome in enumerate(data["outcomes"]):
+        require(outcome, path, OUTCOME_FIELDS)
+        if outcome["success"]:
+            raise InputError(f"{path}: outcomes[{i}] (attempt {outcome['index']}) succeeded; only failures are adopted")
+    return data["outcomes"], float(data["wall_s"])
 
 
 def settle(outcomes: dict[int, dict], num: int, max_attempts: int) -> tuple[list[int], int] | None:

@@ -375,7 +375,12 @@ def generation_side_jobs(tasks: list[str]) -> list[Job]:
 
 
 def harness_config(
-    tasks: list[str], workers: int, cache: Path, ledger: Path, accept_rebuilt_elsewhere: bool = False
+    tasks: list[str],
+    workers: int,
+    cache: Path,
+    ledger: Path,
+    accept_rebuilt_elsewhere: bool = False,
+    rebuild_successes_only: bool = False,
 ) -> HarnessConfig:
     return HarnessConfig(
         preset=PRESET,
@@ -384,9 +389,14 @@ def harness_config(
         cache=cache,
         ledger=ledger,
         accept_rebuilt_elsewhere=accept_rebuilt_elsewhere,
+        rebuild_successes_only=rebuild_successes_only,
     )
 
 
+SUCCESSES_ONLY_HELP = (
+    "a recorded generation rebuilt for its data runs again only its recorded successes, its failures taken "
+    "from its record (HarnessConfig.rebuild_successes_only)"
+)
 ACCEPT_REBUILT_HELP = (
     "go on when a recorded job rebuilt here differs from its record made on another machine: the rebuild's "
     "record goes under LEDGER/rebuilt/ and the jobs made from it name it (HarnessConfig.accept_rebuilt_elsewhere)"

@@ -199,6 +199,7 @@ def _build(job: Job, cache: Path, workers: int) -> dict:
                 skills=job.needs[0].folder(cache) / "skills",
                 out=out,
                 progress=False,
+                adopt=adopted if (adopted := out.with_suffix(".adopt.json")).is_file() else None,
             )
         )
         result = {k: stats[k] for k in ("attempts", "successes", "success_rate", "smoothness_deg_s", "failures")}

@@ -20,7 +20,7 @@ from tqdm import tqdm
 from atg_maniskill.harness.config import HarnessConfig
 from atg_maniskill.harness.jobs import Job, JobError, cached_result, earlier_work_s, run_job
 from atg_maniskill.harness.ledger import check_cached, checkout_state, environment, find_record, machine, record_job
-from atg_maniskill.harness.progress import adopt_progress, kept_progress
+from atg_maniskill.harness.progress import kept_progress, prepare_adoption
 from atg_maniskill.process_pool import connect_ray
 
 
@@ -94,8 +94,8 @@ def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str, artifacts: bool = F
 
             for job in todo.run:
                 bar.set_postfix_str(f"{job.kind} {job.params.get('task', '')}".strip())
-                adopted = adopt_progress(job, cache, ledger)
-                load, start, earlier = os.getloadavg(), time.perf_counter(), earlier_work_s(job, cache)
+                adopted = prepare_adoption(job, cache, ledger, cfg.rebuild_successes_only)
+                load, start, earlier = os.getloadavg(), time.perf_counter(), _earlier(job, cache, adopted)
                 with kept_progress(job, cache, ledger, where_made(), earlier):
                     run_job(job, cache, workers)
                 made = machine(time.perf_counter() - start, load, 1, torch.get_num_threads(), earlier)
@@ -104,13 +104,18 @@ def run_jobs(jobs: list[Job], cfg: HarnessConfig, desc: str, artifacts: bool = F
             return
         parallel = max(cfg.parallel, 1)
         launcher = RayLauncher(cfg.ray_address) if cfg.ray_address else LocalLauncher(parallel)
-        _run_launched(todo.run, cache, ledger, workers, parallel, launcher, bar, accept)
+        _run_launched(todo.run, cache, ledger, workers, parallel, launcher, bar, accept, cfg.rebuild_successes_only)
 
 
 def where_made() -> dict[str, Any]:
     """What a progress record says of where it was made: the commit and the environment."""
     commit, dirty = checkout_state()
     return dict(commit=commit, dirty=dirty, environment=environment())
+
+
+def _earlier(job: Job, cache: Path, adopted: dict[str, Any] | None) -> float:
+    """The time earlier runs spent on what this one resumes: on this machine, and on attempts adopted."""
+    return earlier_work_s(job, cache) + (adopted["wall_s"] if adopted else 0.0)
 
 
 def _with_adopted(made: dict[str, Any], adopted: dict[str, Any] | None) -> dict[str, Any]:
@@ -180,7 +185,15 @@ class RayLauncher:
 
 
 def _run_launched(
-    todo: list[Job], cache: Path, ledger: Path, workers: int, parallel: int, launcher, bar: tqdm, accept: bool
+    todo: list[Job],
+    cache: Path,
+    ledger: Path,
+    workers: int,
+    parallel: int,
+    launcher,
+    bar: tqdm,
+    accept: bool,
+    successes_only: bool,
 ) -> None:
     running: dict[str, tuple[Job, Any, Path, tuple[float, ...], float, float]] = {}
     progress: dict[str, tuple[ExitStack, dict | None]] = {}  # each running job's kept progress record
@@ -193,8 +206,8 @@ def _run_launched(
                 pending.remove(job)
                 log = job.folder(cache).with_suffix(".log")  # the job's own output, beside its folder
                 log.parent.mkdir(parents=True, exist_ok=True)
-                adopted = adopt_progress(job, cache, ledger)
-                load, start, earlier = os.getloadavg(), time.perf_counter(), earlier_work_s(job, cache)
+                adopted = prepare_adoption(job, cache, ledger, successes_only)
+                load, start, earlier = os.getloadavg(), time.perf_counter(), _earlier(job, cache, adopted)
                 progress[job.key] = (stack := ExitStack(), adopted)
                 stack.enter_context(kept_progress(job, cache, ledger, where_made(), earlier))
                 running[job.key] = (job, launcher.start(job, cache, workers, log), log, load, start, earlier)

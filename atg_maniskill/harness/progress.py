@@ -5,17 +5,20 @@ A generation of a long task (T2: hundreds of attempts at 30 to 60 s each) outlas
 cache that holds its attempts dies with the machine. While the job runs, its committed attempts are
 written every ``PROGRESS_EVERY_S`` seconds (and once more when it stops) to
 ``<ledger>/progress/generate/<key>.json``: the indices of its successes, its attempting time so far,
-where it was made, its settings (``run``), and each failure's outcome (``outcomes``, one per line). Committed with the
-ledger, the record lets the job resume on a fresh machine (``adopt_progress``): its failures are
+where it was made, and each failure's outcome (``outcomes``, one per line). Committed with the
+ledger, the record lets the job resume on a fresh machine (``prepare_adoption``): its failures are
 adopted into the empty cache folder, and only its successes, whose episodes are heavy and not kept,
 run again. Attempts are seeded by their index, so a success reruns as itself; on another machine's
 simulation it may come out otherwise, and then that machine's outcome is the one kept. The job's
 final record replaces its progress record, names how many attempts it adopted and where they were
 made (``made.adopted``), and is checked like any other. Table commands never read progress records.
+A recorded generation rebuilt for its data may adopt its record's failures the same way
+(``HarnessConfig.rebuild_successes_only``).
 """
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 from collections.abc import Iterator
@@ -51,11 +54,10 @@ def save_progress(job: Job, cache: Path, ledger: Path, made: dict[str, Any], wal
     their per-step joint speeds, which only successes' smoothness reads) and its successes' indices,
     with ``wall_s`` attempting seconds. Returns the attempts it holds; a folder that holds none
     leaves the record as it was."""
-    from atg_maniskill.generate.store import committed_outcomes, run_settings
+    from atg_maniskill.generate.store import committed_outcomes
 
     try:
         outcomes = committed_outcomes(job.folder(cache))
-        run = run_settings(job.folder(cache)) if outcomes else None
     except InputError:  # an attempt being set aside by the run itself: the next snapshot has it
         return 0
     if not outcomes:
@@ -68,7 +70,6 @@ def save_progress(job: Job, cache: Path, ledger: Path, made: dict[str, Any], wal
         successes=[o["index"] for o in outcomes if o["success"]],
         wall_s=round(wall_s, 1),
         made=made,
-        run=run,
         outcomes=[{k: v for k, v in o.items() if k != "vel_change_deg_s"} for o in outcomes if not o["success"]],
     )
     write_text(progress_path(ledger, job), dumps(record))
@@ -84,15 +85,7 @@ def read_progress(ledger: Path, job: Job) -> dict | None:
     require(
         record,
         path,
-        {
-            "kind": str,
-            "key": str,
-            "params": dict,
-            "successes": list,
-            "outcomes": list,
-            "run": dict,
-            "wall_s": (int, float),
-        },
+        {"kind": str, "key": str, "params": dict, "successes": list, "outcomes": list, "wall_s": (int, float)},
         ProgressError,
     )
     if record["key"] != job.key or record["params"] != job.params:
@@ -100,28 +93,47 @@ def read_progress(ledger: Path, job: Job) -> dict | None:
     return record
 
 
-def adopt_progress(job: Job, cache: Path, ledger: Path) -> dict[str, Any] | None:
-    """Resume a generation from its progress record made elsewhere: adopt its failures into the job's
-    cache folder when that holds no attempts yet (``store.adopt_failures``). Returns what goes into the
-    final record's ``made.adopted`` (attempts adopted, and the commit and environment they were made
-    at), or None when nothing was adopted."""
+def adoption_path(job: Job, cache: Path) -> Path:
+    """``<cache>/generate/<key>.adopt.json``, beside the job's folder: the failed attempts its generation
+    adopts (``GenerateConfig.adopt``), written by ``prepare_adoption``."""
+    return job.folder(cache).with_suffix(".adopt.json")
+
+
+def prepare_adoption(job: Job, cache: Path, ledger: Path, from_record: bool = False) -> dict[str, Any] | None:
+    """Let a generation whose cache folder holds no attempts adopt the failed attempts made elsewhere:
+    those of its progress record (a run stopped on another machine), or, with ``from_record``, those of
+    its own ledger record (a recorded job rebuilt for its data, which then reruns only its successes
+    and is held against its record on those alone). Writes them to ``adoption_path`` for the job to
+    commit; returns what goes into the job's final record's ``made.adopted`` (the attempts adopted, the
+    seconds they cost, the commit and environment they were made at), or None."""
     if job.kind not in KEPT_KINDS:
         return None
-    record = read_progress(ledger, job)
-    if record is None:
+    adoption_path(job, cache).unlink(missing_ok=True)
+    attempts = job.folder(cache) / "attempts"
+    if attempts.is_dir() and any(f.stem.isdigit() for f in attempts.glob("*.json")):
         return None
-    from atg_maniskill.generate.store import adopt_failures
+    source = read_progress(ledger, job)
+    if source is None and from_record:
+        from atg_maniskill.harness.ledger import find_record
 
-    adopted = adopt_failures(job.folder(cache), record["run"], record["outcomes"], record["wall_s"])
-    if not adopted:
+        record = find_record(ledger, job)
+        if record is not None:  # its own time is the rebuild's: the record's was spent elsewhere
+            source = dict(record, wall_s=0.0, successes=[o["index"] for o in record["outcomes"] if o["success"]])
+    if source is None:
         return None
-    made = record.get("made") or {}
+    failures = [o for o in source["outcomes"] if not o["success"]]
+    if not failures:
+        return None
+    write_text(adoption_path(job, cache), json.dumps(dict(wall_s=source["wall_s"], outcomes=failures)) + "\n")
+    made = source.get("made") or {}
     print(
-        f"{job.kind} job {job.key}: resumed from its progress record ({adopted} failed attempts adopted, "
-        f"{len(record['successes'])} successes to run again)",
+        f"{job.kind} job {job.key}: {len(failures)} failed attempts made elsewhere adopted, "
+        f"{len(source['successes'])} successes to run again",
         flush=True,
     )
-    return dict(attempts=adopted, commit=made.get("commit"), environment=made.get("environment"))
+    return dict(
+        attempts=len(failures), wall_s=source["wall_s"], commit=made.get("commit"), environment=made.get("environment")
+    )
 
 
 @contextmanager

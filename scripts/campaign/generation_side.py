@@ -10,7 +10,7 @@ ablation and Table III (both readings) at 100 attempts per cell. ``--part select
 stop near singularities (``campaign.PROTECTIVE_STOP``). The scope is ``atg_maniskill/harness/campaign.py``.
 
     python scripts/campaign/generation_side.py [--part data|tables|selection|selection-stop] [--tasks ...]
-        [--dry-run] [--accept-rebuilt-elsewhere]
+        [--dry-run] [--accept-rebuilt-elsewhere] [--rebuild-successes-only]
 """
 
 from __future__ import annotations
@@ -35,9 +35,12 @@ def main() -> None:
     parser.add_argument("--ledger", type=Path, default=Path("results/ledger"))
     parser.add_argument("--dry-run", action="store_true", help="price the jobs left from the ledger; run nothing")
     parser.add_argument("--accept-rebuilt-elsewhere", action="store_true", help=campaign.ACCEPT_REBUILT_HELP)
+    parser.add_argument("--rebuild-successes-only", action="store_true", help=campaign.SUCCESSES_ONLY_HELP)
     args = parser.parse_args()
     short_first = sorted(args.tasks, key=lambda t: (load_spec(t).horizon != "short", t))
-    cfg = campaign.harness_config(short_first, args.workers, args.cache, args.ledger, args.accept_rebuilt_elsewhere)
+    cfg = campaign.harness_config(
+        short_first, args.workers, args.cache, args.ledger, args.accept_rebuilt_elsewhere, args.rebuild_successes_only
+    )
     jobs_of = dict(
         data=campaign.data_jobs,
         tables=campaign.generation_side_jobs,

@@ -9,7 +9,7 @@ and not trained: its policy would be that source's.
 
     python scripts/campaign/policy_comparisons.py trainability|levers|levers_cpu_v2|levers_cpu_v3 [--tasks ...]
         [--variants NAME ...] [--seeds N ...] [--compare-with SOURCE ...] [--dry-run] [--accept-rebuilt-elsewhere]
-        [--data-only]
+        [--rebuild-successes-only] [--data-only]
 """
 
 from __future__ import annotations
@@ -81,6 +81,7 @@ def main() -> None:
     parser.add_argument("--ledger", type=Path, default=Path("results/ledger"))
     parser.add_argument("--dry-run", action="store_true", help="list the jobs left, run nothing")
     parser.add_argument("--accept-rebuilt-elsewhere", action="store_true", help=campaign.ACCEPT_REBUILT_HELP)
+    parser.add_argument("--rebuild-successes-only", action="store_true", help=campaign.SUCCESSES_ONLY_HELP)
     parser.add_argument(
         "--data-only",
         action="store_true",
@@ -100,7 +101,12 @@ def main() -> None:
     if not cells:
         parser.error(f"no {args.table} cells on tasks {args.tasks}")
     cfg = campaign.harness_config(
-        sorted({t for t, _ in cells}), args.workers, args.cache, args.ledger, args.accept_rebuilt_elsewhere
+        sorted({t for t, _ in cells}),
+        args.workers,
+        args.cache,
+        args.ledger,
+        args.accept_rebuilt_elsewhere,
+        args.rebuild_successes_only,
     )
     if args.data_only:
         gens = list({gen.key: gen for gen, _ in cells.values()}.values())

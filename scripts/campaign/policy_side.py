@@ -5,6 +5,7 @@ at once on one cache: a job the other is building is waited for, not built twice
 
     python scripts/campaign/policy_side.py [--tables table1 ablation table3 fig5 table2] [--tasks ...]
         [--seeds 0 1] [--methods autotrialgen mimicgen] [--dry-run] [--accept-rebuilt-elsewhere]
+        [--rebuild-successes-only]
 
 ``--methods`` keeps Table I's and Table II's cells of those methods (the other tables have their own
 cells). The scope is ``atg_maniskill/harness/campaign.py``.
@@ -36,6 +37,7 @@ def main() -> None:
     parser.add_argument("--ledger", type=Path, default=Path("results/ledger"))
     parser.add_argument("--dry-run", action="store_true", help="price the jobs left from the ledger; run nothing")
     parser.add_argument("--accept-rebuilt-elsewhere", action="store_true", help=campaign.ACCEPT_REBUILT_HELP)
+    parser.add_argument("--rebuild-successes-only", action="store_true", help=campaign.SUCCESSES_ONLY_HELP)
     args = parser.parse_args()
     evaluations = []
     for table in args.tables:
@@ -47,7 +49,9 @@ def main() -> None:
         {j.key: j for j in evaluations}.values(),
         key=lambda j: (load_spec(j.task).horizon != "short", j.params["seed"], j.task),
     )
-    cfg = campaign.harness_config(args.tasks, args.workers, args.cache, args.ledger, args.accept_rebuilt_elsewhere)
+    cfg = campaign.harness_config(
+        args.tasks, args.workers, args.cache, args.ledger, args.accept_rebuilt_elsewhere, args.rebuild_successes_only
+    )
     left = plan(order, args.cache, args.ledger).run
     print(f"{len(order)} evaluations; {len(left)} jobs to run, trainings and data included")
     for job in order:
