@@ -227,6 +227,7 @@ def ledger(cfg: Any) -> int:
             f"{len(report['conflicts'])} conflicts (not written)"
         )
         return 1 if report["conflicts"] else 0
+    from atg_maniskill.harness.ledger import LAST_DIGITS_REL
     from atg_maniskill.harness.verify import verify
 
     report = verify(cfg)
@@ -239,13 +240,21 @@ def ledger(cfg: Any) -> int:
             continue
         where = report["elsewhere"].get(name)
         place = f"in another environment ({'; '.join(where)})" if where else "in this same environment"
+        if name in report["last_digits"]:
+            print(
+                f"LAST DIGITS: {name}{against} {place}: every outcome the same, numbers within "
+                f"{LAST_DIGITS_REL:g} (largest relative difference {report['last_digits'][name]:.1e}): "
+                + "; ".join(diff)
+            )
+            continue
         print(f"DIFFERENT: {name}{against} {place}: {'; '.join(diff)}")
     alike = [n for n in report["failed"] if not report["elsewhere"].get(n)]
     scope = "within the budget and measured here" if cfg.made_here else "within the budget"
     print(
         f"{len(report['checked'])} records rerun from {len(report['picks'])} picks among {report['within_budget']} "
         f"of {report['records']} {scope}; {len(report['failed'])} differ, {len(alike)} of them in the "
-        "same environment as their record"
+        f"same environment as their record; {len(report['last_digits'])} more differ in their last digits "
+        "only, in another environment"
     )
     return 1 if report["failed"] else 0
 

@@ -43,6 +43,11 @@ ENVIRONMENT_PACKAGES = ("sapien", "mani_skill", "torch", "numpy", "scipy")
 """The packages whose versions decide a simulation's last digits, beside the CPU (``environment``)."""
 SIMD_FLAGS = ("avx512f", "avx2", "fma")
 """CPU features that numpy's and PhysX's kernels are chosen by."""
+LAST_DIGITS_REL = 1e-3
+"""Two environments' simulations of one job whose every outcome agrees and whose numbers (a generation's
+smoothness) agree within this relative difference differ in their arithmetic, not in what happened:
+seen on mouse placement's records made before records named their environment, rerun on another CPU
+(smoothness 3.7190 against 3.7197, every attempt's success, steps and skills the same)."""
 REBUILT = "rebuilt"
 """``<ledger>/rebuilt/<kind>/<key>/<environment digest>.json``: what a job measured when rebuilt in
 another environment than its record's (``record_rebuilt``); tables read only the records."""
@@ -92,6 +97,30 @@ def differences(a: dict, b: dict) -> list[str]:
     else:
         out += [f"outcomes[{i}]: {x} against {y}" for i, (x, y) in enumerate(zip(oa, ob)) if x != y][:5]
     return out
+
+
+def last_digits_only(a: dict, b: dict) -> float | None:
+    """When two records of one job, made in different environments, measured the same outcomes and
+    their numbers differ only in the last digits (within ``LAST_DIGITS_REL``): the largest relative
+    difference (0 when none). None when anything else differs: a success, a step count, a skill, a
+    count, or a number by more."""
+    largest = 0.0
+
+    def walk(x: Any, y: Any) -> bool:
+        nonlocal largest
+        if isinstance(x, float) and isinstance(y, float):
+            if x == y:
+                return True
+            rel = abs(x - y) / max(abs(x), abs(y))
+            largest = max(largest, rel)
+            return rel <= LAST_DIGITS_REL
+        if isinstance(x, dict) and isinstance(y, dict):
+            return x.keys() == y.keys() and all(walk(x[k], y[k]) for k in x)
+        if isinstance(x, list) and isinstance(y, list):
+            return len(x) == len(y) and all(walk(u, v) for u, v in zip(x, y))
+        return type(x) is type(y) and x == y
+
+    return largest if walk(measured(a), measured(b)) else None
 
 
 def read_record(path: Path) -> dict:

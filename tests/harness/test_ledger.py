@@ -2,6 +2,7 @@
 job is held against its record; merging refuses conflicts; verify reruns a sample from nothing."""
 
 import json
+import random
 import shutil
 
 import pytest
@@ -19,12 +20,13 @@ from atg_maniskill.harness.ledger import (
     environment,
     episode_smoothness,
     find_record,
+    last_digits_only,
     merge,
     read_record,
     record_path,
     record_rebuilt,
 )
-from atg_maniskill.harness.verify import verify
+from atg_maniskill.harness.verify import recorded_cost_s, verify
 
 TASK = "button_pressing"
 
@@ -113,7 +115,7 @@ def test_verify_made_here_holds_reruns_against_what_this_environment_measured(re
     skills_path.write_text(json.dumps(skills_elsewhere))  # made elsewhere too, with no rebuild filed
 
     strict = verify(LedgerVerifyConfig(sample=2, budget_min=60, workers=1, ledger=other))
-    assert strict["failed"] == [f"generate/{gen.key}"]
+    assert strict["failed"] == [f"generate/{gen.key}"] and strict["last_digits"] == {}  # a count differs
     assert strict["elsewhere"][f"generate/{gen.key}"] == ["cpu: another CPU against " + environment()["cpu"]]
 
     here_only = verify(LedgerVerifyConfig(sample=2, budget_min=60, workers=1, ledger=other, made_here=True))
@@ -250,3 +252,54 @@ def test_earlier_work_is_a_trainings_time_up_to_its_saved_state_and_nothing_once
     assert earlier_work_s(training, tmp_path) == 61.25
     (folder / "job.json").write_text("{}")  # finished: nothing is resumed
     assert earlier_work_s(training, tmp_path) == 0.0
+
+
+def test_a_rerun_elsewhere_that_differs_only_in_the_last_digits_passes_and_says_so(recorded, tmp_path):
+    """Another CPU's simulation of the same attempts: every outcome the same, the smoothness in its
+    fourth digit. That is not a failure; the same change in this environment, or a larger one, is."""
+    gen, _, ledger = recorded
+    other = tmp_path / "ledger"
+    shutil.copytree(ledger, other)
+    path = record_path(other, gen)
+    record = json.loads(path.read_text())
+    name = f"generate/{gen.key}"
+
+    def filed(scale: float, env: dict) -> dict:
+        changed = json.loads(json.dumps(record))
+        changed["result"]["smoothness_deg_s"] *= scale
+        for o in changed["outcomes"]:
+            o["smoothness"] = None if o["smoothness"] is None else o["smoothness"] * scale
+        changed["made"]["environment"] = env
+        path.write_text(json.dumps(changed))
+        return verify(LedgerVerifyConfig(sample=1, budget_min=60, workers=1, ledger=other, seed=_pick(other, name)))
+
+    elsewhere = {**environment(), "cpu": "another CPU"}
+    close = filed(1 + 2e-4, elsewhere)
+    assert close["failed"] == [] and close["last_digits"][name] == pytest.approx(2e-4, rel=1e-2)
+    assert close["checked"][name]  # the difference is still listed
+    assert filed(1 + 2e-4, environment())["failed"] == [name]  # here, any difference is a failure
+    assert filed(1.01, elsewhere)["failed"] == [name]  # 1 %: more than arithmetic
+
+
+def _pick(ledger, name):
+    """A seed whose one-record draw is ``name``."""
+    records = {f"{p.parent.name}/{p.stem}": json.loads(p.read_text()) for p in all_records(ledger)}
+    fits = sorted(n for n in records if recorded_cost_s(n, records) is not None)
+    return next(seed for seed in range(100) if random.Random(seed).sample(fits, 1) == [name])
+
+
+def test_only_numbers_may_differ_in_their_last_digits():
+    a = dict(result=dict(rate=0.5, smooth=3.719), outcomes=[dict(success=True, steps=190, smoothness=3.8621)])
+    same_but_digits = dict(
+        result=dict(rate=0.5, smooth=3.7197), outcomes=[dict(success=True, steps=190, smoothness=3.862)]
+    )
+    assert last_digits_only(a, same_but_digits) == pytest.approx(0.7e-3 / 3.7197, rel=1e-3)
+    assert last_digits_only(a, a) == 0.0
+    for changed in (
+        dict(a, outcomes=[dict(success=False, steps=190, smoothness=3.8621)]),  # an outcome
+        dict(a, outcomes=[dict(success=True, steps=191, smoothness=3.8621)]),  # a step count
+        dict(a, result=dict(rate=0.5, smooth=3.8)),  # a number by 2 %
+        dict(a, result=dict(rate=0.5)),  # a field missing
+        dict(a, outcomes=[]),  # an attempt missing
+    ):
+        assert last_digits_only(a, changed) is None
