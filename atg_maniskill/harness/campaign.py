@@ -66,7 +66,14 @@ the third (20 000 iterations) was measured."""
 THIRD_PRESET = "cpu-v3"
 """The third ``cpu`` recipe (that data recipe, 20 000 iterations, world-frame actions without the phase
 cue), where the lever that made the current one (the phase cue and object-frame actions) was measured."""
+FOURTH_PRESET = "cpu-v4"
+"""The fourth ``cpu`` recipe (the third with the phase cue and object-frame actions; nothing recorded
+after a press), where the lever that made the current one (a hold after a press) was measured."""
 EARLIER_PRESETS = {
+    FOURTH_PRESET: (
+        "the fourth CPU recipe",
+        "the current recipe with nothing recorded after a press, where the lever that added the hold was measured",
+    ),
     THIRD_PRESET: (
         "the third CPU recipe",
         "the current data and training length without the phase cue and object-frame actions, where the lever "
@@ -159,24 +166,27 @@ LEVERS: dict[str, dict[str, Lever]] = {
             ("beverage_placement",), dict(noise_in_segments=False), dict(phase_cue=True, action_frame="object")
         ),
     },
-    PRESET: {
+    FOURTH_PRESET: {
         # on button, whose policy at this recipe presses in 50/50 but holds the cap down at the end in
         # 35/50, where the `cpu-v2` policy on the same data held it in 50/50: the demos end at the press,
         # so the cue's last phase ("every subtask done") is in 1 of their 8597 training observations
         # (scripts/diagnostics/phase_coverage.py). Without the cue the policy never sees that phase change;
         # with a hold after the press (and no rise, which lets the cap up) the demos show it with the cap down
         "no phase cue": Lever(("button_pressing",), {}, dict(phase_cue=False)),
+        # Kept (docs/policy.md): it is the `cpu` recipe's data on a press (config.HOLD_AFTER_PRESS), so its
+        # training is Table I's `cpu` cell for our method on button at policy seed 0
         "hold 10 steps after the press": Lever(("button_pressing",), dict(hold_after_success=10), {}),
     },
 }
 """Preset -> lever -> its tasks and settings. Each lever is measured against the preset's recipe (Table I's
 ``autotrialgen`` cell) on each of its tasks: issue 30's lever tables, at the first recipe (``cpu-v1``), the
-second (``cpu-v2``), the third (``cpu-v3``) and the current one (``cpu``)."""
+second (``cpu-v2``), the third (``cpu-v3``) and the fourth (``cpu-v4``); the current one (``cpu``) has
+none yet."""
 LEVER_TABLES = {
     COMPARISON_PRESET: "levers",
     SECOND_PRESET: "levers_cpu_v2",
     THIRD_PRESET: "levers_cpu_v3",
-    PRESET: "levers_cpu",
+    FOURTH_PRESET: "levers_cpu_v4",
 }
 """Preset -> the name of its lever table (docs/results/<name>.md, the results page's section, the
 ``policy_comparisons.py`` table)."""

@@ -214,6 +214,13 @@ def claims_frame(ledger: Path) -> pd.DataFrame:
         rows += _table1_rows(preset, ledger, ref, policy_only=data in data_listed)
         data_listed.append(data)
     rows += [*_selection_rows(ledger), *_ratio_rows(ledger, ref)]
+    # a cell two recipes share (a later recipe that changed only another task's data) is listed once
+    unique, listed = [], set()
+    for row in rows:
+        if (key := (row["claim"], row["task"], repr(row["records"]))) not in listed:
+            listed.add(key)
+            unique.append(row)
+    rows = unique
     order = {claim.says: i for i, claim in enumerate(CLAIMS)}
     rows.sort(key=lambda row: order[row["claim"]])  # stable: each claim's rows keep their recipe's order
     columns = ["claim", "task", "measured", "favoured", "against", "difference", "p_value", "paper_difference"]

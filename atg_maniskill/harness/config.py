@@ -14,7 +14,7 @@ from atg_maniskill.envs.spec import SpecError, load_spec, task_names
 from atg_maniskill.generate.config import DEFAULT_MANIP_PENALTY, TABLE3_RATIOS, ManipPenalty
 from atg_maniskill.policy.config import PolicyPreset
 
-HarnessPresetName = Literal["smoke", "cpu", "cpu-v3", "cpu-v2", "cpu-v1", "paper"]
+HarnessPresetName = Literal["smoke", "cpu", "cpu-v4", "cpu-v3", "cpu-v2", "cpu-v1", "paper"]
 """The keys of ``PRESETS``."""
 
 
@@ -37,6 +37,9 @@ class HarnessPreset:
     for every dataset a policy trains on (generation-only runs, ``--attempts``, keep the method's)."""
     recipe: dict[str, Any] = field(default_factory=dict)
     """Policy settings over the ``policy`` preset's (``atg train``'s options), for every training."""
+    kept_after_press: tuple[str, ...] = ()
+    """The data recipe's after-success settings that a task whose success lasts only while pressed keeps
+    (the others are dropped there: a rise lets the button up)."""
 
     def episodes_for(self, task: str) -> int:
         return self.episodes_by_task.get(task, self.episodes)
@@ -45,13 +48,15 @@ class HarnessPreset:
         """The data recipe's settings for ``method``'s datasets of ``task``, or none for a
         generation-only run (``attempts``): that run measures the method as ``generate/methods.py``
         defines it. Where the task's success lasts only while pressed (``success_needs_contact``),
-        the recipe records nothing after success: a hold and a rise would teach the policy to let
-        the button up (issue 30's button levers, docs/policy.md)."""
+        the recipe keeps of what follows success only ``kept_after_press``: a rise would teach the
+        policy to let the button up, where a hold shows it the button held down (issue 30's button
+        levers, docs/policy.md)."""
         if attempts:
             return None
         settings = self.data.get(method)
         if settings and load_spec(task).success_needs_contact:
-            settings = {k: v for k, v in settings.items() if k not in AFTER_SUCCESS} or None
+            dropped = AFTER_SUCCESS - set(self.kept_after_press)
+            settings = {k: v for k, v in settings.items() if k not in dropped} or None
         return settings
 
 
@@ -75,6 +80,11 @@ frame of the subtask's reference object (policy/phase.py). On the `cpu-v3` recip
 0: beverage 38/50 against 3/50 (Fisher p = 2e-13), cup 49/50 against 39/50 (p = 0.0038) (issue 30's
 `cpu-v3` levers, docs/policy.md)."""
 
+HOLD_AFTER_PRESS = ("hold_after_success",)
+"""The CPU recipe's after-success settings on a press (since 2026-12-25): the hold, without the rise. On
+button, the `cpu-v4` recipe with a 10-step hold after the press held the button down at the end in 50/50
+against 35/50 without it (Fisher p = 1.8e-5), every press kept (issue 30's `cpu-v4` levers)."""
+
 CPU_EVALUATION = dict(seeds=(0, 1), episodes=50, episodes_by_task={"storage_box_t1": 30, "storage_box_t2": 30})
 """The CPU presets' evaluation (issue 31's campaign): policy seeds 0 and 1, 50 episodes each, 30 on the
 long T1 and T2."""
@@ -82,6 +92,15 @@ long T1 and T2."""
 PRESETS: dict[HarnessPresetName, HarnessPreset] = {
     "smoke": HarnessPreset(demos=10, policy="smoke", seeds=(0,), episodes=4, fig5_sizes=(5, 10)),
     "cpu": HarnessPreset(
+        demos=100,
+        policy="cpu",
+        **CPU_EVALUATION,
+        data=CPU_DATA,
+        recipe=dict(iters=CPU_ITERATIONS, **SUBTASK_IN_PROGRESS),
+        kept_after_press=HOLD_AFTER_PRESS,
+    ),
+    # the fourth `cpu` recipe: the same with nothing recorded after a press
+    "cpu-v4": HarnessPreset(
         demos=100,
         policy="cpu",
         **CPU_EVALUATION,
@@ -106,7 +125,8 @@ def describe_preset(name: HarnessPresetName) -> str:
     data = "; ".join(f"{method} with {settings}" for method, settings in p.data.items()) or "each method's own"
     if any(AFTER_SUCCESS & set(settings) for settings in p.data.values()):
         presses = ", ".join(t for t in task_names() if load_spec(t).success_needs_contact)
-        data += f" (nothing recorded after success where it lasts only while pressed: {presses})"
+        kept = f"only {', '.join(p.kept_after_press)}" if p.kept_after_press else "nothing"
+        data += f" ({kept} recorded after success where it lasts only while pressed: {presses})"
     return f"Preset `{name}`: data: {data}; policy `{p.policy}`{f' with {p.recipe}' if p.recipe else ''}."
 
 
@@ -116,8 +136,9 @@ class HarnessConfig:
 
     preset: HarnessPresetName = "smoke"
     """smoke: minutes (CI); cpu: one 2-core machine, hours to days, with the CPU data recipe (noise on our
-    approach, a hold and a rise after success except after a press), 20 000 training iterations, the phase
-    cue and object-frame actions (docs/policy.md); cpu-v3: the same without the cue and object-frame actions
+    approach, a hold and a rise after success, the hold alone after a press), 20 000 training iterations,
+    the phase cue and object-frame actions (docs/policy.md); cpu-v4: the same with nothing recorded after a
+    press (the recipe of 2026-12-21 to 12-25); cpu-v3: that without the cue and object-frame actions
     (the recipe of 2026-12-21 before them); cpu-v2: that with the policy preset's 8000 iterations (the
     recipe of 2026-12-20); cpu-v1: 8000 iterations on each method's own data (the recipe before 2026-12-20);
     paper: the paper's scale and recipe (GPU / cluster)."""

@@ -1,13 +1,15 @@
 """Issue 30's policy comparisons, job by job, each leaving its ledger record as soon as it is done (``git add
 results/ledger`` and commit as they land): ``trainability``, one policy per data source on mouse placement
-and cup hanging (``campaign.trainability_plan``); ``levers``, ``levers_cpu_v2`` and ``levers_cpu_v3``, each
-lever of the ``cpu-v1``, ``cpu-v2`` and ``cpu-v3`` policy recipe against that recipe on its task
-(``campaign.lever_plan``; ``levers_cpu_v3`` was ``levers_cpu`` while ``cpu-v3`` was ``cpu``). Seed 0 of
+and cup hanging (``campaign.trainability_plan``); ``levers``, ``levers_cpu_v2``, ``levers_cpu_v3`` and
+``levers_cpu_v4``, each lever of the ``cpu-v1`` to ``cpu-v4`` policy recipes against that recipe on its task
+(``campaign.lever_plan``; ``levers_cpu_v3`` and ``levers_cpu_v4`` were each ``levers_cpu`` while their
+recipe was ``cpu``). Seed 0 of
 every variant runs before seed 1. A data source whose demos come out another source's own (within
 ``campaign.SAME_DEMOS_TOLERANCE``; the baseline's, or those of the ``--compare-with`` sources) is generated
 and not trained: its policy would be that source's.
 
-    python scripts/campaign/policy_comparisons.py trainability|levers|levers_cpu_v2|levers_cpu_v3 [--tasks ...]
+    python scripts/campaign/policy_comparisons.py trainability|levers|levers_cpu_v2|levers_cpu_v3|levers_cpu_v4
+        [--tasks ...]
         [--variants NAME ...] [--seeds N ...] [--compare-with SOURCE ...] [--dry-run] [--accept-rebuilt-elsewhere]
         [--rebuild-successes-only] [--data-only]
 """

@@ -111,14 +111,16 @@ def test_the_second_cpu_data_recipe_lever_is_table_1s_cpu_v2_cell():
     assert levers[("button_pressing", both)][1][0] != button
 
 
-def test_the_data_recipe_records_nothing_after_a_press():
+def test_the_data_recipe_holds_after_a_press_without_the_rise():
     from atg_maniskill.envs.spec import load_spec, task_names
     from atg_maniskill.harness.config import NOISE_ON_APPROACH, PRESETS
 
     assert [t for t in task_names() if load_spec(t).success_needs_contact] == ["button_pressing"]
-    cpu = PRESETS["cpu"]
-    assert cpu.data_for("autotrialgen", "button_pressing") == NOISE_ON_APPROACH
-    assert cpu.data_for("mimicgen", "button_pressing") is None  # MimicGen's own data, as at cpu-v1
+    cpu, v4 = PRESETS["cpu"], PRESETS["cpu-v4"]
+    assert cpu.data_for("autotrialgen", "button_pressing") == {**NOISE_ON_APPROACH, "hold_after_success": 10}
+    assert cpu.data_for("mimicgen", "button_pressing") == {"hold_after_success": 10}
+    assert v4.data_for("autotrialgen", "button_pressing") == NOISE_ON_APPROACH  # nothing after a press
+    assert v4.data_for("mimicgen", "button_pressing") is None  # MimicGen's own data, as at cpu-v1
     assert cpu.data_for("autotrialgen", "mouse_placement") == cpu.data["autotrialgen"]
     assert cpu.data_for("autotrialgen", "mouse_placement", attempts=100) is None
 
@@ -154,17 +156,17 @@ def test_the_20000_iteration_lever_is_table_1s_cpu_v3_cell_and_cpu_v2_keeps_the_
     assert v2[("tea_pouring", "autotrialgen")][1][0].needs[0].key == "fabc36bcb23ca024"
 
 
-def test_the_subtask_lever_is_table_1s_cpu_cell_and_cpu_v3_keeps_the_keys_of_world_frame_actions():
-    """`cpu` is `cpu-v3` with the phase cue and object-frame actions: the lever measured at `cpu-v3`
-    trained Table I's `cpu` cells for our method on its tasks, and `cpu-v3`'s trainings are those the
-    `cpu` preset had before the change (records' keys, from the ledger: cup's and beverage's Table I
-    trainings at 20 000 iterations)."""
+def test_the_subtask_lever_is_table_1s_cpu_v4_cell_and_cpu_v3_keeps_the_keys_of_world_frame_actions():
+    """`cpu-v4` is `cpu-v3` with the phase cue and object-frame actions: the lever measured at `cpu-v3`
+    trained Table I's `cpu-v4` cells (and `cpu`'s, on every task but button) for our method on its tasks,
+    and `cpu-v3`'s trainings are those the `cpu` preset had before that change (records' keys, from the
+    ledger: cup's and beverage's Table I trainings at 20 000 iterations)."""
     from dataclasses import replace
 
     from atg_maniskill.harness import campaign
     from atg_maniskill.harness.config import CPU_ITERATIONS, PRESETS, SUBTASK_IN_PROGRESS
 
-    assert PRESETS["cpu"] == replace(
+    assert PRESETS[campaign.FOURTH_PRESET] == replace(
         PRESETS[campaign.THIRD_PRESET], recipe=dict(iters=CPU_ITERATIONS, **SUBTASK_IN_PROGRESS)
     )
     lever = "phase cue + object-frame actions"
@@ -177,3 +179,28 @@ def test_the_subtask_lever_is_table_1s_cpu_cell_and_cpu_v3_keeps_the_keys_of_wor
         assert levers[(task, campaign.LEVER_BASELINE)][1][0] == v3[(task, "autotrialgen")][1][0]
     assert v3[("cup_hanging", "autotrialgen")][1][0].needs[0].key == "d450c908e23eb253"
     assert v3[("beverage_placement", "autotrialgen")][1][0].needs[0].key == "f15f1e4b55e674fb"
+
+
+def test_the_hold_after_the_press_lever_is_table_1s_cpu_cell_and_cpu_v4_keeps_the_keys_of_nothing_after_it():
+    """`cpu` is `cpu-v4` with a hold after a press: the lever measured at `cpu-v4` trained Table I's `cpu`
+    cell for our method on button, and `cpu-v4`'s are those the `cpu` preset had before the change (records'
+    keys, from the ledger: button's Table I data for both methods); every other task's cells are unchanged."""
+    from dataclasses import replace
+
+    from atg_maniskill.envs.spec import task_names
+    from atg_maniskill.harness import campaign
+    from atg_maniskill.harness.config import HOLD_AFTER_PRESS, PRESETS
+
+    assert PRESETS["cpu"] == replace(PRESETS[campaign.FOURTH_PRESET], kept_after_press=HOLD_AFTER_PRESS)
+    lever = "hold 10 steps after the press"
+    levers = lever_plan(campaign.FOURTH_PRESET, [lever])
+    cpu, v4 = campaign.table1_plan(), campaign.table1_plan(preset=campaign.FOURTH_PRESET)
+    assert levers[("button_pressing", lever)][1][0] == cpu[("button_pressing", "autotrialgen")][1][0]
+    assert levers[("button_pressing", campaign.LEVER_BASELINE)][1][0] == v4[("button_pressing", "autotrialgen")][1][0]
+    assert v4[("button_pressing", "autotrialgen")][0].key == "f33a0b6bd257784f"
+    assert v4[("button_pressing", "mimicgen")][0].key == "25adb958181d83be"
+    assert cpu[("button_pressing", "mimicgen")][0].key != "25adb958181d83be"
+    for task in task_names():
+        if task != "button_pressing":
+            for method in ("autotrialgen", "mimicgen"):
+                assert cpu[(task, method)][1] == v4[(task, method)][1]

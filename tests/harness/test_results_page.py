@@ -76,11 +76,11 @@ def test_a_page_from_an_empty_ledger_names_what_fills_each_table(tmp_path):
     cfg = ReportConfig(ledger=tmp_path / "ledger", cache=tmp_path / "cache", docs=tmp_path / "docs", out=tmp_path)
     text = write_report(cfg).read_text()
     assert "<table>" not in text
-    # The claims, Tables I (at cpu, cpu-v3, cpu-v2 and cpu-v1), II, III, III's generation side x 2, ablation x 2,
-    # the selection study x 2 (with and without the protective stop), trainability, the levers at cpu-v1,
-    # cpu-v2, cpu-v3 and cpu, Fig. 5
-    assert text.count("No records yet") == 19
-    for preset in ("cpu", "cpu-v3", "cpu-v2", "cpu-v1"):
+    # The claims, Tables I (at cpu, cpu-v4, cpu-v3, cpu-v2 and cpu-v1), II, III, III's generation side x 2,
+    # ablation x 2, the selection study x 2 (with and without the protective stop), trainability, the levers
+    # at cpu-v1, cpu-v2, cpu-v3 and cpu-v4, Fig. 5
+    assert text.count("No records yet") == 20
+    for preset in ("cpu", "cpu-v4", "cpu-v3", "cpu-v2", "cpu-v1"):
         assert f"atg table1 --preset {preset} --seeds 0 1 --tasks " in text  # the preset's episodes, per task
 
 
