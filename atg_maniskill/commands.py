@@ -227,7 +227,7 @@ def ledger(cfg: Any) -> int:
             f"{len(report['conflicts'])} conflicts (not written)"
         )
         return 1 if report["conflicts"] else 0
-    from atg_maniskill.harness.ledger import LAST_DIGITS_REL
+    from atg_maniskill.harness.ledger import ALIKE_REL
     from atg_maniskill.harness.verify import verify
 
     report = verify(cfg)
@@ -240,11 +240,10 @@ def ledger(cfg: Any) -> int:
             continue
         where = report["elsewhere"].get(name)
         place = f"in another environment ({'; '.join(where)})" if where else "in this same environment"
-        if name in report["last_digits"]:
+        if name in report["alike"]:
             print(
-                f"LAST DIGITS: {name}{against} {place}: every outcome the same, numbers within "
-                f"{LAST_DIGITS_REL:g} (largest relative difference {report['last_digits'][name]:.1e}): "
-                + "; ".join(diff)
+                f"ALIKE: {name}{against} {place}: every outcome the same, numbers within "
+                f"{ALIKE_REL:.0%} (largest relative difference {report['alike'][name]:.1e}): " + "; ".join(diff)
             )
             continue
         print(f"DIFFERENT: {name}{against} {place}: {'; '.join(diff)}")
@@ -253,8 +252,8 @@ def ledger(cfg: Any) -> int:
     print(
         f"{len(report['checked'])} records rerun from {len(report['picks'])} picks among {report['within_budget']} "
         f"of {report['records']} {scope}; {len(report['failed'])} differ, {len(alike)} of them in the "
-        f"same environment as their record; {len(report['last_digits'])} more differ in their last digits "
-        "only, in another environment"
+        f"same environment as their record; {len(report['alike'])} more are alike (every outcome the same, "
+        "numbers within " + f"{ALIKE_REL:.0%}), in another environment"
     )
     return 1 if report["failed"] else 0
 

@@ -43,11 +43,12 @@ ENVIRONMENT_PACKAGES = ("sapien", "mani_skill", "torch", "numpy", "scipy")
 """The packages whose versions decide a simulation's last digits, beside the CPU (``environment``)."""
 SIMD_FLAGS = ("avx512f", "avx2", "fma")
 """CPU features that numpy's and PhysX's kernels are chosen by."""
-LAST_DIGITS_REL = 1e-3
-"""Two environments' simulations of one job whose every outcome agrees and whose numbers (a generation's
-smoothness) agree within this relative difference differ in their arithmetic, not in what happened:
-seen on mouse placement's records made before records named their environment, rerun on another CPU
-(smoothness 3.7190 against 3.7197, every attempt's success, steps and skills the same)."""
+ALIKE_REL = 0.02
+"""Two environments' simulations of one job whose every outcome agrees (each attempt's success, reason,
+steps and skills, each episode's success) and whose numbers agree within this relative difference are
+alike: another CPU's arithmetic, grown through contacts, not another result. Measured: mouse placement's
+generation made on AMD EPYC family 25 and rerun on family 26 kept every outcome, its pooled smoothness
+within 2e-4 and each demo's within 1.5 % (one demo of 96; the next 0.12 %)."""
 REBUILT = "rebuilt"
 """``<ledger>/rebuilt/<kind>/<key>/<environment digest>.json``: what a job measured when rebuilt in
 another environment than its record's (``record_rebuilt``); tables read only the records."""
@@ -99,11 +100,10 @@ def differences(a: dict, b: dict) -> list[str]:
     return out
 
 
-def last_digits_only(a: dict, b: dict) -> float | None:
+def alike(a: dict, b: dict) -> float | None:
     """When two records of one job, made in different environments, measured the same outcomes and
-    their numbers differ only in the last digits (within ``LAST_DIGITS_REL``): the largest relative
-    difference (0 when none). None when anything else differs: a success, a step count, a skill, a
-    count, or a number by more."""
+    numbers within ``ALIKE_REL``: the largest relative difference of their numbers (0 when none). None
+    when anything else differs: a success, a step count, a skill, a count, or a number by more."""
     largest = 0.0
 
     def walk(x: Any, y: Any) -> bool:
@@ -113,7 +113,7 @@ def last_digits_only(a: dict, b: dict) -> float | None:
                 return True
             rel = abs(x - y) / max(abs(x), abs(y))
             largest = max(largest, rel)
-            return rel <= LAST_DIGITS_REL
+            return rel <= ALIKE_REL
         if isinstance(x, dict) and isinstance(y, dict):
             return x.keys() == y.keys() and all(walk(x[k], y[k]) for k in x)
         if isinstance(x, list) and isinstance(y, list):

@@ -2,11 +2,11 @@
 against their records. Generation and evaluation are deterministic on one machine, so any difference
 is a reproducibility failure; each is reported with how this machine's environment differs from the
 record's (``ledger.environment``), since another CPU or package version changes a simulation's last
-digits. A rerun in another environment whose outcomes all agree with the record's, and whose numbers
-differ only in those last digits, passes and is reported as such. Only records whose recorded cost,
-inputs included, fits the time budget are sampled, so the check runs on a fresh clone in minutes;
-``made_here`` samples only jobs measured in this environment, and holds each rerun against that
-measurement."""
+digits, which contacts can grow. A rerun in another environment whose outcomes all agree with the
+record's, and whose numbers agree within ``ledger.ALIKE_REL``, passes and is reported as alike. Only
+records whose recorded cost, inputs included, fits the time budget are sampled, so the check runs on
+a fresh clone in minutes; ``made_here`` samples only jobs measured in this environment, and holds each
+rerun against that measurement."""
 
 from __future__ import annotations
 
@@ -18,12 +18,12 @@ from atg_maniskill.harness.config import HarnessConfig, LedgerVerifyConfig
 from atg_maniskill.harness.launch import run_jobs
 from atg_maniskill.harness.ledger import (
     LedgerError,
+    alike,
     differences,
     environment,
     environment_differences,
     find_record,
     job_of,
-    last_digits_only,
     read_ledger,
     record_made_in,
 )
@@ -52,8 +52,8 @@ def verify(cfg: LedgerVerifyConfig) -> dict:
     picks, per rerun record its differences from the record (with ``made_here``, from what this
     environment measured, where it did: ``against_rebuilt`` names those held against a filed rebuild),
     where it differs, how the environments do (empty for the same one), and the records that differ
-    only in their last digits, in another environment (``ledger.last_digits_only``), with their largest
-    relative difference: those are not failures. Any difference in the same environment is one."""
+    alike, in another environment (``ledger.alike``: the same outcomes, numbers within ``ALIKE_REL``), with
+    their largest relative difference: those are not failures. Any difference in the same environment is one."""
     records = read_ledger(cfg.ledger)
     if not records:
         raise LedgerError(f"{cfg.ledger}: no records to verify")
@@ -71,7 +71,7 @@ def verify(cfg: LedgerVerifyConfig) -> dict:
     picks = random.Random(cfg.seed).sample(fits, min(cfg.sample, len(fits)))
     checked: dict[str, list[str]] = {}
     elsewhere: dict[str, list[str]] = {}
-    last_digits: dict[str, float] = {}
+    alike_elsewhere: dict[str, float] = {}
     with tempfile.TemporaryDirectory(prefix="atg-verify-") as tmp:
         fresh = HarnessConfig(cache=Path(tmp) / "cache", ledger=Path(tmp) / "ledger", workers=cfg.workers)
         for name in picks:
@@ -82,8 +82,8 @@ def verify(cfg: LedgerVerifyConfig) -> dict:
                 checked[rerun] = differences(expected[rerun], new) if new else ["not rerun"]
                 if new and checked[rerun]:
                     elsewhere[rerun] = environment_differences(expected[rerun]["made"], new["made"])
-                    if elsewhere[rerun] and (rel := last_digits_only(expected[rerun], new)) is not None:
-                        last_digits[rerun] = rel
+                    if elsewhere[rerun] and (rel := alike(expected[rerun], new)) is not None:
+                        alike_elsewhere[rerun] = rel
     return dict(
         records=len(records),
         within_budget=len(fits),
@@ -91,7 +91,7 @@ def verify(cfg: LedgerVerifyConfig) -> dict:
         cost_s={n: costs[n] for n in picks},
         checked=checked,
         elsewhere=elsewhere,
-        last_digits=last_digits,
-        failed=sorted(n for n, d in checked.items() if d and n not in last_digits),
+        alike=alike_elsewhere,
+        failed=sorted(n for n, d in checked.items() if d and n not in alike_elsewhere),
         against_rebuilt=sorted(n for n in checked if expected[n] is not records[n]),
     )

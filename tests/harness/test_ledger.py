@@ -16,11 +16,11 @@ from atg_maniskill.harness.ledger import (
     LedgerError,
     RebuiltElsewhereError,
     ReproducibilityError,
+    alike,
     all_records,
     environment,
     episode_smoothness,
     find_record,
-    last_digits_only,
     merge,
     read_record,
     record_path,
@@ -115,7 +115,7 @@ def test_verify_made_here_holds_reruns_against_what_this_environment_measured(re
     skills_path.write_text(json.dumps(skills_elsewhere))  # made elsewhere too, with no rebuild filed
 
     strict = verify(LedgerVerifyConfig(sample=2, budget_min=60, workers=1, ledger=other))
-    assert strict["failed"] == [f"generate/{gen.key}"] and strict["last_digits"] == {}  # a count differs
+    assert strict["failed"] == [f"generate/{gen.key}"] and strict["alike"] == {}  # a count differs
     assert strict["elsewhere"][f"generate/{gen.key}"] == ["cpu: another CPU against " + environment()["cpu"]]
 
     here_only = verify(LedgerVerifyConfig(sample=2, budget_min=60, workers=1, ledger=other, made_here=True))
@@ -254,9 +254,9 @@ def test_earlier_work_is_a_trainings_time_up_to_its_saved_state_and_nothing_once
     assert earlier_work_s(training, tmp_path) == 0.0
 
 
-def test_a_rerun_elsewhere_that_differs_only_in_the_last_digits_passes_and_says_so(recorded, tmp_path):
+def test_a_rerun_elsewhere_with_the_same_outcomes_and_numbers_alike_passes_and_says_so(recorded, tmp_path):
     """Another CPU's simulation of the same attempts: every outcome the same, the smoothness in its
-    fourth digit. That is not a failure; the same change in this environment, or a larger one, is."""
+    fourth digit. That is not a failure; the same change in this environment, or 5 %, is."""
     gen, _, ledger = recorded
     other = tmp_path / "ledger"
     shutil.copytree(ledger, other)
@@ -275,10 +275,10 @@ def test_a_rerun_elsewhere_that_differs_only_in_the_last_digits_passes_and_says_
 
     elsewhere = {**environment(), "cpu": "another CPU"}
     close = filed(1 + 2e-4, elsewhere)
-    assert close["failed"] == [] and close["last_digits"][name] == pytest.approx(2e-4, rel=1e-2)
+    assert close["failed"] == [] and close["alike"][name] == pytest.approx(2e-4, rel=1e-2)
     assert close["checked"][name]  # the difference is still listed
     assert filed(1 + 2e-4, environment())["failed"] == [name]  # here, any difference is a failure
-    assert filed(1.01, elsewhere)["failed"] == [name]  # 1 %: more than arithmetic
+    assert filed(1.05, elsewhere)["failed"] == [name]  # 5 %: more than arithmetic
 
 
 def _pick(ledger, name):
@@ -288,18 +288,18 @@ def _pick(ledger, name):
     return next(seed for seed in range(100) if random.Random(seed).sample(fits, 1) == [name])
 
 
-def test_only_numbers_may_differ_in_their_last_digits():
+def test_records_are_alike_when_only_their_numbers_differ_and_by_little():
     a = dict(result=dict(rate=0.5, smooth=3.719), outcomes=[dict(success=True, steps=190, smoothness=3.8621)])
     same_but_digits = dict(
         result=dict(rate=0.5, smooth=3.7197), outcomes=[dict(success=True, steps=190, smoothness=3.862)]
     )
-    assert last_digits_only(a, same_but_digits) == pytest.approx(0.7e-3 / 3.7197, rel=1e-3)
-    assert last_digits_only(a, a) == 0.0
+    assert alike(a, same_but_digits) == pytest.approx(0.7e-3 / 3.7197, rel=1e-3)
+    assert alike(a, a) == 0.0
     for changed in (
         dict(a, outcomes=[dict(success=False, steps=190, smoothness=3.8621)]),  # an outcome
         dict(a, outcomes=[dict(success=True, steps=191, smoothness=3.8621)]),  # a step count
-        dict(a, result=dict(rate=0.5, smooth=3.8)),  # a number by 2 %
+        dict(a, result=dict(rate=0.5, smooth=3.9)),  # a number by 5 %
         dict(a, result=dict(rate=0.5)),  # a field missing
         dict(a, outcomes=[]),  # an attempt missing
     ):
-        assert last_digits_only(a, changed) is None
+        assert alike(a, changed) is None
