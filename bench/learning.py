@@ -56,12 +56,18 @@ policy, <= 500 generated demos): the paper's GPU-scale success, reached at CPU s
 
 
 def rate(report: dict) -> dict:
+    """An evaluation's success once and at its end (the task still done at the last step: an object that
+    stays placed, a button still down), each with its Wilson interval."""
     k, n = round(report["success_once"] * report["episodes"]), report["episodes"]
+    held = round(report["success_at_end"] * n)
     return dict(
         successes=k,
         episodes=n,
         success_once=k / n,
         ci95=list(wilson_interval(k, n)),
+        held_at_end=held,
+        success_at_end=held / n,
+        at_end_ci95=list(wilson_interval(held, n)),
         subtask_once=report["subtask_once"],
         crashed=report["crashed"],
     )

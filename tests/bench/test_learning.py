@@ -51,6 +51,8 @@ def test_the_learning_bench_writes_its_curve_and_resumes(tmp_path):
     assert [p["iteration"] for p in result["curve"]] == [10, 20]
     assert [p["episodes"] for p in result["curve"]] == [1, 2]
     assert result["final"]["episodes"] == 2 and len(result["final"]["ci95"]) == 2
+    for point in result["curve"]:  # both metrics, everywhere (issue 30)
+        assert 0 <= point["held_at_end"] <= point["episodes"] and len(point["at_end_ci95"]) == 2
     assert result["loss_curve"]["every"] == 100 and len(result["loss_curve"]["mean"]) == 1
     assert result["open_loop_training_demos"]["episodes"] == 2
     assert out.with_suffix(".png").is_file()
