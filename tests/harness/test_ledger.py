@@ -256,7 +256,8 @@ def test_earlier_work_is_a_trainings_time_up_to_its_saved_state_and_nothing_once
 
 def test_a_rerun_elsewhere_with_the_same_outcomes_and_numbers_alike_passes_and_says_so(recorded, tmp_path):
     """Another CPU's simulation of the same attempts: every outcome the same, the smoothness in its
-    fourth digit. That is not a failure; the same change in this environment, or 5 %, is."""
+    fourth digit. That is not a failure; the same change in this environment is (and 5 % anywhere:
+    the next test)."""
     gen, _, ledger = recorded
     other = tmp_path / "ledger"
     shutil.copytree(ledger, other)
@@ -278,7 +279,6 @@ def test_a_rerun_elsewhere_with_the_same_outcomes_and_numbers_alike_passes_and_s
     assert close["failed"] == [] and close["alike"][name] == pytest.approx(2e-4, rel=1e-2)
     assert close["checked"][name]  # the difference is still listed
     assert filed(1 + 2e-4, environment())["failed"] == [name]  # here, any difference is a failure
-    assert filed(1.05, elsewhere)["failed"] == [name]  # 5 %: more than arithmetic
 
 
 def _pick(ledger, name):
