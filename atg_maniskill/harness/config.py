@@ -168,8 +168,8 @@ class HarnessConfig:
     stops the harness, as any difference in the same environment does."""
     rebuild_successes_only: bool = False
     """A recorded generation rebuilt here for its data runs again only the attempts its record says
-    succeeded, and takes its failures from the record: T1's MimicGen data cost 100 attempts instead of
-    340. Its rebuild is then held against its record on its successes alone. Off, every attempt runs
+    succeeded, and takes its failures from the record: T1's MimicGen data would cost 100 attempts
+    instead of its record's 340. Its rebuild is then held against its record on its successes alone. Off, every attempt runs
     again. (A generation stopped elsewhere always resumes from its progress record.)"""
     dry_run: bool = False
     """Say which jobs the command would run and about how long they would take at the ledger's pace,
