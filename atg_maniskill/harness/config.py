@@ -169,8 +169,9 @@ class HarnessConfig:
     rebuild_successes_only: bool = False
     """A recorded generation rebuilt here for its data runs again only the attempts its record says
     succeeded, and takes its failures from the record: T1's MimicGen data would cost 100 attempts
-    instead of its record's 340. Its rebuild is then held against its record on its successes alone. Off, every attempt runs
-    again. (A generation stopped elsewhere always resumes from its progress record.)"""
+    instead of its record's 340. Its rebuild is then held against its record on its successes alone.
+    Off, every attempt runs again. (A generation stopped elsewhere always resumes from its progress
+    record.)"""
     dry_run: bool = False
     """Say which jobs the command would run and about how long they would take at the ledger's pace,
     and stop: nothing runs and no table is written."""
