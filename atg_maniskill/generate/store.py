@@ -144,7 +144,7 @@ class RunStore:
         here. A success is never adopted: it needs its episode, and runs again as itself, its seed being
         its index's. Returns how many were adopted; none into a run that holds attempts already, which
         knows its own attempts better."""
-        if any(f.stem.isdigit() for f in self.attempts.glob("*.json")):
+        if holds_attempts(self.out):
             return 0
         names = {f.name for f in fields(Outcome)}
         for failure in failures:
@@ -221,6 +221,11 @@ def recorded_wall_time(out: Path) -> float:
         if isinstance(recorded, dict) and isinstance(recorded.get("wall_s"), (int, float))
         else 0.0
     )
+
+
+def holds_attempts(out: Path) -> bool:
+    """Whether the run folder ``out`` holds a committed attempt (an ``attempts/<index>.json``)."""
+    return any(f.stem.isdigit() for f in (Path(out) / "attempts").glob("*.json"))
 
 
 def committed_outcomes(out: Path) -> list[dict]:

@@ -99,6 +99,12 @@ TRAIN_RESULT = ("episodes", "loss_last", "train_s")
 """The training summary's fields a train job's result keeps."""
 
 
+def adoption_path(job: Job, cache: Path) -> Path:
+    """``<cache>/generate/<key>.adopt.json``, beside the job's folder: the failed attempts made elsewhere
+    that its generation adopts (``GenerateConfig.adopt``), written by ``progress.prepare_adoption``."""
+    return job.folder(cache).with_suffix(".adopt.json")
+
+
 def cached_result(job: Job, cache: Path) -> dict | None:
     """The job's committed result, or None. An entry that is damaged (unreadable ``job.json``, another
     job's, or outputs missing) is never trusted: it is named in a warning and the job runs again."""
@@ -199,7 +205,7 @@ def _build(job: Job, cache: Path, workers: int) -> dict:
                 skills=job.needs[0].folder(cache) / "skills",
                 out=out,
                 progress=False,
-                adopt=adopted if (adopted := out.with_suffix(".adopt.json")).is_file() else None,
+                adopt=adopted if (adopted := adoption_path(job, cache)).is_file() else None,
             )
         )
         result = {k: stats[k] for k in ("attempts", "successes", "success_rate", "smoothness_deg_s", "failures")}

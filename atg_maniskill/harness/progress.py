@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from atg_maniskill.files import write_text
-from atg_maniskill.harness.jobs import Job, cached_result
+from atg_maniskill.harness.jobs import Job, adoption_path, cached_result
 from atg_maniskill.harness.ledger import dumps
 from atg_maniskill.inputs import InputError, read_json, require
 
@@ -93,12 +93,6 @@ def read_progress(ledger: Path, job: Job) -> dict | None:
     return record
 
 
-def adoption_path(job: Job, cache: Path) -> Path:
-    """``<cache>/generate/<key>.adopt.json``, beside the job's folder: the failed attempts its generation
-    adopts (``GenerateConfig.adopt``), written by ``prepare_adoption``."""
-    return job.folder(cache).with_suffix(".adopt.json")
-
-
 def prepare_adoption(job: Job, cache: Path, ledger: Path, from_record: bool = False) -> dict[str, Any] | None:
     """Let a generation whose cache folder holds no attempts adopt the failed attempts made elsewhere:
     those of its progress record (a run stopped on another machine), or, with ``from_record``, those of
@@ -108,9 +102,10 @@ def prepare_adoption(job: Job, cache: Path, ledger: Path, from_record: bool = Fa
     seconds they cost, the commit and environment they were made at), or None."""
     if job.kind not in KEPT_KINDS:
         return None
+    from atg_maniskill.generate.store import holds_attempts
+
     adoption_path(job, cache).unlink(missing_ok=True)
-    attempts = job.folder(cache) / "attempts"
-    if attempts.is_dir() and any(f.stem.isdigit() for f in attempts.glob("*.json")):
+    if holds_attempts(job.folder(cache)):
         return None
     source = read_progress(ledger, job)
     if source is None and from_record:

@@ -31,16 +31,6 @@ from atg_maniskill.harness.verify import recorded_cost_s, verify
 TASK = "button_pressing"
 
 
-@pytest.fixture(scope="module")
-def recorded(tmp_path_factory):
-    """A 3-attempt generation job and its skills job, run once: (job, cache, ledger)."""
-    root = tmp_path_factory.mktemp("ledger_run")
-    gen = generation_job(TASK, "weighted", 2, max_attempts=3)
-    cfg = HarnessConfig(cache=root / "cache", ledger=root / "ledger", workers=1)
-    run_jobs([gen], cfg, "jobs")
-    return gen, cfg.cache, cfg.ledger
-
-
 def test_every_finished_job_leaves_a_small_record_that_names_no_machine_path(recorded):
     gen, cache, ledger = recorded
     paths = all_records(ledger)

@@ -27,16 +27,6 @@ TASK = "button_pressing"
 MADE = dict(commit="abc123", environment=dict(cpu="the other machine's CPU"))
 
 
-@pytest.fixture(scope="module")
-def finished(tmp_path_factory):
-    """A 3-attempt generation job and its skills job, run once: (job, cache, ledger)."""
-    root = tmp_path_factory.mktemp("progress_run")
-    gen = generation_job(TASK, "weighted", 2, max_attempts=3)
-    cfg = HarnessConfig(cache=root / "cache", ledger=root / "ledger", workers=1)
-    run_jobs([gen], cfg, "jobs")
-    return gen, cfg.cache, cfg.ledger
-
-
 def interrupted_copy(gen, cache, dest):
     """The job's cache entry as a run stopped part way leaves it (no job.json, no assembled dataset),
     with attempt 0 turned into a failure, so that there is one to adopt."""
@@ -56,11 +46,11 @@ def fresh_cache(gen, cache, dest):
     return dest
 
 
-def test_a_fresh_machine_resumes_a_generation_from_its_progress_record(finished, tmp_path):
+def test_a_fresh_machine_resumes_a_generation_from_its_progress_record(recorded, tmp_path):
     """The failures come from the progress record, the successes run again, and the final record says so;
     rebuilt later for its data, the job reruns only its successes when told to, and holds them against
     its record, while a full rebuild finds that the adopted failure was a success here."""
-    gen, cache, ledger = finished
+    gen, cache, ledger = recorded
     elsewhere = interrupted_copy(gen, cache, tmp_path / "elsewhere")
     ours = tmp_path / "ledger"
     committed = len(committed_outcomes(elsewhere))
@@ -88,8 +78,8 @@ def test_a_fresh_machine_resumes_a_generation_from_its_progress_record(finished,
     assert find_record(ours, gen) == record  # held against its record, on its successes
 
 
-def test_a_running_generation_rewrites_its_progress_record_and_leaves_one_when_stopped(finished, tmp_path):
-    gen, cache, _ = finished
+def test_a_running_generation_rewrites_its_progress_record_and_leaves_one_when_stopped(recorded, tmp_path):
+    gen, cache, _ = recorded
     folder = interrupted_copy(gen, cache, tmp_path / "cache")
     ledger = tmp_path / "ledger"
     with kept_progress(gen, tmp_path / "cache", ledger, MADE, earlier_s=100.0, every_s=0.05):
@@ -105,8 +95,8 @@ def test_a_running_generation_rewrites_its_progress_record_and_leaves_one_when_s
     assert not progress_path(ledger, gen).exists()
 
 
-def test_a_progress_record_filed_under_another_job_is_refused_with_one_line(finished, tmp_path):
-    gen, cache, _ = finished
+def test_a_progress_record_filed_under_another_job_is_refused_with_one_line(recorded, tmp_path):
+    gen, cache, _ = recorded
     save_progress(gen, cache, tmp_path, MADE, wall_s=1.0)
     other = generation_job(TASK, "weighted", 3, max_attempts=3)
     progress_path(tmp_path, other).write_text(progress_path(tmp_path, gen).read_text())
@@ -114,8 +104,8 @@ def test_a_progress_record_filed_under_another_job_is_refused_with_one_line(fini
         prepare_adoption(other, tmp_path / "cache", tmp_path)
 
 
-def test_only_failures_are_adopted_and_only_into_a_run_that_has_no_attempts(finished, tmp_path):
-    gen, cache, _ = finished
+def test_only_failures_are_adopted_and_only_into_a_run_that_has_no_attempts(recorded, tmp_path):
+    gen, cache, _ = recorded
     success = next(o for o in committed_outcomes(gen.folder(cache)) if o["success"])
     adoption = tmp_path / "adopt.json"
     adoption.write_text(json.dumps(dict(wall_s=1.0, outcomes=[success])))
